@@ -1,0 +1,77 @@
+"""Dynamics of one open 2R chain, the mechanism cut at O (pure kernels).
+
+Chain ``i``: active link of mass ``m1``, COM at ``c1`` from A_i, inertia ``I1`` about
+its COM, plus the actuator inertia ``Jr`` reflected to the joint; passive link of mass
+``m2``, COM at ``c2`` from B_i, inertia ``I2``. The plane is horizontal (no gravity);
+the end-effector mass sits at O and is added in task space, not to any chain.
+
+With ``J1 = I1 + m1 c1^2 + Jr + m2 l1^2``, ``J2 = I2 + m2 c2^2``, ``h = m2 l1 c2``:
+
+* absolute angles ``theta = (qa, phi)``:
+  ``M = [[J1, h cos(phi - qa)], [h cos(phi - qa), J2]]``,
+  ``C = h sin(phi - qa) [[0, -phi'], [qa', 0]]``;
+* relative angles ``theta_r = (qa, qb)``, ``qb = phi - qa`` (the textbook 2R arm):
+  ``M = [[J1 + J2 + 2h cos qb, J2 + h cos qb], [J2 + h cos qb, J2]]``,
+  ``C = h sin qb [[-qb', -(qa' + qb')], [qa', 0]]``.
+
+Both ``C`` are built from the Christoffel symbols of their ``M``, so ``M' - 2C`` is
+skew-symmetric; the dynamics is ``M theta'' + C theta' = [tau_a - f_a, 0]``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import kernel
+from ..model.layout import C1, C2, I1, I2, JR, L1, M1, M2
+
+
+@kernel
+def chain_inertia_constants(P, i):
+    """``(J1, J2, h)`` of chain ``i`` [kg m^2] (see the module docstring)."""
+    l1 = P[i, L1]
+    J1 = P[i, I1] + P[i, M1] * P[i, C1] ** 2 + P[i, JR] + P[i, M2] * l1 * l1
+    J2 = P[i, I2] + P[i, M2] * P[i, C2] ** 2
+    h = P[i, M2] * l1 * P[i, C2]
+    return J1, J2, h
+
+
+@kernel
+def open_chain_absolute(P, i, qa_i, phi_i, dqa_i, dphi_i):
+    """``(M, C)`` (2, 2) of open chain ``i`` in absolute angles ``(qa, phi)``."""
+    J1, J2, h = chain_inertia_constants(P, i)
+    d = phi_i - qa_i
+    hc = h * math.cos(d)
+    hs = h * math.sin(d)
+    M = np.empty((2, 2))
+    M[0, 0] = J1
+    M[0, 1] = hc
+    M[1, 0] = hc
+    M[1, 1] = J2
+    C = np.empty((2, 2))
+    C[0, 0] = 0.0
+    C[0, 1] = -hs * dphi_i
+    C[1, 0] = hs * dqa_i
+    C[1, 1] = 0.0
+    return M, C
+
+
+@kernel
+def open_chain_relative(P, i, qa_i, qb_i, dqa_i, dqb_i):
+    """``(M, C)`` (2, 2) of open chain ``i`` in relative angles ``(qa, qb = phi - qa)``."""
+    J1, J2, h = chain_inertia_constants(P, i)
+    hc = h * math.cos(qb_i)
+    hs = h * math.sin(qb_i)
+    M = np.empty((2, 2))
+    M[0, 0] = J1 + J2 + 2.0 * hc
+    M[0, 1] = J2 + hc
+    M[1, 0] = J2 + hc
+    M[1, 1] = J2
+    C = np.empty((2, 2))
+    C[0, 0] = -hs * dqb_i
+    C[0, 1] = -hs * (dqa_i + dqb_i)
+    C[1, 0] = hs * dqa_i
+    C[1, 1] = 0.0
+    return M, C

@@ -1,0 +1,213 @@
+"""Task-space dynamics of the closed mechanism by projection of the cut open chains.
+
+Cut at O, chain ``i`` is an open 2R arm with coordinates ``theta_i`` and dynamics
+``M_i theta_i'' + C_i theta_i' = [tau_ai - f_ai, 0]`` (:mod:`.open_chain`). The closure
+``O = tip_i(theta_i)`` for every ``i`` gives ``theta_i' = G_i qe'``, ``G_i = J_i^{-1}``,
+and ``theta_i'' = G_i qe'' + G_i' qe'`` with ``G_i' = -G_i J_i' G_i``. By virtual
+work (d'Alembert) with the end-effector mass ``me`` at O:
+
+    Me(qe) qe'' + Ce(qe, qe') qe' + S^T f_a = S^T tau_a                         (eq. 1)
+    Me = sum_i G_i^T M_i G_i + me I,   Ce = sum_i G_i^T (M_i G_i' + C_i G_i),
+
+since ``G_i^T [1, 0]^T`` is the transpose of row ``i`` of ``S``. Because every ``C_i``
+comes from the Christoffel symbols of ``M_i``, ``Me' - 2 Ce`` is skew-symmetric. The
+same projection is written for absolute (default) and relative passive angles; the
+two must agree, which the tests check.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import kernel
+from ..kinematics.chain import SINGULAR_SIN, inverse_kinematics
+from ..model.layout import L1, L2
+from .friction import friction as _friction
+from .open_chain import open_chain_absolute, open_chain_relative
+
+
+@kernel
+def _mm(A, B):
+    out = np.empty((2, 2))
+    out[0, 0] = A[0, 0] * B[0, 0] + A[0, 1] * B[1, 0]
+    out[0, 1] = A[0, 0] * B[0, 1] + A[0, 1] * B[1, 1]
+    out[1, 0] = A[1, 0] * B[0, 0] + A[1, 1] * B[1, 0]
+    out[1, 1] = A[1, 0] * B[0, 1] + A[1, 1] * B[1, 1]
+    return out
+
+
+@kernel
+def _mtm(A, B):
+    """``A^T B`` for 2x2 arrays."""
+    out = np.empty((2, 2))
+    out[0, 0] = A[0, 0] * B[0, 0] + A[1, 0] * B[1, 0]
+    out[0, 1] = A[0, 0] * B[0, 1] + A[1, 0] * B[1, 1]
+    out[1, 0] = A[0, 1] * B[0, 0] + A[1, 1] * B[1, 0]
+    out[1, 1] = A[0, 1] * B[0, 1] + A[1, 1] * B[1, 1]
+    return out
+
+
+@kernel
+def _inv(J):
+    det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+    G = np.empty((2, 2))
+    G[0, 0] = J[1, 1] / det
+    G[0, 1] = -J[0, 1] / det
+    G[1, 0] = -J[1, 0] / det
+    G[1, 1] = J[0, 0] / det
+    return G
+
+
+@kernel
+def _accumulate(Me, Ce, M, C, G, Jd):
+    """``Me += G^T M G``, ``Ce += G^T (M Gd + C G)`` with ``Gd = -G Jd G``."""
+    Gd = _mm(_mm(G, Jd), G)
+    Gd *= -1.0
+    Me += _mtm(G, _mm(M, G))
+    Ce += _mtm(G, _mm(M, Gd) + _mm(C, G))
+
+
+@kernel
+def task_model(P, me, qe, dqe):
+    """Everything the task-space model gives at one state, in one pass.
+
+    Parameters: ``P`` (n, NCOL) packed parameters, ``me`` end-effector mass [kg],
+    ``qe`` (2,) [m], ``dqe`` (2,) [m/s].
+
+    Returns ``(Me, Ce, S, Sd_dqe, qa, phi, dqa, bad, singular)``: ``Me`` (2, 2) [kg],
+    ``Ce`` (2, 2) [kg/s], ``S`` (n, 2) [rad/m], ``Sd_dqe`` = ``S' dqe`` (n,)
+    [rad/s^2], the active and passive angles ``qa, phi`` (n,) [rad], the active rates
+    ``dqa`` (n,) [rad/s], ``bad`` = first chain that cannot reach ``qe`` and
+    ``singular`` = first chain with ``|sin(phi - qa)| < SINGULAR_SIN`` (each -1 if none).
+    """
+    n = P.shape[0]
+    Me = np.zeros((2, 2))
+    Ce = np.zeros((2, 2))
+    Me[0, 0] = me
+    Me[1, 1] = me
+    S = np.full((n, 2), np.nan)
+    Sd = np.full(n, np.nan)
+    dqa = np.full(n, np.nan)
+    qa, phi, bad = inverse_kinematics(P, qe)
+    singular = -1
+    if bad >= 0:
+        return Me, Ce, S, Sd, qa, phi, dqa, bad, singular
+    J = np.empty((2, 2))
+    Jd = np.empty((2, 2))
+    for i in range(n):
+        l1 = P[i, L1]
+        l2 = P[i, L2]
+        ca = math.cos(qa[i])
+        sa = math.sin(qa[i])
+        cp = math.cos(phi[i])
+        sp = math.sin(phi[i])
+        if abs(math.sin(phi[i] - qa[i])) < SINGULAR_SIN and singular < 0:
+            singular = i
+        J[0, 0] = -l1 * sa
+        J[0, 1] = -l2 * sp
+        J[1, 0] = l1 * ca
+        J[1, 1] = l2 * cp
+        G = _inv(J)
+        w_a = G[0, 0] * dqe[0] + G[0, 1] * dqe[1]
+        w_p = G[1, 0] * dqe[0] + G[1, 1] * dqe[1]
+        Jd[0, 0] = -l1 * ca * w_a
+        Jd[0, 1] = -l2 * cp * w_p
+        Jd[1, 0] = -l1 * sa * w_a
+        Jd[1, 1] = -l2 * sp * w_p
+        M, C = open_chain_absolute(P, i, qa[i], phi[i], w_a, w_p)
+        _accumulate(Me, Ce, M, C, G, Jd)
+        S[i, 0] = G[0, 0]
+        S[i, 1] = G[0, 1]
+        dqa[i] = w_a
+        vx = l1 * w_a * w_a * ca + l2 * w_p * w_p * cp
+        vy = l1 * w_a * w_a * sa + l2 * w_p * w_p * sp
+        Sd[i] = G[0, 0] * vx + G[0, 1] * vy
+    return Me, Ce, S, Sd, qa, phi, dqa, bad, singular
+
+
+@kernel
+def task_dynamics_relative(P, me, qe, dqe):
+    """``(Me, Ce)`` by the same projection, with each open chain written in relative
+    angles ``(qa, qb = phi - qa)`` (an independent route to the same model)."""
+    Me = np.zeros((2, 2))
+    Ce = np.zeros((2, 2))
+    Me[0, 0] = me
+    Me[1, 1] = me
+    qa, phi, bad = inverse_kinematics(P, qe)
+    if bad >= 0:
+        Me[:, :] = np.nan
+        Ce[:, :] = np.nan
+        return Me, Ce
+    J = np.empty((2, 2))
+    Jd = np.empty((2, 2))
+    for i in range(P.shape[0]):
+        l1 = P[i, L1]
+        l2 = P[i, L2]
+        qb = phi[i] - qa[i]
+        ca = math.cos(qa[i])
+        sa = math.sin(qa[i])
+        cp = math.cos(qa[i] + qb)
+        sp = math.sin(qa[i] + qb)
+        J[0, 0] = -l1 * sa - l2 * sp
+        J[0, 1] = -l2 * sp
+        J[1, 0] = l1 * ca + l2 * cp
+        J[1, 1] = l2 * cp
+        G = _inv(J)
+        w_a = G[0, 0] * dqe[0] + G[0, 1] * dqe[1]
+        w_b = G[1, 0] * dqe[0] + G[1, 1] * dqe[1]
+        w_p = w_a + w_b
+        Jd[0, 0] = -l1 * ca * w_a - l2 * cp * w_p
+        Jd[0, 1] = -l2 * cp * w_p
+        Jd[1, 0] = -l1 * sa * w_a - l2 * sp * w_p
+        Jd[1, 1] = -l2 * sp * w_p
+        M, C = open_chain_relative(P, i, qa[i], qb, w_a, w_b)
+        _accumulate(Me, Ce, M, C, G, Jd)
+    return Me, Ce
+
+
+@kernel
+def solve_2x2(A, b):
+    """``A^{-1} b`` for a 2x2 ``A`` and (2,) ``b``."""
+    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    x = np.empty(2)
+    x[0] = (A[1, 1] * b[0] - A[0, 1] * b[1]) / det
+    x[1] = (A[0, 0] * b[1] - A[1, 0] * b[0]) / det
+    return x
+
+
+@kernel
+def forward_dynamics(P, me, qe, dqe, tau, use_friction, smoothing):
+    """Task acceleration ``ddqe`` (2,) [m/s^2] under actuator torques ``tau`` (n,) [N m].
+
+    ``Me ddqe = S^T (tau - f_a(dqa)) - Ce dqe``; friction only when ``use_friction``,
+    with ``smoothing`` [rad/s] as in :func:`rapm.dynamics.friction.friction`. Also
+    returns the IK/singularity status ``(bad, singular)`` of :func:`task_model`.
+    """
+    Me, Ce, S, _, _, _, dqa, bad, singular = task_model(P, me, qe, dqe)
+    ddqe = np.full(2, np.nan)
+    if bad >= 0:
+        return ddqe, bad, singular
+    rhs = np.zeros(2)
+    rhs[0] = -(Ce[0, 0] * dqe[0] + Ce[0, 1] * dqe[1])
+    rhs[1] = -(Ce[1, 0] * dqe[0] + Ce[1, 1] * dqe[1])
+    if use_friction:
+        f = _friction(P, dqa, smoothing)
+    else:
+        f = np.zeros(P.shape[0])
+    for i in range(P.shape[0]):
+        u = tau[i] - f[i]
+        rhs[0] += S[i, 0] * u
+        rhs[1] += S[i, 1] * u
+    ddqe = solve_2x2(Me, rhs)
+    return ddqe, bad, singular
+
+
+@kernel
+def kinetic_energy(P, me, qe, dqe):
+    """Kinetic energy ``T = 1/2 dqe^T Me dqe`` [J] of the whole mechanism."""
+    Me, _, _, _, _, _, _, _, _ = task_model(P, me, qe, dqe)
+    return 0.5 * (
+        Me[0, 0] * dqe[0] * dqe[0] + 2.0 * Me[0, 1] * dqe[0] * dqe[1] + Me[1, 1] * dqe[1] * dqe[1]
+    )

@@ -1,0 +1,355 @@
+"""The :class:`Mechanism`: one manipulator's parameters with its kinematics and dynamics.
+
+A thin, validated front over the pure kernels in :mod:`rapm.kinematics` and
+:mod:`rapm.dynamics`; those take the packed parameter array ``m.P`` and can be
+called directly (and batched, or compiled into larger kernels) by advanced users.
+
+Vocabulary and units: ``qe, dqe, ddqe`` task position [m], velocity [m/s] and
+acceleration [m/s^2] of the common joint O; ``qa, dqa`` active-joint angles [rad] and
+rates [rad/s] (absolute, counter-clockwise from +x); ``phi`` the passive links'
+absolute angles [rad]; ``tau`` actuator torques [N m]; ``S`` the active-joint
+Jacobian with ``dqa = S dqe``; ``Me, Ce`` the task-space inertia and Coriolis
+matrices of eq. (1): ``Me ddqe + Ce dqe + S^T f_a = S^T tau``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from .dynamics import distribution as _dist
+from .dynamics import friction as _fric
+from .dynamics import open_chain as _oc
+from .dynamics import task as _task
+from .errors import ParameterError, SingularityError, WorkspaceError
+from .kinematics import chain as _chain
+from .kinematics import parallel as _par
+from .model.loading import load_parameters
+from .model.parameters import MechanismParameters
+
+#: A chain whose ``|sin(phi - qa)|`` falls below this is reported as singular.
+DEFAULT_MIN_TRANSMISSION = 1e-6
+
+
+class ForwardKinematicsSolution(NamedTuple):
+    """Result of :meth:`Mechanism.forward_kinematics_lsq`.
+
+    ``qe`` (2,) [m]; ``inconsistency`` (n,) [rad] = ``qa - IK(qe)``, the encoder
+    readings the best-fitting point cannot explain (zero for consistent encoders, and
+    always zero for n = 2); ``iterations`` of Gauss-Newton.
+    """
+
+    qe: np.ndarray
+    inconsistency: np.ndarray
+    iterations: int
+
+
+def _vec(name: str, value, size: int) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    if a.shape != (size,):
+        raise ParameterError(name, value, f"must be an array of shape ({size},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(name, value, "must be finite")
+    return a
+
+
+@dataclass(frozen=True)
+class Mechanism:
+    """A planar parallel manipulator of ``n`` RR chains meeting at O (2 task DOF)."""
+
+    params: MechanismParameters
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def P(self) -> np.ndarray:
+        """Packed parameters (n, NCOL), read-only; see :mod:`rapm.model.layout`."""
+        return self.params.packed
+
+    @property
+    def me(self) -> float:
+        """End-effector mass at O [kg]."""
+        return self.params.end_effector_mass
+
+    @property
+    def n(self) -> int:
+        """Number of chains = number of actuators."""
+        return self.params.n
+
+    @property
+    def name(self) -> str:
+        return self.params.name
+
+    @property
+    def home(self) -> np.ndarray:
+        """An assembled configuration (2,) [m]."""
+        return np.array(self.params.home)
+
+    def with_params(self, params: MechanismParameters) -> Mechanism:
+        return Mechanism(params)
+
+    # -------------------------------------------------------------- kinematics
+    def _ik(self, qe) -> tuple[np.ndarray, np.ndarray]:
+        qe = _vec("qe", qe, 2)
+        qa, phi, bad = _chain.inverse_kinematics(self.P, qe)
+        if bad >= 0:
+            c = self.params.chains[bad]
+            d = float(np.hypot(qe[0] - c.base[0], qe[1] - c.base[1]))
+            lo = abs(c.active_length - c.passive_length)
+            hi = c.active_length + c.passive_length
+            raise WorkspaceError(
+                f"chain {bad + 1} cannot reach qe = ({qe[0]:.6g}, {qe[1]:.6g}) m: its distance "
+                f"{d:.6g} m from the base is outside the chain's reach [{lo:.6g}, {hi:.6g}] m",
+                chain=bad,
+            )
+        return qa, phi
+
+    def _check_singular(self, qe, qa, phi, min_transmission: float) -> None:
+        t = _chain.transmission(qa, phi)
+        i = int(np.argmin(t))
+        if t[i] < min_transmission:
+            raise SingularityError(
+                f"chain {i + 1} is singular at qe = ({qe[0]:.6g}, {qe[1]:.6g}) m: its links are "
+                f"aligned (|sin(phi - qa)| = {t[i]:.3g} < {min_transmission:.3g})",
+                chain=i,
+            )
+
+    def inverse_kinematics(self, qe) -> np.ndarray:
+        """Active-joint angles ``qa`` (n,) [rad] of the task point ``qe`` (2,) [m].
+
+        Raises :class:`WorkspaceError` naming the chain that cannot reach ``qe``.
+        """
+        return self._ik(qe)[0]
+
+    def passive_angles(self, qe) -> np.ndarray:
+        """Absolute passive-link angles ``phi`` (n,) [rad] at ``qe`` (2,) [m]."""
+        return self._ik(qe)[1]
+
+    def forward_kinematics_lsq(
+        self, qa, guess=None, tol: float = 1e-14, max_iter: int = 50
+    ) -> ForwardKinematicsSolution:
+        """Task position from all ``n`` encoders, least squares in joint space.
+
+        Minimises ``|qa - IK(qe)|^2``; ``guess`` (2,) [m], e.g. the previous sample's
+        estimate, speeds it up. Raises :class:`WorkspaceError` if the encoder readings
+        cannot be explained by any assembled configuration.
+        """
+        qa = _vec("qa", qa, self.n)
+        g = np.zeros(2) if guess is None else _vec("guess", guess, 2)
+        qe, r, it, status = _par.forward_kinematics(self.P, qa, g, guess is not None, tol, max_iter)
+        if status == 1:
+            raise WorkspaceError(
+                f"forward kinematics failed: the active angles qa = {np.round(qa, 6).tolist()} "
+                "rad do not assemble (an iterate left a chain's reach)"
+            )
+        return ForwardKinematicsSolution(qe, r, int(it))
+
+    def forward_kinematics(self, qa, guess=None) -> np.ndarray:
+        """End-effector position ``qe`` (2,) [m] from all active angles ``qa`` (n,) [rad]."""
+        return self.forward_kinematics_lsq(qa, guess).qe
+
+    def jacobian(self, qe, min_transmission: float = DEFAULT_MIN_TRANSMISSION) -> np.ndarray:
+        """Active-joint Jacobian ``S`` (n, 2) [rad/m] at ``qe``: ``dqa = S dqe``.
+
+        Raises :class:`SingularityError` naming a chain whose links are aligned.
+        """
+        qe = _vec("qe", qe, 2)
+        qa, phi = self._ik(qe)
+        self._check_singular(qe, qa, phi, min_transmission)
+        return _par.jacobian_from_angles(self.P, qa, phi)[0]
+
+    def jacobian_rate(self, qe, dqe) -> np.ndarray:
+        """``S'(qe, dqe) dqe`` (n,) [rad/s^2], so that ``ddqa = S ddqe + S' dqe``."""
+        qe = _vec("qe", qe, 2)
+        qa, phi = self._ik(qe)
+        self._check_singular(qe, qa, phi, DEFAULT_MIN_TRANSMISSION)
+        return _par.jacobian_rate_from_angles(self.P, qa, phi, _vec("dqe", dqe, 2))
+
+    def active_velocity(self, qe, dqe) -> np.ndarray:
+        """``dqa = S dqe`` (n,) [rad/s]."""
+        return self.jacobian(qe) @ _vec("dqe", dqe, 2)
+
+    def active_acceleration(self, qe, dqe, ddqe) -> np.ndarray:
+        """``ddqa = S ddqe + S' dqe`` (n,) [rad/s^2]."""
+        return self.jacobian(qe) @ _vec("ddqe", ddqe, 2) + self.jacobian_rate(qe, dqe)
+
+    def transmission(self, qe) -> np.ndarray:
+        """Per chain ``|sin(phi_i - qa_i)|`` (n,): 1 best, 0 at the chain's singularity."""
+        qa, phi = self._ik(qe)
+        return _chain.transmission(qa, phi)
+
+    def reach_margin(self, qe) -> np.ndarray:
+        """Per chain, the distance [m] of ``qe`` to the boundary of the chain's reach."""
+        return _chain.reach_margin(self.P, _vec("qe", qe, 2))
+
+    def condition_number(self, qe) -> float:
+        """``cond(S)`` at ``qe``: large near a parallel (direct-kinematic) singularity."""
+        sv = _par.singular_values(self.jacobian(qe))
+        return float(sv[0] / sv[1]) if sv[1] > 0 else float("inf")
+
+    def in_workspace(
+        self, qe, min_transmission: float = 0.05, max_condition: float = 100.0
+    ) -> bool:
+        """Whether every chain reaches ``qe`` with ``|sin(phi - qa)| >= min_transmission``
+        and ``cond(S) <= max_condition``."""
+        qe = _vec("qe", qe, 2)
+        qa, phi, bad = _chain.inverse_kinematics(self.P, qe)
+        if bad >= 0:
+            return False
+        if np.min(_chain.transmission(qa, phi)) < min_transmission:
+            return False
+        sv = _par.singular_values(_par.jacobian_from_angles(self.P, qa, phi)[0])
+        return bool(sv[1] > 0 and sv[0] / sv[1] <= max_condition)
+
+    # ---------------------------------------------------------------- dynamics
+    def _model(self, qe, dqe):
+        qe = _vec("qe", qe, 2)
+        dqe = _vec("dqe", dqe, 2)
+        out = _task.task_model(self.P, self.me, qe, dqe)
+        if out[7] >= 0:
+            self._ik(qe)  # raises the WorkspaceError with its message
+        self._check_singular(qe, out[4], out[5], DEFAULT_MIN_TRANSMISSION)
+        return out
+
+    def task_dynamics(self, qe, dqe) -> tuple[np.ndarray, np.ndarray]:
+        """``(Me, Ce)``: task inertia (2, 2) [kg] and Coriolis matrix (2, 2) [kg/s]."""
+        Me, Ce, *_ = self._model(qe, dqe)
+        return Me, Ce
+
+    def task_dynamics_relative(self, qe, dqe) -> tuple[np.ndarray, np.ndarray]:
+        """``(Me, Ce)`` projected from open chains written in relative passive angles
+        (an independent derivation of :meth:`task_dynamics`)."""
+        self._model(qe, dqe)
+        return _task.task_dynamics_relative(self.P, self.me, _vec("qe", qe, 2), _vec("dqe", dqe, 2))
+
+    def open_chain_dynamics(
+        self, i: int, theta, dtheta, coordinates: str = "absolute"
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(M_i, C_i)`` (2, 2) of open chain ``i`` (0-based) at ``theta = (qa_i, phi_i)``
+        (``coordinates="absolute"``) or ``(qa_i, qb_i = phi_i - qa_i)`` (``"relative"``)."""
+        if not 0 <= i < self.n:
+            raise ParameterError("i", i, f"chain index must be in 0..{self.n - 1}")
+        t = _vec("theta", theta, 2)
+        dt = _vec("dtheta", dtheta, 2)
+        if coordinates == "absolute":
+            return _oc.open_chain_absolute(self.P, i, t[0], t[1], dt[0], dt[1])
+        if coordinates == "relative":
+            return _oc.open_chain_relative(self.P, i, t[0], t[1], dt[0], dt[1])
+        raise ParameterError("coordinates", coordinates, "must be 'absolute' or 'relative'")
+
+    def friction(self, dqa, smoothing: float = 0.0) -> np.ndarray:
+        """Active-joint friction ``f_a`` (n,) [N m] at rates ``dqa`` (n,) [rad/s].
+
+        ``smoothing`` [rad/s] > 0 replaces ``sgn(v)`` by ``tanh(v / smoothing)``.
+        """
+        if not np.isfinite(smoothing) or smoothing < 0:
+            raise ParameterError("smoothing", smoothing, "must be a finite number >= 0")
+        return _fric.friction(self.P, _vec("dqa", dqa, self.n), float(smoothing))
+
+    def forward_dynamics(
+        self, qe, dqe, tau, friction: bool = True, smoothing: float = 0.0
+    ) -> np.ndarray:
+        """Task acceleration ``ddqe`` (2,) [m/s^2] under actuator torques ``tau`` (n,) [N m]."""
+        self._model(qe, dqe)
+        ddqe, _, _ = _task.forward_dynamics(
+            self.P,
+            self.me,
+            _vec("qe", qe, 2),
+            _vec("dqe", dqe, 2),
+            _vec("tau", tau, self.n),
+            bool(friction),
+            float(smoothing),
+        )
+        return ddqe
+
+    def inverse_dynamics(
+        self,
+        qe,
+        dqe,
+        ddqe,
+        friction: bool = True,
+        weights=None,
+        preload=None,
+        smoothing: float = 0.0,
+    ) -> np.ndarray:
+        """Actuator torques ``tau`` (n,) [N m] that produce ``ddqe`` at ``(qe, dqe)``.
+
+        ``S^T (tau - f_a) = Me ddqe + Ce dqe``; among its solutions, ``tau - f_a`` is the
+        one of minimum norm, or of minimum ``sum w_i tau_i^2`` with ``weights`` (n,), plus
+        the null-space part of ``preload`` (n,) [N m], the internal (antagonistic) load.
+        """
+        Me, Ce, S, _, _, _, dqa, _, _ = self._model(qe, dqe)
+        tau_e = Me @ _vec("ddqe", ddqe, 2) + Ce @ _vec("dqe", dqe, 2)
+        tau = self.distribute(S, tau_e, weights=weights, preload=preload)
+        if friction:
+            tau = tau + _fric.friction(self.P, dqa, float(smoothing))
+        return tau
+
+    def distribute(self, S, tau_e, weights=None, preload=None) -> np.ndarray:
+        """Actuator torques (n,) [N m] with ``S^T tau = tau_e`` (2,) [N]: minimum norm, or
+        minimum weighted norm with ``weights`` (n,) > 0, plus the null-space part of
+        ``preload`` (n,)."""
+        S = np.asarray(S, dtype=float)
+        tau_e = _vec("tau_e", tau_e, 2)
+        if weights is None:
+            tau = _dist.distribute_min_norm(S, tau_e)
+        else:
+            w = _vec("weights", weights, self.n)
+            if np.any(w <= 0):
+                raise ParameterError("weights", weights, "must all be > 0")
+            tau = _dist.distribute_weighted(S, tau_e, w)
+        if preload is not None:
+            tau = _dist.add_preload(S, tau, _vec("preload", preload, self.n))
+        return tau
+
+    def kinetic_energy(self, qe, dqe) -> float:
+        """Kinetic energy ``1/2 dqe^T Me dqe`` [J] (horizontal plane: no potential energy)."""
+        Me, _ = self.task_dynamics(qe, dqe)
+        dqe = np.asarray(dqe, dtype=float)
+        return float(0.5 * dqe @ Me @ dqe)
+
+    def actuator_power(self, qe, dqe, tau) -> float:
+        """Mechanical power delivered by the actuators, ``tau^T dqa`` [W]."""
+        return float(_vec("tau", tau, self.n) @ self.active_velocity(qe, dqe))
+
+    def friction_power(self, qe, dqe, smoothing: float = 0.0) -> float:
+        """Power dissipated by joint friction, ``f_a^T dqa`` [W] (>= 0).
+
+        With these two, the model's energy balance is ``dT/dt = tau^T dqa - f_a^T dqa``.
+        """
+        dqa = self.active_velocity(qe, dqe)
+        return float(self.friction(dqa, smoothing) @ dqa)
+
+    def summary(self) -> str:
+        p = self.params
+        return (
+            f"{p.name}: {p.n} RR chains, {p.n - 2} degree(s) of actuation redundancy; "
+            f"home = {tuple(round(v, 4) for v in p.home)} m; source: {p.source or 'n/a'}"
+        )
+
+
+def load_mechanism(name_or_path: str | Path) -> Mechanism:
+    """Load a shipped preset by name (``"shang2009"``, ``"fivebar"``, ``"fourchain"``)
+    or a mechanism TOML file by path, validate it, and check it assembles at ``home``."""
+    m = Mechanism(load_parameters(name_or_path))
+    home = m.home
+    qa, phi, bad = _chain.inverse_kinematics(m.P, home)
+    where = str(name_or_path)
+    from .errors import MechanismFileError
+
+    if bad >= 0:
+        raise MechanismFileError(
+            where,
+            f"[mechanism].home = {list(m.params.home)}: chain {bad + 1} cannot reach it; "
+            "the mechanism cannot be assembled there (set home to a point every chain reaches)",
+        )
+    t = _chain.transmission(qa, phi)
+    if np.min(t) < 1e-3:
+        raise MechanismFileError(
+            where,
+            f"[mechanism].home = {list(m.params.home)}: chain {int(np.argmin(t)) + 1} is "
+            "singular there (links aligned); choose another home",
+        )
+    return m

@@ -1,0 +1,172 @@
+"""Reading and writing mechanism files (TOML) into :class:`MechanismParameters`.
+
+A mechanism file has a ``[mechanism]`` table and one ``[[chain]]`` table per chain,
+in order; every key is required, unknown keys are refused (they are usually typos).
+See ``presets/shang2009.toml`` for a commented example.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from ..errors import MechanismFileError, ParameterError
+from .parameters import ChainParameters, MechanismParameters
+
+CHAIN_KEYS = (
+    "base",
+    "active_length",
+    "passive_length",
+    "active_mass",
+    "active_com",
+    "active_inertia",
+    "rotor_inertia",
+    "passive_mass",
+    "passive_com",
+    "passive_inertia",
+    "coulomb_friction",
+    "viscous_friction",
+    "working_mode",
+)
+MECHANISM_REQUIRED = ("name", "end_effector_mass")
+MECHANISM_OPTIONAL = ("source", "home", "description")
+
+
+def preset_names() -> list[str]:
+    """Names of the mechanism files shipped with rapm."""
+    folder = resources.files("rapm.model") / "presets"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def preset_path(name: str) -> Path:
+    """Path of the shipped mechanism file ``name`` (copy it to make your own)."""
+    path = Path(str(resources.files("rapm.model") / "presets" / f"{name}.toml"))
+    if not path.is_file():
+        raise MechanismFileError(
+            name, f"no such preset; available presets: {', '.join(preset_names())}"
+        )
+    return path
+
+
+def resolve(name_or_path: str | Path) -> Path:
+    """A preset name or a path to a mechanism file -> the file's path."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists() or "/" in str(name_or_path):
+        if not p.is_file():
+            raise MechanismFileError(str(p), "file not found")
+        return p
+    return preset_path(str(name_or_path))
+
+
+def parameters_from_dict(data: dict, where: str = "<dict>") -> MechanismParameters:
+    """Validate a parsed mechanism document; errors name ``where``, the chain and the field."""
+    if not isinstance(data, dict):
+        raise MechanismFileError(where, "the document must be a table")
+    unknown = set(data) - {"mechanism", "chain"}
+    if unknown:
+        raise MechanismFileError(
+            where,
+            f"unknown top-level table(s) {sorted(unknown)}; allowed: [mechanism], [[chain]]",
+        )
+    mech = data.get("mechanism")
+    if not isinstance(mech, dict):
+        raise MechanismFileError(where, "missing table [mechanism]")
+    for key in MECHANISM_REQUIRED:
+        if key not in mech:
+            raise MechanismFileError(where, f"[mechanism]: missing key '{key}'")
+    extra = set(mech) - set(MECHANISM_REQUIRED) - set(MECHANISM_OPTIONAL)
+    if extra:
+        raise MechanismFileError(
+            where,
+            f"[mechanism]: unknown key(s) {sorted(extra)}; allowed: "
+            f"{', '.join(MECHANISM_REQUIRED + MECHANISM_OPTIONAL)}",
+        )
+    raw_chains = data.get("chain")
+    if not isinstance(raw_chains, list) or not raw_chains:
+        raise MechanismFileError(where, "no [[chain]] tables: a mechanism needs n >= 2 chains")
+    if len(raw_chains) < 2:
+        raise MechanismFileError(
+            where,
+            f"{len(raw_chains)} [[chain]] table(s): a planar 2-DOF parallel manipulator "
+            "needs n >= 2 chains",
+        )
+    chains = []
+    for i, raw in enumerate(raw_chains, start=1):
+        label = f"chain {i}"
+        missing = [k for k in CHAIN_KEYS if k not in raw]
+        if missing:
+            raise MechanismFileError(where, f"{label}: missing key(s) {', '.join(missing)}")
+        extra = set(raw) - set(CHAIN_KEYS)
+        if extra:
+            raise MechanismFileError(
+                where, f"{label}: unknown key(s) {sorted(extra)}; allowed: {', '.join(CHAIN_KEYS)}"
+            )
+        try:
+            chains.append(ChainParameters(**{k: raw[k] for k in CHAIN_KEYS}))
+        except ParameterError as exc:
+            raise MechanismFileError(where, f"{label}: {exc}") from None
+    try:
+        params = MechanismParameters(
+            name=mech["name"],
+            chains=tuple(chains),
+            end_effector_mass=mech["end_effector_mass"],
+            source=str(mech.get("source", "")),
+            home=mech.get("home"),
+            description=str(mech.get("description", "")),
+        )
+    except ParameterError as exc:
+        if exc.field.startswith("chain["):
+            idx, rest = exc.field[6:].split("].", 1) if "]." in exc.field else (exc.field, "")
+            detail = str(exc)[len(exc.field) :]
+            raise MechanismFileError(where, f"chain {idx}: {rest}{detail}") from None
+        raise MechanismFileError(where, f"[mechanism]: {exc}") from None
+    return params
+
+
+def load_parameters(name_or_path: str | Path) -> MechanismParameters:
+    """Read and validate a mechanism file (or a shipped preset, by name)."""
+    path = resolve(name_or_path)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise MechanismFileError(str(path), f"not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise MechanismFileError(str(path), f"cannot be read: {exc.strerror}") from None
+    return parameters_from_dict(data, where=str(path))
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise ValueError(f"cannot write non-finite value {v}")
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__}")
+
+
+def dumps(params: MechanismParameters, header: str = "") -> str:
+    """The TOML text of ``params`` (loads back to an equal record)."""
+    lines = [f"# {h}" for h in header.splitlines()] if header else []
+    lines += ["[mechanism]", f"name = {_fmt(params.name)}"]
+    if params.source:
+        lines.append(f"source = {_fmt(params.source)}")
+    if params.description:
+        lines.append(f"description = {_fmt(params.description)}")
+    lines.append(f"end_effector_mass = {_fmt(params.end_effector_mass)}")
+    lines.append(f"home = {_fmt(list(params.home))}")
+    for c in params.chains:
+        lines += ["", "[[chain]]"]
+        for key in CHAIN_KEYS:
+            v = getattr(c, key)
+            lines.append(f"{key} = {_fmt(list(v) if key == 'base' else v)}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,202 @@
+"""Frozen, self-validating parameter records of a planar RR-chain parallel manipulator.
+
+Conventions (SI units, radians): the task coordinates are ``qe = [x, y]`` of the
+common joint O; chain ``i`` has its actuated revolute joint at the base point
+``A_i``, an active link ``A_i -> B_i`` at absolute angle ``qa_i`` and a passive
+link ``B_i -> O`` at absolute angle ``phi_i``, both counter-clockwise from +x.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from ..errors import ParameterError
+from . import layout
+
+#: Bases closer than this are "coincident" [m].
+MIN_BASE_SEPARATION = 1e-6
+
+
+def _finite(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(name, value, "must be a number")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ParameterError(name, value, "must be a finite number")
+    return v
+
+
+def _positive(name: str, value: object) -> float:
+    v = _finite(name, value)
+    if v <= 0.0:
+        raise ParameterError(name, value, "must be a finite number > 0")
+    return v
+
+
+def _nonnegative(name: str, value: object) -> float:
+    v = _finite(name, value)
+    if v < 0.0:
+        raise ParameterError(name, value, "must be a finite number >= 0")
+    return v
+
+
+def _point(name: str, value: object) -> tuple[float, float]:
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise ParameterError(name, value, "must be a list of 2 numbers [x, y] in metres")
+    if len(value) != 2:
+        raise ParameterError(
+            name, value, f"must have exactly 2 coordinates [x, y], got {len(value)}"
+        )
+    return (_finite(f"{name}[0]", value[0]), _finite(f"{name}[1]", value[1]))
+
+
+@dataclass(frozen=True)
+class ChainParameters:
+    """Geometry, inertia and friction of one RR chain (all SI units).
+
+    ``working_mode = +1`` puts the active link counter-clockwise from the
+    direction ``A_i -> O`` (the elbow ``B_i`` on the left of ``A_i O``), ``-1``
+    clockwise.
+    """
+
+    base: tuple[float, float]
+    active_length: float
+    passive_length: float
+    active_mass: float
+    active_com: float
+    active_inertia: float
+    rotor_inertia: float
+    passive_mass: float
+    passive_com: float
+    passive_inertia: float
+    coulomb_friction: float
+    viscous_friction: float
+    working_mode: int
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "base", _point("base", self.base))
+        for name in ("active_length", "passive_length", "active_mass", "passive_mass"):
+            set_(self, name, _positive(name, getattr(self, name)))
+        for name in (
+            "active_inertia",
+            "passive_inertia",
+            "rotor_inertia",
+            "coulomb_friction",
+            "viscous_friction",
+        ):
+            set_(self, name, _nonnegative(name, getattr(self, name)))
+        for com, length in (("active_com", "active_length"), ("passive_com", "passive_length")):
+            v = _finite(com, getattr(self, com))
+            if not 0.0 <= v <= getattr(self, length):
+                raise ParameterError(
+                    com,
+                    getattr(self, com),
+                    f"the centre of mass must lie on its link: 0 <= {com} <= "
+                    f"{length} = {getattr(self, length)}",
+                )
+            set_(self, com, v)
+        mode = self.working_mode
+        if isinstance(mode, bool) or mode not in (1, -1):
+            raise ParameterError("working_mode", mode, "must be +1 or -1")
+        set_(self, "working_mode", int(mode))
+
+    def replace(self, **changes) -> ChainParameters:
+        """A copy with some fields changed (validated again)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values.update(changes)
+        return ChainParameters(**values)
+
+
+@dataclass(frozen=True)
+class MechanismParameters:
+    """A planar parallel manipulator of ``n >= 2`` RR chains meeting at the point O.
+
+    ``home`` is an assembled configuration (a task-space point every chain
+    reaches away from its singularities); it defaults to the centroid of the bases.
+    """
+
+    name: str
+    chains: tuple[ChainParameters, ...]
+    end_effector_mass: float
+    source: str = ""
+    home: tuple[float, float] | None = None
+    description: str = ""
+    _packed: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ParameterError("name", self.name, "must be a non-empty string")
+        chains = tuple(self.chains)
+        if len(chains) < 2:
+            raise ParameterError(
+                "chain", len(chains), "a planar 2-DOF parallel manipulator needs n >= 2 chains"
+            )
+        for i, c in enumerate(chains):
+            if not isinstance(c, ChainParameters):
+                raise ParameterError(f"chain[{i + 1}]", c, "must be a ChainParameters")
+        set_(self, "chains", chains)
+        set_(
+            self,
+            "end_effector_mass",
+            _nonnegative("end_effector_mass", self.end_effector_mass),
+        )
+        for i in range(len(chains)):
+            for j in range(i):
+                d = math.dist(chains[i].base, chains[j].base)
+                if d < MIN_BASE_SEPARATION:
+                    raise ParameterError(
+                        f"chain[{i + 1}].base",
+                        list(chains[i].base),
+                        f"coincides with chain[{j + 1}].base; bases must be at least "
+                        f"{MIN_BASE_SEPARATION} m apart",
+                    )
+        if self.home is None:
+            home = tuple(float(np.mean([c.base[k] for c in chains])) for k in range(2))
+        else:
+            home = _point("home", self.home)
+        set_(self, "home", home)
+        packed = np.zeros((len(chains), layout.NCOL))
+        for i, c in enumerate(chains):
+            packed[i] = [
+                c.base[0],
+                c.base[1],
+                c.active_length,
+                c.passive_length,
+                c.active_mass,
+                c.active_com,
+                c.active_inertia,
+                c.rotor_inertia,
+                c.passive_mass,
+                c.passive_com,
+                c.passive_inertia,
+                c.coulomb_friction,
+                c.viscous_friction,
+                c.working_mode,
+            ]
+        packed.setflags(write=False)
+        set_(self, "_packed", packed)
+
+    @property
+    def n(self) -> int:
+        """Number of chains (= number of actuators)."""
+        return len(self.chains)
+
+    @property
+    def packed(self) -> np.ndarray:
+        """The read-only ``(n, NCOL)`` parameter array the kernels use (see :mod:`layout`)."""
+        return self._packed
+
+    def replace(self, **changes) -> MechanismParameters:
+        """A copy with some top-level fields changed (validated again)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self) if f.init}
+        values.update(changes)
+        return MechanismParameters(**values)
+
+    def replace_chains(self, **changes) -> MechanismParameters:
+        """A copy with the same change applied to every chain."""
+        return self.replace(chains=tuple(c.replace(**changes) for c in self.chains))
