@@ -19,4 +19,6 @@ I2 = 10  # passive link inertia about its COM [kg m^2]
 FC = 11  # Coulomb friction of the active joint [N m]
 FV = 12  # viscous friction of the active joint [N m s/rad]
 MODE = 13  # working mode, +1 or -1
-NCOL = 14
+FS = 14  # static (breakaway) friction of the active joint [N m]
+VS = 15  # Stribeck velocity [rad/s]; 0 = no Stribeck effect (pure Coulomb)
+NCOL = 16

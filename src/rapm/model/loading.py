@@ -30,6 +30,7 @@ CHAIN_KEYS = (
     "viscous_friction",
     "working_mode",
 )
+CHAIN_OPTIONAL = ("static_friction", "stribeck_velocity")
 MECHANISM_REQUIRED = ("name", "end_effector_mass")
 MECHANISM_OPTIONAL = ("source", "home", "description")
 
@@ -98,13 +99,17 @@ def parameters_from_dict(data: dict, where: str = "<dict>") -> MechanismParamete
         missing = [k for k in CHAIN_KEYS if k not in raw]
         if missing:
             raise MechanismFileError(where, f"{label}: missing key(s) {', '.join(missing)}")
-        extra = set(raw) - set(CHAIN_KEYS)
+        extra = set(raw) - set(CHAIN_KEYS) - set(CHAIN_OPTIONAL)
         if extra:
             raise MechanismFileError(
-                where, f"{label}: unknown key(s) {sorted(extra)}; allowed: {', '.join(CHAIN_KEYS)}"
+                where,
+                f"{label}: unknown key(s) {sorted(extra)}; allowed: "
+                f"{', '.join(CHAIN_KEYS + CHAIN_OPTIONAL)}",
             )
         try:
-            chains.append(ChainParameters(**{k: raw[k] for k in CHAIN_KEYS}))
+            chains.append(
+                ChainParameters(**{k: raw[k] for k in CHAIN_KEYS + CHAIN_OPTIONAL if k in raw})
+            )
         except ParameterError as exc:
             raise MechanismFileError(where, f"{label}: {exc}") from None
     try:
@@ -169,4 +174,7 @@ def dumps(params: MechanismParameters, header: str = "") -> str:
         for key in CHAIN_KEYS:
             v = getattr(c, key)
             lines.append(f"{key} = {_fmt(list(v) if key == 'base' else v)}")
+        if c.stribeck_velocity > 0 or c.static_friction != c.coulomb_friction:
+            lines.append(f"static_friction = {_fmt(c.static_friction)}")
+            lines.append(f"stribeck_velocity = {_fmt(c.stribeck_velocity)}")
     return "\n".join(lines) + "\n"

@@ -57,6 +57,11 @@ def _point(name: str, value: object) -> tuple[float, float]:
 class ChainParameters:
     """Geometry, inertia and friction of one RR chain (all SI units).
 
+    Friction of the active joint (see :mod:`rapm.dynamics.friction`): Coulomb
+    ``coulomb_friction``, viscous ``viscous_friction`` and, optionally, a Stribeck
+    peak ``static_friction`` at rest decaying over ``stribeck_velocity`` [rad/s]
+    (``stribeck_velocity = 0``, the default, is the plain Coulomb + viscous model).
+
     ``working_mode = +1`` puts the active link counter-clockwise from the
     direction ``A_i -> O`` (the elbow ``B_i`` on the left of ``A_i O``), ``-1``
     clockwise.
@@ -75,9 +80,13 @@ class ChainParameters:
     coulomb_friction: float
     viscous_friction: float
     working_mode: int
+    static_friction: float | None = None
+    stribeck_velocity: float = 0.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        if self.static_friction is None:
+            set_(self, "static_friction", self.coulomb_friction)
         set_(self, "base", _point("base", self.base))
         for name in ("active_length", "passive_length", "active_mass", "passive_mass"):
             set_(self, name, _positive(name, getattr(self, name)))
@@ -87,6 +96,8 @@ class ChainParameters:
             "rotor_inertia",
             "coulomb_friction",
             "viscous_friction",
+            "static_friction",
+            "stribeck_velocity",
         ):
             set_(self, name, _nonnegative(name, getattr(self, name)))
         for com, length in (("active_com", "active_length"), ("passive_com", "passive_length")):
@@ -177,6 +188,8 @@ class MechanismParameters:
                 c.coulomb_friction,
                 c.viscous_friction,
                 c.working_mode,
+                c.static_friction,
+                c.stribeck_velocity,
             ]
         packed.setflags(write=False)
         set_(self, "_packed", packed)

@@ -1,0 +1,29 @@
+# Two entry points for a fresh machine with Python >= 3.11:
+#   make run   - set up .venv and reproduce the paper's experiment into results/
+#   make test  - set up .venv (with the test extras) and run ruff and the test suite
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+OUT ?= results
+
+.PHONY: run test lint bench clean
+
+$(BIN)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[test,mujoco]"
+	touch $@
+
+run: $(BIN)/.installed
+	$(BIN)/rapm model shang2009
+
+test: $(BIN)/.installed
+	$(BIN)/ruff check src tests
+	$(BIN)/ruff format --check src tests
+	$(BIN)/python -m pytest -q
+
+bench: $(BIN)/.installed
+	$(BIN)/rapm bench
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache

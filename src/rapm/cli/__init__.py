@@ -1,0 +1,1 @@
+"""The ``rapm`` command line: one module per subcommand, each with ``register(sub)``."""

@@ -1,0 +1,50 @@
+"""``rapm model``: summarise a mechanism, run its physics checks, or export its file."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..check import check_mechanism
+from ..mechanism import load_mechanism
+from ..model.loading import dumps, preset_names
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "model",
+        help="summarise a mechanism (kinematics and dynamics along a circle), check it",
+        description="Load a mechanism (preset name or TOML path), run check_mechanism on "
+        "it, and tabulate its kinematics and dynamics along a circle about a centre.",
+    )
+    p.add_argument("mechanism", nargs="?", default="shang2009", help=f"{preset_names()} or a path")
+    p.add_argument("--center", nargs=2, type=float, metavar=("X", "Y"), default=None,
+                   help="circle centre [m] (default: the mechanism's home)")
+    p.add_argument("--radius", type=float, default=0.04, help="circle radius [m] (0.04)")
+    p.add_argument("--points", type=int, default=8, help="points round the circle (8)")
+    p.add_argument("--dump", action="store_true", help="print the validated mechanism TOML")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    m = load_mechanism(args.mechanism)
+    if args.dump:
+        print(dumps(m.params), end="")
+        return 0
+    print(m.summary())
+    print(check_mechanism(m))
+    c = m.home if args.center is None else np.array(args.center)
+    print(f"\nalong the circle centre ({c[0]:.4g}, {c[1]:.4g}) m, radius {args.radius} m:")
+    head = "  angle   x [m]    y [m]    qa [deg]" + " " * (9 * m.n - 8)
+    print(head + "cond(S)  min|sin|  eig(Me) [kg]")
+    for th in np.linspace(0.0, 2 * np.pi, args.points, endpoint=False):
+        qe = c + args.radius * np.array([np.cos(th), np.sin(th)])
+        qa = m.inverse_kinematics(qe)
+        Me, _ = m.task_dynamics(qe, np.zeros(2))
+        ev = np.linalg.eigvalsh(Me)
+        print(
+            f"  {np.degrees(th):5.0f}  {qe[0]:.4f}  {qe[1]:.4f}  "
+            + " ".join(f"{v:8.2f}" for v in np.degrees(qa))
+            + f"  {m.condition_number(qe):6.3f}  {np.min(m.transmission(qe)):7.3f}"
+            + f"   {ev[0]:.3f} {ev[1]:.3f}"
+        )
+    return 0

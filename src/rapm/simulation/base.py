@@ -1,0 +1,76 @@
+"""The two protocols every plant and every controller implement.
+
+A sampled-data loop (:mod:`rapm.simulation.loop`) only ever talks to these, so every
+controller runs on every plant (rigid model, MuJoCo, a wrapped one) unchanged.
+
+Timing contract, sample ``k`` at ``t_k = k T_s``: the loop reads
+``qa = plant.measure()``, asks ``tau = controller.step(k, t_k, qa)``, and holds
+``tau`` on the plant for one sample with ``plant.advance(tau, T_s)`` (zero-order hold).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """The machine being controlled (simulated).
+
+    ``n`` actuators. ``reset`` assembles it at rest or moving; ``advance`` integrates
+    it under held torques; ``measure`` returns what the encoders read.
+    """
+
+    n: int
+
+    def reset(self, qe: np.ndarray, dqe: np.ndarray) -> None:
+        """Place the machine at task position ``qe`` (2,) [m] with velocity ``dqe`` [m/s]."""
+        ...
+
+    def advance(self, tau: np.ndarray, duration: float) -> None:
+        """Apply the actuator torques ``tau`` (n,) [N m], held, for ``duration`` [s].
+
+        Raises :class:`PlantFailure` if the machine leaves its workspace or diverges.
+        """
+        ...
+
+    def measure(self) -> np.ndarray:
+        """Encoder readings: active-joint angles ``qa`` (n,) [rad]."""
+        ...
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The true task position and velocity ``(qe (2,), dqe (2,))`` (ground truth for
+        the metrics; no controller may use it)."""
+        ...
+
+    def closure_residual(self) -> float:
+        """Largest separation [m] between the chains' tips (0 for a rigid plant)."""
+        ...
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A discrete-time controller: encoder angles in, actuator torques out."""
+
+    name: str
+    n: int
+
+    def reset(self, qa: np.ndarray) -> None:
+        """Forget all state; ``qa`` (n,) [rad] are the encoder readings at ``t = 0``."""
+        ...
+
+    def step(self, k: int, t: float, qa: np.ndarray) -> np.ndarray:
+        """Actuator torques ``tau`` (n,) [N m] for sample ``k`` at time ``t`` [s] from the
+        measured active-joint angles ``qa`` (n,) [rad]."""
+        ...
+
+    def signals(self) -> dict[str, np.ndarray]:
+        """The last step's internal signals (e.g. ``qe_hat``, ``dqe_hat``, ``eps_e``), for
+        logging; empty if the controller has none."""
+        ...
+
+
+class PlantFailure(RuntimeError):
+    """The plant cannot be integrated further (left the workspace, or non-finite state)."""

@@ -1,0 +1,20 @@
+import numpy as np
+import pytest
+
+import rapm
+
+
+@pytest.fixture(params=rapm.preset_names())
+def mechanism(request):
+    """Every shipped mechanism."""
+    return rapm.load_mechanism(request.param)
+
+
+@pytest.fixture
+def shang():
+    return rapm.load_mechanism("shang2009")
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
