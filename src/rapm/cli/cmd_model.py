@@ -17,8 +17,14 @@ def register(sub) -> None:
         "it, and tabulate its kinematics and dynamics along a circle about a centre.",
     )
     p.add_argument("mechanism", nargs="?", default="shang2009", help=f"{preset_names()} or a path")
-    p.add_argument("--center", nargs=2, type=float, metavar=("X", "Y"), default=None,
-                   help="circle centre [m] (default: the mechanism's home)")
+    p.add_argument(
+        "--center",
+        nargs=2,
+        type=float,
+        metavar=("X", "Y"),
+        default=None,
+        help="circle centre [m] (default: the mechanism's home)",
+    )
     p.add_argument("--radius", type=float, default=0.04, help="circle radius [m] (0.04)")
     p.add_argument("--points", type=int, default=8, help="points round the circle (8)")
     p.add_argument("--dump", action="store_true", help="print the validated mechanism TOML")

@@ -18,6 +18,7 @@ from ..errors import RapmError
 #: Subcommand modules, in the order ``rapm --help`` lists them.
 COMMANDS = (
     "model",
+    "reproduce",
 )
 
 

@@ -1,0 +1,107 @@
+"""``rapm reproduce``: the paper's experiment, its figures and the numbers it never printed."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from tqdm import tqdm
+
+from ..experiments.output import ResultDir, provenance, write_json, write_npz
+from ..experiments.report import ablation_table, fairness_notes, metrics_table
+from ..experiments.reproduce import PAPER_CONTROLLERS, reproduce
+from ..plots.paper import paper_figures
+from ..simulation.scenario import PARTS, from_spec
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "reproduce",
+        help="run APD and the coordination controller on the paper's experiment",
+        description="Runs APD (eq. 24), coordination with eps_e = S^T eps_a (eq. 8) and with "
+        "eps_e = S^+ eps_a on the paper's 0.2 m/s circle at T_s = 2 ms, writes fig3-5.png, "
+        "results.npz, metrics.json and metrics.md into DIR, and prints the table.",
+    )
+    p.add_argument("--out", default="results", help="output folder (default: results)")
+    p.add_argument(
+        "--scenario",
+        default="ideal",
+        help="ideal | realistic | realistic-PART | comma list of "
+        f"{', '.join(PARTS)} (default: ideal)",
+    )
+    p.add_argument("--plant", default="rigid", choices=("rigid", "mujoco"))
+    p.add_argument("--seed", type=int, default=0, help="seed of the scenario's draws (0)")
+    p.add_argument("--sample-time", type=float, default=0.002, help="T_s [s] (0.002)")
+    p.add_argument("--mechanism", default="shang2009", help="preset or TOML (shang2009)")
+    p.add_argument(
+        "--no-ablation", action="store_true", help="skip the one-effect-at-a-time ablation"
+    )
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    scenario = from_spec(args.scenario)
+    n_runs = len(PAPER_CONTROLLERS) * (1 + (0 if args.no_ablation else len(PARTS) + 1))
+    steps = round(1.4 / args.sample_time) + 1
+    with tqdm(
+        total=n_runs * steps,
+        unit="sample",
+        desc="reproduce",
+        disable=None,
+        file=sys.stderr,
+        leave=False,
+    ) as bar:
+        rep = reproduce(
+            scenario,
+            plant=args.plant,
+            seed=args.seed,
+            sample_time=args.sample_time,
+            mechanism=args.mechanism,
+            ablation=not args.no_ablation,
+            progress=bar.update,
+        )
+    title = (
+        f"{args.mechanism}, paper circle 0.2 m/s, T_s = {args.sample_time * 1e3:g} ms, "
+        f"scenario {scenario.name}, plant {args.plant}, seed {args.seed}"
+    )
+    md = [
+        f"# Reproduction: {title}",
+        "",
+        "Whole run (0–1.4 s); values per joint separated by '/':",
+        "",
+        metrics_table(rep.metrics),
+        "",
+        f"After the start-up transient (t ≥ {rep.experiment['steady_state_after_s']} s):",
+        "",
+        metrics_table(rep.steady),
+        "",
+        "Torque used, against APD (the paper's fairness rule):",
+        *fairness_notes(rep.metrics),
+    ]
+    if rep.ablation:
+        md += [
+            "",
+            "Ablation: the ideal plant with one realistic effect at a time (same seed):",
+            "",
+            ablation_table(rep.ablation),
+        ]
+    text = "\n".join(md) + "\n"
+    out = Path(args.out)
+    with ResultDir(out) as rd:
+        paper_figures(rep.runs, rd.tmp, title)
+        write_npz(rd.path("results.npz"), rep.runs, rep.experiment)
+        rd.path("metrics.md").write_text(text)
+        write_json(
+            rd.path("metrics.json"),
+            {
+                "experiment": rep.experiment,
+                "provenance": provenance(),
+                "controllers": rep.metrics,
+                "controllers_steady_state": rep.steady,
+                "ablation": rep.ablation,
+            },
+        )
+        files = rd.commit()
+    print(text)
+    print(f"wrote {', '.join(files)} to {out}/")
+    return 0

@@ -1,0 +1,106 @@
+"""The augmented PD controller (APD), the paper's eq. (24):
+
+    tau = (S^T)^+ (Me qe_d'' + Ce qe_d' + Kp e + Kv e') + f_a,   e = qe_d - qe,
+
+with ``Me, Ce, S`` evaluated at the estimated state and ``(S^T)^+ = S (S^T S)^{-1}``
+the minimum-norm distribution. Paper gains: ``Kp = diag(35000)``, ``Kv = diag(300)``.
+Friction is compensated in joint space, at the measured joint rates by default
+(``friction_velocity="measured"``, as eq. (24) is printed) or at the desired ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._jit import kernel
+from ..dynamics.distribution import distribute_min_norm
+from ..dynamics.friction import friction
+from ..dynamics.task import task_model
+from ..errors import ParameterError
+from .base import EncoderController, Gains
+from .observer import EncoderObserver
+
+FRICTION_VELOCITY = ("measured", "desired", "none")
+
+
+@kernel
+def apd_torque(P, me, qe, dqe, dqa, qed, dqed, ddqed, dqad, Kp, Kv, fric_mode):
+    """APD torques (n,) [N m]; ``fric_mode`` 0 measured, 1 desired, 2 no compensation."""
+    Me, Ce, S, _, _, _, _, _, _ = task_model(P, me, qe, dqe)
+    e0 = qed[0] - qe[0]
+    e1 = qed[1] - qe[1]
+    de0 = dqed[0] - dqe[0]
+    de1 = dqed[1] - dqe[1]
+    tau_e = np.empty(2)
+    for r in range(2):
+        tau_e[r] = (
+            Me[r, 0] * ddqed[0]
+            + Me[r, 1] * ddqed[1]
+            + Ce[r, 0] * dqed[0]
+            + Ce[r, 1] * dqed[1]
+            + Kp[r, 0] * e0
+            + Kp[r, 1] * e1
+            + Kv[r, 0] * de0
+            + Kv[r, 1] * de1
+        )
+    tau = distribute_min_norm(S, tau_e)
+    if fric_mode == 0:
+        tau += friction(P, dqa, 0.0)
+    elif fric_mode == 1:
+        tau += friction(P, dqad, 0.0)
+    return tau
+
+
+class APD(EncoderController):
+    """Augmented PD (eq. 24) on encoder-only feedback."""
+
+    name = "apd"
+
+    def __init__(
+        self,
+        model,
+        trajectory,
+        sample_time: float = 0.002,
+        Kp=35000.0,
+        Kv=300.0,
+        friction_velocity: str = "measured",
+        velocity: str = "backward_difference",
+        cutoff_hz: float = 100.0,
+    ):
+        super().__init__(
+            model, trajectory, sample_time, EncoderObserver(model, sample_time, velocity, cutoff_hz)
+        )
+        self.Kp = Gains(Kp, "Kp")
+        self.Kv = Gains(Kv, "Kv")
+        if friction_velocity not in FRICTION_VELOCITY:
+            raise ParameterError(
+                "friction_velocity", friction_velocity, f"must be one of {FRICTION_VELOCITY}"
+            )
+        self.friction_velocity = friction_velocity
+        self._fmode = FRICTION_VELOCITY.index(friction_velocity)
+
+    def settings(self) -> dict:
+        return {
+            "kind": "apd",
+            "Kp": self.Kp.tolist(),
+            "Kv": self.Kv.tolist(),
+            "friction_velocity": self.friction_velocity,
+            **self.observer.settings(),
+        }
+
+    def _law(self, k, qe, dqe, dqa, qa, ref):
+        qed, dqed, ddqed, _, dqad = ref
+        return apd_torque(
+            self.model.P,
+            self.model.me,
+            qe,
+            dqe,
+            dqa,
+            qed,
+            dqed,
+            ddqed,
+            dqad,
+            self.Kp,
+            self.Kv,
+            self._fmode,
+        )

@@ -1,0 +1,102 @@
+"""Computed-torque control in task space (a baseline):
+
+    tau = (S^T)^+ (Me (qe_d'' + Kv e' + Kp e) + Ce qe') + f_a,   e = qe_d - qe.
+
+On an exact model with exact state this linearises the error dynamics to
+``e'' + Kv e' + Kp e = 0``. Default gains give a natural frequency of 138 rad/s and
+damping ratio 0.7 (about the bandwidth of the paper's APD gains with the estimated
+inertia ``Me ~ 1.8 kg``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._jit import kernel
+from ..dynamics.distribution import distribute_min_norm
+from ..dynamics.friction import friction
+from ..dynamics.task import task_model
+from ..errors import ParameterError
+from .apd import FRICTION_VELOCITY
+from .base import EncoderController, Gains
+from .observer import EncoderObserver
+
+DEFAULT_OMEGA = 138.0
+DEFAULT_ZETA = 0.7
+
+
+@kernel
+def computed_torque(P, me, qe, dqe, dqa, qed, dqed, ddqed, dqad, Kp, Kv, fric_mode):
+    """Computed-torque torques (n,) [N m]; ``fric_mode`` as in :func:`.apd.apd_torque`."""
+    Me, Ce, S, _, _, _, _, _, _ = task_model(P, me, qe, dqe)
+    e0 = qed[0] - qe[0]
+    e1 = qed[1] - qe[1]
+    de0 = dqed[0] - dqe[0]
+    de1 = dqed[1] - dqe[1]
+    v = np.empty(2)
+    for r in range(2):
+        v[r] = ddqed[r] + Kv[r, 0] * de0 + Kv[r, 1] * de1 + Kp[r, 0] * e0 + Kp[r, 1] * e1
+    tau_e = np.empty(2)
+    for r in range(2):
+        tau_e[r] = Me[r, 0] * v[0] + Me[r, 1] * v[1] + Ce[r, 0] * dqe[0] + Ce[r, 1] * dqe[1]
+    tau = distribute_min_norm(S, tau_e)
+    if fric_mode == 0:
+        tau += friction(P, dqa, 0.0)
+    elif fric_mode == 1:
+        tau += friction(P, dqad, 0.0)
+    return tau
+
+
+class ComputedTorque(EncoderController):
+    """Task-space computed torque on encoder-only feedback."""
+
+    name = "computed_torque"
+
+    def __init__(
+        self,
+        model,
+        trajectory,
+        sample_time: float = 0.002,
+        Kp=DEFAULT_OMEGA**2,
+        Kv=2 * DEFAULT_ZETA * DEFAULT_OMEGA,
+        friction_velocity: str = "measured",
+        velocity: str = "backward_difference",
+        cutoff_hz: float = 100.0,
+    ):
+        super().__init__(
+            model, trajectory, sample_time, EncoderObserver(model, sample_time, velocity, cutoff_hz)
+        )
+        self.Kp = Gains(Kp, "Kp")
+        self.Kv = Gains(Kv, "Kv")
+        if friction_velocity not in FRICTION_VELOCITY:
+            raise ParameterError(
+                "friction_velocity", friction_velocity, f"must be one of {FRICTION_VELOCITY}"
+            )
+        self.friction_velocity = friction_velocity
+        self._fmode = FRICTION_VELOCITY.index(friction_velocity)
+
+    def settings(self) -> dict:
+        return {
+            "kind": "computed_torque",
+            "Kp": self.Kp.tolist(),
+            "Kv": self.Kv.tolist(),
+            "friction_velocity": self.friction_velocity,
+            **self.observer.settings(),
+        }
+
+    def _law(self, k, qe, dqe, dqa, qa, ref):
+        qed, dqed, ddqed, _, dqad = ref
+        return computed_torque(
+            self.model.P,
+            self.model.me,
+            qe,
+            dqe,
+            dqa,
+            qed,
+            dqed,
+            ddqed,
+            dqad,
+            self.Kp,
+            self.Kv,
+            self._fmode,
+        )

@@ -1,0 +1,87 @@
+"""Independent joint-space PD (a model-free baseline):
+
+    tau_i = Kp (qa_d,i - qa_i) + Kd (dqa_d,i - dqa_i) [+ f_a,i]
+
+with ``qa_d = IK(qe_d)`` of the nominal model. Each joint fights for its own
+reference: with kinematic mismatch the chains then pull against each other, which is
+exactly the internal load redundancy makes possible. Default gains give each joint
+about the task-space stiffness of the paper's APD (``Kp_task ~ S^T S Kp``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._jit import kernel
+from ..dynamics.friction import friction
+from ..errors import ParameterError
+from ..kinematics.chain import wrap_angle
+from .apd import FRICTION_VELOCITY
+from .base import EncoderController
+from .observer import EncoderObserver
+
+
+@kernel
+def joint_pd_torque(P, qa, dqa, qad, dqad, kp, kd, fric_mode):
+    n = qa.shape[0]
+    tau = np.empty(n)
+    for i in range(n):
+        tau[i] = kp * wrap_angle(qad[i] - qa[i]) + kd * (dqad[i] - dqa[i])
+    if fric_mode == 0:
+        tau += friction(P, dqa, 0.0)
+    elif fric_mode == 1:
+        tau += friction(P, dqad, 0.0)
+    return tau
+
+
+class JointPD(EncoderController):
+    """Decentralised joint PD on encoder feedback."""
+
+    name = "pd"
+
+    def __init__(
+        self,
+        model,
+        trajectory,
+        sample_time: float = 0.002,
+        Kp: float = 1500.0,
+        Kd: float = 13.0,
+        friction_velocity: str = "desired",
+        velocity: str = "backward_difference",
+        cutoff_hz: float = 100.0,
+    ):
+        super().__init__(
+            model, trajectory, sample_time, EncoderObserver(model, sample_time, velocity, cutoff_hz)
+        )
+        for name, v in (("Kp", Kp), ("Kd", Kd)):
+            if not (np.isfinite(v) and v >= 0):
+                raise ParameterError(name, v, "must be a finite number >= 0 (one gain per joint)")
+        if friction_velocity not in FRICTION_VELOCITY:
+            raise ParameterError(
+                "friction_velocity", friction_velocity, f"must be one of {FRICTION_VELOCITY}"
+            )
+        self.Kp = float(Kp)
+        self.Kd = float(Kd)
+        self.friction_velocity = friction_velocity
+
+    def settings(self) -> dict:
+        return {
+            "kind": "pd",
+            "Kp": self.Kp,
+            "Kd": self.Kd,
+            "friction_velocity": self.friction_velocity,
+            **self.observer.settings(),
+        }
+
+    def _law(self, k, qe, dqe, dqa, qa, ref):
+        _, _, _, qad, dqad = ref
+        return joint_pd_torque(
+            self.model.P,
+            qa,
+            dqa,
+            qad,
+            dqad,
+            self.Kp,
+            self.Kd,
+            FRICTION_VELOCITY.index(self.friction_velocity),
+        )

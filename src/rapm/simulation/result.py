@@ -1,0 +1,154 @@
+"""One closed-loop run's time series and the metrics computed from them.
+
+Sign conventions: ``e_a = qa_d - qa`` with ``qa`` the encoder readings (what the
+paper plots), ``eps_a`` its neighbour differences (eq. 6), ``e_task = qe_d - qe`` with
+``qe`` the plant's *true* end-effector position (which the paper could not measure).
+A run that diverged keeps its partial data, ``stable = False`` and its ``failure``;
+its metrics are those of the partial data and are never presented as a stable run's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..control.coordination import neighbour_differences
+from ..dynamics.distribution import null_space_projector
+from ..kinematics.chain import inverse_kinematics
+from ..kinematics.parallel import jacobian_from_angles
+
+SERIES = (
+    "t",
+    "qa",
+    "qa_d",
+    "qe",
+    "dqe",
+    "qe_d",
+    "dqe_d",
+    "tau",
+    "e_a",
+    "eps_a",
+    "e_task",
+    "inconsistency",
+    "qe_hat",
+    "closure_residual",
+)
+
+
+@dataclass
+class RunResult:
+    """Time series of one run on the sample grid (``len(t)`` samples)."""
+
+    controller: str
+    t: np.ndarray
+    qa: np.ndarray
+    qa_d: np.ndarray
+    qe: np.ndarray
+    dqe: np.ndarray
+    qe_d: np.ndarray
+    dqe_d: np.ndarray
+    tau: np.ndarray
+    inconsistency: np.ndarray
+    qe_hat: np.ndarray
+    closure_residual: np.ndarray
+    stable: bool
+    failure: str = ""
+    sample_time: float = 0.002
+    settings: dict = field(default_factory=dict)
+
+    @property
+    def e_a(self) -> np.ndarray:
+        """``qa_d - qa`` wrapped to (-pi, pi] (a joint may cross the +-pi cut)."""
+        d = self.qa_d - self.qa
+        return np.arctan2(np.sin(d), np.cos(d))
+
+    @property
+    def eps_a(self) -> np.ndarray:
+        e = self.e_a
+        return np.array([neighbour_differences(row) for row in e]).reshape(e.shape)
+
+    @property
+    def e_task(self) -> np.ndarray:
+        return self.qe_d - self.qe
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(getattr(self, k)) for k in SERIES}
+
+
+METRIC_KEYS = (
+    "rms_tracking_error_rad",
+    "max_tracking_error_rad",
+    "rms_coordination_error_rad",
+    "max_coordination_error_rad",
+    "rms_task_error_m",
+    "max_task_error_m",
+    "rms_torque_Nm",
+    "peak_torque_Nm",
+    "control_energy",
+    "rms_encoder_inconsistency_rad",
+    "max_closure_residual_m",
+)
+
+
+def _rms(x, axis=0):
+    return np.sqrt(np.mean(np.square(x), axis=axis)) if len(x) else np.full(x.shape[1:], np.nan)
+
+
+def internal_torque(model_P, qe, tau) -> np.ndarray:
+    """Per sample, the norm of the part of ``tau`` in the null space of ``S^T`` (the
+    antagonistic load that moves nothing) [N m], with ``S`` of the nominal model."""
+    out = np.zeros(len(tau))
+    for k in range(len(tau)):
+        qa, phi, bad = inverse_kinematics(model_P, qe[k])
+        if bad >= 0:
+            out[k] = np.nan
+            continue
+        S, _ = jacobian_from_angles(model_P, qa, phi)
+        out[k] = float(np.linalg.norm(null_space_projector(S) @ tau[k]))
+    return out
+
+
+def metrics(r: RunResult, model_P=None, after: float = 0.0) -> dict:
+    """The run's figures of merit over ``t >= after`` [s].
+
+    Lists are per joint. ``control_energy = int tau^T tau dt`` [N^2 m^2 s] (rectangle
+    rule on the held torques).
+    """
+    sel = r.t >= after - 1e-12
+    if not np.any(sel):
+        return {
+            "stable": bool(r.stable),
+            "failure": r.failure,
+            "duration_s": float(r.t[-1]) if len(r.t) else 0.0,
+            "window_start_s": float(after),
+            "note": f"no samples at t >= {after} s (the run ended before)",
+            **dict.fromkeys(METRIC_KEYS),
+        }
+    e = r.e_a[sel]
+    eps = r.eps_a[sel]
+    et = np.linalg.norm(r.e_task[sel], axis=1)
+    tau = r.tau[sel]
+    m = {
+        "stable": bool(r.stable),
+        "failure": r.failure,
+        "duration_s": float(r.t[-1]) if len(r.t) else 0.0,
+        "window_start_s": float(after),
+        "rms_tracking_error_rad": _rms(e).tolist(),
+        "max_tracking_error_rad": np.max(np.abs(e), axis=0).tolist(),
+        "rms_coordination_error_rad": _rms(eps).tolist(),
+        "max_coordination_error_rad": np.max(np.abs(eps), axis=0).tolist(),
+        "rms_task_error_m": float(_rms(et)),
+        "max_task_error_m": float(np.max(et)),
+        "rms_torque_Nm": _rms(tau).tolist(),
+        "peak_torque_Nm": np.max(np.abs(tau), axis=0).tolist(),
+        "control_energy": float(np.sum(tau * tau) * r.sample_time),
+        "rms_encoder_inconsistency_rad": float(_rms(np.linalg.norm(r.inconsistency[sel], axis=1))),
+        "max_closure_residual_m": float(np.max(r.closure_residual[sel])),
+    }
+    if model_P is not None and r.tau.shape[1] > 2:
+        it = internal_torque(model_P, r.qe_hat[sel], tau)
+        m["rms_internal_torque_Nm"] = float(_rms(it))
+    if not r.stable:
+        m["note"] = "unstable run: metrics cover the partial data before it diverged"
+    return m

@@ -1,0 +1,208 @@
+"""Scenarios: how the simulated plant differs from the controllers' model.
+
+A :class:`Scenario` is a frozen record of mismatch magnitudes; with a seed it draws
+one *true* mechanism (parameters, friction, calibration) and says which sensor and
+drive effects wrap the plant and the controller. Each random effect has its own
+child stream of ``numpy.random.SeedSequence(seed)``, so switching one effect off
+leaves the draws of the others unchanged (what an ablation needs).
+
+``REALISTIC`` holds our **estimates** of a machine like the paper's (no published
+values exist; see docs/scenarios.md):
+
+=====================  =========================================  ====================
+part                   what                                       realistic (estimate)
+=====================  =========================================  ====================
+``parameters``         inertial parameters x (1 + N(0, s))         s = 10 % (COMs 5 %)
+``friction``           Coulomb, viscous x (1 + N(0, s)); Stribeck  s = 20 %, F_s = 1.3 F_c,
+                       peak at rest                                v_s = 0.02 rad/s
+``quantization``       encoder resolution                          2 pi / 2^17 rad
+``delay``              computation delay                           1 sample
+``saturation``         torque limit per actuator                   60 N m
+``calibration``        base positions, link lengths + N(0, s)      0.3 mm, 0.2 mm
+=====================  =========================================  ====================
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..mechanism import Mechanism
+from ..model.parameters import MechanismParameters
+
+PARTS = ("parameters", "friction", "quantization", "delay", "saturation", "calibration")
+
+#: Which fields each named part switches on.
+_PART_FIELDS = {
+    "parameters": ("parameter_error",),
+    "friction": ("friction_error", "stribeck_ratio", "stribeck_velocity"),
+    "quantization": ("encoder_resolution",),
+    "delay": ("delay_samples",),
+    "saturation": ("torque_limit",),
+    "calibration": ("base_error", "length_error"),
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Mismatch between plant and model (all zero/neutral: the ideal plant)."""
+
+    name: str = "ideal"
+    parameter_error: float = 0.0  # relative std of masses and inertias (COMs: half)
+    friction_error: float = 0.0  # relative std of Coulomb and viscous coefficients
+    stribeck_ratio: float = 1.0  # F_s / F_c of the plant
+    stribeck_velocity: float = 0.0  # [rad/s]; 0 = no Stribeck term
+    encoder_resolution: float = 0.0  # [rad]; 0 = exact encoders
+    delay_samples: int = 0  # computation delay [samples]: 0 or 1
+    torque_limit: float = math.inf  # [N m]
+    base_error: float = 0.0  # std of each base coordinate error [m]
+    length_error: float = 0.0  # std of each link length error [m]
+
+    def __post_init__(self):
+        for f in (
+            "parameter_error",
+            "friction_error",
+            "stribeck_velocity",
+            "encoder_resolution",
+            "base_error",
+            "length_error",
+        ):
+            v = getattr(self, f)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ParameterError(f"scenario.{f}", v, "must be a finite number >= 0")
+        if not (self.stribeck_ratio >= 1 and math.isfinite(self.stribeck_ratio)):
+            raise ParameterError(
+                "scenario.stribeck_ratio", self.stribeck_ratio, "must be a finite number >= 1"
+            )
+        if self.delay_samples not in (0, 1):
+            raise ParameterError("scenario.delay_samples", self.delay_samples, "must be 0 or 1")
+        if not self.torque_limit > 0:
+            raise ParameterError("scenario.torque_limit", self.torque_limit, "must be > 0 [N m]")
+
+    def settings(self) -> dict:
+        d = asdict(self)
+        d["torque_limit"] = None if math.isinf(self.torque_limit) else self.torque_limit
+        return d
+
+    def active_parts(self) -> list[str]:
+        ideal = Scenario()
+        return [
+            p for p in PARTS if any(getattr(self, f) != getattr(ideal, f) for f in _PART_FIELDS[p])
+        ]
+
+    # ----------------------------------------------------------------- draws
+    def true_parameters(self, nominal: MechanismParameters, seed: int) -> MechanismParameters:
+        """The plant's true mechanism: the nominal one with this scenario's errors drawn
+        from ``seed``."""
+        s_par, s_fric, s_cal = (
+            np.random.default_rng(c) for c in np.random.SeedSequence(seed).spawn(3)
+        )
+        chains = []
+        clip = lambda x: float(np.clip(x, 0.5, 1.5))  # noqa: E731
+        for c in nominal.chains:
+            zp = s_par.standard_normal(7)
+            zf = s_fric.standard_normal(2)
+            zc = s_cal.standard_normal(4)
+            p = self.parameter_error
+            l1 = c.active_length + self.length_error * zc[2]
+            l2 = c.passive_length + self.length_error * zc[3]
+            fc = c.coulomb_friction * clip(1 + self.friction_error * zf[0])
+            chains.append(
+                c.replace(
+                    base=(c.base[0] + self.base_error * zc[0], c.base[1] + self.base_error * zc[1]),
+                    active_length=l1,
+                    passive_length=l2,
+                    active_mass=c.active_mass * clip(1 + p * zp[0]),
+                    active_com=min(c.active_com * clip(1 + 0.5 * p * zp[1]), l1),
+                    active_inertia=c.active_inertia * clip(1 + p * zp[2]),
+                    rotor_inertia=c.rotor_inertia * clip(1 + p * zp[3]),
+                    passive_mass=c.passive_mass * clip(1 + p * zp[4]),
+                    passive_com=min(c.passive_com * clip(1 + 0.5 * p * zp[5]), l2),
+                    passive_inertia=c.passive_inertia * clip(1 + p * zp[6]),
+                    coulomb_friction=fc,
+                    viscous_friction=c.viscous_friction * clip(1 + self.friction_error * zf[1]),
+                    static_friction=fc * self.stribeck_ratio,
+                    stribeck_velocity=self.stribeck_velocity,
+                )
+            )
+        me = nominal.end_effector_mass * clip(1 + self.parameter_error * s_par.standard_normal())
+        return nominal.replace(
+            chains=tuple(chains),
+            end_effector_mass=me,
+            name=f"{nominal.name} (true plant, scenario {self.name}, seed {seed})",
+        )
+
+    def true_mechanism(self, nominal: Mechanism, seed: int) -> Mechanism:
+        return Mechanism(self.true_parameters(nominal.params, seed))
+
+    def wrap_plant(self, plant):
+        """The plant as the controller sees it (encoder quantization)."""
+        from .wrappers import QuantizedEncoders
+
+        if self.encoder_resolution > 0:
+            plant = QuantizedEncoders(plant, self.encoder_resolution)
+        return plant
+
+    def wrap_controller(self, controller):
+        """The controller as the drives see it (delay, then saturation)."""
+        from ..control.wrappers import OneSampleDelay, TorqueSaturation
+
+        if self.delay_samples == 1:
+            controller = OneSampleDelay(controller)
+        if math.isfinite(self.torque_limit):
+            controller = TorqueSaturation(controller, self.torque_limit)
+        return controller
+
+
+IDEAL = Scenario()
+REALISTIC = Scenario(
+    name="realistic",
+    parameter_error=0.10,
+    friction_error=0.20,
+    stribeck_ratio=1.3,
+    stribeck_velocity=0.02,
+    encoder_resolution=2 * math.pi / 2**17,
+    delay_samples=1,
+    torque_limit=60.0,
+    base_error=0.3e-3,
+    length_error=0.2e-3,
+)
+
+
+def only(part: str) -> Scenario:
+    """The ideal plant with one realistic effect switched on (for ablations)."""
+    if part not in PARTS:
+        raise ParameterError("scenario part", part, f"must be one of {PARTS}")
+    return replace(IDEAL, name=part, **{f: getattr(REALISTIC, f) for f in _PART_FIELDS[part]})
+
+
+def from_spec(spec: str) -> Scenario:
+    """``"ideal"``, ``"realistic"``, ``"realistic-PART"`` (all but one effect) or a
+    comma-separated list of parts (``"friction,delay"``)."""
+    if not isinstance(spec, str) or not spec:
+        raise ParameterError("scenario", spec, "must be a non-empty string")
+    if spec == "ideal":
+        return IDEAL
+    if spec == "realistic":
+        return REALISTIC
+    if spec.startswith("realistic-"):
+        part = spec[len("realistic-") :]
+        if part not in PARTS:
+            raise ParameterError("scenario", spec, f"'realistic-PART' needs PART in {PARTS}")
+        return replace(REALISTIC, name=spec, **{f: getattr(IDEAL, f) for f in _PART_FIELDS[part]})
+    parts = [p.strip() for p in spec.split(",")]
+    bad = [p for p in parts if p not in PARTS]
+    if bad:
+        raise ParameterError(
+            "scenario",
+            spec,
+            f"unknown part {bad[0]!r}: use 'ideal', 'realistic', "
+            f"'realistic-PART' or a comma list of {PARTS}",
+        )
+    fields = {}
+    for p in parts:
+        fields.update({f: getattr(REALISTIC, f) for f in _PART_FIELDS[p]})
+    return replace(IDEAL, name=spec, **fields)

@@ -1,0 +1,296 @@
+"""Desired end-effector trajectories ``qe_d(t)`` with their first two derivatives.
+
+Every trajectory is a frozen, self-validating record with a ``duration`` [s] and
+``evaluate(t) -> (qe, dqe, ddqe)``, each of shape ``(len(t), 2)`` in m, m/s, m/s^2
+(for a scalar ``t``, shape ``(2,)``). :func:`check_trajectory` refuses one that
+leaves the workspace or comes too close to a singularity, naming the first bad instant.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ParameterError, TrajectoryError
+from .kinematics import chain as _chain
+from .kinematics import parallel as _par
+from .mechanism import Mechanism
+
+
+def _pos(name, v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+        raise ParameterError(name, v, "must be a finite number > 0")
+    return float(v)
+
+
+def _nonneg(name, v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+        raise ParameterError(name, v, "must be a finite number >= 0")
+    return float(v)
+
+
+def _pt(name, v):
+    a = np.asarray(v, dtype=float)
+    if a.shape != (2,) or not np.all(np.isfinite(a)):
+        raise ParameterError(name, v, "must be a point [x, y] of 2 finite numbers [m]")
+    return (float(a[0]), float(a[1]))
+
+
+def _smooth_ramp(tau):
+    """Quintic smoothstep s(tau) on [0, 1], its integral and derivative (s(0)=0, s(1)=1,
+    s'(0)=s'(1)=0)."""
+    tau = np.clip(tau, 0.0, 1.0)
+    s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+    S = tau**4 * (2.5 - 3 * tau + tau**2)
+    ds = 30 * tau**2 * (1 - tau) ** 2
+    return s, S, ds
+
+
+class Trajectory:
+    """Base of the trajectories: subclasses implement ``_evaluate(t)`` on a 1-D array."""
+
+    duration: float
+    kind = "trajectory"
+
+    def evaluate(self, t):
+        scalar = np.ndim(t) == 0
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        qe, dqe, ddqe = self._evaluate(tt)
+        if scalar:
+            return qe[0], dqe[0], ddqe[0]
+        return qe, dqe, ddqe
+
+    def _evaluate(self, t):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def settings(self) -> dict:
+        """Every parameter, for the record written beside results."""
+        d = {"kind": self.kind}
+        for k, v in self.__dict__.items():
+            d[k] = list(v) if isinstance(v, tuple) else v
+        return d
+
+
+@dataclass(frozen=True)
+class Circle(Trajectory):
+    """Constant-speed circle (the paper's experiment by default).
+
+    ``start_angle`` [rad] is the polar angle of the start point about ``center``
+    (pi/2: the top, (0.29, 0.29) for the paper); ``direction`` +1 counter-clockwise,
+    -1 clockwise. ``ramp`` [s] = 0 starts at full speed from t = 0 (a velocity step,
+    as printed); ``ramp > 0`` brings the speed up smoothly (quintic) over ``ramp`` s.
+    """
+
+    center: tuple[float, float] = (0.29, 0.25)
+    radius: float = 0.04
+    speed: float = 0.2
+    duration: float = 1.4
+    start_angle: float = math.pi / 2
+    direction: int = 1
+    ramp: float = 0.0
+    kind = "circle"
+
+    def __post_init__(self):
+        object.__setattr__(self, "center", _pt("center", self.center))
+        for f in ("radius", "speed", "duration"):
+            object.__setattr__(self, f, _pos(f, getattr(self, f)))
+        object.__setattr__(self, "ramp", _nonneg("ramp", self.ramp))
+        if not math.isfinite(float(self.start_angle)):
+            raise ParameterError("start_angle", self.start_angle, "must be finite [rad]")
+        object.__setattr__(self, "start_angle", float(self.start_angle))
+        if self.direction not in (1, -1) or isinstance(self.direction, bool):
+            raise ParameterError("direction", self.direction, "must be +1 (CCW) or -1 (CW)")
+
+    def _evaluate(self, t):
+        w0 = self.speed / self.radius
+        if self.ramp > 0:
+            s, S, ds = _smooth_ramp(t / self.ramp)
+            after = t > self.ramp
+            ang = np.where(after, w0 * (t - self.ramp) + w0 * self.ramp * 0.5, w0 * self.ramp * S)
+            w = w0 * s
+            dw = w0 * ds / self.ramp
+        else:
+            ang = w0 * t
+            w = np.full_like(t, w0)
+            dw = np.zeros_like(t)
+        th = self.start_angle + self.direction * ang
+        w = self.direction * w
+        dw = self.direction * dw
+        c, s_ = np.cos(th), np.sin(th)
+        r = self.radius
+        qe = np.column_stack([self.center[0] + r * c, self.center[1] + r * s_])
+        dqe = np.column_stack([-r * s_ * w, r * c * w])
+        ddqe = np.column_stack([-r * s_ * dw - r * c * w**2, r * c * dw - r * s_ * w**2])
+        return qe, dqe, ddqe
+
+
+@dataclass(frozen=True)
+class Line(Trajectory):
+    """Straight line from ``start`` towards ``end`` at constant ``speed`` [m/s], held at
+    ``end`` once reached; ``ramp`` as for :class:`Circle`."""
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    speed: float = 0.1
+    duration: float = 1.0
+    ramp: float = 0.0
+    kind = "line"
+
+    def __post_init__(self):
+        object.__setattr__(self, "start", _pt("start", self.start))
+        object.__setattr__(self, "end", _pt("end", self.end))
+        if math.dist(self.start, self.end) == 0:
+            raise ParameterError("end", list(self.end), "must differ from start")
+        for f in ("speed", "duration"):
+            object.__setattr__(self, f, _pos(f, getattr(self, f)))
+        object.__setattr__(self, "ramp", _nonneg("ramp", self.ramp))
+
+    def _evaluate(self, t):
+        a = np.array(self.start)
+        u = np.array(self.end) - a
+        L = float(np.linalg.norm(u))
+        u = u / L
+        v0 = self.speed
+        if self.ramp > 0:
+            s, S, ds = _smooth_ramp(t / self.ramp)
+            dist = np.where(
+                t > self.ramp, v0 * (t - self.ramp) + 0.5 * v0 * self.ramp, v0 * self.ramp * S
+            )
+            v = v0 * s
+            acc = v0 * ds / self.ramp
+        else:
+            dist = v0 * t
+            v = np.full_like(t, v0)
+            acc = np.zeros_like(t)
+        done = dist >= L
+        dist = np.minimum(dist, L)
+        v = np.where(done, 0.0, v)
+        acc = np.where(done, 0.0, acc)
+        return a + dist[:, None] * u, v[:, None] * u, acc[:, None] * u
+
+
+@dataclass(frozen=True)
+class PointToPoint(Trajectory):
+    """Quintic point-to-point motion from ``start`` to ``end`` in ``move_time`` [s]
+    (zero velocity and acceleration at both ends), then held until ``duration``."""
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    move_time: float = 0.5
+    duration: float = 1.0
+    kind = "quintic"
+
+    def __post_init__(self):
+        object.__setattr__(self, "start", _pt("start", self.start))
+        object.__setattr__(self, "end", _pt("end", self.end))
+        for f in ("move_time", "duration"):
+            object.__setattr__(self, f, _pos(f, getattr(self, f)))
+
+    def _evaluate(self, t):
+        a = np.array(self.start)
+        d = np.array(self.end) - a
+        T = self.move_time
+        tau = np.clip(t / T, 0.0, 1.0)
+        s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+        ds = 30 * tau**2 * (1 - tau) ** 2 / T
+        dds = 60 * tau * (1 - tau) * (1 - 2 * tau) / T**2
+        return a + s[:, None] * d, ds[:, None] * d, dds[:, None] * d
+
+
+@dataclass(frozen=True)
+class FigureEight(Trajectory):
+    """Lemniscate of Gerono about ``center``: ``x = cx + a sin(w t)``,
+    ``y = cy + (a / 2) sin(2 w t)``, ``w = 2 pi / period``."""
+
+    center: tuple[float, float] = (0.29, 0.25)
+    amplitude: float = 0.04
+    period: float = 2.0
+    duration: float = 2.0
+    kind = "figure_eight"
+
+    def __post_init__(self):
+        object.__setattr__(self, "center", _pt("center", self.center))
+        for f in ("amplitude", "period", "duration"):
+            object.__setattr__(self, f, _pos(f, getattr(self, f)))
+
+    def _evaluate(self, t):
+        w = 2 * math.pi / self.period
+        a = self.amplitude
+        qe = np.column_stack(
+            [self.center[0] + a * np.sin(w * t), self.center[1] + 0.5 * a * np.sin(2 * w * t)]
+        )
+        dqe = np.column_stack([a * w * np.cos(w * t), a * w * np.cos(2 * w * t)])
+        ddqe = np.column_stack([-a * w**2 * np.sin(w * t), -2 * a * w**2 * np.sin(2 * w * t)])
+        return qe, dqe, ddqe
+
+
+def paper_circle(**changes) -> Circle:
+    """The paper's experiment: centre (0.29, 0.25) m, r = 0.04 m, start (0.29, 0.29),
+    0.2 m/s counter-clockwise, 1.4 s, starting at full speed (velocity step)."""
+    return Circle(**changes)
+
+
+KINDS = {"circle": Circle, "line": Line, "quintic": PointToPoint, "figure_eight": FigureEight}
+
+
+def from_dict(d: dict) -> Trajectory:
+    """Build a trajectory from a ``[trajectory]`` table (``kind`` plus its parameters)."""
+    d = dict(d)
+    kind = d.pop("kind", None)
+    if kind not in KINDS:
+        raise ParameterError("trajectory.kind", kind, f"must be one of {sorted(KINDS)}")
+    cls = KINDS[kind]
+    allowed = set(cls.__dataclass_fields__)
+    bad = sorted(set(d) - allowed)
+    if bad:
+        raise ParameterError(
+            f"trajectory.{bad[0]}",
+            d[bad[0]],
+            f"unknown parameter for kind '{kind}'; allowed: {sorted(allowed)}",
+        )
+    try:
+        return cls(**d)
+    except TypeError as exc:
+        raise ParameterError("trajectory", d, f"bad parameters for kind '{kind}': {exc}") from None
+
+
+def check_trajectory(
+    m: Mechanism,
+    traj: Trajectory,
+    sample_time: float,
+    min_transmission: float = 0.2,
+    max_condition: float = 20.0,
+) -> None:
+    """Refuse a trajectory that leaves the workspace or nears a singularity.
+
+    Checks every sample ``t_k = k sample_time`` in ``[0, duration]``; raises
+    :class:`TrajectoryError` naming the first bad instant, the point and the chain.
+    """
+    t = np.arange(0.0, traj.duration + 0.5 * sample_time, sample_time)
+    qe, _, _ = traj.evaluate(t)
+    for k in range(len(t)):
+        p = qe[k]
+        qa, phi, bad = _chain.inverse_kinematics(m.P, p)
+        where = f"at t = {t[k]:.4f} s the desired point ({p[0]:.5f}, {p[1]:.5f}) m"
+        if bad >= 0:
+            raise TrajectoryError(
+                f"{where} is outside the reach of chain {bad + 1}", time=float(t[k]), chain=int(bad)
+            )
+        tr = _chain.transmission(qa, phi)
+        i = int(np.argmin(tr))
+        if tr[i] < min_transmission:
+            raise TrajectoryError(
+                f"{where} is too close to the singularity of chain {i + 1} "
+                f"(|sin(phi - qa)| = {tr[i]:.3f} < {min_transmission})",
+                time=float(t[k]),
+                chain=i,
+            )
+        sv = _par.singular_values(_par.jacobian_from_angles(m.P, qa, phi)[0])
+        if sv[1] <= 0 or sv[0] / sv[1] > max_condition:
+            raise TrajectoryError(
+                f"{where} is too close to a parallel singularity "
+                f"(cond(S) = {sv[0] / max(sv[1], 1e-300):.3g} > {max_condition})",
+                time=float(t[k]),
+            )
