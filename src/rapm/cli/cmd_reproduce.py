@@ -7,11 +7,10 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from ..experiments.output import ResultDir, provenance, write_json, write_npz
 from ..experiments.report import ablation_table, fairness_notes, metrics_table
 from ..experiments.reproduce import PAPER_CONTROLLERS, reproduce
-from ..plots.paper import paper_figures
 from ..simulation.scenario import PARTS, from_spec
+from ._results import write_result_set
 
 
 def register(sub) -> None:
@@ -87,21 +86,17 @@ def run(args) -> int:
         ]
     text = "\n".join(md) + "\n"
     out = Path(args.out)
-    with ResultDir(out) as rd:
-        paper_figures(rep.runs, rd.tmp, title)
-        write_npz(rd.path("results.npz"), rep.runs, rep.experiment)
-        rd.path("metrics.md").write_text(text)
-        write_json(
-            rd.path("metrics.json"),
-            {
-                "experiment": rep.experiment,
-                "provenance": provenance(),
-                "controllers": rep.metrics,
-                "controllers_steady_state": rep.steady,
-                "ablation": rep.ablation,
-            },
-        )
-        files = rd.commit()
+    files = write_result_set(
+        out,
+        rep.runs,
+        {**rep.experiment, "title": title},
+        {
+            "controllers": rep.metrics,
+            "controllers_steady_state": rep.steady,
+            "ablation": rep.ablation,
+        },
+        text,
+    )
     print(text)
     print(f"wrote {', '.join(files)} to {out}/")
     return 0

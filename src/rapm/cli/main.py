@@ -19,6 +19,9 @@ from ..errors import RapmError
 COMMANDS = (
     "model",
     "reproduce",
+    "simulate",
+    "stability",
+    "export_mjcf",
 )
 
 

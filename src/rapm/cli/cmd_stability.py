@@ -1,0 +1,94 @@
+"""``rapm stability``: where the coordination controller is stable, over R and T_s."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from tqdm import tqdm
+
+from ..errors import ParameterError
+from ..experiments.output import ResultDir, provenance, write_json
+from ..experiments.stability import DEFAULT_R, DEFAULT_TS, stability_map, stability_table
+from ..plots.stability import stability_figure
+from ..simulation.scenario import from_spec
+
+
+def _floats(name, text):
+    try:
+        vals = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ParameterError(name, text, "must be a comma-separated list of numbers") from None
+    if not vals or any(v < 0 or v != v for v in vals):
+        raise ParameterError(name, text, "must be a non-empty list of numbers >= 0")
+    return vals
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "stability",
+        help="map the coordination controller's closed-loop stability over R and T_s",
+        description="Runs the coordination controller on the paper's circle for every (R, T_s) "
+        "and each task-space map of the coordination error, and writes stability.png, "
+        "stability.md and stability.json into DIR.",
+    )
+    p.add_argument("--out", default="results", help="output folder (default: results)")
+    p.add_argument(
+        "--R", default=",".join(f"{v:g}" for v in DEFAULT_R), help="comma list of coupling gains R"
+    )
+    p.add_argument(
+        "--Ts",
+        default=",".join(f"{v * 1e3:g}" for v in DEFAULT_TS),
+        help="comma list of sample times in ms",
+    )
+    p.add_argument("--map", default="both", choices=("both", "transpose", "pinv"))
+    p.add_argument("--scenario", default="ideal", help="plant scenario (ideal)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    R = _floats("--R", args.R)
+    Ts = [v * 1e-3 for v in _floats("--Ts", args.Ts)]
+    if any(t <= 0 for t in Ts):
+        raise ParameterError("--Ts", args.Ts, "sample times must be > 0")
+    maps = ("transpose", "pinv") if args.map == "both" else (args.map,)
+    sc = from_spec(args.scenario)
+    with tqdm(
+        total=len(R) * len(Ts) * len(maps),
+        unit="run",
+        desc="stability",
+        disable=None,
+        file=sys.stderr,
+        leave=False,
+    ) as bar:
+        sm = stability_map(R, Ts, maps, scenario=sc, seed=args.seed, progress=bar.update)
+    title = (
+        f"coordination controller, paper circle, P = 100, Kd = 210, scenario {sc.name}, "
+        f"seed {args.seed}"
+    )
+    text = f"# Stability map: {title}\n\n" + stability_table(sm)
+    with ResultDir(Path(args.out)) as rd:
+        stability_figure(sm, rd.path("stability.png"), title)
+        rd.path("stability.md").write_text(text)
+        write_json(
+            rd.path("stability.json"),
+            {
+                "experiment": sm.settings,
+                "provenance": provenance(),
+                "R": sm.R,
+                "Ts": sm.Ts,
+                "maps": {
+                    m: {
+                        "stable": sm.stable[m],
+                        "rms_tracking_error_rad": sm.rms_error[m],
+                        "failure": sm.failure[m],
+                    }
+                    for m in sm.maps
+                },
+            },
+        )
+        files = rd.commit()
+    print(text)
+    print(f"wrote {', '.join(files)} to {args.out}/")
+    return 0

@@ -1,0 +1,111 @@
+"""A map of closed-loop stability of the coordination controller over (R, T_s, map).
+
+Each cell is one nonlinear closed-loop run of the paper's experiment (encoder-only
+feedback, backward-difference velocities, the chosen scenario). A cell is *stable* when
+the run completes its 1.4 s without diverging (task error below
+``max_task_error``); for stable cells the RMS joint tracking error after the start-up
+transient is recorded. The RK4 step of the plant is kept at <= 0.2 ms.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..mechanism import load_mechanism
+from ..simulation.result import metrics
+from ..simulation.scenario import Scenario
+from ..trajectories import paper_circle
+from .run import Experiment, run
+
+DEFAULT_R = (0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 50.0)
+DEFAULT_TS = (0.00025, 0.0005, 0.001, 0.002, 0.004)
+MAX_RK4_STEP = 2e-4
+
+
+@dataclass
+class StabilityMap:
+    R: list[float]
+    Ts: list[float]
+    maps: list[str]
+    stable: dict[str, np.ndarray]  # map -> (len(R), len(Ts)) bool
+    rms_error: dict[str, np.ndarray]  # map -> mean RMS e_a after the transient [rad]
+    failure: dict[str, list[list[str]]]
+    settings: dict
+
+
+def stability_map(
+    R=DEFAULT_R,
+    Ts=DEFAULT_TS,
+    maps=("transpose", "pinv"),
+    scenario: Scenario | None = None,
+    seed: int = 0,
+    mechanism: str = "shang2009",
+    P: float = 100.0,
+    Kd: float = 210.0,
+    after: float = 0.3,
+    progress=None,
+) -> StabilityMap:
+    model = load_mechanism(mechanism)
+    sc = scenario or Scenario()
+    base = Experiment(
+        mechanism=mechanism,
+        trajectory=paper_circle(),
+        controller="coordination",
+        scenario=sc,
+        seed=seed,
+    )
+    stable, rms, fail = {}, {}, {}
+    for mp in maps:
+        st = np.zeros((len(R), len(Ts)), dtype=bool)
+        er = np.full((len(R), len(Ts)), np.nan)
+        fl = [["" for _ in Ts] for _ in R]
+        for i, r_gain in enumerate(R):
+            for j, ts in enumerate(Ts):
+                exp = replace(
+                    base,
+                    sample_time=float(ts),
+                    substeps=max(1, math.ceil(ts / MAX_RK4_STEP - 1e-9)),
+                    controller_options={"R": float(r_gain), "P": P, "Kd": Kd, "map": mp},
+                )
+                res = run(exp, model)
+                st[i, j] = res.stable
+                fl[i][j] = res.failure
+                if res.stable:
+                    er[i, j] = float(np.mean(metrics(res, after=after)["rms_tracking_error_rad"]))
+                if progress is not None:
+                    progress(1)
+        stable[mp], rms[mp], fail[mp] = st, er, fl
+    settings = {
+        **base.settings(),
+        "P": P,
+        "Kd": Kd,
+        "steady_state_after_s": after,
+        "max_rk4_step_s": MAX_RK4_STEP,
+    }
+    for k in ("sample_time", "substeps", "controller_options"):
+        settings.pop(k)
+    return StabilityMap(
+        list(map(float, R)), list(map(float, Ts)), list(maps), stable, rms, fail, settings
+    )
+
+
+def stability_table(sm: StabilityMap) -> str:
+    rows = []
+    for mp in sm.maps:
+        rows += [
+            f"map = {mp}: cell = RMS e_a after the transient (10⁻³ rad), or UNSTABLE",
+            "",
+            "| R \\ T_s | " + " | ".join(f"{t * 1e3:g} ms" for t in sm.Ts) + " |",
+            "|---|" + "---|" * len(sm.Ts),
+        ]
+        for i, r in enumerate(sm.R):
+            cells = [
+                f"{1e3 * sm.rms_error[mp][i, j]:.3f}" if sm.stable[mp][i, j] else "UNSTABLE"
+                for j in range(len(sm.Ts))
+            ]
+            rows.append(f"| {r:g} | " + " | ".join(cells) + " |")
+        rows.append("")
+    return "\n".join(rows)

@@ -1,0 +1,45 @@
+"""The stability map as a figure: one panel per map, cells coloured by the RMS tracking
+error (log scale), unstable cells marked."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import LogNorm
+
+
+def stability_figure(sm, path, title: str = "") -> None:
+    fig, axes = plt.subplots(1, len(sm.maps), figsize=(5.2 * len(sm.maps), 4.2), squeeze=False)
+    vals = np.concatenate([sm.rms_error[m][sm.stable[m]] for m in sm.maps])
+    norm = LogNorm(vmin=max(np.min(vals), 1e-7), vmax=np.max(vals)) if vals.size else None
+    for ax, mp in zip(axes[0], sm.maps, strict=True):
+        data = np.where(sm.stable[mp], sm.rms_error[mp], np.nan)
+        im = ax.imshow(data, origin="lower", aspect="auto", cmap="viridis", norm=norm)
+        for i in range(len(sm.R)):
+            for j in range(len(sm.Ts)):
+                if not sm.stable[mp][i, j]:
+                    ax.text(j, i, "✕", ha="center", va="center", color="red", fontsize=12)
+                else:
+                    ax.text(
+                        j,
+                        i,
+                        f"{1e3 * sm.rms_error[mp][i, j]:.2f}",
+                        ha="center",
+                        va="center",
+                        color="white",
+                        fontsize=7,
+                    )
+        ax.set_xticks(range(len(sm.Ts)), [f"{t * 1e3:g}" for t in sm.Ts])
+        ax.set_yticks(range(len(sm.R)), [f"{r:g}" for r in sm.R])
+        ax.set_xlabel("sample time T_s (ms)")
+        ax.set_ylabel("coupling gain R")
+        ax.set_title(f"ε_e = {'Sᵀ' if mp == 'transpose' else 'S⁺'} ε_a  (✕ = unstable)", fontsize=9)
+        if vals.size:
+            fig.colorbar(im, ax=ax, label="RMS e_a after transient (rad)")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
