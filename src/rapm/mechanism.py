@@ -144,6 +144,11 @@ class Mechanism:
                 f"forward kinematics failed: the active angles qa = {np.round(qa, 6).tolist()} "
                 "rad do not assemble (an iterate left a chain's reach)"
             )
+        if status == 2:
+            raise SingularityError(
+                f"forward kinematics did not converge in {max_iter} iterations for qa = "
+                f"{np.round(qa, 6).tolist()} rad (near a singularity?)"
+            )
         return ForwardKinematicsSolution(qe, r, int(it))
 
     def forward_kinematics(self, qa, guess=None) -> np.ndarray:

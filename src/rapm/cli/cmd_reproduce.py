@@ -7,8 +7,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from ..errors import ParameterError
 from ..experiments.report import ablation_table, fairness_notes, metrics_table
-from ..experiments.reproduce import PAPER_CONTROLLERS, reproduce
+from ..experiments.reproduce import PAPER_CONTROLLERS, reproduce, seed_study, seed_table
 from ..simulation.scenario import PARTS, from_spec
 from ._results import write_result_set
 
@@ -40,6 +41,10 @@ def register(sub) -> None:
 
 def run(args) -> int:
     scenario = from_spec(args.scenario)
+    if args.seeds < 0:
+        raise ParameterError("--seeds", args.seeds, "must be an integer >= 0")
+    if not (0 < args.sample_time <= 0.1):
+        raise ParameterError("--sample-time", args.sample_time, "must be in (0, 0.1] s")
     n_runs = len(PAPER_CONTROLLERS) * (1 + (0 if args.no_ablation else len(PARTS) + 1))
     steps = round(1.4 / args.sample_time) + 1
     with tqdm(
@@ -84,6 +89,25 @@ def run(args) -> int:
             "",
             ablation_table(rep.ablation),
         ]
+    study = None
+    if args.seeds:
+        with tqdm(
+            total=args.seeds * len(PAPER_CONTROLLERS),
+            unit="run",
+            desc="seeds",
+            disable=None,
+            file=sys.stderr,
+            leave=False,
+        ) as bar:
+            study = seed_study(
+                scenario,
+                args.seeds,
+                plant=args.plant,
+                sample_time=args.sample_time,
+                mechanism=args.mechanism,
+                progress=bar.update,
+            )
+        md += ["", f"Seed study, scenario {scenario.name}:", "", seed_table(study)]
     text = "\n".join(md) + "\n"
     out = Path(args.out)
     files = write_result_set(
@@ -94,6 +118,7 @@ def run(args) -> int:
             "controllers": rep.metrics,
             "controllers_steady_state": rep.steady,
             "ablation": rep.ablation,
+            "seed_study": study,
         },
         text,
     )

@@ -83,3 +83,106 @@ def reproduce(
                 exp = replace(base, controller=kind, controller_options=dict(opts), scenario=sc)
                 out.ablation[part][name] = metrics(run(exp, model, progress=progress), model.P)
     return out
+
+
+#: The figures of merit summarised over seeds (mean over joints where per joint).
+SEED_METRICS = (
+    ("rms_tracking_error_rad", 1e3, "RMS e_a (10⁻³ rad)"),
+    ("rms_coordination_error_rad", 1e3, "RMS ε_a (10⁻³ rad)"),
+    ("rms_task_error_m", 1e3, "RMS task error (mm)"),
+    ("max_task_error_m", 1e3, "max task error (mm)"),
+    ("peak_torque_Nm", 1.0, "peak τ (N·m)"),
+    ("control_energy", 1.0, "∫τᵀτ dt"),
+)
+
+
+def _scalar(m, key):
+    v = m[key]
+    if v is None:
+        return float("nan")
+    return (
+        float(max(v))
+        if key == "peak_torque_Nm"
+        else float(sum(v) / len(v))
+        if isinstance(v, list)
+        else float(v)
+    )
+
+
+def seed_study(
+    scenario: Scenario,
+    seeds: int,
+    plant: str = "rigid",
+    sample_time: float = 0.002,
+    mechanism: str = "shang2009",
+    after: float = STEADY_AFTER,
+    progress=None,
+) -> dict:
+    """The three paper controllers on ``seeds`` plant draws (seeds 0..seeds-1): per
+    controller and figure of merit, the mean, standard deviation, and how often each
+    coordination variant beats APD on the same draw (over ``t >= after``)."""
+    model = load_mechanism(mechanism)
+    base = Experiment(
+        mechanism=mechanism,
+        trajectory=paper_circle(),
+        scenario=scenario,
+        sample_time=sample_time,
+        plant=plant,
+    )
+    per = {name: [] for name in PAPER_CONTROLLERS}
+    for seed in range(seeds):
+        for name, (kind, opts) in PAPER_CONTROLLERS.items():
+            exp = replace(base, controller=kind, controller_options=dict(opts), seed=seed)
+            per[name].append(metrics(run(exp, model), model.P, after=after))
+            if progress is not None:
+                progress(1)
+    out = {"seeds": seeds, "window_start_s": after, "controllers": {}}
+    for name, ms in per.items():
+        stable = [m["stable"] for m in ms]
+        row = {"stable_fraction": sum(stable) / len(ms)}
+        for key, _, _ in SEED_METRICS:
+            vals = [_scalar(m, key) for m, s in zip(ms, stable, strict=True) if s]
+            row[key] = {
+                "mean": sum(vals) / len(vals) if vals else None,
+                "std": (sum((v - sum(vals) / len(vals)) ** 2 for v in vals) / max(len(vals) - 1, 1))
+                ** 0.5
+                if vals
+                else None,
+            }
+            if name != "apd":
+                wins = [
+                    _scalar(m, key) < _scalar(a, key)
+                    for m, a in zip(ms, per["apd"], strict=True)
+                    if m["stable"] and a["stable"]
+                ]
+                row[key]["better_than_apd_fraction"] = (sum(wins) / len(wins)) if wins else None
+        out["controllers"][name] = row
+    return out
+
+
+def seed_table(study: dict) -> str:
+    names = list(study["controllers"])
+    rows = [
+        f"Over {study['seeds']} seeds (t ≥ {study['window_start_s']} s): mean ± std over "
+        "stable runs; in brackets, the fraction of seeds where the controller beats APD on "
+        "the same plant draw.",
+        "",
+        "| figure | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
+        "| stable runs | "
+        + " | ".join(f"{100 * study['controllers'][n]['stable_fraction']:.0f} %" for n in names)
+        + " |",
+    ]
+    for key, scale, label in SEED_METRICS:
+        cells = []
+        for n in names:
+            c = study["controllers"][n][key]
+            if c["mean"] is None:
+                cells.append("—")
+                continue
+            cell = f"{scale * c['mean']:.3f} ± {scale * c['std']:.3f}"
+            if c.get("better_than_apd_fraction") is not None:
+                cell += f" [{100 * c['better_than_apd_fraction']:.0f} %]"
+            cells.append(cell)
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)

@@ -156,6 +156,7 @@ def forward_kinematics(P, qa, guess, use_guess, tol, max_iter):
     chains 0 and 1 consistent with the working modes. For ``n = 2`` the solution is
     exact; for ``n > 2`` the final residual is the inconsistency between encoders.
 
+    The step test is relative: ``|dqe|_1 < tol (1 + |qe|_1)``.
     Returns ``(qe (2,), residual (n,) [rad], iterations, status)``; ``status`` is 0 on
     convergence, 1 if an iterate left some chain's reach, 2 if not converged.
     """
@@ -191,7 +192,7 @@ def forward_kinematics(P, qa, guess, use_guess, tol, max_iter):
         dx = solve_normal_2(S, r)
         qe[0] += dx[0]
         qe[1] += dx[1]
-        if abs(dx[0]) + abs(dx[1]) < tol:
+        if abs(dx[0]) + abs(dx[1]) < tol * (1.0 + abs(qe[0]) + abs(qe[1])):
             r, _, _, bad = joint_residual(P, qa, qe)
             status = 0 if bad < 0 else 1
             break

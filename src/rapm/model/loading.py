@@ -7,6 +7,7 @@ See ``presets/shang2009.toml`` for a commented example.
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from importlib import resources
@@ -96,16 +97,20 @@ def parameters_from_dict(data: dict, where: str = "<dict>") -> MechanismParamete
     chains = []
     for i, raw in enumerate(raw_chains, start=1):
         label = f"chain {i}"
+        if not isinstance(raw, dict):
+            raise MechanismFileError(where, f"{label}: must be a [[chain]] table")
+        extra = sorted(set(raw) - set(CHAIN_KEYS) - set(CHAIN_OPTIONAL))
+        if extra:
+            hint = difflib.get_close_matches(extra[0], CHAIN_KEYS + CHAIN_OPTIONAL, n=1)
+            raise MechanismFileError(
+                where,
+                f"{label}: unknown key '{extra[0]}'"
+                + (f" (did you mean '{hint[0]}'?)" if hint else "")
+                + f"; allowed: {', '.join(CHAIN_KEYS + CHAIN_OPTIONAL)}",
+            )
         missing = [k for k in CHAIN_KEYS if k not in raw]
         if missing:
             raise MechanismFileError(where, f"{label}: missing key(s) {', '.join(missing)}")
-        extra = set(raw) - set(CHAIN_KEYS) - set(CHAIN_OPTIONAL)
-        if extra:
-            raise MechanismFileError(
-                where,
-                f"{label}: unknown key(s) {sorted(extra)}; allowed: "
-                f"{', '.join(CHAIN_KEYS + CHAIN_OPTIONAL)}",
-            )
         try:
             chains.append(
                 ChainParameters(**{k: raw[k] for k in CHAIN_KEYS + CHAIN_OPTIONAL if k in raw})

@@ -163,7 +163,7 @@ class MechanismParameters:
                     raise ParameterError(
                         f"chain[{i + 1}].base",
                         list(chains[i].base),
-                        f"coincides with chain[{j + 1}].base; bases must be at least "
+                        f"coincides with the base of chain {j + 1}; bases must be at least "
                         f"{MIN_BASE_SEPARATION} m apart",
                     )
         if self.home is None:
