@@ -34,6 +34,13 @@ def register(sub) -> None:
     p.add_argument("--sample-time", type=float, default=0.002, help="T_s [s] (0.002)")
     p.add_argument("--mechanism", default="shang2009", help="preset or TOML (shang2009)")
     p.add_argument(
+        "--seeds",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also summarise N plant draws (seeds 0..N-1) of the scenario",
+    )
+    p.add_argument(
         "--no-ablation", action="store_true", help="skip the one-effect-at-a-time ablation"
     )
     p.set_defaults(func=run)
