@@ -1,0 +1,93 @@
+"""``rapm export-mjcf``: write a mechanism as a MuJoCo MJCF file.
+
+The file is compiled by MuJoCo before it is written, and checked to be assembled at
+its keyframe, so it opens closed in MuJoCo's own viewer
+(``python -m mujoco.viewer --mjcf FILE.xml``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..mechanism import load_mechanism
+from ..model.loading import preset_names
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "export-mjcf",
+        help="write a mechanism as a MuJoCo model (MJCF XML)",
+        description="Generate the MJCF of a mechanism (preset name or TOML path): one hinge "
+        "chain per RR chain, loops closed by connect equalities, an assembled keyframe, one "
+        "motor per active joint. Needs the optional extra: pip install 'rapm[mujoco]'.",
+    )
+    p.add_argument("mechanism", help=f"{preset_names()} or a path to a mechanism TOML file")
+    p.add_argument("-o", "--output", required=True, metavar="FILE.xml", help="file to write")
+    p.add_argument(
+        "--at",
+        nargs=2,
+        type=float,
+        metavar=("X", "Y"),
+        default=None,
+        help="assembled configuration of the keyframe [m] (default: the home)",
+    )
+    p.add_argument("--timestep", type=float, default=2e-4, help="MuJoCo time step [s] (2e-4)")
+    p.add_argument(
+        "--integrator",
+        default="RK4",
+        choices=("Euler", "implicit", "implicitfast", "RK4"),
+        help="(RK4)",
+    )
+    p.add_argument(
+        "--closure-timeconst",
+        type=float,
+        default=None,
+        metavar="S",
+        help="solref time constant of the loop closures [s] (default 2 x timestep, "
+        "the stiffest MuJoCo accepts; MuJoCo's own default is 0.02)",
+    )
+    p.add_argument("--closure-dampratio", type=float, default=1.0, help="solref damping ratio (1)")
+    p.add_argument(
+        "--closure-solimp",
+        nargs=5,
+        type=float,
+        default=None,
+        metavar=("DMIN", "DMAX", "WIDTH", "MID", "POWER"),
+        help="solimp of the closures (default 0.9999 0.9999 0.001 0.5 2)",
+    )
+    p.add_argument(
+        "--friction",
+        choices=("native", "none"),
+        default="native",
+        help="joint friction in the file: MuJoCo's damping (viscous) + frictionloss "
+        "(Coulomb), or none (default native)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..mujoco import MjcfOptions, compile_mechanism
+
+    m = load_mechanism(args.mechanism)
+    opts = {
+        "timestep": args.timestep,
+        "integrator": args.integrator,
+        "closure_timeconst": args.closure_timeconst,
+        "closure_dampratio": args.closure_dampratio,
+    }
+    if args.closure_solimp is not None:
+        opts["closure_solimp"] = tuple(args.closure_solimp)
+    options = MjcfOptions(**opts)
+    model, xml = compile_mechanism(m, options, qe=args.at, joint_friction=args.friction)
+    out = Path(args.output)
+    try:
+        out.write_text(xml, encoding="utf-8")
+    except OSError as exc:
+        from ..errors import RapmError
+
+        raise RapmError(f"cannot write {out}: {exc.strerror or exc}") from None
+    print(
+        f"wrote {out}: {m.name}, {m.n} chains, {model.nq} hinges, {model.neq} loop closures, "
+        f"{model.nu} motors; keyframe 'assembled'"
+    )
+    return 0

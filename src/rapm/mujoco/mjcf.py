@@ -1,0 +1,428 @@
+"""MJCF generation: any :class:`~rapm.Mechanism` as a MuJoCo model.
+
+The model (names in brackets; ``i`` counts chains from 1):
+
+* one hinge chain per RR chain: body ``chain{i}_active`` at the base ``A_i`` with the
+  active hinge ``chain{i}_active`` (the reflected actuator inertia as its
+  ``armature``), its child body ``chain{i}_passive`` at the elbow ``B_i`` with the
+  passive hinge ``chain{i}_passive``, and the site ``chain{i}_tip`` at the tip O;
+* every body has an explicit ``<inertial>`` (``compiler inertiafromgeom="false"``); the
+  capsule geoms are for the eye only (``contype = conaffinity = 0``, contacts disabled,
+  because the chains' tips meet);
+* the end-effector mass ``me`` is the body ``effector`` (site ``effector``) welded at
+  chain 1's tip: a point mass at O, as in the rigid model;
+* the loops are closed by ``n - 1`` ``<connect>`` equalities ``closure{i}`` between
+  the sites ``chain1_tip`` and ``chain{i}_tip`` (the site form: the ``body1`` +
+  ``anchor`` form assumes the model is assembled at ``qpos0`` and otherwise leaves the
+  loop silently open);
+* one ``<motor>`` ``motor{i}`` (gear 1, torque in N m) per active hinge;
+* the body frames are written at an *assembled* configuration ``qe`` (default the
+  mechanism's ``home``) with each hinge's ``ref`` equal to its angle there, so that
+  ``qpos0`` and the keyframe ``assembled`` are that configuration and the file opens
+  closed in MuJoCo's viewer. Hinge values are therefore angles in rapm's convention:
+  the active hinge reads the absolute angle ``qa_i`` (CCW from +x, the encoder), the
+  passive one the relative angle ``qb_i = phi_i - qa_i``.
+
+The closure stiffness (``solref``/``solimp`` of the connects), the time step and the
+integrator are the named :class:`MjcfOptions`. Generating the text needs no MuJoCo;
+compiling it (:func:`compile_mechanism`) does, and checks in MuJoCo's own kinematics
+that the keyframe is assembled.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ParameterError, RapmError, SingularityError, WorkspaceError
+from ..kinematics.chain import inverse_kinematics, transmission, wrap_angle
+from ..mechanism import Mechanism
+
+#: How to install the optional MuJoCo dependency.
+INSTALL_HINT = "pip install 'rapm[mujoco]'"
+
+#: MuJoCo integrators by their MJCF names.
+INTEGRATORS = ("Euler", "implicit", "implicitfast", "RK4")
+
+#: Joint friction written into the MJCF: none, or MuJoCo's own damping + frictionloss.
+JOINT_FRICTION = ("none", "native")
+
+#: Largest tip separation [m] accepted at the keyframe (the frames are written from
+#: closed-form kinematics, so this is round-off).
+ASSEMBLY_TOLERANCE = 1e-9
+
+#: Rotational inertia floor [kg m^2] of a body whose given inertia is 0 (MuJoCo needs
+#: moving bodies to have positive inertia); negligible next to the links'.
+MIN_INERTIA = 1e-12
+
+
+class MujocoNotInstalledError(RapmError, ImportError):
+    """The optional dependency ``mujoco`` is not installed."""
+
+    def __init__(self, detail: str = ""):
+        msg = f"MuJoCo is not installed; install the optional extra with: {INSTALL_HINT}"
+        super().__init__(msg + (f" ({detail})" if detail else ""))
+
+
+class MujocoAssemblyError(RapmError, ValueError):
+    """The mechanism cannot be assembled at the configuration asked for."""
+
+
+class MujocoModelError(RapmError, ValueError):
+    """MuJoCo rejected a generated model (a bug, or parameters MuJoCo cannot take)."""
+
+
+def require_mujoco():
+    """Import and return the ``mujoco`` module, or raise :class:`MujocoNotInstalledError`."""
+    try:
+        import mujoco
+    except ImportError as exc:
+        raise MujocoNotInstalledError(str(exc)) from None
+    return mujoco
+
+
+@dataclass(frozen=True)
+class MjcfOptions:
+    """Simulation options written into the MJCF.
+
+    ``timestep`` [s]: MuJoCo's step (default 0.2 ms, ten per 2 ms controller sample,
+    as the rigid plant's RK4). ``integrator``: one of :data:`INTEGRATORS`; the default
+    ``implicitfast`` treats joint damping implicitly (the plant's friction is
+    linearised into it, see :mod:`rapm.mujoco.plant`).
+
+    Closure stiffness, the connects' ``solref = (closure_timeconst, closure_dampratio)``
+    and ``solimp = closure_solimp``: ``closure_timeconst = None`` (default) is
+    ``2 * timestep``, the stiffest MuJoCo accepts (it clamps smaller values), and the
+    default ``solimp`` (0.9999, 0.9999, 0.001, 0.5, 2) makes the constraint nearly
+    hard; MuJoCo's own defaults (0.02, 1) and (0.9, 0.95, 0.001, 0.5, 2) give a
+    compliant loop that internal (antagonistic) torques visibly stretch.
+
+    ``solver_iterations``/``solver_tolerance``: MuJoCo's Newton solver (with equality
+    constraints only, it converges in a step or two).
+    """
+
+    timestep: float = 2e-4
+    integrator: str = "RK4"
+    closure_timeconst: float | None = None
+    closure_dampratio: float = 1.0
+    closure_solimp: tuple[float, ...] = (0.9999, 0.9999, 0.001, 0.5, 2.0)
+    solver_iterations: int = 100
+    solver_tolerance: float = 1e-12
+    gravity: tuple[float, float, float] = field(default=(0.0, 0.0, -9.81))
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.timestep) and self.timestep > 0):
+            raise ParameterError("timestep", self.timestep, "must be a finite number > 0 [s]")
+        if self.integrator not in INTEGRATORS:
+            raise ParameterError("integrator", self.integrator, f"must be one of {INTEGRATORS}")
+        tc = self.timeconst
+        if not (math.isfinite(tc) and tc >= 2 * self.timestep * (1 - 1e-12)):
+            raise ParameterError(
+                "closure_timeconst",
+                self.closure_timeconst,
+                f"must be >= 2 * timestep = {2 * self.timestep:g} s (MuJoCo would silently "
+                "clamp a smaller time constant)",
+            )
+        if not (math.isfinite(self.closure_dampratio) and self.closure_dampratio > 0):
+            raise ParameterError("closure_dampratio", self.closure_dampratio, "must be > 0")
+        si = tuple(float(v) for v in self.closure_solimp)
+        if len(si) != 5 or not (0 < si[0] < 1 and 0 < si[1] < 1 and si[2] > 0):
+            raise ParameterError(
+                "closure_solimp",
+                self.closure_solimp,
+                "must be (dmin, dmax, width, midpoint, power) with 0 < dmin, dmax < 1, width > 0",
+            )
+        object.__setattr__(self, "closure_solimp", si)
+        if int(self.solver_iterations) < 1:
+            raise ParameterError("solver_iterations", self.solver_iterations, "must be >= 1")
+
+    @property
+    def timeconst(self) -> float:
+        """The closure's ``solref[0]`` [s] actually written."""
+        tc = self.closure_timeconst
+        return 2.0 * self.timestep if tc is None else float(tc)
+
+    def replace(self, **changes) -> MjcfOptions:
+        values = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        values.update(changes)
+        return MjcfOptions(**values)
+
+
+#: MuJoCo's own default closure (compliant): solref (0.02, 1), solimp (0.9, 0.95, ...).
+MUJOCO_DEFAULT_CLOSURE = {
+    "closure_timeconst": 0.02,
+    "closure_dampratio": 1.0,
+    "closure_solimp": (0.9, 0.95, 0.001, 0.5, 2.0),
+}
+
+
+def _f(v: float) -> str:
+    return repr(float(v))  # shortest text that reads back to the same double
+
+
+def _vec(*vs: float) -> str:
+    return " ".join(_f(v) for v in vs)
+
+
+def assembled_angles(mechanism: Mechanism, qe=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(qe, qa, qb)`` at the keyframe: task point (2,), active angles (n,) and the
+    relative passive angles ``qb = phi - qa`` (n,) [rad].
+
+    Raises :class:`MujocoAssemblyError` if some chain cannot reach ``qe`` or is
+    singular there.
+    """
+    qe = mechanism.home if qe is None else np.asarray(qe, dtype=float)
+    if qe.shape != (2,) or not np.all(np.isfinite(qe)):
+        raise ParameterError("qe", qe, "must be 2 finite numbers [x, y] in metres")
+    where = f"qe = ({qe[0]:.6g}, {qe[1]:.6g}) m"
+    qa, phi, bad = inverse_kinematics(mechanism.P, qe)
+    if bad >= 0:
+        try:
+            mechanism.inverse_kinematics(qe)
+        except WorkspaceError as exc:
+            detail = str(exc)
+        else:  # pragma: no cover - the kernels agree
+            detail = f"chain {bad + 1} cannot reach it"
+        raise MujocoAssemblyError(
+            f"mechanism '{mechanism.name}' cannot be assembled at its keyframe {where}: "
+            f"{detail}; choose a keyframe every chain reaches (the mechanism's home, or --at X Y)"
+        )
+    t = transmission(qa, phi)
+    if np.min(t) < 1e-6:
+        raise MujocoAssemblyError(
+            f"mechanism '{mechanism.name}' cannot be assembled at its keyframe {where}: "
+            + str(
+                SingularityError(f"chain {int(np.argmin(t)) + 1} is singular there (links aligned)")
+            )
+        )
+    qb = np.array([wrap_angle(phi[i] - qa[i]) for i in range(mechanism.n)])
+    return qe, qa, qb
+
+
+def mechanism_to_mjcf(
+    mechanism: Mechanism,
+    options: MjcfOptions | None = None,
+    *,
+    qe=None,
+    joint_friction: str = "none",
+) -> str:
+    """The MJCF text of ``mechanism`` (see the module docstring for its layout).
+
+    ``qe`` (2,) [m]: the assembled configuration the frames and the keyframe are
+    written at (default ``mechanism.home``). ``joint_friction``: ``"none"`` (the
+    MuJoCo plant then applies the model's friction law itself), or ``"native"`` —
+    MuJoCo's joint ``damping`` = the viscous coefficient and ``frictionloss`` = the
+    Coulomb level (no Stribeck term, no tanh smoothing: MuJoCo's dry friction is a soft
+    constraint), so that the exported file has friction in MuJoCo's own viewer.
+    """
+    options = MjcfOptions() if options is None else options
+    if joint_friction not in JOINT_FRICTION:
+        raise ParameterError("joint_friction", joint_friction, f"must be one of {JOINT_FRICTION}")
+    qe, qa, qb = assembled_angles(mechanism, qe)
+    p = mechanism.params
+
+    root = ET.Element("mujoco", model=p.name)
+    root.append(
+        ET.Comment(
+            f" generated by rapm from mechanism '{p.name}' ({p.n} RR chains); "
+            f"source: {p.source or 'n/a'}. Hinge values: active = absolute angle qa_i, "
+            "passive = qb_i = phi_i - qa_i [rad]. "
+        )
+    )
+    ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
+    opt = ET.SubElement(
+        root,
+        "option",
+        timestep=_f(options.timestep),
+        integrator=options.integrator,
+        gravity=_vec(*options.gravity),
+        solver="Newton",
+        iterations=str(int(options.solver_iterations)),
+        tolerance=_f(options.solver_tolerance),
+        jacobian="dense",
+    )
+    ET.SubElement(opt, "flag", contact="disable", autoreset="disable")
+    vis = ET.SubElement(root, "visual")
+    ET.SubElement(vis, "global", azimuth="90", elevation="-89")
+    default = ET.SubElement(root, "default")
+    ET.SubElement(default, "geom", contype="0", conaffinity="0", group="1")
+    ET.SubElement(default, "joint", type="hinge", axis="0 0 1")
+    ET.SubElement(default, "site", size="0.006", rgba="1 0.3 0.1 1")
+
+    world = ET.SubElement(root, "worldbody")
+    ET.SubElement(world, "light", pos=_vec(qe[0], qe[1], 2.0), dir="0 0 -1", directional="true")
+    ET.SubElement(
+        world,
+        "geom",
+        name="floor",
+        type="plane",
+        pos=_vec(qe[0], qe[1], -0.03),
+        size="1 1 0.01",
+        rgba="0.85 0.85 0.85 1",
+    )
+    for i, c in enumerate(p.chains, start=1):
+        k = i - 1
+        ET.SubElement(
+            world,
+            "geom",
+            name=f"base{i}",
+            type="cylinder",
+            pos=_vec(c.base[0], c.base[1], -0.015),
+            size="0.02 0.015",
+            rgba="0.3 0.3 0.3 1",
+        )
+        a = ET.SubElement(
+            world,
+            "body",
+            name=f"chain{i}_active",
+            pos=_vec(c.base[0], c.base[1], 0.0),
+            euler=_vec(0.0, 0.0, qa[k]),
+        )
+        ja = {"name": f"chain{i}_active", "ref": _f(qa[k]), "armature": _f(c.rotor_inertia)}
+        if joint_friction == "native":
+            ja["damping"] = _f(c.viscous_friction)
+            ja["frictionloss"] = _f(c.coulomb_friction)
+        ET.SubElement(a, "joint", **ja)
+        i1 = max(c.active_inertia, MIN_INERTIA)
+        ET.SubElement(
+            a,
+            "inertial",
+            pos=_vec(c.active_com, 0, 0),
+            mass=_f(c.active_mass),
+            diaginertia=_vec(i1, i1, i1),
+        )
+        ET.SubElement(
+            a,
+            "geom",
+            type="capsule",
+            fromto=_vec(0, 0, 0, c.active_length, 0, 0),
+            size="0.008",
+            rgba="0.2 0.45 0.8 1",
+        )
+        b = ET.SubElement(
+            a,
+            "body",
+            name=f"chain{i}_passive",
+            pos=_vec(c.active_length, 0, 0),
+            euler=_vec(0.0, 0.0, qb[k]),
+        )
+        ET.SubElement(b, "joint", name=f"chain{i}_passive", ref=_f(qb[k]))
+        i2 = max(c.passive_inertia, MIN_INERTIA)
+        ET.SubElement(
+            b,
+            "inertial",
+            pos=_vec(c.passive_com, 0, 0),
+            mass=_f(c.passive_mass),
+            diaginertia=_vec(i2, i2, i2),
+        )
+        ET.SubElement(
+            b,
+            "geom",
+            type="capsule",
+            fromto=_vec(0, 0, 0.01, c.passive_length, 0, 0.01),
+            size="0.006",
+            rgba="0.3 0.7 0.4 1",
+        )
+        ET.SubElement(b, "site", name=f"chain{i}_tip", pos=_vec(c.passive_length, 0, 0))
+        if i == 1:
+            e = ET.SubElement(b, "body", name="effector", pos=_vec(c.passive_length, 0, 0))
+            if p.end_effector_mass > 0:
+                ET.SubElement(
+                    e,
+                    "inertial",
+                    pos="0 0 0",
+                    mass=_f(p.end_effector_mass),
+                    diaginertia=_vec(MIN_INERTIA, MIN_INERTIA, MIN_INERTIA),
+                )
+            ET.SubElement(
+                e, "geom", type="sphere", pos="0 0 0.02", size="0.012", rgba="0.9 0.2 0.2 1"
+            )
+            ET.SubElement(e, "site", name="effector", pos="0 0 0", size="0.004")
+
+    eq = ET.SubElement(root, "equality")
+    solref = _vec(options.timeconst, options.closure_dampratio)
+    solimp = _vec(*options.closure_solimp)
+    for i in range(2, p.n + 1):
+        ET.SubElement(
+            eq,
+            "connect",
+            name=f"closure{i}",
+            site1="chain1_tip",
+            site2=f"chain{i}_tip",
+            solref=solref,
+            solimp=solimp,
+        )
+    act = ET.SubElement(root, "actuator")
+    for i in range(1, p.n + 1):
+        ET.SubElement(act, "motor", name=f"motor{i}", joint=f"chain{i}_active", gear="1")
+    key = ET.SubElement(root, "keyframe")
+    qpos = np.ravel(np.column_stack([qa, qb]))
+    ET.SubElement(key, "key", name="assembled", qpos=_vec(*qpos))
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def compile_mjcf(xml: str):
+    """Compile MJCF text to an ``mujoco.MjModel`` (errors become :class:`MujocoModelError`)."""
+    mujoco = require_mujoco()
+    try:
+        return mujoco.MjModel.from_xml_string(xml)
+    except ValueError as exc:
+        raise MujocoModelError(f"MuJoCo rejected the generated model: {exc}") from None
+
+
+def tip_sites(model, n: int) -> np.ndarray:
+    """Site ids (n,) of the chains' tips ``chain{i}_tip``."""
+    mujoco = require_mujoco()
+    return np.array(
+        [
+            mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"chain{i}_tip")
+            for i in range(1, n + 1)
+        ]
+    )
+
+
+def tip_separation(site_xpos: np.ndarray, sites: np.ndarray) -> float:
+    """Largest distance [m] between any two of the given sites."""
+    x = site_xpos[sites]
+    d = x[:, None, :] - x[None, :, :]
+    return float(np.sqrt(np.max(np.sum(d * d, axis=-1))))
+
+
+def check_assembled(model, n: int, name: str = "mechanism", key: str = "assembled") -> float:
+    """Put ``model`` at its keyframe ``key``, and return the largest tip separation [m];
+    raise :class:`MujocoAssemblyError` if it exceeds :data:`ASSEMBLY_TOLERANCE` (an open
+    loop)."""
+    mujoco = require_mujoco()
+    data = mujoco.MjData(model)
+    kid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, key)
+    if kid < 0:
+        raise MujocoAssemblyError(f"{name}: the model has no keyframe '{key}'")
+    mujoco.mj_resetDataKeyframe(model, data, kid)
+    mujoco.mj_kinematics(model, data)
+    r = tip_separation(data.site_xpos, tip_sites(model, n))
+    if not r <= ASSEMBLY_TOLERANCE:
+        raise MujocoAssemblyError(
+            f"{name}: the loops are open at keyframe '{key}' (chain tips {r:.3g} m apart, "
+            f"more than {ASSEMBLY_TOLERANCE:g} m)"
+        )
+    return r
+
+
+def compile_mechanism(
+    mechanism: Mechanism,
+    options: MjcfOptions | None = None,
+    *,
+    qe=None,
+    joint_friction: str = "none",
+):
+    """``(model, xml)``: the compiled ``mujoco.MjModel`` of ``mechanism`` and its MJCF
+    text, checked to be assembled at its keyframe."""
+    require_mujoco()
+    xml = mechanism_to_mjcf(mechanism, options, qe=qe, joint_friction=joint_friction)
+    model = compile_mjcf(xml)
+    check_assembled(model, mechanism.n, f"mechanism '{mechanism.name}'")
+    return model, xml
