@@ -15,7 +15,8 @@ $(BIN)/.installed: pyproject.toml
 	touch $@
 
 run: $(BIN)/.installed
-	$(BIN)/rapm model shang2009
+	$(BIN)/rapm reproduce --scenario ideal --out $(OUT)/ideal
+	$(BIN)/rapm reproduce --scenario realistic --seeds 20 --out $(OUT)/realistic
 
 test: $(BIN)/.installed
 	$(BIN)/ruff check src tests
