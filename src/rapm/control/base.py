@@ -44,7 +44,12 @@ class Controller(Protocol):
 def Gains(value, name: str, size: int = 2) -> np.ndarray:
     """A gain as a (size, size) matrix from a scalar (``k I``), a diagonal list, or a
     full symmetric positive-semidefinite matrix."""
-    a = np.asarray(value, dtype=float)
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            name, value, f"must be a number, {size} numbers (a diagonal) or a {size}x{size} matrix"
+        ) from None
     if a.ndim == 0:
         a = float(a) * np.eye(size)
     elif a.shape == (size,):
@@ -56,6 +61,18 @@ def Gains(value, name: str, size: int = 2) -> np.ndarray:
     if not np.allclose(a, a.T) or np.min(np.linalg.eigvalsh(0.5 * (a + a.T))) < 0:
         raise ParameterError(name, value, "must be symmetric positive semi-definite")
     return np.ascontiguousarray(a)
+
+
+def check_number(name: str, value, minimum: float = 0.0, strict: bool = False) -> float:
+    """``value`` as a float, or a :class:`ParameterError` naming ``name``."""
+    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
+    if ok:
+        v = float(value)
+        ok = math.isfinite(v) and (v > minimum if strict else v >= minimum)
+    if not ok:
+        rel = ">" if strict else ">="
+        raise ParameterError(name, value, f"must be a finite number {rel} {minimum:g}")
+    return v
 
 
 def check_sample_time(sample_time) -> float:

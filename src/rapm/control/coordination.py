@@ -68,6 +68,15 @@ def map_to_task(S, v, use_pinv):
 
 
 @kernel
+def _mv(A, x):
+    """``A x`` (2,) for a 2x2 ``A`` (written out: ``@`` inside a kernel calls BLAS)."""
+    out = np.empty(2)
+    out[0] = A[0, 0] * x[0] + A[0, 1] * x[1]
+    out[1] = A[1, 0] * x[0] + A[1, 1] * x[1]
+    return out
+
+
+@kernel
 def neighbour_differences(e):
     """``eps_i = e_i - e_{i+1}`` (cyclic) (n,), eq. (6)."""
     n = e.shape[0]
@@ -123,12 +132,12 @@ def coordination_torque(
     integ = integ + dt * eps_e
     e_t = qed - qe
     de_t = dqed - dqe
-    e_cc = e_t + R @ integ
-    de_cc = de_t + R @ eps_e
-    s = de_cc + Pg @ e_cc
-    dqer = dqed + R @ eps_e + Pg @ e_cc
-    ddqer = ddqed + R @ deps_e + Pg @ de_cc
-    tau_e = Me @ ddqer + Ce @ dqer + Kd @ s
+    e_cc = e_t + _mv(R, integ)
+    de_cc = de_t + _mv(R, eps_e)
+    s = de_cc + _mv(Pg, e_cc)
+    dqer = dqed + _mv(R, eps_e) + _mv(Pg, e_cc)
+    ddqer = ddqed + _mv(R, deps_e) + _mv(Pg, de_cc)
+    tau_e = _mv(Me, ddqer) + _mv(Ce, dqer) + _mv(Kd, s)
     if fric_mode == 0:
         f = friction(P, dqa, 0.0)
     elif fric_mode == 1:

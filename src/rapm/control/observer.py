@@ -24,6 +24,7 @@ from ..errors import ParameterError, WorkspaceError
 from ..kinematics.chain import inverse_kinematics, wrap_angle
 from ..kinematics.parallel import forward_kinematics, jacobian_from_angles, solve_normal_2
 from ..mechanism import Mechanism
+from .base import check_number, check_sample_time
 
 VELOCITY_ESTIMATORS = ("backward_difference", "filtered")
 
@@ -58,10 +59,9 @@ class EncoderObserver:
     ):
         if velocity not in VELOCITY_ESTIMATORS:
             raise ParameterError("velocity", velocity, f"must be one of {VELOCITY_ESTIMATORS}")
-        if not (math.isfinite(cutoff_hz) and cutoff_hz > 0):
-            raise ParameterError("cutoff_hz", cutoff_hz, "must be a finite number > 0 [Hz]")
+        cutoff_hz = check_number("cutoff_hz", cutoff_hz, strict=True)
         self.model = model
-        self.dt = float(sample_time)
+        self.dt = check_sample_time(sample_time)
         self.velocity = velocity
         self.cutoff_hz = float(cutoff_hz)
         self.alpha = (

@@ -17,7 +17,7 @@ from ..dynamics.friction import friction
 from ..errors import ParameterError
 from ..kinematics.chain import wrap_angle
 from .apd import FRICTION_VELOCITY
-from .base import EncoderController
+from .base import EncoderController, check_number
 from .observer import EncoderObserver
 
 
@@ -53,9 +53,8 @@ class JointPD(EncoderController):
         super().__init__(
             model, trajectory, sample_time, EncoderObserver(model, sample_time, velocity, cutoff_hz)
         )
-        for name, v in (("Kp", Kp), ("Kd", Kd)):
-            if not (np.isfinite(v) and v >= 0):
-                raise ParameterError(name, v, "must be a finite number >= 0 (one gain per joint)")
+        Kp = check_number("Kp", Kp)
+        Kd = check_number("Kd", Kd)
         if friction_velocity not in FRICTION_VELOCITY:
             raise ParameterError(
                 "friction_velocity", friction_velocity, f"must be one of {FRICTION_VELOCITY}"

@@ -71,12 +71,12 @@ def simulate(
             if "inconsistency" in sig:
                 inc[k] = sig["inconsistency"]
                 qe_hat[k] = sig["qe_hat"]
-            tau[k] = u
-            last = k
-            err = float(np.hypot(*(qe_d[k] - qe[k])))
             if not np.all(np.isfinite(u)):
                 stable, failure = False, f"non-finite torque at t = {t[k]:.4f} s"
                 break
+            tau[k] = u
+            last = k
+            err = float(np.hypot(*(qe_d[k] - qe[k])))
             if err > max_task_error:
                 stable = False
                 failure = (
