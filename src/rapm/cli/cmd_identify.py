@@ -1,0 +1,226 @@
+"""``rapm identify``: joint friction (and inertial base parameters) from a log, or from
+an excitation run on a simulated plant with known friction."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..errors import ParameterError
+from ..mechanism import Mechanism, load_mechanism
+from ..model.loading import dumps, preset_names
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "identify",
+        help="identify joint friction (optionally inertia) from a log or a simulated plant",
+        description="With --log: read a CSV (header t,qa1..qan,tau1..taun; s, rad, N m) or "
+        "NPZ log, identify each active joint's Coulomb and viscous friction by least squares "
+        "on the task-space balance of eq. (1), and write identified.json, identified.toml "
+        "(the mechanism with the identified friction, usable as the controllers' model) and "
+        "torques.png into DIR. With --plant: run the documented sum-of-sines excitation under "
+        "APD on a simulated plant whose friction is drawn by --scenario, identify from its "
+        "log, and also write excitation_log.csv and report.json (estimates against the "
+        "truth, and coordination-controller tracking with the nominal and identified model).",
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--log", metavar="FILE", help="CSV or NPZ log to identify from")
+    src.add_argument("--plant", choices=("rigid", "mujoco"), help="simulate an excitation run")
+    p.add_argument(
+        "--mechanism",
+        default=None,
+        help=f"{preset_names()} or a TOML path (required with --log; "
+        "shang2009 with --plant): the nominal model",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "--inertial", action="store_true", help="also identify the inertial base parameters"
+    )
+    p.add_argument(
+        "--filter",
+        default="butterworth",
+        choices=("butterworth", "savgol"),
+        help="differentiator (default: zero-phase Butterworth)",
+    )
+    p.add_argument("--cutoff", type=float, default=10.0, help="Butterworth cut-off [Hz] (10)")
+    p.add_argument("--window", type=float, default=0.1, help="Savitzky-Golay window [s] (0.1)")
+    p.add_argument(
+        "--deadband",
+        type=float,
+        default=0.05,
+        help="drop samples with some |dqa_i| below this [rad/s] (0.05)",
+    )
+    p.add_argument(
+        "--no-parallel-filter",
+        action="store_true",
+        help="do not low-pass the torques and the regressor",
+    )
+    p.add_argument(
+        "--torque-timing",
+        default=None,
+        choices=("sampled", "zoh"),
+        help="'sampled': tau[k] is the torque at t[k] (default with --log); 'zoh': the "
+        "command held from t[k] to t[k+1] (always used with --plant)",
+    )
+    p.add_argument(
+        "--dt-tolerance",
+        type=float,
+        default=0.01,
+        help="refuse sample intervals off the median by more than this (0.01)",
+    )
+    p.add_argument(
+        "--scenario",
+        default="friction",
+        help="plant mismatch for --plant (rapm.simulation.scenario; default: friction)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the scenario's draws (0)")
+    p.add_argument(
+        "--torque-noise",
+        type=float,
+        default=0.0,
+        help="--plant: Gaussian noise added to the logged torques [N m] (0)",
+    )
+    p.add_argument(
+        "--no-compare", action="store_true", help="--plant: skip the tracking comparison"
+    )
+    p.set_defaults(func=run)
+
+
+def _differentiator(args):
+    from ..identify import Differentiator
+
+    return Differentiator(method=args.filter, cutoff_hz=args.cutoff, window_s=args.window)
+
+
+def _write_outputs(out: Path, mech: Mechanism, result, source: str) -> Mechanism:
+    from ..identify import IdentificationError, apply_friction
+    from ..plots.identification import fig_torques
+
+    out.mkdir(parents=True, exist_ok=True)
+    doc = result.to_dict()
+    doc["mechanism"] = mech.name
+    doc["source"] = source
+    try:
+        params = apply_friction(mech.params, result)
+        if result.base is not None:
+            doc["inertial_base"]["written_to_toml"] = True
+    except IdentificationError as exc:
+        if result.base is None:
+            raise
+        # the friction is still good; the inertia cannot be realised physically
+        params = apply_friction(mech.params, result, inertia=False)
+        doc["inertial_base"]["written_to_toml"] = False
+        doc["inertial_base"]["why_not"] = str(exc)
+        print(f"note: identified.toml keeps the nominal inertia: {exc}")
+    (out / "identified.json").write_text(json.dumps(doc, indent=2) + "\n")
+    params = params.replace(
+        name=f"{mech.name}-identified",
+        source=f"{mech.params.source}; friction identified by rapm identify from {source}",
+    )
+    header = (
+        f"Mechanism '{mech.name}' with friction identified from {source}\n"
+        f"by rapm identify ({result.differentiator}).\n"
+        f"condition number {result.condition_number:.4g}, residual RMS "
+        f"{result.residual_rms:.4g} N m"
+    )
+    (out / "identified.toml").write_text(dumps(params, header=header))
+    fig_torques(result, out / "torques.png", title=f"{mech.name}: {source}")
+    return Mechanism(params)
+
+
+def _print_table(result, truth=None) -> None:
+    print(f"{'parameter':<46} {'estimate':>11} {'stderr':>10}" + ("  truth" if truth else ""))
+    for k, name in enumerate(result.names):
+        line = f"{name:<46} {result.values[k]:11.5g} {result.stderr[k]:10.3g}"
+        if truth is not None and name in truth:
+            line += f"  {truth[name]:.5g}"
+        print(line)
+    print(
+        f"condition number {result.condition_number:.4g} (column-normalised "
+        f"{result.condition_number_scaled:.4g}); residual RMS {result.residual_rms:.4g} N m; "
+        f"{result.samples_used} of {result.samples_total} samples used"
+    )
+
+
+def run(args) -> int:
+    from ..identify import identify_log, read_log
+
+    if args.cutoff <= 0 or args.window <= 0 or args.deadband < 0:
+        raise ParameterError(
+            "--cutoff/--window/--deadband",
+            (args.cutoff, args.window, args.deadband),
+            "must be > 0 (deadband >= 0)",
+        )
+    out = Path(args.out)
+    d = _differentiator(args)
+    if args.log is not None:
+        if args.mechanism is None:
+            raise ParameterError("--mechanism", None, "is required with --log")
+        mech = load_mechanism(args.mechanism)
+        log = read_log(args.log, n=mech.n, dt_tolerance=args.dt_tolerance)
+        result = identify_log(
+            mech,
+            log,
+            differentiator=d,
+            inertial=args.inertial,
+            deadband=args.deadband,
+            parallel=not args.no_parallel_filter,
+            torque_timing=args.torque_timing or "sampled",
+        )
+        _write_outputs(out, mech, result, str(args.log))
+        _print_table(result)
+        print(f"wrote {out / 'identified.json'}, {out / 'identified.toml'}, {out / 'torques.png'}")
+        return 0
+
+    from ..identify.closed_loop import run_plant_experiment
+    from ..identify.logs import write_log
+    from ..simulation.scenario import from_spec
+
+    mech = load_mechanism(args.mechanism or "shang2009")
+    scenario = from_spec(args.scenario)
+    exp = run_plant_experiment(
+        mech,
+        args.plant,
+        scenario,
+        args.seed,
+        torque_noise=args.torque_noise,
+        inertial=args.inertial,
+        differentiator=d,
+        compare_tracking=not args.no_compare,
+        deadband=args.deadband,
+        torque_timing=args.torque_timing or "zoh",
+    )
+    src = f"{args.plant} plant, scenario {scenario.name}, seed {args.seed}"
+    _write_outputs(out, mech, exp.result, src)
+    write_log(out / "excitation_log.csv", exp.log.t, exp.log.qa, exp.log.tau)
+    report = {
+        "plant": args.plant,
+        "scenario": scenario.settings(),
+        "seed": args.seed,
+        "torque_noise_Nm": args.torque_noise,
+        "excitation": exp.excitation.settings(),
+        "estimates_vs_truth": exp.comparison(),
+        "tracking_paper_circle_coordination_pinv": exp.tracking,
+    }
+    (out / "report.json").write_text(json.dumps(report, indent=2, default=float) + "\n")
+    n = mech.n
+    truth = {f"coulomb{i + 1}": exp.truth_coulomb[i] for i in range(n)}
+    truth |= {f"viscous{i + 1}": exp.truth_viscous[i] for i in range(n)}
+    _print_table(exp.result, truth)
+    c = exp.comparison()
+    print(f"largest friction error {c['max_abs_error_percent']:.2f} % of the true value")
+    if exp.tracking:
+        for k, v in exp.tracking.items():
+            print(
+                f"coordination (S+) on the paper's circle, {k} model, t >= "
+                f"{v['window_start_s']:g} s: RMS task error "
+                f"{v['rms_task_error_m'] * 1e6:.2f} um, RMS joint errors "
+                + ", ".join(f"{e * 1e3:.4f}" for e in v["rms_tracking_error_rad"])
+                + " mrad"
+            )
+    print(
+        f"wrote {out}/identified.json, identified.toml, torques.png, excitation_log.csv, "
+        "report.json"
+    )
+    return 0

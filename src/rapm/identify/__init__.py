@@ -1,0 +1,47 @@
+"""Identification of joint friction (and inertial base parameters) from logs.
+
+See ``docs/identification.md``. Main entry points: :func:`identify_log` (a
+``(t, qa, tau)`` log in, an :class:`Identification` out), :func:`estimate` (the
+least-squares core on a known task motion), :func:`read_log`, the excitation
+:class:`SumOfSines` and :func:`find_base_parameters`.
+"""
+
+from .differentiate import Differentiator
+from .excitation import SumOfSines, check_excitation, default_excitation, synthetic_log
+from .friction import Identification, estimate, identify_log, task_motion
+from .inertial import (
+    BaseParameters,
+    IdentificationError,
+    apply_inertial,
+    find_base_parameters,
+    nominal_inertial,
+)
+from .logs import Log, LogError, read_log, validate_log, write_log
+from .regressor import friction_names, inertial_names, regressor_rows
+from .results import apply_friction
+
+__all__ = [
+    "BaseParameters",
+    "Differentiator",
+    "Identification",
+    "IdentificationError",
+    "Log",
+    "LogError",
+    "SumOfSines",
+    "apply_friction",
+    "apply_inertial",
+    "check_excitation",
+    "default_excitation",
+    "estimate",
+    "find_base_parameters",
+    "friction_names",
+    "identify_log",
+    "inertial_names",
+    "nominal_inertial",
+    "read_log",
+    "regressor_rows",
+    "synthetic_log",
+    "task_motion",
+    "validate_log",
+    "write_log",
+]
