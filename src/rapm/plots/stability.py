@@ -26,7 +26,7 @@ def stability_figure(sm, path, title: str = "") -> None:
                     ax.text(
                         j,
                         i,
-                        f"{1e3 * sm.rms_error[mp][i, j]:.2f}",
+                        f"{1e6 * sm.rms_error[mp][i, j]:.1f}",
                         ha="center",
                         va="center",
                         color="white",
@@ -36,7 +36,10 @@ def stability_figure(sm, path, title: str = "") -> None:
         ax.set_yticks(range(len(sm.R)), [f"{r:g}" for r in sm.R])
         ax.set_xlabel("sample time T_s (ms)")
         ax.set_ylabel("coupling gain R")
-        ax.set_title(f"ε_e = {'Sᵀ' if mp == 'transpose' else 'S⁺'} ε_a  (✕ = unstable)", fontsize=9)
+        ax.set_title(
+            f"ε_e = {'Sᵀ' if mp == 'transpose' else 'S⁺'} ε_a: RMS e_a in µrad, ✕ = unstable",
+            fontsize=9,
+        )
         if vals.size:
             fig.colorbar(im, ax=ax, label="RMS e_a after transient (rad)")
     fig.suptitle(title, fontsize=9)
