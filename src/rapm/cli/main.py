@@ -22,6 +22,8 @@ COMMANDS = (
     "simulate",
     "stability",
     "export_mjcf",
+    "identify",
+    "bench",
 )
 
 

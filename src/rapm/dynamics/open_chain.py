@@ -39,22 +39,32 @@ def chain_inertia_constants(P, i):
 
 
 @kernel
-def open_chain_absolute(P, i, qa_i, phi_i, dqa_i, dphi_i):
-    """``(M, C)`` (2, 2) of open chain ``i`` in absolute angles ``(qa, phi)``."""
+def open_chain_absolute_terms(P, i, qa_i, phi_i, dqa_i, dphi_i):
+    """The entries ``(M00, M01, M10, M11, C00, C01, C10, C11)`` of
+    :func:`open_chain_absolute` as scalars (no arrays: for the inner loops)."""
     J1, J2, h = chain_inertia_constants(P, i)
     d = phi_i - qa_i
     hc = h * math.cos(d)
     hs = h * math.sin(d)
+    return J1, hc, hc, J2, 0.0, -hs * dphi_i, hs * dqa_i, 0.0
+
+
+@kernel
+def open_chain_absolute(P, i, qa_i, phi_i, dqa_i, dphi_i):
+    """``(M, C)`` (2, 2) of open chain ``i`` in absolute angles ``(qa, phi)``."""
+    m00, m01, m10, m11, c00, c01, c10, c11 = open_chain_absolute_terms(
+        P, i, qa_i, phi_i, dqa_i, dphi_i
+    )
     M = np.empty((2, 2))
-    M[0, 0] = J1
-    M[0, 1] = hc
-    M[1, 0] = hc
-    M[1, 1] = J2
+    M[0, 0] = m00
+    M[0, 1] = m01
+    M[1, 0] = m10
+    M[1, 1] = m11
     C = np.empty((2, 2))
-    C[0, 0] = 0.0
-    C[0, 1] = -hs * dphi_i
-    C[1, 0] = hs * dqa_i
-    C[1, 1] = 0.0
+    C[0, 0] = c00
+    C[0, 1] = c01
+    C[1, 0] = c10
+    C[1, 1] = c11
     return M, C
 
 

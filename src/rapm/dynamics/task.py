@@ -25,7 +25,7 @@ from .._jit import kernel
 from ..kinematics.chain import SINGULAR_SIN, inverse_kinematics
 from ..model.layout import L1, L2
 from .friction import friction as _friction
-from .open_chain import open_chain_absolute, open_chain_relative
+from .open_chain import open_chain_absolute_terms, open_chain_relative
 
 
 @kernel
@@ -61,12 +61,66 @@ def _inv(J):
 
 
 @kernel
+def _accumulate_terms(
+    Me, Ce, m00, m01, m10, m11, c00, c01, c10, c11, g00, g01, g10, g11, j00, j01, j10, j11
+):
+    """``Me += G^T M G``, ``Ce += G^T (M Gd + C G)`` with ``Gd = -G Jd G``, on the
+    entries of the 2x2 ``M, C, G, Jd`` as scalars (no temporary arrays: this runs 4 x
+    per RK4 step and chain); every product and sum is the one of :func:`_mm` /
+    :func:`_mtm`, in the same order."""
+    # T = G Jd
+    t00 = g00 * j00 + g01 * j10
+    t01 = g00 * j01 + g01 * j11
+    t10 = g10 * j00 + g11 * j10
+    t11 = g10 * j01 + g11 * j11
+    # Gd = -(T G)
+    d00 = -(t00 * g00 + t01 * g10)
+    d01 = -(t00 * g01 + t01 * g11)
+    d10 = -(t10 * g00 + t11 * g10)
+    d11 = -(t10 * g01 + t11 * g11)
+    # A = M G
+    a00 = m00 * g00 + m01 * g10
+    a01 = m00 * g01 + m01 * g11
+    a10 = m10 * g00 + m11 * g10
+    a11 = m10 * g01 + m11 * g11
+    Me[0, 0] += g00 * a00 + g10 * a10
+    Me[0, 1] += g00 * a01 + g10 * a11
+    Me[1, 0] += g01 * a00 + g11 * a10
+    Me[1, 1] += g01 * a01 + g11 * a11
+    # B = M Gd + C G
+    b00 = (m00 * d00 + m01 * d10) + (c00 * g00 + c01 * g10)
+    b01 = (m00 * d01 + m01 * d11) + (c00 * g01 + c01 * g11)
+    b10 = (m10 * d00 + m11 * d10) + (c10 * g00 + c11 * g10)
+    b11 = (m10 * d01 + m11 * d11) + (c10 * g01 + c11 * g11)
+    Ce[0, 0] += g00 * b00 + g10 * b10
+    Ce[0, 1] += g00 * b01 + g10 * b11
+    Ce[1, 0] += g01 * b00 + g11 * b10
+    Ce[1, 1] += g01 * b01 + g11 * b11
+
+
+@kernel
 def _accumulate(Me, Ce, M, C, G, Jd):
     """``Me += G^T M G``, ``Ce += G^T (M Gd + C G)`` with ``Gd = -G Jd G``."""
-    Gd = _mm(_mm(G, Jd), G)
-    Gd *= -1.0
-    Me += _mtm(G, _mm(M, G))
-    Ce += _mtm(G, _mm(M, Gd) + _mm(C, G))
+    _accumulate_terms(
+        Me,
+        Ce,
+        M[0, 0],
+        M[0, 1],
+        M[1, 0],
+        M[1, 1],
+        C[0, 0],
+        C[0, 1],
+        C[1, 0],
+        C[1, 1],
+        G[0, 0],
+        G[0, 1],
+        G[1, 0],
+        G[1, 1],
+        Jd[0, 0],
+        Jd[0, 1],
+        Jd[1, 0],
+        Jd[1, 1],
+    )
 
 
 @kernel
@@ -94,8 +148,6 @@ def task_model(P, me, qe, dqe):
     singular = -1
     if bad >= 0:
         return Me, Ce, S, Sd, qa, phi, dqa, bad, singular
-    J = np.empty((2, 2))
-    Jd = np.empty((2, 2))
     for i in range(n):
         l1 = P[i, L1]
         l2 = P[i, L2]
@@ -105,25 +157,47 @@ def task_model(P, me, qe, dqe):
         sp = math.sin(phi[i])
         if abs(math.sin(phi[i] - qa[i])) < SINGULAR_SIN and singular < 0:
             singular = i
-        J[0, 0] = -l1 * sa
-        J[0, 1] = -l2 * sp
-        J[1, 0] = l1 * ca
-        J[1, 1] = l2 * cp
-        G = _inv(J)
-        w_a = G[0, 0] * dqe[0] + G[0, 1] * dqe[1]
-        w_p = G[1, 0] * dqe[0] + G[1, 1] * dqe[1]
-        Jd[0, 0] = -l1 * ca * w_a
-        Jd[0, 1] = -l2 * cp * w_p
-        Jd[1, 0] = -l1 * sa * w_a
-        Jd[1, 1] = -l2 * sp * w_p
-        M, C = open_chain_absolute(P, i, qa[i], phi[i], w_a, w_p)
-        _accumulate(Me, Ce, M, C, G, Jd)
-        S[i, 0] = G[0, 0]
-        S[i, 1] = G[0, 1]
+        # J = [[-l1 sa, -l2 sp], [l1 ca, l2 cp]], G = J^{-1} (as _inv), Jd = dJ/dt
+        j00 = -l1 * sa
+        j01 = -l2 * sp
+        j10 = l1 * ca
+        j11 = l2 * cp
+        det = j00 * j11 - j01 * j10
+        g00 = j11 / det
+        g01 = -j01 / det
+        g10 = -j10 / det
+        g11 = j00 / det
+        w_a = g00 * dqe[0] + g01 * dqe[1]
+        w_p = g10 * dqe[0] + g11 * dqe[1]
+        m00, m01, m10, m11, c00, c01, c10, c11 = open_chain_absolute_terms(
+            P, i, qa[i], phi[i], w_a, w_p
+        )
+        _accumulate_terms(
+            Me,
+            Ce,
+            m00,
+            m01,
+            m10,
+            m11,
+            c00,
+            c01,
+            c10,
+            c11,
+            g00,
+            g01,
+            g10,
+            g11,
+            -l1 * ca * w_a,
+            -l2 * cp * w_p,
+            -l1 * sa * w_a,
+            -l2 * sp * w_p,
+        )
+        S[i, 0] = g00
+        S[i, 1] = g01
         dqa[i] = w_a
         vx = l1 * w_a * w_a * ca + l2 * w_p * w_p * cp
         vy = l1 * w_a * w_a * sa + l2 * w_p * w_p * sp
-        Sd[i] = G[0, 0] * vx + G[0, 1] * vy
+        Sd[i] = g00 * vx + g01 * vy
     return Me, Ce, S, Sd, qa, phi, dqa, bad, singular
 
 
@@ -186,9 +260,8 @@ def forward_dynamics(P, me, qe, dqe, tau, use_friction, smoothing):
     returns the IK/singularity status ``(bad, singular)`` of :func:`task_model`.
     """
     Me, Ce, S, _, _, _, dqa, bad, singular = task_model(P, me, qe, dqe)
-    ddqe = np.full(2, np.nan)
     if bad >= 0:
-        return ddqe, bad, singular
+        return np.full(2, np.nan), bad, singular
     rhs = np.zeros(2)
     rhs[0] = -(Ce[0, 0] * dqe[0] + Ce[0, 1] * dqe[1])
     rhs[1] = -(Ce[1, 0] * dqe[0] + Ce[1, 1] * dqe[1])

@@ -23,6 +23,11 @@ from ..trajectories import Trajectory, check_trajectory, from_dict, paper_circle
 
 PLANTS = ("rigid", "mujoco")
 
+#: Loop engines: ``"fast"`` the compiled loop (:mod:`rapm.simulation.fast_loop`) where it
+#: applies (rigid plant, known controller and wrappers), else the Python loop;
+#: ``"python"`` always the Python loop (:func:`rapm.simulation.loop.simulate`).
+ENGINES = ("fast", "python")
+
 
 def make_plant(kind: str, true_mechanism: Mechanism, **options):
     """A plant of ``kind`` (``"rigid"`` or ``"mujoco"``) of the true mechanism."""
@@ -51,10 +56,13 @@ class Experiment:
     substeps: int = DEFAULT_SUBSTEPS
     max_task_error: float = DEFAULT_MAX_TASK_ERROR
     model: str | None = None  # the controllers' model file, if not the mechanism itself
+    engine: str = "fast"  # "fast" (compiled loop where it applies) or "python"
 
     def __post_init__(self):
         if self.plant not in PLANTS:
             raise ParameterError("experiment.plant", self.plant, f"must be one of {PLANTS}")
+        if self.engine not in ENGINES:
+            raise ParameterError("experiment.engine", self.engine, f"must be one of {ENGINES}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError("experiment.seed", self.seed, "must be an integer >= 0")
         st = self.sample_time
@@ -93,6 +101,7 @@ class Experiment:
             "plant": self.plant,
             "substeps": self.substeps,
             "max_task_error": self.max_task_error,
+            "engine": self.engine,
         }
 
 
@@ -112,7 +121,16 @@ def build(exp: Experiment, model: Mechanism | None = None):
 def run(exp: Experiment, model: Mechanism | None = None, progress=None) -> RunResult:
     """Run ``exp``; the result's ``settings`` record the whole experiment."""
     nominal, plant, ctl = build(exp, model)
-    r = simulate(
+    loop = simulate
+    if exp.engine == "fast":
+        from ..simulation.fast_loop import Unsupported, simulate_fast, unwrap
+
+        try:
+            unwrap(plant, ctl)
+            loop = simulate_fast
+        except Unsupported:
+            pass
+    r = loop(
         plant,
         ctl,
         exp.trajectory,
@@ -136,6 +154,7 @@ EXPERIMENT_KEYS = (
     "plant",
     "substeps",
     "max_task_error",
+    "engine",
 )
 
 

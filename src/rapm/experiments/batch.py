@@ -1,0 +1,221 @@
+"""Many closed-loop experiments at once, on all cores, returning per-run metrics.
+
+:func:`run_batch` runs a list of :class:`~.run.Experiment` (differing in seed,
+scenario, gains, trajectory...) and returns one metrics dict per run, in input order,
+with the keys of :func:`rapm.simulation.result.metrics` (plus ``"index"``, ``"seed"``
+and, with ``keep_series=True``, ``"result"``: the run's :class:`RunResult`). Without
+``keep_series`` only the metrics outlive a run, so memory stays bounded by the runs in
+flight (one per worker), whatever the batch size.
+
+Where the compiled loop applies (rigid plant, known controller), each run's work is
+one call of :func:`rapm.simulation.fast_loop.run_closed_loop`, which releases the GIL:
+the default ``backend="threads"`` then keeps every core busy with no process start-up,
+no pickling and one copy of the compiled code. ``backend="processes"`` uses a
+:class:`concurrent.futures.ProcessPoolExecutor` instead (for plants that hold the
+GIL, e.g. MuJoCo through the Python loop).
+
+:func:`seeded` makes ``n`` experiments from one with independent seeds drawn by
+``numpy.random.SeedSequence(root).spawn(n)``.
+
+On a cluster the same function runs per run: ``run_one(exp)`` is a plain,
+picklable function of a picklable :class:`Experiment`, e.g. with Dask
+``client.gather(client.map(run_one, experiments))`` or with Ray
+``ray.get([ray.remote(run_one).remote(e) for e in experiments])`` (see
+docs/performance.md; neither is a dependency of rapm).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from dataclasses import replace
+
+import numpy as np
+
+from ..control.factory import make_controller
+from ..errors import ParameterError
+from ..mechanism import Mechanism, load_mechanism
+from ..simulation.fast_loop import Unsupported, simulate_fast
+from ..simulation.result import RunResult, metrics
+from ..simulation.rigid import RigidPlant
+from ..trajectories import check_trajectory
+from .run import Experiment, run
+
+BACKENDS = ("threads", "processes")
+
+
+def seeded(base: Experiment, n: int, root_seed: int = 0) -> list[Experiment]:
+    """``n`` copies of ``base`` with independent seeds from ``SeedSequence(root_seed)``."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise ParameterError("n", n, "must be an integer >= 0")
+    children = np.random.SeedSequence(root_seed).spawn(n)
+    return [replace(base, seed=int(c.generate_state(1, np.uint64)[0] >> 1)) for c in children]
+
+
+class _Setup:
+    """Per-batch cache of what runs share: nominal models, checked trajectories and the
+    controllers (their reference tables); the plant and the wrappers are per run.
+
+    Mirrors :func:`.run.build`; the tests check a batch run equals :func:`.run.run`.
+    """
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._models: dict[str, Mechanism] = {}
+        self._controllers: dict = {}
+
+    def model(self, name: str) -> Mechanism:
+        with self._lock:
+            if name not in self._models:
+                self._models[name] = load_mechanism(name)
+            return self._models[name]
+
+    def controller(self, exp: Experiment, nominal: Mechanism):
+        key = (
+            exp.model or exp.mechanism,
+            exp.trajectory,
+            exp.sample_time,
+            exp.controller,
+            repr(sorted(exp.controller_options.items())),
+        )
+        with self._lock:
+            ctl = self._controllers.get(key)
+        if ctl is None:
+            check_trajectory(nominal, exp.trajectory, exp.sample_time)
+            ctl = make_controller(
+                exp.controller, nominal, exp.trajectory, exp.sample_time, **exp.controller_options
+            )
+            with self._lock:
+                self._controllers[key] = ctl
+        return ctl
+
+    def run(self, exp: Experiment) -> RunResult:
+        if exp.plant != "rigid" or exp.engine != "fast":
+            return run(exp, self.model(exp.model or exp.mechanism))
+        nominal = self.model(exp.model or exp.mechanism)
+        ctl = exp.scenario.wrap_controller(self.controller(exp, nominal))
+        true = exp.scenario.true_mechanism(self.model(exp.mechanism), exp.seed)
+        plant = exp.scenario.wrap_plant(RigidPlant(true, substeps=exp.substeps))
+        try:
+            r = simulate_fast(
+                plant,
+                ctl,
+                exp.trajectory,
+                nominal,
+                exp.sample_time,
+                exp.duration,
+                exp.max_task_error,
+            )
+        except Unsupported:
+            return run(exp, nominal)
+        r.settings = {"experiment": exp.settings(), "controller": r.settings}
+        return r
+
+
+def _summarise(r: RunResult, exp: Experiment, index, keep_series, model_P, after) -> dict:
+    m = {"index": index, "seed": exp.seed, **metrics(r, model_P, after=after)}
+    if keep_series:
+        m["result"] = r
+    return m
+
+
+#: The cache of a worker process (``backend="processes"``, cluster workers).
+_PROCESS_SETUP = _Setup()
+
+
+def run_one(
+    exp: Experiment,
+    index: int = 0,
+    keep_series: bool = False,
+    internal_torque: bool = False,
+    after: float = 0.0,
+    setup: _Setup | None = None,
+) -> dict:
+    """One run's metrics dict (the unit of work of :func:`run_batch`, picklable)."""
+    setup = _PROCESS_SETUP if setup is None else setup
+    r = setup.run(exp)
+    P = setup.model(exp.model or exp.mechanism).P if internal_torque else None
+    return _summarise(r, exp, index, keep_series, P, after)
+
+
+def _run_chunk(exps, start, keep_series, internal_torque, after, setup=None):
+    return [
+        run_one(e, start + j, keep_series, internal_torque, after, setup)
+        for j, e in enumerate(exps)
+    ]
+
+
+def run_batch(
+    experiments: Sequence[Experiment] | Callable[[int], Experiment],
+    n: int | None = None,
+    workers: int | None = None,
+    keep_series: bool = False,
+    internal_torque: bool = False,
+    after: float = 0.0,
+    backend: str = "threads",
+    progress: Callable[[int], object] | None = None,
+) -> list[dict]:
+    """Run every experiment; one metrics dict per run, in input order.
+
+    ``experiments`` is a sequence of :class:`Experiment` or a builder ``i -> Experiment``
+    called for ``i in range(n)``. ``workers`` defaults to all cores
+    (``os.cpu_count()``). ``keep_series`` adds each run's :class:`RunResult` under
+    ``"result"`` (memory grows with the batch); ``internal_torque`` adds
+    ``rms_internal_torque_Nm`` (a Python loop over samples: slower); ``after`` [s] is
+    the metrics window start. ``progress`` is called with the number of runs finished.
+    """
+    if callable(experiments):
+        if n is None:
+            raise ParameterError("n", n, "is required with a builder function")
+        experiments = [experiments(i) for i in range(n)]
+    exps = list(experiments)
+    for e in exps:
+        if not isinstance(e, Experiment):
+            raise ParameterError("experiments", type(e).__name__, "must be Experiment objects")
+    if backend not in BACKENDS:
+        raise ParameterError("backend", backend, f"must be one of {BACKENDS}")
+    workers = (os.cpu_count() or 1) if workers is None else int(workers)
+    if workers < 1:
+        raise ParameterError("workers", workers, "must be >= 1")
+    out: list[dict | None] = [None] * len(exps)
+    setup = _Setup()  # this batch's cache (threads share it)
+    if workers == 1 or len(exps) <= 1:
+        for i, e in enumerate(exps):
+            out[i] = run_one(e, i, keep_series, internal_torque, after, setup)
+            if progress is not None:
+                progress(1)
+        return out  # type: ignore[return-value]
+    if backend == "threads":
+        pool = ThreadPoolExecutor(max_workers=workers)
+        size = 1
+    else:
+        pool = ProcessPoolExecutor(max_workers=workers)
+        size = max(1, min(64, len(exps) // (4 * workers)))
+        setup = None  # each process has its own
+    with pool:
+        # a bounded window of chunks in flight keeps memory flat for huge batches
+        chunks = [(s, exps[s : s + size]) for s in range(0, len(exps), size)]
+        window = 4 * workers
+        pending = {}
+        it = iter(chunks)
+
+        def submit():
+            for s, c in it:
+                f = pool.submit(_run_chunk, c, s, keep_series, internal_torque, after, setup)
+                pending[f] = s
+                if len(pending) >= window:
+                    return
+
+        submit()
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                s = pending.pop(f)
+                res = f.result()
+                out[s : s + len(res)] = res
+                if progress is not None:
+                    progress(len(res))
+            submit()
+    return out  # type: ignore[return-value]

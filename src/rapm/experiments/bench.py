@@ -1,0 +1,362 @@
+"""``rapm bench``: the performance figures of issue #6, measured in one run.
+
+Every figure is a median over repeats after a warm-up (compilation and first-call
+costs excluded), timed with :func:`time.perf_counter`. The record holds the machine
+(platform, cores, CPU model, load average at the start) and the versions, so a number
+is never read without the conditions that produced it.
+
+The unit "paper run" is one closed-loop run of the paper's experiment: the
+coordination controller (map ``S^+``, paper gains R = 30, P = 100, Kd = 210) on the
+paper's circle (1.4 s, T_s = 2 ms, 701 samples, 10 RK4 substeps per sample) on a plant
+drawn from the realistic scenario, through :func:`rapm.experiments.run.run` (setup,
+compiled loop, result) -- the same thing ``rapm reproduce`` runs three times.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from .._jit import JIT_ENABLED, kernel
+from ..control.observer import observe
+from ..dynamics.task import task_model
+from ..mechanism import load_mechanism
+from ..simulation.fast_loop import simulate_fast
+from ..simulation.integrators import rk4_advance
+from ..simulation.scenario import REALISTIC
+from .batch import run_batch, seeded
+from .output import provenance
+from .reproduce import PAPER_CONTROLLERS
+from .run import Experiment, build, run
+
+#: Targets of issue #6: key -> (comparison, value).
+TARGETS = {
+    "controller_step_us": ("<=", 10.0),
+    "model_eval_us": ("<=", 5.0),
+    "paper_run_ms": ("<=", 20.0),
+    "batch_runs_per_s": (">=", 500.0),
+    "speedup_vs_mujoco": (">=", 40.0),
+    "batch_peak_memory_mb": ("<=", 1024.0),
+}
+
+
+def paper_experiment(seed: int = 0, **changes) -> Experiment:
+    kind, opts = PAPER_CONTROLLERS["coordination_pinv"]
+    exp = Experiment(controller=kind, controller_options=dict(opts), scenario=REALISTIC, seed=seed)
+    return replace(exp, **changes) if changes else exp
+
+
+def _median_time(fn, repeats: int, number: int = 1, warmup: int = 1) -> float:
+    """Median over ``repeats`` of the time [s] of one call of ``fn`` (``number`` calls per
+    repeat, averaged), after ``warmup`` untimed calls."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        times.append((time.perf_counter() - t0) / number)
+    return statistics.median(times)
+
+
+def machine() -> dict:
+    cpu = ""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        cpu = platform.processor()
+    try:
+        load = list(os.getloadavg())
+    except OSError:
+        load = None
+    return {
+        "platform": platform.platform(),
+        "cpu": cpu,
+        "nproc": os.cpu_count(),
+        "load_average_at_start": load,
+        "jit": JIT_ENABLED,
+    }
+
+
+def versions() -> dict:
+    out = provenance()
+    try:
+        import mujoco
+
+        out["mujoco"] = mujoco.__version__
+    except ImportError:
+        out["mujoco"] = None
+    return out
+
+
+# ---------------------------------------------------------------- kernel split
+@kernel
+def _time_plant(P, me, x, tau, Ts, substeps, reps):
+    s = 0.0
+    for _ in range(reps):
+        y, _st = rk4_advance(P, me, x, tau, Ts, substeps, True, 1e-3)
+        s += y[0]
+    return s
+
+
+@kernel
+def _time_observer(P, qa, qa_prev, qe, dqa, Ts, reps):
+    s = 0.0
+    for _ in range(reps):
+        q, _r, _d, _v, _st = observe(P, qa, qa_prev, qe, dqa, Ts, 0.0)
+        s += q[0]
+    return s
+
+
+@kernel
+def _time_model(P, me, qe, dqe, reps):
+    s = 0.0
+    for _ in range(reps):
+        Me, _c, _s, _d, _qa, _p, _dq, _b, _g = task_model(P, me, qe, dqe)
+        s += Me[0, 0]
+    return s
+
+
+def kernel_split(exp: Experiment, repeats: int, reps: int) -> dict:
+    """Per sample [us], timed inside compiled loops (no Python dispatch): the plant's
+    RK4 advance (``substeps`` x 4 forward dynamics), the observer (FK from all encoders,
+    rates), one task-model evaluation (IK, S, Me, Ce) and the law (the Python-level
+    controller step minus the observer)."""
+    nominal, _plant, _ctl = build(exp)
+    P, me = nominal.P, nominal.me
+    qe = exp.trajectory.evaluate(0.3)[0]
+    dqe = exp.trajectory.evaluate(0.3)[1]
+    x = np.concatenate([qe, dqe])
+    tau = np.array([1.0, -2.0, 0.5])
+    qa = nominal.inverse_kinematics(qe)
+    qa_prev = qa - 1e-4
+    dqa = np.zeros(nominal.n)
+    args = {
+        "plant_rk4_us": (_time_plant, (P, me, x, tau, exp.sample_time, exp.substeps)),
+        "observer_us": (_time_observer, (P, qa, qa_prev, qe, dqa, exp.sample_time)),
+        "task_model_us": (_time_model, (P, me, qe, dqe)),
+    }
+    out = {}
+    for key, (fn, a) in args.items():
+        fn(*a, 1)
+        out[key] = _median_time(lambda fn=fn, a=a: fn(*a, reps), repeats) / reps * 1e6
+    out["forward_dynamics_us"] = out["plant_rk4_us"] / (4 * exp.substeps)
+    return out
+
+
+# -------------------------------------------------------------------- figures
+def controller_step_us(repeats: int, number: int) -> float:
+    """One coordination-controller step from Python: ``ctl.step(k, t, qa)`` (observer
+    FK from all encoders, S, Me, Ce, the law, the distribution)."""
+    exp = paper_experiment(scenario=replace(REALISTIC, delay_samples=0, torque_limit=math.inf))
+    _, plant, ctl = build(exp)
+    plant.reset(exp.trajectory.evaluate(0.0)[0], np.zeros(2))
+    qa = plant.measure()
+    ctl.reset(qa)
+    state = {"k": 0}
+
+    def step():
+        k = state["k"] = state["k"] % 600 + 1
+        ctl.step(k, k * exp.sample_time, qa)
+
+    return _median_time(step, repeats, number, warmup=number) * 1e6
+
+
+def model_eval_us(repeats: int, number: int) -> float:
+    """IK + S + Me + Ce at one configuration from Python (``task_model``)."""
+    exp = paper_experiment()
+    nominal, _, _ = build(exp)
+    qe, dqe, _ = exp.trajectory.evaluate(0.3)
+    P, me = nominal.P, nominal.me
+    return _median_time(lambda: task_model(P, me, qe, dqe), repeats, number, warmup=number) * 1e6
+
+
+def paper_run(repeats: int) -> dict:
+    """One paper run end to end (``run(exp, model)``, as ``rapm reproduce`` calls it),
+    its two parts (``build``: model, scenario draw, trajectory check, controller with
+    its reference table; the compiled loop alone) and the same run on the Python loop."""
+    exp = paper_experiment()
+    model = load_mechanism(exp.mechanism)
+    py = replace(exp, engine="python")
+    out = {"paper_run_ms": _median_time(lambda: run(exp, model), repeats) * 1e3}
+    out["paper_run_setup_ms"] = _median_time(lambda: build(exp, model), repeats) * 1e3
+    nominal, plant, ctl = build(exp, model)
+    out["paper_run_loop_ms"] = (
+        _median_time(
+            lambda: simulate_fast(plant, ctl, exp.trajectory, nominal, exp.sample_time), repeats
+        )
+        * 1e3
+    )
+    out["paper_run_python_engine_ms"] = _median_time(lambda: run(py, model), 1, warmup=0) * 1e3
+    r_fast, r_py = run(exp), run(py)
+    out["fast_equals_python"] = bool(
+        np.array_equal(r_fast.tau, r_py.tau) and np.array_equal(r_fast.qe, r_py.qe)
+    )
+    return out
+
+
+def _rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def batch(n: int) -> dict:
+    exps = seeded(paper_experiment(), n, root_seed=2009)
+    run_batch(exps[: 2 * (os.cpu_count() or 1)])  # warm-up
+    rss0 = _rss_mb()
+    c0 = time.process_time()
+    t0 = time.perf_counter()
+    res = run_batch(exps)
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    stable = sum(1 for m in res if m["stable"])
+    return {
+        "batch_runs": n,
+        "batch_workers": os.cpu_count(),
+        "batch_runs_per_s": n / wall,
+        "batch_cpu_ms_per_run": cpu / n * 1e3,
+        "batch_stable_runs": stable,
+        "batch_peak_memory_mb": _rss_mb(),
+        "batch_rss_before_mb": rss0,
+    }
+
+
+def mujoco_run(quick: bool) -> dict:
+    exp = paper_experiment(plant="mujoco")
+    if quick:
+        exp = replace(exp, duration=0.1)
+    try:
+        import rapm.mujoco  # noqa: F401
+
+        build(exp)
+    except Exception as exc:  # not importable / not installed: say so, never fake it
+        return {"mujoco_run_ms": None, "mujoco_note": f"unavailable: {exc}"}
+    t = _median_time(lambda: run(exp), 1 if quick else 3, warmup=1)
+    scale = 1.4 / 0.1 if quick else 1.0
+    note = (
+        "quick: a 0.1 s run scaled to 1.4 s" if quick else "full 1.4 s run, Python loop, same ctl"
+    )
+    return {"mujoco_run_ms": t * 1e3 * scale, "mujoco_note": note}
+
+
+def single_core_peak() -> dict:
+    """Measured double-precision GFLOP/s on one core: numpy matmul (OpenBLAS, one
+    thread, in a child process) and a compiled scalar multiply-add loop."""
+    code = (
+        "import numpy as np, time\n"
+        "a = np.random.rand(1500, 1500); b = np.random.rand(1500, 1500); a @ b\n"
+        "ts = []\n"
+        "for _ in range(5):\n"
+        "    t = time.perf_counter(); a @ b; ts.append(time.perf_counter() - t)\n"
+        "print(2 * 1500**3 / min(ts) / 1e9)\n"
+    )
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    try:
+        out = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+        )
+        matmul = float(out.stdout.strip())
+    except (subprocess.SubprocessError, ValueError):
+        matmul = None
+    _scalar_fma(10)
+    n = 20_000_000
+    t = _median_time(lambda: _scalar_fma(n), 3)
+    return {"matmul_gflops_1core": matmul, "scalar_dependent_gflops_1core": 8 * n / t / 1e9}
+
+
+@kernel
+def _scalar_fma(n):
+    # four independent multiply-add chains (no SIMD: what the scalar kernels can reach)
+    a = 1.0
+    b = 1.1
+    c = 1.2
+    d = 1.3
+    for _ in range(n):
+        a = a * 0.999999 + 1e-7
+        b = b * 0.999999 + 1e-7
+        c = c * 0.999999 + 1e-7
+        d = d * 0.999999 + 1e-7
+    return a + b + c + d
+
+
+def check_targets(res: dict) -> dict:
+    out = {}
+    for key, (op, target) in TARGETS.items():
+        v = res.get(key)
+        if v is None:
+            out[key] = None
+        else:
+            out[key] = bool(v <= target) if op == "<=" else bool(v >= target)
+    return out
+
+
+def bench(quick: bool = False, log=None) -> dict:
+    """Every figure of issue #6; ``quick`` uses few repeats and a small batch."""
+    log = log or (lambda s: None)
+    res: dict = {"quick": quick, "machine": machine(), "versions": versions()}
+    t_all = time.perf_counter()
+    log("controller step ...")
+    res["controller_step_us"] = controller_step_us(5 if quick else 21, 200 if quick else 2000)
+    log("model evaluation ...")
+    res["model_eval_us"] = model_eval_us(5 if quick else 21, 200 if quick else 5000)
+    log("paper run ...")
+    res.update(paper_run(3 if quick else 11))
+    log("kernel split ...")
+    res["per_sample_split_us"] = kernel_split(
+        paper_experiment(), 3 if quick else 7, 20 if quick else 200
+    )
+    n = 20 if quick else 1000
+    log(f"batch of {n} runs ...")
+    res.update(batch(n))
+    log("mujoco run ...")
+    res.update(mujoco_run(quick))
+    if res.get("mujoco_run_ms") is not None:
+        res["speedup_vs_mujoco"] = res["mujoco_run_ms"] / (1000.0 / res["batch_runs_per_s"])
+    else:
+        res["speedup_vs_mujoco"] = None
+    log("single-core peak ...")
+    res.update(single_core_peak())
+    res["targets_met"] = check_targets(res)
+    res["bench_seconds"] = time.perf_counter() - t_all
+    return res
+
+
+def table(res: dict) -> str:
+    """The figures as a Markdown table."""
+    rows = [
+        ("controller_step_us", "one coordination-controller step from Python", "µs"),
+        ("model_eval_us", "IK + S + Me + Ce at one configuration", "µs"),
+        ("paper_run_ms", "one paper run, realistic, rigid plant (fast engine)", "ms"),
+        ("paper_run_setup_ms", "  of which setup (build: draw, checks, reference)", "ms"),
+        ("paper_run_loop_ms", "  of which the compiled loop", "ms"),
+        ("paper_run_python_engine_ms", "the same run on the Python loop", "ms"),
+        ("batch_runs_per_s", f"batch of {res.get('batch_runs')} runs, all cores", "runs/s"),
+        ("batch_cpu_ms_per_run", "CPU time per batch run (all threads)", "ms"),
+        ("mujoco_run_ms", "the same run on the MuJoCo plant", "ms"),
+        ("speedup_vs_mujoco", "mujoco_run_ms / (1000 / batch_runs_per_s)", "×"),
+        ("batch_peak_memory_mb", "peak RSS of the process after the batch", "MB"),
+    ]
+    met = res.get("targets_met", {})
+    lines = ["| figure | what | value | target | met |", "|---|---|---:|---|---|"]
+    for key, what, unit in rows:
+        v = res.get(key)
+        val = "unavailable" if v is None else (f"{v:.3g} {unit}" if v < 100 else f"{v:.0f} {unit}")
+        t = TARGETS.get(key)
+        tgt = f"{t[0]} {t[1]:g}" if t else ""
+        ok = met.get(key)
+        mark = "" if key not in met else ("n/a" if ok is None else ("yes" if ok else "**no**"))
+        lines.append(f"| `{key}` | {what} | {val} | {tgt} | {mark} |")
+    return "\n".join(lines)
