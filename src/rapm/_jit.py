@@ -7,15 +7,44 @@ are compiled with ``numba.njit(cache=True)``; with the environment variable
 steppable in a debugger). The interpreted function of a compiled kernel stays
 reachable as ``kernel_fn.py_func``, which the tests use to check that both paths
 agree.
+
+Cache: numba invalidates a cached kernel only when *its own* file changes, not when a
+kernel it calls (in another file) does, which would silently run stale physics after
+an edit or an upgrade. So unless ``NUMBA_CACHE_DIR`` is already set, the cache lives in
+``$XDG_CACHE_HOME/rapm/numba/<hash>`` (default ``~/.cache``), where ``<hash>`` is a
+digest of every rapm source file: any change to the package starts a fresh cache.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
+import sys
+from pathlib import Path
 
 JIT_ENABLED = os.environ.get("RAPM_DISABLE_JIT", "").strip() in ("", "0", "false", "False")
 
+
+def _source_digest() -> str:
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent
+    for p in sorted(root.rglob("*.py")):
+        h.update(str(p.relative_to(root)).encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_dir() -> str:
+    """Where compiled kernels are cached (see the module docstring)."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "rapm", "numba", _source_digest())
+
+
 if JIT_ENABLED:
+    if "NUMBA_CACHE_DIR" not in os.environ:
+        os.environ["NUMBA_CACHE_DIR"] = cache_dir()
+        if "numba" in sys.modules:  # imported before rapm: make it see the new setting
+            sys.modules["numba"].core.config.reload_config()
     import numba
 
     def kernel(fn):
