@@ -34,6 +34,14 @@ def register(sub) -> None:
     p.add_argument("--sample-time", type=float, default=0.002, help="T_s [s] (0.002)")
     p.add_argument("--mechanism", default="shang2009", help="preset or TOML (shang2009)")
     p.add_argument(
+        "--ramp",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="start the circle with a smooth speed ramp of this length instead of the "
+        "printed velocity step (0)",
+    )
+    p.add_argument(
         "--seeds",
         type=int,
         default=0,
@@ -48,6 +56,8 @@ def register(sub) -> None:
 
 def run(args) -> int:
     scenario = from_spec(args.scenario)
+    if not (args.ramp >= 0 and args.ramp < 1.4):
+        raise ParameterError("--ramp", args.ramp, "must be in [0, 1.4) s")
     if args.seeds < 0:
         raise ParameterError("--seeds", args.seeds, "must be an integer >= 0")
     if not (0 < args.sample_time <= 0.1):
@@ -70,9 +80,12 @@ def run(args) -> int:
             mechanism=args.mechanism,
             ablation=not args.no_ablation,
             progress=bar.update,
+            ramp=args.ramp,
         )
     title = (
-        f"{args.mechanism}, paper circle 0.2 m/s, T_s = {args.sample_time * 1e3:g} ms, "
+        f"{args.mechanism}, paper circle 0.2 m/s"
+        + (f" (ramp {args.ramp:g} s)" if args.ramp else "")
+        + f", T_s = {args.sample_time * 1e3:g} ms, "
         f"scenario {scenario.name}, plant {args.plant}, seed {args.seed}"
     )
     md = [
@@ -113,6 +126,7 @@ def run(args) -> int:
                 sample_time=args.sample_time,
                 mechanism=args.mechanism,
                 progress=bar.update,
+                ramp=args.ramp,
             )
         md += ["", f"Seed study, scenario {scenario.name}:", "", seed_table(study)]
     text = "\n".join(md) + "\n"

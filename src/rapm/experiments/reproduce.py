@@ -49,9 +49,12 @@ def reproduce(
     ablation: bool = True,
     substeps: int = 10,
     progress=None,
+    ramp: float = 0.0,
 ) -> Reproduction:
+    """``ramp`` [s] > 0 starts the circle smoothly instead of with the printed velocity
+    step (see :class:`rapm.trajectories.Circle`)."""
     model = load_mechanism(mechanism)
-    traj = paper_circle()
+    traj = paper_circle(ramp=ramp)
     base = Experiment(
         mechanism=mechanism,
         trajectory=traj,
@@ -117,6 +120,7 @@ def seed_study(
     mechanism: str = "shang2009",
     after: float = STEADY_AFTER,
     progress=None,
+    ramp: float = 0.0,
 ) -> dict:
     """The three paper controllers on ``seeds`` plant draws (seeds 0..seeds-1): per
     controller and figure of merit, the mean, standard deviation, and how often each
@@ -124,7 +128,7 @@ def seed_study(
     model = load_mechanism(mechanism)
     base = Experiment(
         mechanism=mechanism,
-        trajectory=paper_circle(),
+        trajectory=paper_circle(ramp=ramp),
         scenario=scenario,
         sample_time=sample_time,
         plant=plant,
