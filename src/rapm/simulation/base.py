@@ -14,6 +14,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from ..control.base import Controller  # the controller protocol lives with the controllers
+
 
 @runtime_checkable
 class Plant(Protocol):
@@ -50,26 +52,7 @@ class Plant(Protocol):
         ...
 
 
-@runtime_checkable
-class Controller(Protocol):
-    """A discrete-time controller: encoder angles in, actuator torques out."""
-
-    name: str
-    n: int
-
-    def reset(self, qa: np.ndarray) -> None:
-        """Forget all state; ``qa`` (n,) [rad] are the encoder readings at ``t = 0``."""
-        ...
-
-    def step(self, k: int, t: float, qa: np.ndarray) -> np.ndarray:
-        """Actuator torques ``tau`` (n,) [N m] for sample ``k`` at time ``t`` [s] from the
-        measured active-joint angles ``qa`` (n,) [rad]."""
-        ...
-
-    def signals(self) -> dict[str, np.ndarray]:
-        """The last step's internal signals (e.g. ``qe_hat``, ``dqe_hat``, ``eps_e``), for
-        logging; empty if the controller has none."""
-        ...
+__all__ = ["Controller", "Plant", "PlantFailure"]
 
 
 class PlantFailure(RuntimeError):
