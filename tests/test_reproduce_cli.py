@@ -121,3 +121,29 @@ def test_unknown_scenario_exits_2_with_one_line(tmp_path, capsys):
     assert lines[0].startswith("rapm reproduce: error:") and "windy" in lines[0]
     assert "Traceback" not in captured.err
     assert not (tmp_path / "r" / "metrics.json").exists()
+
+
+def test_mujoco_plant_writes_the_same_file_set(reproduced, tmp_path):
+    pytest.importorskip("mujoco")
+    out = tmp_path / "mj"
+    assert main(["reproduce", "--plant", "mujoco", "--no-ablation", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
+    rigid = json.loads((reproduced[1] / "metrics.json").read_text())
+    mj = json.loads((out / "metrics.json").read_text())
+    assert mj["experiment"]["plant"] == "mujoco"
+    assert set(mj["controllers"]) == set(rigid["controllers"])
+    for name, m in mj["controllers"].items():
+        assert m["stable"] == rigid["controllers"][name]["stable"], name
+        if m["stable"]:
+            assert m["max_closure_residual_m"] < 1e-7  # MuJoCo closes the loops itself
+    # same physics on both plants: APD's peak joint error agrees to a few per cent
+    a = np.array(rigid["controllers"]["apd"]["max_tracking_error_rad"])
+    b = np.array(mj["controllers"]["apd"]["max_tracking_error_rad"])
+    assert np.max(np.abs(a - b) / a) < 0.05
+
+
+@pytest.mark.parametrize("args", [["--ramp", "-1"], ["--seeds", "-2"], ["--sample-time", "0"]])
+def test_bad_reproduce_arguments_exit_2(tmp_path, capsys, args):
+    assert main(["reproduce", "--no-ablation", "--out", str(tmp_path), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("rapm reproduce: error:")
