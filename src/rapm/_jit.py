@@ -51,6 +51,12 @@ if JIT_ENABLED:
         """Compile ``fn`` with numba (cached on disk, no Python objects, GIL released)."""
         return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
 
+    def inline_kernel(fn):
+        """:func:`kernel`, and inlined into its compiled callers (numba IR inlining): for
+        the small scalar kernels of the inner loops, where a call would cost more than
+        the body (argument passing, array reference counting)."""
+        return numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(fn)
+
     def parallel_kernel(fn):
         """Compile ``fn`` with numba, with ``prange`` loops run on all cores."""
         return numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")(fn)
@@ -62,5 +68,6 @@ else:  # pragma: no cover - exercised by the RAPM_DISABLE_JIT test run
         fn.py_func = fn
         return fn
 
+    inline_kernel = kernel
     parallel_kernel = kernel
     prange = range

@@ -335,9 +335,38 @@ class Mechanism:
         )
 
 
+#: Shipped presets already loaded, by name (package data: read once per process; a
+#: Mechanism is immutable, its packed parameters read-only).
+_PRESETS: dict[str, Mechanism] = {}
+
+
+def _preset_name(name_or_path) -> str | None:
+    """``name_or_path`` if it names a shipped preset (as :func:`~.model.loading.resolve`
+    decides), else None."""
+    if not isinstance(name_or_path, str):
+        return None
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or "/" in name_or_path or p.exists():
+        return None
+    return name_or_path
+
+
 def load_mechanism(name_or_path: str | Path) -> Mechanism:
     """Load a shipped preset by name (``"shang2009"``, ``"fivebar"``, ``"fourchain"``)
-    or a mechanism TOML file by path, validate it, and check it assembles at ``home``."""
+    or a mechanism TOML file by path, validate it, and check it assembles at ``home``.
+
+    A preset is read once per process (later calls return the same immutable object);
+    a file given by path is read on every call."""
+    preset = _preset_name(name_or_path)
+    if preset is not None and preset in _PRESETS:
+        return _PRESETS[preset]
+    m = _load_mechanism(name_or_path)
+    if preset is not None:
+        _PRESETS[preset] = m
+    return m
+
+
+def _load_mechanism(name_or_path: str | Path) -> Mechanism:
     m = Mechanism(load_parameters(name_or_path))
     home = m.home
     qa, phi, bad = _chain.inverse_kinematics(m.P, home)

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError, TrajectoryError
-from .kinematics import chain as _chain
 from .kinematics import parallel as _par
 from .mechanism import Mechanism
 
@@ -270,27 +269,26 @@ def check_trajectory(
     """
     t = np.arange(0.0, traj.duration + 0.5 * sample_time, sample_time)
     qe, _, _ = traj.evaluate(t)
-    for k in range(len(t)):
-        p = qe[k]
-        qa, phi, bad = _chain.inverse_kinematics(m.P, p)
-        where = f"at t = {t[k]:.4f} s the desired point ({p[0]:.5f}, {p[1]:.5f}) m"
-        if bad >= 0:
-            raise TrajectoryError(
-                f"{where} is outside the reach of chain {bad + 1}", time=float(t[k]), chain=int(bad)
-            )
-        tr = _chain.transmission(qa, phi)
-        i = int(np.argmin(tr))
-        if tr[i] < min_transmission:
-            raise TrajectoryError(
-                f"{where} is too close to the singularity of chain {i + 1} "
-                f"(|sin(phi - qa)| = {tr[i]:.3f} < {min_transmission})",
-                time=float(t[k]),
-                chain=i,
-            )
-        sv = _par.singular_values(_par.jacobian_from_angles(m.P, qa, phi)[0])
-        if sv[1] <= 0 or sv[0] / sv[1] > max_condition:
-            raise TrajectoryError(
-                f"{where} is too close to a parallel singularity "
-                f"(cond(S) = {sv[0] / max(sv[1], 1e-300):.3g} > {max_condition})",
-                time=float(t[k]),
-            )
+    k, kind, i, a, b = _par.check_path(
+        m.P, np.ascontiguousarray(qe, dtype=float), float(min_transmission), float(max_condition)
+    )
+    if k < 0:
+        return
+    p = qe[k]
+    where = f"at t = {t[k]:.4f} s the desired point ({p[0]:.5f}, {p[1]:.5f}) m"
+    if kind == 0:
+        raise TrajectoryError(
+            f"{where} is outside the reach of chain {i + 1}", time=float(t[k]), chain=int(i)
+        )
+    if kind == 1:
+        raise TrajectoryError(
+            f"{where} is too close to the singularity of chain {i + 1} "
+            f"(|sin(phi - qa)| = {a:.3f} < {min_transmission})",
+            time=float(t[k]),
+            chain=int(i),
+        )
+    raise TrajectoryError(
+        f"{where} is too close to a parallel singularity "
+        f"(cond(S) = {a / max(b, 1e-300):.3g} > {max_condition})",
+        time=float(t[k]),
+    )

@@ -15,9 +15,9 @@ import numpy as np
 from .._jit import kernel
 from ..dynamics.distribution import distribute_min_norm
 from ..dynamics.friction import friction
-from ..dynamics.task import task_model
+from ..dynamics.task import task_terms
 from ..errors import ParameterError
-from .base import EncoderController, Gains
+from .base import LAW_APD, EncoderController, Gains
 from .observer import EncoderObserver
 
 FRICTION_VELOCITY = ("measured", "desired", "none")
@@ -26,7 +26,7 @@ FRICTION_VELOCITY = ("measured", "desired", "none")
 @kernel
 def apd_torque(P, me, qe, dqe, dqa, qed, dqed, ddqed, dqad, Kp, Kv, fric_mode):
     """APD torques (n,) [N m]; ``fric_mode`` 0 measured, 1 desired, 2 no compensation."""
-    Me, Ce, S, _, _, _, _, _, _ = task_model(P, me, qe, dqe)
+    Me, Ce, S, _, _, _, _ = task_terms(P, me, qe, dqe)
     e0 = qed[0] - qe[0]
     e1 = qed[1] - qe[1]
     de0 = dqed[0] - dqe[0]
@@ -55,6 +55,7 @@ class APD(EncoderController):
     """Augmented PD (eq. 24) on encoder-only feedback."""
 
     name = "apd"
+    law_id = LAW_APD
 
     def __init__(
         self,
@@ -87,6 +88,12 @@ class APD(EncoderController):
             "friction_velocity": self.friction_velocity,
             **self.observer.settings(),
         }
+
+    def kernel_inputs(self):
+        gains = np.zeros((3, 2, 2))
+        gains[0], gains[1] = self.Kp, self.Kv
+        iopts = np.array([self._fmode, 0, 0, 0], dtype=np.int64)
+        return gains, iopts
 
     def _law(self, k, qe, dqe, dqa, qa, ref):
         qed, dqed, ddqed, _, dqad = ref

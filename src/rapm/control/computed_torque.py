@@ -15,10 +15,10 @@ import numpy as np
 from .._jit import kernel
 from ..dynamics.distribution import distribute_min_norm
 from ..dynamics.friction import friction
-from ..dynamics.task import task_model
+from ..dynamics.task import task_terms
 from ..errors import ParameterError
 from .apd import FRICTION_VELOCITY
-from .base import EncoderController, Gains
+from .base import LAW_COMPUTED_TORQUE, EncoderController, Gains
 from .observer import EncoderObserver
 
 DEFAULT_OMEGA = 138.0
@@ -28,7 +28,7 @@ DEFAULT_ZETA = 0.7
 @kernel
 def computed_torque(P, me, qe, dqe, dqa, qed, dqed, ddqed, dqad, Kp, Kv, fric_mode):
     """Computed-torque torques (n,) [N m]; ``fric_mode`` as in :func:`.apd.apd_torque`."""
-    Me, Ce, S, _, _, _, _, _, _ = task_model(P, me, qe, dqe)
+    Me, Ce, S, _, _, _, _ = task_terms(P, me, qe, dqe)
     e0 = qed[0] - qe[0]
     e1 = qed[1] - qe[1]
     de0 = dqed[0] - dqe[0]
@@ -51,6 +51,7 @@ class ComputedTorque(EncoderController):
     """Task-space computed torque on encoder-only feedback."""
 
     name = "computed_torque"
+    law_id = LAW_COMPUTED_TORQUE
 
     def __init__(
         self,
@@ -83,6 +84,12 @@ class ComputedTorque(EncoderController):
             "friction_velocity": self.friction_velocity,
             **self.observer.settings(),
         }
+
+    def kernel_inputs(self):
+        gains = np.zeros((3, 2, 2))
+        gains[0], gains[1] = self.Kp, self.Kv
+        iopts = np.array([self._fmode, 0, 0, 0], dtype=np.int64)
+        return gains, iopts
 
     def _law(self, k, qe, dqe, dqa, qa, ref):
         qed, dqed, ddqed, _, dqad = ref

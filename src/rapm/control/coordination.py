@@ -30,13 +30,13 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import kernel
-from ..dynamics.distribution import distribute_min_norm
-from ..dynamics.friction import friction
-from ..dynamics.task import task_model
+from ..dynamics.distribution import distribute_min_norm_terms
+from ..dynamics.friction import friction_one
+from ..dynamics.task import task_terms
 from ..errors import ParameterError
 from ..kinematics.chain import wrap_angle
 from .apd import FRICTION_VELOCITY
-from .base import EncoderController, Gains
+from .base import LAW_COORDINATION, EncoderController, Gains
 from .observer import EncoderObserver
 
 MAPS = ("transpose", "pinv")
@@ -45,14 +45,15 @@ FRICTION_PLACES = ("task", "joint")
 
 
 @kernel
-def map_to_task(S, v, use_pinv):
-    """``S^T v`` or ``S^+ v = (S^T S)^{-1} S^T v`` (2,) for ``v`` (n,)."""
-    a = np.zeros(2)
+def map_to_task_terms(S, v, use_pinv):
+    """:func:`map_to_task` as two scalars (no array)."""
+    a0 = 0.0
+    a1 = 0.0
     for i in range(S.shape[0]):
-        a[0] += S[i, 0] * v[i]
-        a[1] += S[i, 1] * v[i]
+        a0 += S[i, 0] * v[i]
+        a1 += S[i, 1] * v[i]
     if not use_pinv:
-        return a
+        return a0, a1
     g00 = 0.0
     g01 = 0.0
     g11 = 0.0
@@ -61,9 +62,14 @@ def map_to_task(S, v, use_pinv):
         g01 += S[i, 0] * S[i, 1]
         g11 += S[i, 1] * S[i, 1]
     det = g00 * g11 - g01 * g01
+    return (g11 * a0 - g01 * a1) / det, (g00 * a1 - g01 * a0) / det
+
+
+@kernel
+def map_to_task(S, v, use_pinv):
+    """``S^T v`` or ``S^+ v = (S^T S)^{-1} S^T v`` (2,) for ``v`` (n,)."""
     out = np.empty(2)
-    out[0] = (g11 * a[0] - g01 * a[1]) / det
-    out[1] = (g00 * a[1] - g01 * a[0]) / det
+    out[0], out[1] = map_to_task_terms(S, v, use_pinv)
     return out
 
 
@@ -77,12 +83,20 @@ def _mv(A, x):
 
 
 @kernel
+def _neighbour_differences_inplace(e):
+    """``e_i <- e_i - e_{i+1}`` (cyclic), the numbers of :func:`neighbour_differences`."""
+    n = e.shape[0]
+    e0 = e[0]
+    for i in range(n - 1):
+        e[i] = e[i] - e[i + 1]
+    e[n - 1] = e[n - 1] - e0
+
+
+@kernel
 def neighbour_differences(e):
     """``eps_i = e_i - e_{i+1}`` (cyclic) (n,), eq. (6)."""
-    n = e.shape[0]
-    out = np.empty(n)
-    for i in range(n):
-        out[i] = e[i] - e[(i + 1) % n]
+    out = e.copy()
+    _neighbour_differences_inplace(out)
     return out
 
 
@@ -112,52 +126,89 @@ def coordination_torque(
     dt,
 ):
     """One step of eqs. (2)-(16). Returns ``(tau (n,), integ (2,), eps_a (n,), eps_e (2,),
-    s (2,))``; ``integ`` is the updated ``int eps_e dt``."""
-    Me, Ce, S, _, _, _, _, _, _ = task_model(P, me, qe, dqe)
+    s (2,))``; ``integ`` is the updated ``int eps_e dt``.
+
+    Written on scalars (2-vectors as pairs, ``A x`` as in :func:`_mv`): the only arrays
+    made are the ones returned and ``eps_a'``."""
+    Me, Ce, S, _, _, _, _ = task_terms(P, me, qe, dqe)
     n = P.shape[0]
-    e_a = np.empty(n)
-    de_a = np.empty(n)
+    eps_a = np.empty(n)
+    deps_a = np.empty(n)
     for i in range(n):
-        e_a[i] = wrap_angle(qad[i] - qa[i])
-        de_a[i] = dqad[i] - dqa[i]
-    eps_a = neighbour_differences(e_a)
-    deps_a = neighbour_differences(de_a)
-    eps_e = map_to_task(S, eps_a, use_pinv)
+        eps_a[i] = wrap_angle(qad[i] - qa[i])
+        deps_a[i] = dqad[i] - dqa[i]
+    _neighbour_differences_inplace(eps_a)
+    _neighbour_differences_inplace(deps_a)
+    ee0, ee1 = map_to_task_terms(S, eps_a, use_pinv)
     if rate_mode == 0:
-        deps_e = map_to_task(S, deps_a, use_pinv)
+        de0, de1 = map_to_task_terms(S, deps_a, use_pinv)
     elif first:
-        deps_e = np.zeros(2)
+        de0 = 0.0
+        de1 = 0.0
     else:
-        deps_e = (eps_e - eps_e_prev) / dt
-    integ = integ + dt * eps_e
-    e_t = qed - qe
-    de_t = dqed - dqe
-    e_cc = e_t + _mv(R, integ)
-    de_cc = de_t + _mv(R, eps_e)
-    s = de_cc + _mv(Pg, e_cc)
-    dqer = dqed + _mv(R, eps_e) + _mv(Pg, e_cc)
-    ddqer = ddqed + _mv(R, deps_e) + _mv(Pg, de_cc)
-    tau_e = _mv(Me, ddqer) + _mv(Ce, dqer) + _mv(Kd, s)
-    if fric_mode == 0:
-        f = friction(P, dqa, 0.0)
-    elif fric_mode == 1:
-        f = friction(P, dqad, 0.0)
-    else:
-        f = np.zeros(n)
+        de0 = (ee0 - eps_e_prev[0]) / dt
+        de1 = (ee1 - eps_e_prev[1]) / dt
+    i0 = integ[0] + dt * ee0
+    i1 = integ[1] + dt * ee1
+    # e_cc = e_t + R int, e_cc' = e_t' + R eps_e, s = e_cc' + P e_cc
+    rx0 = R[0, 0] * ee0 + R[0, 1] * ee1
+    rx1 = R[1, 0] * ee0 + R[1, 1] * ee1
+    cc0 = (qed[0] - qe[0]) + (R[0, 0] * i0 + R[0, 1] * i1)
+    cc1 = (qed[1] - qe[1]) + (R[1, 0] * i0 + R[1, 1] * i1)
+    dc0 = (dqed[0] - dqe[0]) + rx0
+    dc1 = (dqed[1] - dqe[1]) + rx1
+    pc0 = Pg[0, 0] * cc0 + Pg[0, 1] * cc1
+    pc1 = Pg[1, 0] * cc0 + Pg[1, 1] * cc1
+    s0 = dc0 + pc0
+    s1 = dc1 + pc1
+    # qe_r' = qe_d' + R eps_e + P e_cc,  qe_r'' = qe_d'' + R eps_e' + P e_cc'
+    vr0 = dqed[0] + rx0 + pc0
+    vr1 = dqed[1] + rx1 + pc1
+    ar0 = ddqed[0] + (R[0, 0] * de0 + R[0, 1] * de1) + (Pg[0, 0] * dc0 + Pg[0, 1] * dc1)
+    ar1 = ddqed[1] + (R[1, 0] * de0 + R[1, 1] * de1) + (Pg[1, 0] * dc0 + Pg[1, 1] * dc1)
+    # tau_e = Me qe_r'' + Ce qe_r' + Kd s
+    t0 = (
+        (Me[0, 0] * ar0 + Me[0, 1] * ar1)
+        + (Ce[0, 0] * vr0 + Ce[0, 1] * vr1)
+        + (Kd[0, 0] * s0 + Kd[0, 1] * s1)
+    )
+    t1 = (
+        (Me[1, 0] * ar0 + Me[1, 1] * ar1)
+        + (Ce[1, 0] * vr0 + Ce[1, 1] * vr1)
+        + (Kd[1, 0] * s0 + Kd[1, 1] * s1)
+    )
     if fric_place == 0:
-        for i in range(n):
-            tau_e[0] += S[i, 0] * f[i]
-            tau_e[1] += S[i, 1] * f[i]
-        tau = distribute_min_norm(S, tau_e)
+        if fric_mode < 2:
+            for i in range(n):
+                v = dqa[i] if fric_mode == 0 else dqad[i]
+                f = friction_one(P, i, v, 0.0)
+                t0 += S[i, 0] * f
+                t1 += S[i, 1] * f
+        tau = distribute_min_norm_terms(S, t0, t1)
     else:
-        tau = distribute_min_norm(S, tau_e) + f
-    return tau, integ, eps_a, eps_e, s
+        tau = distribute_min_norm_terms(S, t0, t1)
+        if fric_mode < 2:
+            for i in range(n):
+                v = dqa[i] if fric_mode == 0 else dqad[i]
+                tau[i] = tau[i] + friction_one(P, i, v, 0.0)
+    integ_out = np.empty(2)
+    integ_out[0] = i0
+    integ_out[1] = i1
+    eps_e = np.empty(2)
+    eps_e[0] = ee0
+    eps_e[1] = ee1
+    s = np.empty(2)
+    s[0] = s0
+    s[1] = s1
+    return tau, integ_out, eps_a, eps_e, s
 
 
 class Coordination(EncoderController):
     """The coordination controller (eqs. 2-16) on encoder-only feedback."""
 
     name = "coordination"
+    law_id = LAW_COORDINATION
+    _law_signals = ("eps_e", "s")
 
     def __init__(
         self,
@@ -206,6 +257,20 @@ class Coordination(EncoderController):
             "friction_velocity": self.friction_velocity,
             **self.observer.settings(),
         }
+
+    def kernel_inputs(self):
+        gains = np.zeros((3, 2, 2))
+        gains[0], gains[1], gains[2] = self.R, self.P, self.Kd
+        iopts = np.array(
+            [
+                FRICTION_VELOCITY.index(self.friction_velocity),
+                1 if self.map == "pinv" else 0,
+                EPS_RATES.index(self.eps_rate),
+                FRICTION_PLACES.index(self.friction),
+            ],
+            dtype=np.int64,
+        )
+        return gains, iopts
 
     def _reset_law(self) -> None:
         self._integ = np.zeros(2)

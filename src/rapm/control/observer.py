@@ -21,8 +21,8 @@ import numpy as np
 
 from .._jit import kernel
 from ..errors import ParameterError, WorkspaceError
-from ..kinematics.chain import inverse_kinematics, wrap_angle
-from ..kinematics.parallel import forward_kinematics, jacobian_from_angles, solve_normal_2
+from ..kinematics.chain import wrap_angle
+from ..kinematics.parallel import forward_kinematics, jacobian, solve_normal_2
 from ..mechanism import Mechanism
 from .base import check_number, check_sample_time
 
@@ -39,10 +39,9 @@ def observe(P, qa, qa_prev, qe_guess, dqa_prev, dt, alpha):
     for i in range(n):
         raw = wrap_angle(qa[i] - qa_prev[i]) / dt
         dqa[i] = alpha * dqa_prev[i] + (1.0 - alpha) * raw
-    qa_hat, phi, bad = inverse_kinematics(P, qe)
+    S, bad, _ = jacobian(P, qe)
     if bad >= 0:
         return qe, r, dqa, np.full(2, np.nan), 1
-    S, _ = jacobian_from_angles(P, qa_hat, phi)
     dqe = solve_normal_2(S, dqa)
     return qe, r, dqa, dqe, status
 

@@ -17,7 +17,7 @@ from ..dynamics.friction import friction
 from ..errors import ParameterError
 from ..kinematics.chain import wrap_angle
 from .apd import FRICTION_VELOCITY
-from .base import EncoderController, check_number
+from .base import LAW_PD, EncoderController, check_number
 from .observer import EncoderObserver
 
 
@@ -38,6 +38,7 @@ class JointPD(EncoderController):
     """Decentralised joint PD on encoder feedback."""
 
     name = "pd"
+    law_id = LAW_PD
 
     def __init__(
         self,
@@ -71,6 +72,13 @@ class JointPD(EncoderController):
             "friction_velocity": self.friction_velocity,
             **self.observer.settings(),
         }
+
+    def kernel_inputs(self):
+        gains = np.zeros((3, 2, 2))
+        gains[0, 0, 0] = self.Kp
+        gains[1, 0, 0] = self.Kd
+        iopts = np.array([FRICTION_VELOCITY.index(self.friction_velocity), 0, 0, 0], dtype=np.int64)
+        return gains, iopts
 
     def _law(self, k, qe, dqe, dqa, qa, ref):
         _, _, _, qad, dqad = ref

@@ -49,9 +49,31 @@ def distribute_weighted(S, tau_e, w):
 
 
 @kernel
+def distribute_min_norm_terms(S, t0, t1):
+    """:func:`distribute_min_norm` of ``tau_e = (t0, t1)``: the same numbers as
+    :func:`distribute_weighted` with unit weights (multiplying and dividing by 1 is
+    exact), without the weight array."""
+    n = S.shape[0]
+    a = 0.0
+    b = 0.0
+    c = 0.0
+    for i in range(n):
+        a += S[i, 0] * S[i, 0]
+        b += S[i, 0] * S[i, 1]
+        c += S[i, 1] * S[i, 1]
+    i00, i01, i10, i11 = _inv_2x2(a, b, b, c)
+    y0 = i00 * t0 + i01 * t1
+    y1 = i10 * t0 + i11 * t1
+    tau = np.empty(n)
+    for i in range(n):
+        tau[i] = S[i, 0] * y0 + S[i, 1] * y1
+    return tau
+
+
+@kernel
 def distribute_min_norm(S, tau_e):
     """``tau = (S^T)^+ tau_e`` (n,): the minimum-norm actuator torques [N m]."""
-    return distribute_weighted(S, tau_e, np.ones(S.shape[0]))
+    return distribute_min_norm_terms(S, tau_e[0], tau_e[1])
 
 
 @kernel

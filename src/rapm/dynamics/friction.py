@@ -16,8 +16,34 @@ import math
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
 from ..model.layout import FC, FS, FV, VS
+
+
+@inline_kernel
+def friction_one(P, i, v, smoothing):
+    """Friction torque [N m] of active joint ``i`` at the rate ``v`` [rad/s]."""
+    ivs = 1.0 / P[i, VS] if P[i, VS] > 0.0 else 0.0
+    return friction_core(P[i, FC], P[i, FV], P[i, FS] - P[i, FC], ivs, v, smoothing)
+
+
+@inline_kernel
+def friction_core(fc, fv, dfs, ivs, v, smoothing):
+    """The body of :func:`friction_one` on scalars: ``dfs = F_s - F_c``, ``ivs = 1 / v_s``
+    (0: no Stribeck effect)."""
+    if smoothing > 0.0:
+        sg = math.tanh(v * (1.0 / smoothing))
+    elif v > 0.0:
+        sg = 1.0
+    elif v < 0.0:
+        sg = -1.0
+    else:
+        sg = 0.0
+    g = fc
+    if ivs > 0.0:
+        r = v * ivs
+        g += dfs * math.exp(-r * r)
+    return g * sg + fv * v
 
 
 @kernel
@@ -26,18 +52,5 @@ def friction(P, dqa, smoothing):
     n = P.shape[0]
     out = np.empty(n)
     for i in range(n):
-        v = dqa[i]
-        if smoothing > 0.0:
-            sg = math.tanh(v / smoothing)
-        elif v > 0.0:
-            sg = 1.0
-        elif v < 0.0:
-            sg = -1.0
-        else:
-            sg = 0.0
-        g = P[i, FC]
-        if P[i, VS] > 0.0:
-            r = v / P[i, VS]
-            g += (P[i, FS] - P[i, FC]) * math.exp(-r * r)
-        out[i] = g * sg + P[i, FV] * v
+        out[i] = friction_one(P, i, dqa[i], smoothing)
     return out

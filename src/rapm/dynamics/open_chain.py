@@ -24,29 +24,45 @@ import math
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
 from ..model.layout import C1, C2, I1, I2, JR, L1, M1, M2
 
 
-@kernel
+@inline_kernel
 def chain_inertia_constants(P, i):
     """``(J1, J2, h)`` of chain ``i`` [kg m^2] (see the module docstring)."""
     l1 = P[i, L1]
-    J1 = P[i, I1] + P[i, M1] * P[i, C1] ** 2 + P[i, JR] + P[i, M2] * l1 * l1
-    J2 = P[i, I2] + P[i, M2] * P[i, C2] ** 2
+    c1 = P[i, C1]
+    c2 = P[i, C2]
+    J1 = P[i, I1] + P[i, M1] * (c1 * c1) + P[i, JR] + P[i, M2] * l1 * l1
+    J2 = P[i, I2] + P[i, M2] * (c2 * c2)
     h = P[i, M2] * l1 * P[i, C2]
     return J1, J2, h
+
+
+@inline_kernel
+def open_chain_terms_cs(P, i, cd, sd, dqa_i, dphi_i):
+    """The entries ``(M00, M01, M10, M11, C00, C01, C10, C11)`` of
+    :func:`open_chain_absolute` from ``cd = cos(phi - qa)``, ``sd = sin(phi - qa)`` (no
+    angles, no arrays: for the inner loops)."""
+    J1, J2, h = chain_inertia_constants(P, i)
+    return open_chain_core(J1, J2, h, cd, sd, dqa_i, dphi_i)
+
+
+@inline_kernel
+def open_chain_core(J1, J2, h, cd, sd, dqa_i, dphi_i):
+    """The body of :func:`open_chain_terms_cs` from the constants ``(J1, J2, h)``."""
+    hc = h * cd
+    hs = h * sd
+    return J1, hc, hc, J2, 0.0, -hs * dphi_i, hs * dqa_i, 0.0
 
 
 @kernel
 def open_chain_absolute_terms(P, i, qa_i, phi_i, dqa_i, dphi_i):
     """The entries ``(M00, M01, M10, M11, C00, C01, C10, C11)`` of
     :func:`open_chain_absolute` as scalars (no arrays: for the inner loops)."""
-    J1, J2, h = chain_inertia_constants(P, i)
     d = phi_i - qa_i
-    hc = h * math.cos(d)
-    hs = h * math.sin(d)
-    return J1, hc, hc, J2, 0.0, -hs * dphi_i, hs * dqa_i, 0.0
+    return open_chain_terms_cs(P, i, math.cos(d), math.sin(d), dqa_i, dphi_i)
 
 
 @kernel

@@ -21,11 +21,17 @@ import math
 
 import numpy as np
 
-from .._jit import kernel
-from ..kinematics.chain import SINGULAR_SIN, inverse_kinematics
+from .._jit import inline_kernel, kernel
+from ..kinematics.chain import (
+    SINGULAR_SIN,
+    chain_directions,
+    chain_directions_k,
+    inverse_kinematics,
+)
+from ..model.derived import KDFS, KFC, KFV, KH, KIVS, KJ1, KJ2, KL1, KL2, chain_constants
 from ..model.layout import L1, L2
-from .friction import friction as _friction
-from .open_chain import open_chain_absolute_terms, open_chain_relative
+from .friction import friction_core
+from .open_chain import chain_inertia_constants, open_chain_core, open_chain_relative
 
 
 @kernel
@@ -60,14 +66,14 @@ def _inv(J):
     return G
 
 
-@kernel
-def _accumulate_terms(
-    Me, Ce, m00, m01, m10, m11, c00, c01, c10, c11, g00, g01, g10, g11, j00, j01, j10, j11
+@inline_kernel
+def _projection_terms(
+    m00, m01, m10, m11, c00, c01, c10, c11, g00, g01, g10, g11, j00, j01, j10, j11
 ):
-    """``Me += G^T M G``, ``Ce += G^T (M Gd + C G)`` with ``Gd = -G Jd G``, on the
-    entries of the 2x2 ``M, C, G, Jd`` as scalars (no temporary arrays: this runs 4 x
-    per RK4 step and chain); every product and sum is the one of :func:`_mm` /
-    :func:`_mtm`, in the same order."""
+    """The increments ``(G^T M G, G^T (M Gd + C G))`` (row-major, 4 + 4 scalars) with
+    ``Gd = -G Jd G``, on the entries of the 2x2 ``M, C, G, Jd`` as scalars (no
+    temporary arrays: this runs 4 x per RK4 step and chain); every product and sum is
+    the one of :func:`_mm` / :func:`_mtm`, in the same order."""
     # T = G Jd
     t00 = g00 * j00 + g01 * j10
     t01 = g00 * j01 + g01 * j11
@@ -83,19 +89,40 @@ def _accumulate_terms(
     a01 = m00 * g01 + m01 * g11
     a10 = m10 * g00 + m11 * g10
     a11 = m10 * g01 + m11 * g11
-    Me[0, 0] += g00 * a00 + g10 * a10
-    Me[0, 1] += g00 * a01 + g10 * a11
-    Me[1, 0] += g01 * a00 + g11 * a10
-    Me[1, 1] += g01 * a01 + g11 * a11
     # B = M Gd + C G
     b00 = (m00 * d00 + m01 * d10) + (c00 * g00 + c01 * g10)
     b01 = (m00 * d01 + m01 * d11) + (c00 * g01 + c01 * g11)
     b10 = (m10 * d00 + m11 * d10) + (c10 * g00 + c11 * g10)
     b11 = (m10 * d01 + m11 * d11) + (c10 * g01 + c11 * g11)
-    Ce[0, 0] += g00 * b00 + g10 * b10
-    Ce[0, 1] += g00 * b01 + g10 * b11
-    Ce[1, 0] += g01 * b00 + g11 * b10
-    Ce[1, 1] += g01 * b01 + g11 * b11
+    return (
+        g00 * a00 + g10 * a10,
+        g00 * a01 + g10 * a11,
+        g01 * a00 + g11 * a10,
+        g01 * a01 + g11 * a11,
+        g00 * b00 + g10 * b10,
+        g00 * b01 + g10 * b11,
+        g01 * b00 + g11 * b10,
+        g01 * b01 + g11 * b11,
+    )
+
+
+@kernel
+def _accumulate_terms(
+    Me, Ce, m00, m01, m10, m11, c00, c01, c10, c11, g00, g01, g10, g11, j00, j01, j10, j11
+):
+    """``Me += G^T M G``, ``Ce += G^T (M Gd + C G)`` with ``Gd = -G Jd G`` (scalars in,
+    see :func:`_projection_terms`)."""
+    e00, e01, e10, e11, f00, f01, f10, f11 = _projection_terms(
+        m00, m01, m10, m11, c00, c01, c10, c11, g00, g01, g10, g11, j00, j01, j10, j11
+    )
+    Me[0, 0] += e00
+    Me[0, 1] += e01
+    Me[1, 0] += e10
+    Me[1, 1] += e11
+    Ce[0, 0] += f00
+    Ce[0, 1] += f01
+    Ce[1, 0] += f10
+    Ce[1, 1] += f11
 
 
 @kernel
@@ -123,6 +150,107 @@ def _accumulate(Me, Ce, M, C, G, Jd):
     )
 
 
+@inline_kernel
+def chain_task_terms(P, i, ca, sa, cp, sp, sd, cd, v0, v1):
+    """Chain ``i``'s share of the task model at the task velocity ``(v0, v1)``, from its
+    direction cosines (:func:`rapm.kinematics.chain.chain_directions`): no angles, no
+    arrays.
+
+    Returns ``(S_i0, S_i1, dqa_i, (S' dqe)_i, Me increments (4), Ce increments (4))``
+    (row-major): ``S_i`` = first row of ``G_i = J_i^{-1}``, ``dqa_i = S_i dqe``.
+    """
+    J1, J2, h = chain_inertia_constants(P, i)
+    return chain_task_core(P[i, L1], P[i, L2], J1, J2, h, ca, sa, cp, sp, sd, cd, v0, v1)
+
+
+@inline_kernel
+def chain_task_core(l1, l2, J1, J2, h, ca, sa, cp, sp, sd, cd, v0, v1):
+    """The body of :func:`chain_task_terms` on scalars (``J1, J2, h`` of
+    :func:`~.open_chain.chain_inertia_constants`)."""
+    # J = [[-l1 sa, -l2 sp], [l1 ca, l2 cp]], G = J^{-1}, Jd = dJ/dt
+    j00 = -l1 * sa
+    j01 = -l2 * sp
+    j10 = l1 * ca
+    j11 = l2 * cp
+    idet = 1.0 / (j00 * j11 - j01 * j10)
+    g00 = j11 * idet
+    g01 = -j01 * idet
+    g10 = -j10 * idet
+    g11 = j00 * idet
+    w_a = g00 * v0 + g01 * v1
+    w_p = g10 * v0 + g11 * v1
+    m00, m01, m10, m11, c00, c01, c10, c11 = open_chain_core(J1, J2, h, cd, sd, w_a, w_p)
+    e00, e01, e10, e11, f00, f01, f10, f11 = _projection_terms(
+        m00,
+        m01,
+        m10,
+        m11,
+        c00,
+        c01,
+        c10,
+        c11,
+        g00,
+        g01,
+        g10,
+        g11,
+        -l1 * ca * w_a,
+        -l2 * cp * w_p,
+        -l1 * sa * w_a,
+        -l2 * sp * w_p,
+    )
+    vx = l1 * w_a * w_a * ca + l2 * w_p * w_p * cp
+    vy = l1 * w_a * w_a * sa + l2 * w_p * w_p * sp
+    sdq = g00 * vx + g01 * vy
+    return g00, g01, w_a, sdq, e00, e01, e10, e11, f00, f01, f10, f11
+
+
+@kernel
+def _task_model(P, me, qe, dqe, angles):
+    n = P.shape[0]
+    Me = np.zeros((2, 2))
+    Ce = np.zeros((2, 2))
+    Me[0, 0] = me
+    Me[1, 1] = me
+    S = np.full((n, 2), np.nan)
+    Sd = np.full(n, np.nan)
+    dqa = np.full(n, np.nan)
+    qa = np.full(n, np.nan)
+    phi = np.full(n, np.nan)
+    singular = -1
+    for i in range(n):
+        ok, ca, sa, cp, sp, sd, cd = chain_directions(P, i, qe[0], qe[1])
+        if not ok:
+            Me[:, :] = 0.0
+            Ce[:, :] = 0.0
+            Me[0, 0] = me
+            Me[1, 1] = me
+            S[:, :] = np.nan
+            Sd[:] = np.nan
+            dqa[:] = np.nan
+            return Me, Ce, S, Sd, qa, phi, dqa, i, -1
+        if angles:
+            qa[i] = math.atan2(sa, ca)
+            phi[i] = math.atan2(sp, cp)
+        if abs(sd) < SINGULAR_SIN and singular < 0:
+            singular = i
+        g00, g01, w_a, sdq, e00, e01, e10, e11, f00, f01, f10, f11 = chain_task_terms(
+            P, i, ca, sa, cp, sp, sd, cd, dqe[0], dqe[1]
+        )
+        Me[0, 0] += e00
+        Me[0, 1] += e01
+        Me[1, 0] += e10
+        Me[1, 1] += e11
+        Ce[0, 0] += f00
+        Ce[0, 1] += f01
+        Ce[1, 0] += f10
+        Ce[1, 1] += f11
+        S[i, 0] = g00
+        S[i, 1] = g01
+        dqa[i] = w_a
+        Sd[i] = sdq
+    return Me, Ce, S, Sd, qa, phi, dqa, -1, singular
+
+
 @kernel
 def task_model(P, me, qe, dqe):
     """Everything the task-space model gives at one state, in one pass.
@@ -135,70 +263,20 @@ def task_model(P, me, qe, dqe):
     [rad/s^2], the active and passive angles ``qa, phi`` (n,) [rad], the active rates
     ``dqa`` (n,) [rad/s], ``bad`` = first chain that cannot reach ``qe`` and
     ``singular`` = first chain with ``|sin(phi - qa)| < SINGULAR_SIN`` (each -1 if none).
+    When ``bad >= 0``, ``qa, phi`` are NaN from chain ``bad`` on (as
+    :func:`~rapm.kinematics.chain.inverse_kinematics`) and ``S, Sd_dqe, dqa`` NaN.
     """
-    n = P.shape[0]
-    Me = np.zeros((2, 2))
-    Ce = np.zeros((2, 2))
-    Me[0, 0] = me
-    Me[1, 1] = me
-    S = np.full((n, 2), np.nan)
-    Sd = np.full(n, np.nan)
-    dqa = np.full(n, np.nan)
-    qa, phi, bad = inverse_kinematics(P, qe)
-    singular = -1
-    if bad >= 0:
-        return Me, Ce, S, Sd, qa, phi, dqa, bad, singular
-    for i in range(n):
-        l1 = P[i, L1]
-        l2 = P[i, L2]
-        ca = math.cos(qa[i])
-        sa = math.sin(qa[i])
-        cp = math.cos(phi[i])
-        sp = math.sin(phi[i])
-        if abs(math.sin(phi[i] - qa[i])) < SINGULAR_SIN and singular < 0:
-            singular = i
-        # J = [[-l1 sa, -l2 sp], [l1 ca, l2 cp]], G = J^{-1} (as _inv), Jd = dJ/dt
-        j00 = -l1 * sa
-        j01 = -l2 * sp
-        j10 = l1 * ca
-        j11 = l2 * cp
-        det = j00 * j11 - j01 * j10
-        g00 = j11 / det
-        g01 = -j01 / det
-        g10 = -j10 / det
-        g11 = j00 / det
-        w_a = g00 * dqe[0] + g01 * dqe[1]
-        w_p = g10 * dqe[0] + g11 * dqe[1]
-        m00, m01, m10, m11, c00, c01, c10, c11 = open_chain_absolute_terms(
-            P, i, qa[i], phi[i], w_a, w_p
-        )
-        _accumulate_terms(
-            Me,
-            Ce,
-            m00,
-            m01,
-            m10,
-            m11,
-            c00,
-            c01,
-            c10,
-            c11,
-            g00,
-            g01,
-            g10,
-            g11,
-            -l1 * ca * w_a,
-            -l2 * cp * w_p,
-            -l1 * sa * w_a,
-            -l2 * sp * w_p,
-        )
-        S[i, 0] = g00
-        S[i, 1] = g01
-        dqa[i] = w_a
-        vx = l1 * w_a * w_a * ca + l2 * w_p * w_p * cp
-        vy = l1 * w_a * w_a * sa + l2 * w_p * w_p * sp
-        Sd[i] = g00 * vx + g01 * vy
-    return Me, Ce, S, Sd, qa, phi, dqa, bad, singular
+    return _task_model(P, me, qe, dqe, True)
+
+
+@kernel
+def task_terms(P, me, qe, dqe):
+    """:func:`task_model` without the angles (the controllers' kernel: trig-free).
+
+    Returns ``(Me, Ce, S, Sd_dqe, dqa, bad, singular)``.
+    """
+    Me, Ce, S, Sd, _, _, dqa, bad, singular = _task_model(P, me, qe, dqe, False)
+    return Me, Ce, S, Sd, dqa, bad, singular
 
 
 @kernel
@@ -252,6 +330,62 @@ def solve_2x2(A, b):
 
 
 @kernel
+def forward_dynamics_terms(P, me, q0, q1, v0, v1, tau, use_friction, smoothing):
+    """:func:`forward_dynamics` on scalars: ``(a0, a1, bad, singular)`` (``a0, a1`` NaN
+    when ``bad >= 0``); :func:`forward_dynamics_k` with ``K = chain_constants(P)``."""
+    return forward_dynamics_k(chain_constants(P), me, q0, q1, v0, v1, tau, use_friction, smoothing)
+
+
+@inline_kernel
+def forward_dynamics_k(K, me, q0, q1, v0, v1, tau, use_friction, smoothing):
+    """The plant's inner kernel (:mod:`rapm.simulation.integrators`): the forward
+    dynamics on scalars, with no array made, from the derived constants ``K``
+    (:func:`rapm.model.derived.chain_constants`). Returns ``(a0, a1, bad, singular)``.
+
+    The same sums as :func:`task_model` (``Me``, ``Ce`` bit for bit), accumulated in
+    registers; ``Me ddqe = S^T (tau - f_a(dqa)) - Ce dqe``.
+    """
+    n = K.shape[0]
+    a00 = me
+    a01 = 0.0
+    a10 = 0.0
+    a11 = me
+    c00 = 0.0
+    c01 = 0.0
+    c10 = 0.0
+    c11 = 0.0
+    r0 = 0.0
+    r1 = 0.0
+    singular = -1
+    for i in range(n):
+        ok, ca, sa, cp, sp, sd, cd = chain_directions_k(K, i, q0, q1)
+        if not ok:
+            return np.nan, np.nan, i, -1
+        if abs(sd) < SINGULAR_SIN and singular < 0:
+            singular = i
+        g00, g01, w_a, _, e00, e01, e10, e11, f00, f01, f10, f11 = chain_task_core(
+            K[i, KL1], K[i, KL2], K[i, KJ1], K[i, KJ2], K[i, KH], ca, sa, cp, sp, sd, cd, v0, v1
+        )
+        a00 += e00
+        a01 += e01
+        a10 += e10
+        a11 += e11
+        c00 += f00
+        c01 += f01
+        c10 += f10
+        c11 += f11
+        u = tau[i]
+        if use_friction:
+            u = u - friction_core(K[i, KFC], K[i, KFV], K[i, KDFS], K[i, KIVS], w_a, smoothing)
+        r0 += g00 * u
+        r1 += g01 * u
+    b0 = r0 - (c00 * v0 + c01 * v1)
+    b1 = r1 - (c10 * v0 + c11 * v1)
+    idet = 1.0 / (a00 * a11 - a01 * a10)
+    return (a11 * b0 - a01 * b1) * idet, (a00 * b1 - a10 * b0) * idet, -1, singular
+
+
+@kernel
 def forward_dynamics(P, me, qe, dqe, tau, use_friction, smoothing):
     """Task acceleration ``ddqe`` (2,) [m/s^2] under actuator torques ``tau`` (n,) [N m].
 
@@ -259,28 +393,19 @@ def forward_dynamics(P, me, qe, dqe, tau, use_friction, smoothing):
     with ``smoothing`` [rad/s] as in :func:`rapm.dynamics.friction.friction`. Also
     returns the IK/singularity status ``(bad, singular)`` of :func:`task_model`.
     """
-    Me, Ce, S, _, _, _, dqa, bad, singular = task_model(P, me, qe, dqe)
-    if bad >= 0:
-        return np.full(2, np.nan), bad, singular
-    rhs = np.zeros(2)
-    rhs[0] = -(Ce[0, 0] * dqe[0] + Ce[0, 1] * dqe[1])
-    rhs[1] = -(Ce[1, 0] * dqe[0] + Ce[1, 1] * dqe[1])
-    if use_friction:
-        f = _friction(P, dqa, smoothing)
-    else:
-        f = np.zeros(P.shape[0])
-    for i in range(P.shape[0]):
-        u = tau[i] - f[i]
-        rhs[0] += S[i, 0] * u
-        rhs[1] += S[i, 1] * u
-    ddqe = solve_2x2(Me, rhs)
+    a0, a1, bad, singular = forward_dynamics_terms(
+        P, me, qe[0], qe[1], dqe[0], dqe[1], tau, use_friction, smoothing
+    )
+    ddqe = np.empty(2)
+    ddqe[0] = a0
+    ddqe[1] = a1
     return ddqe, bad, singular
 
 
 @kernel
 def kinetic_energy(P, me, qe, dqe):
     """Kinetic energy ``T = 1/2 dqe^T Me dqe`` [J] of the whole mechanism."""
-    Me, _, _, _, _, _, _, _, _ = task_model(P, me, qe, dqe)
+    Me, _, _, _, _, _, _ = task_terms(P, me, qe, dqe)
     return 0.5 * (
         Me[0, 0] * dqe[0] * dqe[0] + 2.0 * Me[0, 1] * dqe[0] * dqe[1] + Me[1, 1] * dqe[1] * dqe[1]
     )

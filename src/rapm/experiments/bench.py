@@ -28,6 +28,7 @@ import numpy as np
 
 from .._jit import JIT_ENABLED, kernel
 from ..control.observer import observe
+from ..control.step import controller_step
 from ..dynamics.task import task_model
 from ..mechanism import load_mechanism
 from ..simulation.fast_loop import simulate_fast
@@ -37,6 +38,10 @@ from .batch import run_batch, seeded
 from .output import provenance
 from .reproduce import PAPER_CONTROLLERS
 from .run import Experiment, build, run
+
+#: RK4 substeps of the separately reported coarse-integrator batch (the default, and the
+#: benchmarked figure, is the rigid plant's DEFAULT_SUBSTEPS = 10).
+COARSE_SUBSTEPS = 2
 
 #: Targets of issue #6: key -> (comparison, value).
 TARGETS = {
@@ -114,11 +119,31 @@ def _time_plant(P, me, x, tau, Ts, substeps, reps):
 
 
 @kernel
-def _time_observer(P, qa, qa_prev, qe, dqa, Ts, reps):
+def _time_observer(P, qa, qe, dqa, Ts, reps):
+    """The observer over a recorded encoder series ``qa`` (N+1, n), each step started
+    from the previous estimate, as in the loop (quantized, inconsistent readings: the
+    Gauss-Newton FK takes ~5 iterations, not the 1 of consistent ones)."""
     s = 0.0
     for _ in range(reps):
-        q, _r, _d, _v, _st = observe(P, qa, qa_prev, qe, dqa, Ts, 0.0)
-        s += q[0]
+        q = qe.copy()
+        d = dqa.copy()
+        for k in range(1, qa.shape[0]):
+            q, _r, d, _v, _st = observe(P, qa[k], qa[k - 1], q, d, Ts, 0.0)
+            s += q[0]
+    return s
+
+
+@kernel
+def _time_controller(law, P, me, qa, table, state0, gains, iopts, Ts, reps):
+    """The whole controller step (observer + law) over a recorded encoder series."""
+    s = 0.0
+    for _ in range(reps):
+        state = state0.copy()
+        for k in range(1, qa.shape[0]):
+            u, _sig, _st = controller_step(
+                law, P, me, qa[k], table, k, state, gains, iopts, 0.0, Ts
+            )
+            s += u[0]
     return s
 
 
@@ -133,27 +158,54 @@ def _time_model(P, me, qe, dqe, reps):
 
 def kernel_split(exp: Experiment, repeats: int, reps: int) -> dict:
     """Per sample [us], timed inside compiled loops (no Python dispatch): the plant's
-    RK4 advance (``substeps`` x 4 forward dynamics), the observer (FK from all encoders,
-    rates), one task-model evaluation (IK, S, Me, Ce) and the law (the Python-level
-    controller step minus the observer)."""
-    nominal, _plant, _ctl = build(exp)
+    RK4 advance (``substeps`` x 4 forward dynamics), the observer and the whole
+    controller step (observer + law) over the encoder series of a recorded paper run,
+    and one task-model evaluation (IK, S, Me, Ce, with angles)."""
+    nominal, _plant, ctl = build(exp)
     P, me = nominal.P, nominal.me
     qe = exp.trajectory.evaluate(0.3)[0]
     dqe = exp.trajectory.evaluate(0.3)[1]
     x = np.concatenate([qe, dqe])
     tau = np.array([1.0, -2.0, 0.5])
-    qa = nominal.inverse_kinematics(qe)
-    qa_prev = qa - 1e-4
-    dqa = np.zeros(nominal.n)
+    rec = run(exp, nominal)
+    qa_rec = np.ascontiguousarray(rec.qa)
+    inner = ctl
+    while hasattr(inner, "inner"):
+        inner = inner.inner
+    inner.reset(qa_rec[0])
+    gains, iopts = inner.kernel_inputs()
+    state0 = inner.initial_state(qa_rec[0])
+    qe0 = np.array(state0[2 * nominal.n : 2 * nominal.n + 2])
+    steps = len(qa_rec) - 1
     args = {
-        "plant_rk4_us": (_time_plant, (P, me, x, tau, exp.sample_time, exp.substeps)),
-        "observer_us": (_time_observer, (P, qa, qa_prev, qe, dqa, exp.sample_time)),
-        "task_model_us": (_time_model, (P, me, qe, dqe)),
+        "plant_rk4_us": (_time_plant, (P, me, x, tau, exp.sample_time, exp.substeps), 1),
+        "observer_us": (
+            _time_observer,
+            (P, qa_rec, qe0, np.zeros(nominal.n), exp.sample_time),
+            steps,
+        ),
+        "controller_step_us": (
+            _time_controller,
+            (
+                inner.law_id,
+                P,
+                me,
+                qa_rec,
+                inner.ref.table,
+                state0,
+                gains,
+                iopts,
+                exp.sample_time,
+            ),
+            steps,
+        ),
+        "task_model_us": (_time_model, (P, me, qe, dqe), 1),
     }
     out = {}
-    for key, (fn, a) in args.items():
+    for key, (fn, a, per) in args.items():
+        r = max(1, reps // 50) if per > 1 else reps  # passes over the recorded run
         fn(*a, 1)
-        out[key] = _median_time(lambda fn=fn, a=a: fn(*a, reps), repeats) / reps * 1e6
+        out[key] = _median_time(lambda fn=fn, a=a, r=r: fn(*a, r), repeats) / (r * per) * 1e6
     out["forward_dynamics_us"] = out["plant_rk4_us"] / (4 * exp.substeps)
     return out
 
@@ -213,8 +265,11 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def batch(n: int) -> dict:
-    exps = seeded(paper_experiment(), n, root_seed=2009)
+def batch(n: int, substeps: int | None = None, key: str = "batch") -> tuple[dict, list]:
+    """``n`` paper runs (seeds from ``SeedSequence(2009)``) on all cores; with
+    ``substeps`` the plant uses that many RK4 steps per sample instead of the default."""
+    base = paper_experiment() if substeps is None else paper_experiment(substeps=substeps)
+    exps = seeded(base, n, root_seed=2009)
     run_batch(exps[: 2 * (os.cpu_count() or 1)])  # warm-up
     rss0 = _rss_mb()
     c0 = time.process_time()
@@ -223,14 +278,51 @@ def batch(n: int) -> dict:
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
     stable = sum(1 for m in res if m["stable"])
+    out = {
+        f"{key}_runs": n,
+        f"{key}_workers": os.cpu_count(),
+        f"{key}_runs_per_s": n / wall,
+        f"{key}_cpu_ms_per_run": cpu / n * 1e3,
+        f"{key}_stable_runs": stable,
+    }
+    if substeps is None:
+        out["batch_peak_memory_mb"] = _rss_mb()
+        out["batch_rss_before_mb"] = rss0
+    else:
+        out[f"{key}_substeps"] = substeps
+    return out, res
+
+
+#: Per-run metrics compared between integrators (relative differences).
+_COMPARED = ("rms_task_error_m", "max_task_error_m", "rms_torque_Nm", "rms_tracking_error_rad")
+
+
+def _rel_diffs(rows_a, rows_b) -> dict:
+    """Median and max over runs of ``|a / b - 1|`` for each compared metric (runs
+    stable in both; list-valued metrics: the worst joint)."""
+    out = {}
+    for key in _COMPARED:
+        d = []
+        for a, b in zip(rows_a, rows_b, strict=True):
+            if a["stable"] and b["stable"]:
+                x = np.atleast_1d(np.asarray(a[key], float))
+                y = np.atleast_1d(np.asarray(b[key], float))
+                d.append(float(np.max(np.abs(x / y - 1.0))))
+        out[key] = {"median": float(np.median(d)), "max": float(np.max(d))} if d else None
+    return out
+
+
+def integrator_error(default_rows: list, coarse_rows: list, n_ref: int) -> dict:
+    """How far the coarse-integrator batch is from the default one, per run, and for
+    scale how far the default is from a 4x finer integration (40 substeps) on the
+    first ``n_ref`` seeds."""
+    fine = seeded(paper_experiment(substeps=40), n_ref, root_seed=2009)
+    fine_rows = run_batch(fine)
     return {
-        "batch_runs": n,
-        "batch_workers": os.cpu_count(),
-        "batch_runs_per_s": n / wall,
-        "batch_cpu_ms_per_run": cpu / n * 1e3,
-        "batch_stable_runs": stable,
-        "batch_peak_memory_mb": _rss_mb(),
-        "batch_rss_before_mb": rss0,
+        "coarse_vs_default": _rel_diffs(coarse_rows, default_rows),
+        "default_vs_40_substeps": _rel_diffs(default_rows[:n_ref], fine_rows),
+        "coarse_vs_40_substeps": _rel_diffs(coarse_rows[:n_ref], fine_rows),
+        "n_ref": n_ref,
     }
 
 
@@ -320,7 +412,12 @@ def bench(quick: bool = False, log=None) -> dict:
     )
     n = 20 if quick else 1000
     log(f"batch of {n} runs ...")
-    res.update(batch(n))
+    summary, rows = batch(n)
+    res.update(summary)
+    log(f"batch of {n} runs, coarse integrator ({COARSE_SUBSTEPS} substeps) ...")
+    summary_c, rows_c = batch(n, substeps=COARSE_SUBSTEPS, key="batch_coarse")
+    res.update(summary_c)
+    res["batch_coarse_error"] = integrator_error(rows, rows_c, 5 if quick else 100)
     log("mujoco run ...")
     res.update(mujoco_run(quick))
     if res.get("mujoco_run_ms") is not None:
@@ -348,6 +445,12 @@ def table(res: dict) -> str:
         ("mujoco_run_ms", "the same run on the MuJoCo plant", "ms"),
         ("speedup_vs_mujoco", "mujoco_run_ms / (1000 / batch_runs_per_s)", "×"),
         ("batch_peak_memory_mb", "peak RSS of the process after the batch", "MB"),
+        (
+            "batch_coarse_runs_per_s",
+            f"(not the target figure) the batch with {res.get('batch_coarse_substeps')} RK4 "
+            "substeps per sample",
+            "runs/s",
+        ),
     ]
     met = res.get("targets_met", {})
     lines = ["| figure | what | value | target | met |", "|---|---|---:|---|---|"]

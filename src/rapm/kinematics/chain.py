@@ -11,7 +11,10 @@ Inverse kinematics in closed form, with the working mode ``w_i = +-1``:
     qa_i = atan2(y - y_Ai, x - x_Ai) + w_i acos((l1^2 + d_i^2 - l2^2) / (2 l1 d_i)),
     d_i = |O - A_i|,
 
-and ``phi_i`` is the direction ``B_i -> O``. The chain is singular where its links
+and ``phi_i`` is the direction ``B_i -> O``. The kernels compute the cosines and sines
+of these angles algebraically (:func:`chain_directions`: rotate ``(O - A_i) / d_i`` by
+the triangle's angle), so the dynamics need no transcendental call; the angles
+themselves are one ``atan2`` each. The chain is singular where its links
 are aligned, ``sin(phi_i - qa_i) = 0`` (the boundary of its reach).
 """
 
@@ -21,7 +24,8 @@ import math
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
+from ..model.derived import KAX, KAY, KDIFF, KH1, KIL2, KL1, KL2, KMODE, KSUM
 from ..model.layout import AX, AY, L1, L2, MODE
 
 #: |sin(phi - qa)| below which a chain is treated as exactly singular.
@@ -34,35 +38,88 @@ def wrap_angle(a):
     return math.atan2(math.sin(a), math.cos(a))
 
 
+@inline_kernel
+def chain_directions(P, i, x, y):
+    """Direction cosines of chain ``i`` with its tip at ``O = (x, y)``, without angles.
+
+    With ``d = |O - A_i|``, ``u = (O - A_i) / d`` and the triangle's angle ``g`` at
+    ``A_i``, ``cos g = (l1^2 + d^2 - l2^2) / (2 l1 d)``, ``sin g = w_i sqrt(1 - cos^2 g)``:
+    ``[cos qa, sin qa] = rotate(u, g)``, ``B = A + l1 [cos qa, sin qa]``,
+    ``[cos phi, sin phi] = (O - B) / l2``, and ``sin(phi - qa)``, ``cos(phi - qa)`` by
+    the product formulas. Written with ``k = d cos g`` and ``h = d sin g`` so that the
+    rotation needs one ``sqrt`` and one reciprocal, and no transcendental call.
+
+    Returns ``(ok, cos qa, sin qa, cos phi, sin phi, sin(phi - qa), cos(phi - qa))``;
+    ``ok`` is False (and the rest NaN) when the chain cannot reach ``O``.
+    """
+    l1 = P[i, L1]
+    l2 = P[i, L2]
+    return _directions(
+        P[i, AX], P[i, AY], l1, l2, l1 + l2, abs(l1 - l2), 0.5 / l1, 1.0 / l2, P[i, MODE], x, y
+    )
+
+
+@inline_kernel
+def chain_directions_k(K, i, x, y):
+    """:func:`chain_directions` from the derived constants ``K`` of
+    :func:`rapm.model.derived.chain_constants` (the same numbers)."""
+    return _directions(
+        K[i, KAX],
+        K[i, KAY],
+        K[i, KL1],
+        K[i, KL2],
+        K[i, KSUM],
+        K[i, KDIFF],
+        K[i, KH1],
+        K[i, KIL2],
+        K[i, KMODE],
+        x,
+        y,
+    )
+
+
+@inline_kernel
+def _directions(ax, ay, l1, l2, lsum, ldiff, h1, il2, mode, x, y):
+    """The body of :func:`chain_directions` on scalars (``lsum = l1 + l2``, ``ldiff =
+    |l1 - l2|``, ``h1 = 0.5 / l1``, ``il2 = 1 / l2``)."""
+    dx = x - ax
+    dy = y - ay
+    d2 = dx * dx + dy * dy
+    d = math.sqrt(d2)
+    if d > lsum or d < ldiff or d == 0.0:
+        nan = np.nan
+        return False, nan, nan, nan, nan, nan, nan
+    k = (l1 * l1 + d2 - l2 * l2) * h1  # d cos g
+    h = mode * math.sqrt(max(d2 - k * k, 0.0))  # d sin g
+    inv = 1.0 / d2
+    ca = (dx * k - dy * h) * inv
+    sa = (dy * k + dx * h) * inv
+    cp = (dx - l1 * ca) * il2
+    sp = (dy - l1 * sa) * il2
+    return True, ca, sa, cp, sp, sp * ca - cp * sa, cp * ca + sp * sa
+
+
 @kernel
 def inverse_kinematics(P, qe):
     """Active and passive angles of every chain at the task point ``qe``.
 
     Parameters: ``P`` (n, NCOL) packed parameters; ``qe`` (2,) [m].
-    Returns ``(qa, phi, bad)``: ``qa`` (n,) and ``phi`` (n,) absolute angles [rad] and
-    ``bad`` = index of the first chain that cannot reach ``qe`` (``-1`` when all can;
-    then ``qa, phi`` of the bad and later chains are NaN).
+    Returns ``(qa, phi, bad)``: ``qa`` (n,) and ``phi`` (n,) absolute angles [rad] in
+    (-pi, pi] and ``bad`` = index of the first chain that cannot reach ``qe`` (``-1``
+    when all can; then ``qa, phi`` of the bad and later chains are NaN). The angles are
+    ``atan2`` of :func:`chain_directions` (the dynamics use the directions only).
     """
     n = P.shape[0]
     qa = np.full(n, np.nan)
     phi = np.full(n, np.nan)
     bad = -1
     for i in range(n):
-        dx = qe[0] - P[i, AX]
-        dy = qe[1] - P[i, AY]
-        d = math.sqrt(dx * dx + dy * dy)
-        l1 = P[i, L1]
-        l2 = P[i, L2]
-        if d > l1 + l2 or d < abs(l1 - l2) or d == 0.0:
+        ok, ca, sa, cp, sp, _, _ = chain_directions(P, i, qe[0], qe[1])
+        if not ok:
             bad = i
             break
-        c = (l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d)
-        c = min(1.0, max(-1.0, c))
-        a = math.atan2(dy, dx) + P[i, MODE] * math.acos(c)
-        qa[i] = wrap_angle(a)
-        bx = P[i, AX] + l1 * math.cos(a)
-        by = P[i, AY] + l1 * math.sin(a)
-        phi[i] = math.atan2(qe[1] - by, qe[0] - bx)
+        qa[i] = math.atan2(sa, ca)
+        phi[i] = math.atan2(sp, cp)
     return qa, phi, bad
 
 

@@ -17,9 +17,16 @@ import math
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
 from ..model.layout import L1, L2
-from .chain import SINGULAR_SIN, elbow_points, inverse_kinematics, wrap_angle
+from .chain import (
+    SINGULAR_SIN,
+    chain_directions,
+    elbow_points,
+    inverse_kinematics,
+    transmission,
+    wrap_angle,
+)
 
 
 @kernel
@@ -90,10 +97,9 @@ def jacobian_rate_from_angles(P, qa, phi, dqe):
     return out
 
 
-@kernel
-def solve_normal_2(S, r):
-    """Least-squares ``x`` (2,) minimising ``|S x - r|`` for ``S`` (n, 2), by the 2x2 normal
-    equations (``S`` is well conditioned wherever this is used)."""
+@inline_kernel
+def solve_normal_2_terms(S, r):
+    """:func:`solve_normal_2` as two scalars ``(x0, x1)`` (no array)."""
     a = 0.0
     b = 0.0
     c = 0.0
@@ -106,10 +112,66 @@ def solve_normal_2(S, r):
         g0 += S[i, 0] * r[i]
         g1 += S[i, 1] * r[i]
     det = a * c - b * b
+    return (c * g0 - b * g1) / det, (a * g1 - b * g0) / det
+
+
+@kernel
+def solve_normal_2(S, r):
+    """Least-squares ``x`` (2,) minimising ``|S x - r|`` for ``S`` (n, 2), by the 2x2 normal
+    equations (``S`` is well conditioned wherever this is used)."""
     x = np.empty(2)
-    x[0] = (c * g0 - b * g1) / det
-    x[1] = (a * g1 - b * g0) / det
+    x[0], x[1] = solve_normal_2_terms(S, r)
     return x
+
+
+@inline_kernel
+def _jacobian_row(P, i, cp, sp, sd, S):
+    """Row ``i`` of ``S`` from chain ``i``'s direction cosines, into ``S`` (as
+    :func:`jacobian_from_angles`); True when ``|sin(phi - qa)| < SINGULAR_SIN``."""
+    s = sd
+    worst = abs(s) < SINGULAR_SIN
+    if worst:
+        s = SINGULAR_SIN if s >= 0.0 else -SINGULAR_SIN
+    k = 1.0 / (P[i, L1] * s)
+    S[i, 0] = cp * k
+    S[i, 1] = sp * k
+    return worst
+
+
+@kernel
+def jacobian(P, qe):
+    """``S`` (n, 2) at the task point ``qe`` without angles (:func:`chain_directions`).
+
+    Returns ``(S, bad, worst)``: ``bad`` the first chain that cannot reach ``qe`` (then
+    ``S`` is NaN from that row on), ``worst`` as :func:`jacobian_from_angles`."""
+    n = P.shape[0]
+    S = np.full((n, 2), np.nan)
+    worst = -1
+    for i in range(n):
+        ok, _, _, cp, sp, sd, _ = chain_directions(P, i, qe[0], qe[1])
+        if not ok:
+            return S, i, worst
+        if _jacobian_row(P, i, cp, sp, sd, S):
+            worst = i
+    return S, -1, worst
+
+
+@inline_kernel
+def _residual_jacobian(P, cq, sq, x, y, r, S):
+    """Into ``r`` (n,): ``wrap(qa - IK(x, y))`` from ``cq, sq = cos, sin(qa)``; into ``S``
+    (n, 2): the Jacobian at ``(x, y)``. No angle is formed: ``sin(qa - qa_hat)`` and
+    ``cos(qa - qa_hat)`` by the product formulas, one ``atan2`` per chain. Returns the
+    first chain that cannot reach ``(x, y)`` (then ``r`` is NaN from it on), or -1."""
+    n = P.shape[0]
+    for i in range(n):
+        ok, ca, sa, cp, sp, sd, _ = chain_directions(P, i, x, y)
+        if not ok:
+            for j in range(i, n):
+                r[j] = np.nan
+            return i
+        r[i] = math.atan2(sq[i] * ca - cq[i] * sa, cq[i] * ca + sq[i] * sa)
+        _jacobian_row(P, i, cp, sp, sd, S)
+    return -1
 
 
 @kernel
@@ -156,7 +218,9 @@ def forward_kinematics(P, qa, guess, use_guess, tol, max_iter):
     chains 0 and 1 consistent with the working modes. For ``n = 2`` the solution is
     exact; for ``n > 2`` the final residual is the inconsistency between encoders.
 
-    The step test is relative: ``|dqe|_1 < tol (1 + |qe|_1)``.
+    The step test is relative: ``|dqe|_1 < tol (1 + |qe|_1)``. The iterations form
+    no angle (:func:`_residual_jacobian`: one ``atan2`` per chain and iteration) and
+    allocate nothing.
     Returns ``(qe (2,), residual (n,) [rad], iterations, status)``; ``status`` is 0 on
     convergence, 1 if an iterate left some chain's reach, 2 if not converged.
     """
@@ -182,20 +246,33 @@ def forward_kinematics(P, qa, guess, use_guess, tol, max_iter):
     status = 2
     it = 0
     r = np.zeros(n)
-    while it < max_iter:
-        it += 1
-        r, qa_hat, phi, bad = joint_residual(P, qa, qe)
+    S = np.empty((n, 2))
+    cq = np.empty(n)
+    sq = np.empty(n)
+    for i in range(n):
+        cq[i] = math.cos(qa[i])
+        sq[i] = math.sin(qa[i])
+    x = qe[0]
+    y = qe[1]
+    final = False  # the step test passed: one more residual at the final point
+    while True:
+        if not final:
+            if it >= max_iter:
+                break
+            it += 1
+        bad = _residual_jacobian(P, cq, sq, x, y, r, S)
+        if final:
+            status = 0 if bad < 0 else 1
+            break
         if bad >= 0:
             status = 1
             break
-        S, _ = jacobian_from_angles(P, qa_hat, phi)
-        dx = solve_normal_2(S, r)
-        qe[0] += dx[0]
-        qe[1] += dx[1]
-        if abs(dx[0]) + abs(dx[1]) < tol * (1.0 + abs(qe[0]) + abs(qe[1])):
-            r, _, _, bad = joint_residual(P, qa, qe)
-            status = 0 if bad < 0 else 1
-            break
+        dx0, dx1 = solve_normal_2_terms(S, r)
+        x += dx0
+        y += dx1
+        final = abs(dx0) + abs(dx1) < tol * (1.0 + abs(x) + abs(y))
+    qe[0] = x
+    qe[1] = y
     return qe, r, it, status
 
 
@@ -215,3 +292,51 @@ def singular_values(S):
     out[0] = math.sqrt(max(m + q, 0.0))
     out[1] = math.sqrt(max(m - q, 0.0))
     return out
+
+
+@kernel
+def check_path(P, qe, min_transmission, max_condition):
+    """The checks of :func:`rapm.trajectories.check_trajectory` over the samples ``qe``
+    (N, 2), in one compiled loop; stops at the first failing sample.
+
+    Returns ``(k, kind, chain, a, b)``: ``k = -1`` when every sample passes; else the
+    sample, ``kind`` 0 outside the reach of ``chain``, 1 too close to the singularity of
+    ``chain`` (``a`` = its ``|sin(phi - qa)|``), 2 too close to a parallel singularity
+    (``a, b`` = the singular values of ``S``).
+    """
+    for k in range(qe.shape[0]):
+        qa, phi, bad = inverse_kinematics(P, qe[k])
+        if bad >= 0:
+            return k, 0, bad, 0.0, 0.0
+        tr = transmission(qa, phi)
+        i = 0
+        for j in range(1, tr.shape[0]):
+            if tr[j] < tr[i]:
+                i = j
+        if tr[i] < min_transmission:
+            return k, 1, i, tr[i], 0.0
+        S, _ = jacobian_from_angles(P, qa, phi)
+        sv = singular_values(S)
+        if sv[1] <= 0 or sv[0] / sv[1] > max_condition:
+            return k, 2, -1, sv[0], sv[1]
+    return -1, -1, -1, 0.0, 0.0
+
+
+@kernel
+def joint_reference(P, qe, dqe):
+    """Nominal joint references on a grid: ``qa_d = IK(qe_d)`` and ``dqa_d = S(qe_d)
+    dqe_d``, each (N, n), for ``qe, dqe`` (N, 2); and the first row whose point some
+    chain cannot reach (-1 if none; the rows from there on are NaN)."""
+    N = qe.shape[0]
+    n = P.shape[0]
+    qa_d = np.full((N, n), np.nan)
+    dqa_d = np.full((N, n), np.nan)
+    for k in range(N):
+        qa, phi, bad = inverse_kinematics(P, qe[k])
+        if bad >= 0:
+            return qa_d, dqa_d, k
+        S, _ = jacobian_from_angles(P, qa, phi)
+        for i in range(n):
+            qa_d[k, i] = qa[i]
+            dqa_d[k, i] = S[i, 0] * dqe[k, 0] + S[i, 1] * dqe[k, 1]
+    return qa_d, dqa_d, -1

@@ -6,10 +6,12 @@ known pieces -- a :class:`~.rigid.RigidPlant`, optionally behind
 computed torque, joint PD), optionally behind
 :class:`~rapm.control.wrappers.OneSampleDelay` and
 :class:`~rapm.control.wrappers.TorqueSaturation` -- written as one loop over samples
-that calls **the same kernels** the Python objects call: :func:`~rapm.control.observer.observe`,
-the law kernels (:func:`~rapm.control.apd.apd_torque`,
+that calls **the same kernels** the Python objects call:
+:func:`~rapm.control.step.controller_step` (the controller's ``step``: the observer
+:func:`~rapm.control.observer.observe`, then the law kernel,
+:func:`~rapm.control.apd.apd_torque`,
 :func:`~rapm.control.coordination.coordination_torque`,
-:func:`~rapm.control.computed_torque.computed_torque`,
+:func:`~rapm.control.computed_torque.computed_torque` or
 :func:`~rapm.control.pd.joint_pd_torque`) and :func:`~.integrators.rk4_advance`.
 It adds no physics: the only code here is the glue the Python objects do between
 kernels (quantization ``round(qa / res) res``, the one-sample delay, the clip, the
@@ -29,12 +31,18 @@ import math
 import numpy as np
 
 from .._jit import kernel
-from ..control.apd import APD, apd_torque
-from ..control.base import check_sample_time
-from ..control.computed_torque import ComputedTorque, computed_torque
-from ..control.coordination import EPS_RATES, FRICTION_PLACES, Coordination, coordination_torque
-from ..control.observer import observe
-from ..control.pd import JointPD, joint_pd_torque
+from ..control.apd import APD
+from ..control.base import (  # noqa: F401  (the law ids, re-exported)
+    LAW_APD,
+    LAW_COMPUTED_TORQUE,
+    LAW_COORDINATION,
+    LAW_PD,
+    check_sample_time,
+)
+from ..control.computed_torque import ComputedTorque
+from ..control.coordination import Coordination
+from ..control.pd import JointPD
+from ..control.step import controller_step
 from ..control.wrappers import OneSampleDelay, TorqueSaturation
 from ..errors import ParameterError
 from ..kinematics.chain import inverse_kinematics
@@ -45,10 +53,6 @@ from .integrators import rk4_advance
 from .result import RunResult
 from .rigid import RigidPlant
 from .wrappers import QuantizedEncoders
-
-#: Law ids of :func:`run_closed_loop`.
-LAW_APD, LAW_COORDINATION, LAW_COMPUTED_TORQUE, LAW_PD = 0, 1, 2, 3
-_LAW_OF = {APD: LAW_APD, Coordination: LAW_COORDINATION, ComputedTorque: LAW_COMPUTED_TORQUE}
 
 #: Outcome codes of :func:`run_closed_loop`.
 OK = 0
@@ -81,11 +85,7 @@ def run_closed_loop(
     men,
     Pt,
     met,
-    qe_ref,
-    dqe_ref,
-    ddqe_ref,
-    qa_ref,
-    dqa_ref,
+    ref,
     qe_d,
     law,
     gains,
@@ -103,15 +103,13 @@ def run_closed_loop(
 ):
     """The whole closed loop over ``N + 1 = len(qe_d)`` samples.
 
-    ``Pn, men`` the controller's (nominal) model, ``Pt, met`` the true plant;
-    ``*_ref`` the controller's :class:`~rapm.control.base.Reference` rows 0..N;
-    ``qe_d`` (N+1, 2) the desired path as :func:`.loop.simulate` evaluates it (the
-    divergence test). ``law`` a ``LAW_*`` id; ``gains`` (3, 2, 2): APD/computed torque
-    ``Kp, Kv``; coordination ``R, P, Kd``; joint PD ``kp = gains[0,0,0], kd =
-    gains[1,0,0]``. ``iopts`` (4,) ints: ``fric_mode, use_pinv, rate_mode,
-    fric_place``. ``alpha`` the velocity filter, ``resolution`` the encoder step (0:
-    exact), ``delay`` 0/1, ``saturate`` with ``limit`` (n,), then the plant's ``Ts,
-    substeps, use_friction, smoothing`` and ``max_err`` [m].
+    ``Pn, men`` the controller's (nominal) model, ``Pt, met`` the true plant; ``ref``
+    the controller's packed reference table rows 0..N
+    (:attr:`~rapm.control.base.Reference.table`); ``qe_d`` (N+1, 2) the desired path
+    as :func:`.loop.simulate` evaluates it (the divergence test). ``law, gains, iopts,
+    alpha`` as :func:`~rapm.control.step.controller_step` takes them; ``resolution``
+    the encoder step (0: exact), ``delay`` 0/1, ``saturate`` with ``limit`` (n,), then
+    the plant's ``Ts, substeps, use_friction, smoothing`` and ``max_err`` [m].
 
     Returns ``(qa, qa_d, qe, dqe, tau, inc, qe_hat, last, code, info, err)``: the
     series (rows 0..last valid), ``last`` the last complete sample (-1 if none),
@@ -131,10 +129,6 @@ def run_closed_loop(
     for k in range(N1):
         qad, _, _ = inverse_kinematics(Pn, qe_d[k])
         qad_s[k] = qad
-    fric_mode = iopts[0]
-    use_pinv = iopts[1] != 0
-    rate_mode = iopts[2]
-    fric_place = iopts[3]
 
     x = np.zeros(4)
     x[0] = qe_d[0, 0]
@@ -145,14 +139,13 @@ def run_closed_loop(
     qa, bad = _measure(Pt, x, resolution)
     if bad >= 0:
         return qa_s, qad_s, qe_s, dqe_s, tau_s, inc_s, qeh_s, last, MEASURE_LEFT_REACH, bad, err
-    qa_prev = qa.copy()
-    dqa_prev = np.zeros(n)
-    qe_prev, _, _, st = forward_kinematics(Pn, qa, np.zeros(2), False, 1e-14, 50)
+    qe0, _, _, st = forward_kinematics(Pn, qa, np.zeros(2), False, 1e-14, 50)
     if st == 1:
         return qa_s, qad_s, qe_s, dqe_s, tau_s, inc_s, qeh_s, last, RESET_FK_FAILED, -1, err
-    integ = np.zeros(2)
-    eps_prev = np.zeros(2)
-    first = True
+    state = np.zeros(2 * n + 7)  # the layout of rapm.control.step.state_layout
+    state[0:n] = qa
+    state[2 * n : 2 * n + 2] = qe0
+    state[2 * n + 6] = 1.0
     pending = np.zeros(n)
     for k in range(N1):
         if k > 0:
@@ -176,8 +169,8 @@ def run_closed_loop(
         qe_s[k, 1] = x[1]
         dqe_s[k, 0] = x[2]
         dqe_s[k, 1] = x[3]
-        # the encoder controller: observer, then the law
-        qe, r, dqa, dqe, st = observe(Pn, qa, qa_prev, qe_prev, dqa_prev, Ts, alpha)
+        # the encoder controller: observer, then the law (one kernel, as ctl.step)
+        u, sig, st = controller_step(law, Pn, men, qa, ref, k, state, gains, iopts, alpha, Ts)
         if st == 1:
             return (
                 qa_s,
@@ -192,72 +185,10 @@ def run_closed_loop(
                 -1,
                 err,
             )
-        qa_prev = qa
-        dqa_prev = dqa
-        qe_prev = qe
-        if law == LAW_APD:
-            u = apd_torque(
-                Pn,
-                men,
-                qe,
-                dqe,
-                dqa,
-                qe_ref[k],
-                dqe_ref[k],
-                ddqe_ref[k],
-                dqa_ref[k],
-                gains[0],
-                gains[1],
-                fric_mode,
-            )
-        elif law == LAW_COORDINATION:
-            u, integ, _, eps_e, _ = coordination_torque(
-                Pn,
-                men,
-                qe,
-                dqe,
-                dqa,
-                qa,
-                qe_ref[k],
-                dqe_ref[k],
-                ddqe_ref[k],
-                qa_ref[k],
-                dqa_ref[k],
-                integ,
-                eps_prev,
-                first,
-                gains[0],
-                gains[1],
-                gains[2],
-                use_pinv,
-                rate_mode,
-                fric_place,
-                fric_mode,
-                Ts,
-            )
-            eps_prev = eps_e
-            first = False
-        elif law == LAW_COMPUTED_TORQUE:
-            u = computed_torque(
-                Pn,
-                men,
-                qe,
-                dqe,
-                dqa,
-                qe_ref[k],
-                dqe_ref[k],
-                ddqe_ref[k],
-                dqa_ref[k],
-                gains[0],
-                gains[1],
-                fric_mode,
-            )
-        else:
-            u = joint_pd_torque(
-                Pn, qa, dqa, qa_ref[k], dqa_ref[k], gains[0, 0, 0], gains[1, 0, 0], fric_mode
-            )
-        inc_s[k] = r
-        qeh_s[k] = qe
+        for i in range(n):
+            inc_s[k, i] = sig[2 + i]
+        qeh_s[k, 0] = sig[0]
+        qeh_s[k, 1] = sig[1]
         # the drives: one-sample delay, then saturation
         if delay:
             out = pending
@@ -351,38 +282,13 @@ def unwrap(plant, controller):
     return plant, resolution, ctl, delay, limit
 
 
-def _law_inputs(ctl):
-    gains = np.zeros((3, 2, 2))
-    iopts = np.zeros(4, dtype=np.int64)
-    if type(ctl) is JointPD:
-        from ..control.apd import FRICTION_VELOCITY
-
-        gains[0, 0, 0] = ctl.Kp
-        gains[1, 0, 0] = ctl.Kd
-        iopts[0] = FRICTION_VELOCITY.index(ctl.friction_velocity)
-        return LAW_PD, gains, iopts
-    if type(ctl) is Coordination:
-        from ..control.apd import FRICTION_VELOCITY
-
-        gains[0], gains[1], gains[2] = ctl.R, ctl.P, ctl.Kd
-        iopts[0] = FRICTION_VELOCITY.index(ctl.friction_velocity)
-        iopts[1] = 1 if ctl.map == "pinv" else 0
-        iopts[2] = EPS_RATES.index(ctl.eps_rate)
-        iopts[3] = FRICTION_PLACES.index(ctl.friction)
-        return LAW_COORDINATION, gains, iopts
-    gains[0], gains[1] = ctl.Kp, ctl.Kv
-    iopts[0] = ctl._fmode
-    return _LAW_OF[type(ctl)], gains, iopts
-
-
-def _reference_rows(ref, N1):
-    """Rows 0..N1-1 of a :class:`~rapm.control.base.Reference` (on demand past its end)."""
-    m = min(N1, len(ref.qe))
-    rows = [np.ascontiguousarray(a[:m]) for a in (ref.qe, ref.dqe, ref.ddqe, ref.qa, ref.dqa)]
-    if N1 > m:
-        extra = [ref.at(k) for k in range(m, N1)]
-        rows = [np.vstack([r, np.array([e[j] for e in extra])]) for j, r in enumerate(rows)]
-    return rows
+def _reference_table(ref, N1):
+    """Rows 0..N1-1 of a :class:`~rapm.control.base.Reference` packed (on demand past
+    its end)."""
+    table = ref.table
+    if N1 > len(table):
+        table = np.vstack([table] + [ref.table_row(k)[0] for k in range(len(table), N1)])
+    return table
 
 
 def _failure(code, info, err, t, last, qa_s, max_err):
@@ -444,8 +350,11 @@ def simulate_fast(
     # what simulate() does before the loop: qa_d = IK(qe_d) (raises if unreachable),
     # plant.reset(qe_d[0], 0) (raises if unreachable)
     rigid.reset(qe_d[0], np.zeros(2))
-    ref = _reference_rows(ctl.ref, N + 1)
-    law, gains, iopts = _law_inputs(ctl)
+    ref = _reference_table(ctl.ref, N + 1)
+    law = ctl._compiled_law()
+    if law is None:
+        raise Unsupported(f"controller {type(ctl).__name__} overrides its law")
+    gains, iopts = ctl.kernel_inputs()
     n = model.n
     lim = np.full(n, np.inf) if limit is None else limit
     out = run_closed_loop(
@@ -453,7 +362,7 @@ def simulate_fast(
         model.me,
         rigid.mechanism.P,
         rigid.mechanism.me,
-        *ref,
+        ref,
         qe_d,
         law,
         gains,

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..control.coordination import neighbour_differences
 from ..dynamics.distribution import null_space_projector
 from ..kinematics.chain import inverse_kinematics
 from ..kinematics.parallel import jacobian_from_angles
@@ -65,8 +64,8 @@ class RunResult:
 
     @property
     def eps_a(self) -> np.ndarray:
-        e = self.e_a
-        return np.array([neighbour_differences(row) for row in e]).reshape(e.shape)
+        e = self.e_a  # eps_i = e_i - e_{i+1} (cyclic), as neighbour_differences per row
+        return e - np.roll(e, -1, axis=1)
 
     @property
     def e_task(self) -> np.ndarray:

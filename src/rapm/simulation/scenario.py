@@ -101,7 +101,7 @@ class Scenario:
             np.random.default_rng(c) for c in np.random.SeedSequence(seed).spawn(3)
         )
         chains = []
-        clip = lambda x: float(np.clip(x, 0.5, 1.5))  # noqa: E731
+        clip = lambda x: min(max(float(x), 0.5), 1.5)  # noqa: E731  (np.clip, on floats)
         for c in nominal.chains:
             zp = s_par.standard_normal(7)
             zf = s_fric.standard_normal(2)
