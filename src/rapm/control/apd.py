@@ -16,11 +16,7 @@ from .._jit import kernel
 from ..dynamics.distribution import distribute_min_norm
 from ..dynamics.friction import friction
 from ..dynamics.task import task_terms
-from ..errors import ParameterError
-from .base import LAW_APD, EncoderController, Gains
-from .observer import EncoderObserver
-
-FRICTION_VELOCITY = ("measured", "desired", "none")
+from .base import LAW_APD, TaskSpacePD
 
 
 @kernel
@@ -51,63 +47,11 @@ def apd_torque(P, me, qe, dqe, dqa, qed, dqed, ddqed, dqad, Kp, Kv, fric_mode):
     return tau
 
 
-class APD(EncoderController):
-    """Augmented PD (eq. 24) on encoder-only feedback."""
+class APD(TaskSpacePD):
+    """Augmented PD (eq. 24) on encoder-only feedback; paper gains by default."""
 
     name = "apd"
     law_id = LAW_APD
-
-    def __init__(
-        self,
-        model,
-        trajectory,
-        sample_time: float = 0.002,
-        Kp=35000.0,
-        Kv=300.0,
-        friction_velocity: str = "measured",
-        velocity: str = "backward_difference",
-        cutoff_hz: float = 100.0,
-    ):
-        super().__init__(
-            model, trajectory, sample_time, EncoderObserver(model, sample_time, velocity, cutoff_hz)
-        )
-        self.Kp = Gains(Kp, "Kp")
-        self.Kv = Gains(Kv, "Kv")
-        if friction_velocity not in FRICTION_VELOCITY:
-            raise ParameterError(
-                "friction_velocity", friction_velocity, f"must be one of {FRICTION_VELOCITY}"
-            )
-        self.friction_velocity = friction_velocity
-        self._fmode = FRICTION_VELOCITY.index(friction_velocity)
-
-    def settings(self) -> dict:
-        return {
-            "kind": "apd",
-            "Kp": self.Kp.tolist(),
-            "Kv": self.Kv.tolist(),
-            "friction_velocity": self.friction_velocity,
-            **self.observer.settings(),
-        }
-
-    def kernel_inputs(self):
-        gains = np.zeros((3, 2, 2))
-        gains[0], gains[1] = self.Kp, self.Kv
-        iopts = np.array([self._fmode, 0, 0, 0], dtype=np.int64)
-        return gains, iopts
-
-    def _law(self, k, qe, dqe, dqa, qa, ref):
-        qed, dqed, ddqed, _, dqad = ref
-        return apd_torque(
-            self.model.P,
-            self.model.me,
-            qe,
-            dqe,
-            dqa,
-            qed,
-            dqed,
-            ddqed,
-            dqad,
-            self.Kp,
-            self.Kv,
-            self._fmode,
-        )
+    DEFAULT_KP = 35000.0
+    DEFAULT_KV = 300.0
+    torque_kernel = staticmethod(apd_torque)

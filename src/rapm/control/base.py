@@ -18,6 +18,9 @@ from ..kinematics.parallel import joint_reference
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
 
+#: Where the friction model is evaluated: measured rates, desired rates, or not at all.
+FRICTION_VELOCITY = ("measured", "desired", "none")
+
 
 @runtime_checkable
 class Controller(Protocol):
@@ -265,3 +268,75 @@ class EncoderController:
 
     def _law(self, k, qe, dqe, dqa, qa, ref):  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+def check_choice(name: str, value, allowed: tuple) -> int:
+    """The index of ``value`` in ``allowed``, or a :class:`ParameterError` naming ``name``."""
+    if value not in allowed:
+        raise ParameterError(name, value, f"must be one of {allowed}")
+    return allowed.index(value)
+
+
+class TaskSpacePD(EncoderController):
+    """Abstract base of the task-space PD-type laws (APD, computed torque): gains
+    ``Kp, Kv`` (2, 2), friction compensated at ``friction_velocity``; a subclass sets
+    ``name``, ``law_id``, ``DEFAULT_KP``, ``DEFAULT_KV`` and ``torque_kernel``."""
+
+    DEFAULT_KP: float
+    DEFAULT_KV: float
+    torque_kernel = (
+        None  # staticmethod(kernel(P, me, qe, dqe, dqa, qed, dqed, ddqed, dqad, Kp, Kv, mode))
+    )
+
+    def __init__(
+        self,
+        model,
+        trajectory,
+        sample_time: float = 0.002,
+        Kp=None,
+        Kv=None,
+        friction_velocity: str = "measured",
+        velocity: str = "backward_difference",
+        cutoff_hz: float = 100.0,
+    ):
+        from .observer import EncoderObserver
+
+        super().__init__(
+            model, trajectory, sample_time, EncoderObserver(model, sample_time, velocity, cutoff_hz)
+        )
+        self.Kp = Gains(self.DEFAULT_KP if Kp is None else Kp, "Kp")
+        self.Kv = Gains(self.DEFAULT_KV if Kv is None else Kv, "Kv")
+        self._fmode = check_choice("friction_velocity", friction_velocity, FRICTION_VELOCITY)
+        self.friction_velocity = friction_velocity
+
+    def settings(self) -> dict:
+        return {
+            "kind": self.name,
+            "Kp": self.Kp.tolist(),
+            "Kv": self.Kv.tolist(),
+            "friction_velocity": self.friction_velocity,
+            **self.observer.settings(),
+        }
+
+    def kernel_inputs(self):
+        gains = np.zeros((3, 2, 2))
+        gains[0], gains[1] = self.Kp, self.Kv
+        iopts = np.array([self._fmode, 0, 0, 0], dtype=np.int64)
+        return gains, iopts
+
+    def _law(self, k, qe, dqe, dqa, qa, ref):
+        qed, dqed, ddqed, _, dqad = ref
+        return self.torque_kernel(
+            self.model.P,
+            self.model.me,
+            qe,
+            dqe,
+            dqa,
+            qed,
+            dqed,
+            ddqed,
+            dqad,
+            self.Kp,
+            self.Kv,
+            self._fmode,
+        )

@@ -16,10 +16,7 @@ from .._jit import kernel
 from ..dynamics.distribution import distribute_min_norm
 from ..dynamics.friction import friction
 from ..dynamics.task import task_terms
-from ..errors import ParameterError
-from .apd import FRICTION_VELOCITY
-from .base import LAW_COMPUTED_TORQUE, EncoderController, Gains
-from .observer import EncoderObserver
+from .base import LAW_COMPUTED_TORQUE, TaskSpacePD
 
 DEFAULT_OMEGA = 138.0
 DEFAULT_ZETA = 0.7
@@ -47,63 +44,11 @@ def computed_torque(P, me, qe, dqe, dqa, qed, dqed, ddqed, dqad, Kp, Kv, fric_mo
     return tau
 
 
-class ComputedTorque(EncoderController):
+class ComputedTorque(TaskSpacePD):
     """Task-space computed torque on encoder-only feedback."""
 
     name = "computed_torque"
     law_id = LAW_COMPUTED_TORQUE
-
-    def __init__(
-        self,
-        model,
-        trajectory,
-        sample_time: float = 0.002,
-        Kp=DEFAULT_OMEGA**2,
-        Kv=2 * DEFAULT_ZETA * DEFAULT_OMEGA,
-        friction_velocity: str = "measured",
-        velocity: str = "backward_difference",
-        cutoff_hz: float = 100.0,
-    ):
-        super().__init__(
-            model, trajectory, sample_time, EncoderObserver(model, sample_time, velocity, cutoff_hz)
-        )
-        self.Kp = Gains(Kp, "Kp")
-        self.Kv = Gains(Kv, "Kv")
-        if friction_velocity not in FRICTION_VELOCITY:
-            raise ParameterError(
-                "friction_velocity", friction_velocity, f"must be one of {FRICTION_VELOCITY}"
-            )
-        self.friction_velocity = friction_velocity
-        self._fmode = FRICTION_VELOCITY.index(friction_velocity)
-
-    def settings(self) -> dict:
-        return {
-            "kind": "computed_torque",
-            "Kp": self.Kp.tolist(),
-            "Kv": self.Kv.tolist(),
-            "friction_velocity": self.friction_velocity,
-            **self.observer.settings(),
-        }
-
-    def kernel_inputs(self):
-        gains = np.zeros((3, 2, 2))
-        gains[0], gains[1] = self.Kp, self.Kv
-        iopts = np.array([self._fmode, 0, 0, 0], dtype=np.int64)
-        return gains, iopts
-
-    def _law(self, k, qe, dqe, dqa, qa, ref):
-        qed, dqed, ddqed, _, dqad = ref
-        return computed_torque(
-            self.model.P,
-            self.model.me,
-            qe,
-            dqe,
-            dqa,
-            qed,
-            dqed,
-            ddqed,
-            dqad,
-            self.Kp,
-            self.Kv,
-            self._fmode,
-        )
+    DEFAULT_KP = DEFAULT_OMEGA**2
+    DEFAULT_KV = 2 * DEFAULT_ZETA * DEFAULT_OMEGA
+    torque_kernel = staticmethod(computed_torque)

@@ -35,8 +35,7 @@ from ..dynamics.friction import friction_one
 from ..dynamics.task import task_terms
 from ..errors import ParameterError
 from ..kinematics.chain import wrap_angle
-from .apd import FRICTION_VELOCITY
-from .base import LAW_COORDINATION, EncoderController, Gains
+from .base import FRICTION_VELOCITY, LAW_COORDINATION, EncoderController, Gains
 from .observer import EncoderObserver
 
 MAPS = ("transpose", "pinv")

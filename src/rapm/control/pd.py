@@ -16,8 +16,7 @@ from .._jit import kernel
 from ..dynamics.friction import friction
 from ..errors import ParameterError
 from ..kinematics.chain import wrap_angle
-from .apd import FRICTION_VELOCITY
-from .base import LAW_PD, EncoderController, check_number
+from .base import FRICTION_VELOCITY, LAW_PD, EncoderController, check_number
 from .observer import EncoderObserver
 
 
