@@ -15,8 +15,8 @@ $(BIN)/.installed: pyproject.toml
 	touch $@
 
 run: $(BIN)/.installed
-	$(BIN)/rapm reproduce --scenario ideal --out $(OUT)/ideal
-	$(BIN)/rapm reproduce --scenario realistic --seeds 20 --out $(OUT)/realistic
+	$(BIN)/rapm reproduce --scenario ideal --fair --out $(OUT)/ideal
+	$(BIN)/rapm reproduce --scenario realistic --fair --seeds 20 --out $(OUT)/realistic
 
 test: $(BIN)/.installed
 	$(BIN)/ruff check src tests

@@ -147,3 +147,18 @@ def test_bad_reproduce_arguments_exit_2(tmp_path, capsys, args):
     assert main(["reproduce", "--no-ablation", "--out", str(tmp_path), *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("rapm reproduce: error:")
+
+
+def test_fair_run_respects_the_torque_budget(tmp_path):
+    out = tmp_path / "fair"
+    assert main(["reproduce", "--no-ablation", "--fair", "--out", str(out)]) == 0
+    data = json.loads((out / "metrics.json").read_text())
+    fair = data["controllers"]["coordination_pinv_fair"]
+    apd = data["controllers"]["apd"]
+    setting = data["experiment"]["controllers"]["coordination_pinv_fair"]
+    assert fair["stable"]
+    assert max(fair["peak_torque_Nm"]) <= max(apd["peak_torque_Nm"]) + 1e-12
+    assert 0 < setting["gain_scale"] < 1  # the paper's gains exceed APD's peak torque
+    assert setting["P"] == pytest.approx(100.0 * setting["gain_scale"])
+    assert setting["Kd"] == pytest.approx(210.0 * setting["gain_scale"])
+    assert "coordination_pinv_fair" in (out / "metrics.md").read_text()

@@ -42,6 +42,12 @@ def register(sub) -> None:
         "printed velocity step (0)",
     )
     p.add_argument(
+        "--fair",
+        action="store_true",
+        help="add coordination_pinv_fair: P and Kd scaled down until its peak torque is no "
+        "larger than APD's (the paper's fairness rule)",
+    )
+    p.add_argument(
         "--seeds",
         type=int,
         default=0,
@@ -81,6 +87,7 @@ def run(args) -> int:
             ablation=not args.no_ablation,
             progress=bar.update,
             ramp=args.ramp,
+            fair=args.fair,
         )
     title = (
         f"{args.mechanism}, paper circle 0.2 m/s"
@@ -102,6 +109,13 @@ def run(args) -> int:
         "Torque used, against APD (the paper's fairness rule):",
         *fairness_notes(rep.metrics),
     ]
+    fair = rep.experiment["controllers"].get("coordination_pinv_fair")
+    if fair:
+        md.append(
+            f"- coordination_pinv_fair: P = {fair['P']:.4g}, Kd = {fair['Kd']:.4g} (the paper's "
+            f"gains × {fair['gain_scale']:.3f}), R = {fair['R']:g}: the largest scale whose "
+            "peak torque is no larger than APD's on this plant."
+        )
     if rep.ablation:
         md += [
             "",

@@ -50,9 +50,11 @@ def reproduce(
     substeps: int = 10,
     progress=None,
     ramp: float = 0.0,
+    fair: bool = False,
 ) -> Reproduction:
     """``ramp`` [s] > 0 starts the circle smoothly instead of with the printed velocity
-    step (see :class:`rapm.trajectories.Circle`)."""
+    step (see :class:`rapm.trajectories.Circle`). With ``fair``, a fourth run,
+    ``coordination_pinv_fair``, applies the paper's fairness rule (see :func:`fair_scale`)."""
     model = load_mechanism(mechanism)
     traj = paper_circle(ramp=ramp)
     base = Experiment(
@@ -72,10 +74,26 @@ def reproduce(
         runs[name] = r
         mets[name] = metrics(r, model.P)
         steady[name] = metrics(r, model.P, after=STEADY_AFTER)
+    controllers = {k: {"kind": v[0], **v[1]} for k, v in PAPER_CONTROLLERS.items()}
+    if fair:
+        peak = max(mets["apd"]["peak_torque_Nm"])
+        scale, opts = fair_scale(base, model, peak)
+        exp = replace(base, controller="coordination", controller_options=opts)
+        r = run(exp, model, progress=progress)
+        r.controller = "coordination_pinv_fair"
+        runs[r.controller] = r
+        mets[r.controller] = metrics(r, model.P)
+        steady[r.controller] = metrics(r, model.P, after=STEADY_AFTER)
+        controllers[r.controller] = {
+            "kind": "coordination",
+            **opts,
+            "gain_scale": scale,
+            "rule": "peak torque <= APD's peak torque",
+        }
     settings = base.settings()
     settings.pop("controller")
     settings.pop("controller_options")
-    settings["controllers"] = {k: {"kind": v[0], **v[1]} for k, v in PAPER_CONTROLLERS.items()}
+    settings["controllers"] = controllers
     settings["steady_state_after_s"] = STEADY_AFTER
     out = Reproduction(settings, runs, mets, steady)
     if ablation:
@@ -86,6 +104,32 @@ def reproduce(
                 exp = replace(base, controller=kind, controller_options=dict(opts), scenario=sc)
                 out.ablation[part][name] = metrics(run(exp, model, progress=progress), model.P)
     return out
+
+
+def fair_scale(base: Experiment, model, peak_limit: float, iterations: int = 14):
+    """The paper's fairness rule, made explicit: the largest ``s`` in (0, 1] such that the
+    coordination controller (``S^+`` map, R = 30) with gains ``P s`` and ``Kd s`` stays
+    stable with a whole-run peak torque no larger than ``peak_limit`` [N m] (APD's), found
+    by bisection on the same plant draw. Returns ``(s, options)``."""
+    _, opts = PAPER_CONTROLLERS["coordination_pinv"]
+
+    def options(sc):
+        return {**opts, "P": opts["P"] * sc, "Kd": opts["Kd"] * sc}
+
+    def ok(sc):
+        exp = replace(base, controller="coordination", controller_options=options(sc))
+        m = metrics(run(exp, model), model.P)
+        return m["stable"] and max(m["peak_torque_Nm"]) <= peak_limit
+
+    if ok(1.0):
+        return 1.0, options(1.0)
+    lo, hi = 0.0, 1.0
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    if lo == 0.0:
+        lo = hi * 2.0**-iterations
+    return lo, options(lo)
 
 
 #: The figures of merit summarised over seeds (mean over joints where per joint).

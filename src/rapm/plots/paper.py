@@ -12,6 +12,9 @@ STYLES = {
     "apd": dict(color="tab:blue", ls="--", label="APD"),
     "coordination_transpose": dict(color="tab:red", ls="-", label="Coordination (Sᵀ, eq. 8)"),
     "coordination_pinv": dict(color="tab:green", ls="-", label="Coordination (S⁺)"),
+    "coordination_pinv_fair": dict(
+        color="tab:purple", ls="-.", label="Coordination (S⁺), torque ≤ APD's"
+    ),
 }
 
 
