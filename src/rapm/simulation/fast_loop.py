@@ -147,23 +147,14 @@ def run_closed_loop(
     state[2 * n : 2 * n + 2] = qe0
     state[2 * n + 6] = 1.0
     pending = np.zeros(n)
+    code = OK
+    info = -1
     for k in range(N1):
         if k > 0:
             qa, bad = _measure(Pt, x, resolution)
             if bad >= 0:
-                return (
-                    qa_s,
-                    qad_s,
-                    qe_s,
-                    dqe_s,
-                    tau_s,
-                    inc_s,
-                    qeh_s,
-                    last,
-                    MEASURE_LEFT_REACH,
-                    bad,
-                    err,
-                )
+                code, info = MEASURE_LEFT_REACH, bad
+                break
         qa_s[k] = qa
         qe_s[k, 0] = x[0]
         qe_s[k, 1] = x[1]
@@ -172,19 +163,8 @@ def run_closed_loop(
         # the encoder controller: observer, then the law (one kernel, as ctl.step)
         u, sig, st = controller_step(law, Pn, men, qa, ref, k, state, gains, iopts, alpha, Ts)
         if st == 1:
-            return (
-                qa_s,
-                qad_s,
-                qe_s,
-                dqe_s,
-                tau_s,
-                inc_s,
-                qeh_s,
-                last,
-                OBSERVER_NO_ASSEMBLY,
-                -1,
-                err,
-            )
+            code = OBSERVER_NO_ASSEMBLY
+            break
         for i in range(n):
             inc_s[k, i] = sig[2 + i]
         qeh_s[k, 0] = sig[0]
@@ -201,59 +181,31 @@ def run_closed_loop(
                     u[i] = limit[i]
                 elif u[i] < -limit[i]:
                     u[i] = -limit[i]
+        finite = True
+        for i in range(n):
+            finite = finite and np.isfinite(u[i])
+        if not finite:  # as the Python loop: this sample is not kept
+            code = NONFINITE_TORQUE
+            break
         tau_s[k] = u
         last = k
         err = math.hypot(qe_d[k, 0] - x[0], qe_d[k, 1] - x[1])
-        for i in range(n):
-            if not np.isfinite(u[i]):
-                return (
-                    qa_s,
-                    qad_s,
-                    qe_s,
-                    dqe_s,
-                    tau_s,
-                    inc_s,
-                    qeh_s,
-                    last,
-                    NONFINITE_TORQUE,
-                    -1,
-                    err,
-                )
         if err > max_err:
-            return qa_s, qad_s, qe_s, dqe_s, tau_s, inc_s, qeh_s, last, DIVERGED, -1, err
+            code = DIVERGED
+            break
         if k < N:
             xn, st = rk4_advance(Pt, met, x, u, Ts, substeps, use_friction, smoothing)
             if st >= 0:
-                return (
-                    qa_s,
-                    qad_s,
-                    qe_s,
-                    dqe_s,
-                    tau_s,
-                    inc_s,
-                    qeh_s,
-                    last,
-                    PLANT_LEFT_REACH,
-                    st,
-                    err,
-                )
+                code, info = PLANT_LEFT_REACH, st
+                break
+            finite = True
             for j in range(4):
-                if not np.isfinite(xn[j]):
-                    return (
-                        qa_s,
-                        qad_s,
-                        qe_s,
-                        dqe_s,
-                        tau_s,
-                        inc_s,
-                        qeh_s,
-                        last,
-                        PLANT_NONFINITE,
-                        -1,
-                        err,
-                    )
+                finite = finite and np.isfinite(xn[j])
+            if not finite:
+                code = PLANT_NONFINITE
+                break
             x = xn
-    return qa_s, qad_s, qe_s, dqe_s, tau_s, inc_s, qeh_s, last, OK, -1, err
+    return qa_s, qad_s, qe_s, dqe_s, tau_s, inc_s, qeh_s, last, code, info, err
 
 
 def unwrap(plant, controller):
@@ -295,7 +247,7 @@ def _failure(code, info, err, t, last, qa_s, max_err):
     if code == OK:
         return True, ""
     if code == NONFINITE_TORQUE:
-        return False, f"non-finite torque at t = {t[last]:.4f} s"
+        return False, f"non-finite torque at t = {t[last + 1]:.4f} s"
     if code == DIVERGED:
         return False, (
             f"diverged: task error {err * 1e3:.1f} mm > "
@@ -386,7 +338,12 @@ def simulate_fast(
     if last >= 0:  # leave the plant where the Python loop would
         rigid._x = np.concatenate([qe_s[last], dqe_s[last]])
     if progress is not None:
-        done = {OK: last + 1, MEASURE_LEFT_REACH: last + 1, OBSERVER_NO_ASSEMBLY: last + 1}
+        done = {
+            OK: last + 1,
+            MEASURE_LEFT_REACH: last + 1,
+            OBSERVER_NO_ASSEMBLY: last + 1,
+            NONFINITE_TORQUE: last + 1,
+        }
         progress(max(done.get(code, last), 0))
     keep = slice(0, last + 1)
     return RunResult(
