@@ -21,6 +21,7 @@ COMMANDS = (
     "reproduce",
     "simulate",
     "stability",
+    "sweep",
     "export_mjcf",
     "identify",
     "bench",

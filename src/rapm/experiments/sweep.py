@@ -1,0 +1,336 @@
+"""Sweeps: a grid of controller options x scenarios x seeds, aggregated per cell.
+
+A :class:`Sweep` is the frozen record of one sweep: a base :class:`~.run.Experiment`
+(mechanism, trajectory, controller kind, fixed options, sample time...), a grid of
+controller options whose Cartesian product gives the *combinations*
+(``{"R": [0, 10, 30], "Kd": [105, 210]}`` -> 6), a list of scenarios and a number of
+seeds. A *cell* is one combination on one scenario; it runs ``seeds`` experiments
+whose plant draws come from :func:`.batch.seeded` with the sweep's ``root_seed``. Every
+cell uses the same seeds (common random numbers: the cells differ in the gains and the
+scenario, not in the draw of the plant), so a difference between two cells is not
+seed noise.
+
+:func:`run_sweep` runs every run of every cell in one :func:`.batch.run_batch` (all
+cores, threads) and :func:`aggregate` turns the per-run metrics into per-cell figures:
+the fraction of stable runs and, over the **stable** runs only, mean / std (sample,
+``ddof=1``; NaN with fewer than 2 stable runs) / min / max of each of
+:data:`RUN_METRICS`, computed over ``t >= after``. A cell with no stable run has NaN
+aggregates. Cells are ordered combination-major (the grid's first parameter varying
+slowest, as :func:`itertools.product`), scenario-minor.
+
+On a cluster, run the same list of runs anywhere and aggregate here::
+
+    runs = sweep.experiments()                     # [(cell index, Experiment), ...]
+    rows = client.gather(client.map(run_one, [e for _, e in runs],
+                                    after=sweep.after))   # Dask, or Ray
+    cells = aggregate(sweep, rows)
+
+This module is pure: no printing, no files (``rapm sweep`` writes them).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..control.factory import make_controller
+from ..errors import ParameterError
+from ..mechanism import load_mechanism
+from ..simulation.scenario import Scenario, from_spec
+from .batch import run_batch, seeded
+from .run import Experiment
+
+#: Per-run scalars a sweep aggregates (all over ``t >= after``): the mean over joints of
+#: the RMS joint tracking and coordination errors, the RMS and max task error, the
+#: largest peak torque of any joint, and the control energy ``int tau^T tau dt``.
+RUN_METRICS = (
+    "mean_rms_tracking_error_rad",
+    "mean_rms_coordination_error_rad",
+    "rms_task_error_m",
+    "max_task_error_m",
+    "max_peak_torque_Nm",
+    "control_energy",
+)
+
+#: The statistics of each of :data:`RUN_METRICS` over a cell's stable runs.
+STATS = ("mean", "std", "min", "max")
+
+DEFAULT_AFTER = 0.3
+
+
+def run_scalars(m: dict) -> dict:
+    """The :data:`RUN_METRICS` of one run's metrics dict (NaN where it has none)."""
+
+    def mean(v):
+        return float(np.mean(v)) if v is not None else math.nan
+
+    def num(v):
+        return float(v) if v is not None else math.nan
+
+    return {
+        "mean_rms_tracking_error_rad": mean(m.get("rms_tracking_error_rad")),
+        "mean_rms_coordination_error_rad": mean(m.get("rms_coordination_error_rad")),
+        "rms_task_error_m": num(m.get("rms_task_error_m")),
+        "max_task_error_m": num(m.get("max_task_error_m")),
+        "max_peak_torque_Nm": (
+            float(np.max(m["peak_torque_Nm"])) if m.get("peak_torque_Nm") is not None else math.nan
+        ),
+        "control_energy": num(m.get("control_energy")),
+    }
+
+
+def _stats(values: list[float]) -> dict:
+    a = np.asarray(values, dtype=float)
+    if a.size == 0:
+        return dict.fromkeys(STATS, math.nan)
+    return {
+        "mean": float(np.mean(a)),
+        "std": float(np.std(a, ddof=1)) if a.size > 1 else math.nan,
+        "min": float(np.min(a)),
+        "max": float(np.max(a)),
+    }
+
+
+def _check_value(name: str, v):
+    if isinstance(v, str):
+        if not v:
+            raise ParameterError(f"grid.{name}", v, "values must be non-empty")
+        return v
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"grid.{name}", v, "values must be numbers or strings")
+    if not math.isfinite(float(v)):
+        raise ParameterError(f"grid.{name}", v, "values must be finite numbers")
+    return float(v) if isinstance(v, (float, np.floating)) else int(v)
+
+
+def _normalise_grid(grid) -> tuple[tuple[str, tuple], ...]:
+    items = grid.items() if isinstance(grid, Mapping) else grid
+    out, seen = [], set()
+    for item in items:
+        try:
+            name, values = item
+        except (TypeError, ValueError):
+            raise ParameterError("grid", item, "must map option names to lists of values") from None
+        if not isinstance(name, str) or not name:
+            raise ParameterError("grid", name, "option names must be non-empty strings")
+        if name in seen:
+            raise ParameterError(f"grid.{name}", values, "is given twice")
+        seen.add(name)
+        if isinstance(values, (str, bytes)) or not isinstance(values, Sequence):
+            raise ParameterError(f"grid.{name}", values, "must be a list of values")
+        if len(values) == 0:
+            raise ParameterError(f"grid.{name}", values, "must have at least one value")
+        vals = tuple(_check_value(name, v) for v in values)
+        if len(set(vals)) != len(vals):
+            raise ParameterError(f"grid.{name}", list(values), "has a repeated value")
+        out.append((name, vals))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """Every setting of one sweep; validated on construction.
+
+    ``grid`` maps controller option names to lists of values (numbers or strings); it
+    overrides or extends ``base.controller_options``, and every combination is checked
+    by building its controller once (an unknown option or a bad value raises the
+    :class:`~rapm.errors.ParameterError` that names it). ``scenarios`` are specs of
+    :func:`rapm.simulation.scenario.from_spec` or :class:`Scenario` objects; empty means
+    the base experiment's own. ``seeds`` runs per cell, drawn as
+    ``seeded(cell_experiment, seeds, root_seed)``. ``after`` [s] starts the metrics
+    window. Stored normalised: ``grid`` as a tuple of ``(name, values)`` pairs,
+    ``scenarios`` as a tuple of :class:`Scenario`.
+    """
+
+    base: Experiment
+    grid: tuple = ()
+    scenarios: tuple = ()
+    seeds: int = 1
+    root_seed: int = 0
+    after: float = DEFAULT_AFTER
+    _seeds: tuple = field(default=(), init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if not isinstance(self.base, Experiment):
+            raise ParameterError("base", type(self.base).__name__, "must be an Experiment")
+        set_ = object.__setattr__  # frozen: normalise in place once
+        set_(self, "grid", _normalise_grid(self.grid))
+        specs = (self.scenarios,) if isinstance(self.scenarios, (str, Scenario)) else self.scenarios
+        scs = []
+        for s in specs or (self.base.scenario,):
+            if isinstance(s, Scenario):
+                scs.append(s)
+            else:
+                scs.append(from_spec(s))  # raises naming a bad spec
+        names = [s.name for s in scs]
+        dup = next((n for n in names if names.count(n) > 1), None)
+        if dup is not None:
+            raise ParameterError("scenarios", names, f"scenario {dup!r} is given twice")
+        set_(self, "scenarios", tuple(scs))
+        for name, v in (("seeds", self.seeds), ("root_seed", self.root_seed)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise ParameterError(name, v, "must be an integer")
+        if self.seeds < 1:
+            raise ParameterError("seeds", self.seeds, "must be an integer >= 1")
+        if self.root_seed < 0:
+            raise ParameterError("root_seed", self.root_seed, "must be an integer >= 0")
+        set_(self, "seeds", int(self.seeds))
+        set_(self, "root_seed", int(self.root_seed))
+        T = self.base.duration or self.base.trajectory.duration
+        a = self.after
+        if isinstance(a, bool) or not isinstance(a, (int, float)) or not (0 <= a < T):
+            raise ParameterError("after", a, f"must be a number in [0, {T:g}) [s] (the duration)")
+        set_(self, "after", float(a))
+        b = self.base
+        model = load_mechanism(b.model or b.mechanism)
+        for opts in self.combinations():
+            make_controller(
+                b.controller, model, b.trajectory, b.sample_time, **{**b.controller_options, **opts}
+            )
+        set_(self, "_seeds", tuple(e.seed for e in seeded(b, self.seeds, self.root_seed)))
+
+    # ------------------------------------------------------------------ layout
+    @property
+    def parameters(self) -> list[str]:
+        """The grid's option names, in order."""
+        return [name for name, _ in self.grid]
+
+    def combinations(self) -> list[dict]:
+        """The Cartesian product of the grid: one options dict per combination."""
+        names = self.parameters
+        return [dict(zip(names, vals, strict=True)) for vals in itertools.product(*self.values())]
+
+    def values(self) -> list[tuple]:
+        return [vals for _, vals in self.grid]
+
+    def cells(self) -> list[tuple[dict, Scenario]]:
+        """``(options, scenario)`` per cell, combination-major."""
+        return [(opts, sc) for opts in self.combinations() for sc in self.scenarios]
+
+    @property
+    def seed_values(self) -> list[int]:
+        """The plant seeds every cell runs (from ``SeedSequence(root_seed)``)."""
+        return list(self._seeds)
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.cells()) * self.seeds
+
+    def cell_experiment(self, options: dict, scenario: Scenario) -> Experiment:
+        b = self.base
+        return replace(b, scenario=scenario, controller_options={**b.controller_options, **options})
+
+    def experiments(self) -> list[tuple[int, Experiment]]:
+        """Every run as ``(cell index, Experiment)``, cell by cell, seeds within."""
+        out = []
+        for c, (opts, sc) in enumerate(self.cells()):
+            cell = self.cell_experiment(opts, sc)
+            out.extend((c, replace(cell, seed=s)) for s in self._seeds)
+        return out
+
+    def settings(self) -> dict:
+        return {
+            "base_experiment": self.base.settings(),
+            "grid": {name: list(vals) for name, vals in self.grid},
+            "scenarios": [s.settings() for s in self.scenarios],
+            "seeds": self.seeds,
+            "root_seed": self.root_seed,
+            "seed_values": self.seed_values,
+            "after_s": self.after,
+            "n_cells": len(self.cells()),
+            "n_runs": self.n_runs,
+            "std": "sample standard deviation (ddof=1) over the stable runs of a cell",
+        }
+
+
+@dataclass
+class SweepResult:
+    """The per-cell aggregates (and, if asked, the per-run rows) of a sweep."""
+
+    sweep: Sweep
+    cells: list[dict]
+    runs: list[dict] | None = None
+
+    @property
+    def columns(self) -> list[str]:
+        """The keys of a cell, in table order."""
+        return cell_columns(self.sweep)
+
+    @property
+    def run_columns(self) -> list[str]:
+        return run_columns(self.sweep)
+
+
+def cell_columns(sweep: Sweep) -> list[str]:
+    head = [*sweep.parameters, "scenario", "n_runs", "n_stable", "stable_fraction"]
+    return head + [f"{m}_{s}" for m in RUN_METRICS for s in STATS] + ["first_failure"]
+
+
+def run_columns(sweep: Sweep) -> list[str]:
+    head = ["cell", *sweep.parameters, "scenario", "index", "seed", "stable", "failure"]
+    return head + list(RUN_METRICS)
+
+
+def aggregate(sweep: Sweep, rows: Sequence[dict], keep_runs: bool = False) -> SweepResult:
+    """Per-cell aggregates of ``rows``: the metrics dicts of ``sweep.experiments()``, in
+    that order (what :func:`.batch.run_batch` or ``run_one`` per run return)."""
+    runs = sweep.experiments()
+    if len(rows) != len(runs):
+        raise ParameterError("rows", len(rows), f"must be one per run of the sweep ({len(runs)})")
+    cells_layout = sweep.cells()
+    per_cell: list[list[tuple[dict, dict]]] = [[] for _ in cells_layout]
+    run_rows = []
+    for i, ((c, exp), m) in enumerate(zip(runs, rows, strict=True)):
+        if m.get("seed", exp.seed) != exp.seed:
+            raise ParameterError(f"rows[{i}].seed", m.get("seed"), f"must be {exp.seed}")
+        s = run_scalars(m)
+        per_cell[c].append((m, s))
+        if keep_runs:
+            opts, sc = cells_layout[c]
+            run_rows.append(
+                {
+                    "cell": c,
+                    **opts,
+                    "scenario": sc.name,
+                    "index": i,
+                    "seed": exp.seed,
+                    "stable": bool(m["stable"]),
+                    "failure": m.get("failure", ""),
+                    **s,
+                }
+            )
+    cells = []
+    for (opts, sc), members in zip(cells_layout, per_cell, strict=True):
+        stable = [s for m, s in members if m["stable"]]
+        fails = [m.get("failure", "") for m, _ in members if not m["stable"]]
+        cell = {
+            **opts,
+            "scenario": sc.name,
+            "n_runs": len(members),
+            "n_stable": len(stable),
+            "stable_fraction": len(stable) / len(members),
+        }
+        for name in RUN_METRICS:
+            st = _stats([s[name] for s in stable])
+            cell.update({f"{name}_{k}": st[k] for k in STATS})
+        cell["first_failure"] = fails[0] if fails else ""
+        cells.append(cell)
+    return SweepResult(sweep, cells, run_rows if keep_runs else None)
+
+
+def run_sweep(
+    sweep: Sweep,
+    workers: int | None = None,
+    progress: Callable[[int], object] | None = None,
+    keep_runs: bool = False,
+) -> SweepResult:
+    """Run every run of ``sweep`` with :func:`.batch.run_batch` (threads, ``workers``
+    default all cores; ``progress`` is called with the number of runs finished) and
+    return the per-cell aggregates; ``keep_runs`` also keeps one row per run."""
+    exps = [e for _, e in sweep.experiments()]
+    rows = run_batch(exps, workers=workers, after=sweep.after, progress=progress)
+    return aggregate(sweep, rows, keep_runs=keep_runs)
