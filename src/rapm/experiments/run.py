@@ -190,6 +190,8 @@ def load_experiment(path: str | Path) -> Experiment:
         if "scenario" in e:
             e["scenario"] = from_spec(e["scenario"])
         exp = Experiment(trajectory=traj, controller=kind, controller_options=c, **e)
+        # the trajectory first: its error names the first bad instant
+        check_trajectory(load_mechanism(exp.model or exp.mechanism), traj, exp.sample_time)
         make_controller(
             kind, load_mechanism(exp.model or exp.mechanism), traj, exp.sample_time, **c
         )
