@@ -19,10 +19,11 @@ def register(sub) -> None:
         "NPZ log, identify each active joint's Coulomb and viscous friction by least squares "
         "on the task-space balance of eq. (1), and write identified.json, identified.toml "
         "(the mechanism with the identified friction, usable as the controllers' model) and "
-        "torques.png into DIR. With --plant: run the documented sum-of-sines excitation under "
-        "APD on a simulated plant whose friction is drawn by --scenario, identify from its "
-        "log, and also write excitation_log.csv and report.json (estimates against the "
-        "truth, and coordination-controller tracking with the nominal and identified model).",
+        "torques.png into DIR. With --plant: run a documented sum-of-sines excitation "
+        "(--excitation) under APD on a simulated plant whose friction is drawn by "
+        "--scenario, identify from its log, and also write excitation_log.csv and "
+        "report.json (estimates against the truth, and coordination-controller tracking "
+        "with the nominal and identified model).",
     )
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--log", metavar="FILE", help="CSV or NPZ log to identify from")
@@ -43,13 +44,18 @@ def register(sub) -> None:
         choices=("butterworth", "savgol"),
         help="differentiator (default: zero-phase Butterworth)",
     )
-    p.add_argument("--cutoff", type=float, default=10.0, help="Butterworth cut-off [Hz] (10)")
+    p.add_argument(
+        "--cutoff",
+        type=float,
+        default=None,
+        help="Butterworth cut-off [Hz] (10; 20 with --excitation rich)",
+    )
     p.add_argument("--window", type=float, default=0.1, help="Savitzky-Golay window [s] (0.1)")
     p.add_argument(
         "--deadband",
         type=float,
-        default=0.05,
-        help="drop samples with some |dqa_i| below this [rad/s] (0.05)",
+        default=None,
+        help="drop samples with some |dqa_i| below this [rad/s] (0.05; 0.2 with --excitation rich)",
     )
     p.add_argument(
         "--no-parallel-filter",
@@ -83,6 +89,14 @@ def register(sub) -> None:
     )
     p.add_argument(
         "--no-compare", action="store_true", help="--plant: skip the tracking comparison"
+    )
+    p.add_argument(
+        "--excitation",
+        default="default",
+        choices=("default", "rich"),
+        help="--plant: the excitation: 'default' (small and slow, enough for friction) or "
+        "'rich' (larger, faster, optimised for the inertial base parameters, see "
+        "docs/identification.md; implies --cutoff 20 --deadband 0.2 unless given)",
     )
     p.set_defaults(func=run)
 
@@ -145,7 +159,15 @@ def _print_table(result, truth=None) -> None:
 
 def run(args) -> int:
     from ..identify import identify_log, read_log
+    from ..identify.excitation import identification_settings
 
+    if args.log is not None and args.excitation != "default":
+        raise ParameterError("--excitation", args.excitation, "applies to --plant only")
+    settings = identification_settings(args.excitation)
+    if args.cutoff is None:
+        args.cutoff = settings["cutoff_hz"]
+    if args.deadband is None:
+        args.deadband = settings["deadband"]
     if args.cutoff <= 0 or args.window <= 0 or args.deadband < 0:
         raise ParameterError(
             "--cutoff/--window/--deadband",
@@ -184,6 +206,7 @@ def run(args) -> int:
         args.plant,
         scenario,
         args.seed,
+        excitation=args.excitation,
         torque_noise=args.torque_noise,
         inertial=args.inertial,
         differentiator=d,
@@ -196,6 +219,7 @@ def run(args) -> int:
     write_log(out / "excitation_log.csv", exp.log.t, exp.log.qa, exp.log.tau)
     report = {
         "plant": args.plant,
+        "excitation_name": args.excitation,
         "scenario": scenario.settings(),
         "seed": args.seed,
         "torque_noise_Nm": args.torque_noise,
@@ -210,6 +234,12 @@ def run(args) -> int:
     _print_table(exp.result, truth)
     c = exp.comparison()
     print(f"largest friction error {c['max_abs_error_percent']:.2f} % of the true value")
+    if "inertial_base" in c:
+        ib = c["inertial_base"]
+        print(
+            "inertial base parameters, error against the true plant [%]: "
+            + ", ".join(f"{e:+.2f}" for e in ib["error_percent"])
+        )
     if exp.tracking:
         for k, v in exp.tracking.items():
             print(

@@ -23,9 +23,9 @@ from ..simulation.rigid import RigidPlant
 from ..simulation.scenario import Scenario
 from ..trajectories import paper_circle
 from .differentiate import Differentiator
-from .excitation import SumOfSines, default_excitation
+from .excitation import SumOfSines, default_excitation, identification_settings, named_excitation
 from .friction import DEFAULT_DEADBAND, Identification, identify_log
-from .inertial import IdentificationError
+from .inertial import IdentificationError, nominal_inertial
 from .logs import Log, validate_log
 from .results import apply_friction
 
@@ -57,6 +57,26 @@ class PlantExperiment:
     identified: Mechanism
     tracking: dict
     excitation: SumOfSines
+    truth_inertial: np.ndarray | None = None
+
+    def inertial_comparison(self) -> dict | None:
+        """The identified inertial base parameters against the true plant's (``None``
+        without ``inertial``): values, standard errors, relative errors [%] and the
+        errors in standard errors (``z``)."""
+        r = self.result
+        if r.base is None or self.truth_inertial is None:
+            return None
+        truth = r.base.values(self.truth_inertial)
+        err = r.inertial - truth
+        return {
+            "names": list(r.base.base_names),
+            "truth": truth.tolist(),
+            "values": r.inertial.tolist(),
+            "stderr": r.inertial_stderr.tolist(),
+            "error_percent": (100 * err / truth).tolist(),
+            "z": (err / r.inertial_stderr).tolist(),
+            "max_abs_error_percent": float(np.max(np.abs(err / truth)) * 100),
+        }
 
     def comparison(self) -> dict:
         r = self.result
@@ -72,7 +92,7 @@ class PlantExperiment:
                 (lo_v <= self.truth_viscous) & (self.truth_viscous <= hi_v),
             ]
         )
-        return {
+        out = {
             "truth_coulomb": self.truth_coulomb.tolist(),
             "truth_viscous": self.truth_viscous.tolist(),
             "coulomb": r.coulomb.tolist(),
@@ -87,6 +107,10 @@ class PlantExperiment:
             ),
             "truth_inside_95ci": inside.tolist(),
         }
+        inertial = self.inertial_comparison()
+        if inertial is not None:
+            out["inertial_base"] = inertial
+        return out
 
 
 def run_plant_experiment(
@@ -95,16 +119,20 @@ def run_plant_experiment(
     scenario: Scenario | None = None,
     seed: int = 0,
     *,
-    excitation: SumOfSines | None = None,
+    excitation: SumOfSines | str | None = None,
     torque_noise: float = 0.0,
     inertial: bool = False,
     differentiator: Differentiator | None = None,
     compare_tracking: bool = True,
     sample_time: float = 0.002,
-    deadband: float = DEFAULT_DEADBAND,
+    deadband: float | None = None,
     torque_timing: str = "zoh",
 ) -> PlantExperiment:
-    """Excite the true plant under APD (nominal model), identify from the log, and (if
+    """Excite the true plant under APD (nominal model) along ``excitation`` (a
+    :class:`SumOfSines`, or a name of :func:`named_excitation`: ``"default"`` (the
+    default), ``"rich"`` to identify the inertia too; a name also sets the
+    ``differentiator`` and ``deadband`` not given to :func:`identification_settings`),
+    identify from the log, and (if
     ``compare_tracking``) run the coordination controller (``map="pinv"``) round the
     paper's circle on a fresh true plant with the nominal and with the identified
     model, returning both runs' metrics for ``t >= STEADY_AFTER`` (and, under
@@ -113,7 +141,19 @@ def run_plant_experiment(
 
     sc = from_spec("friction") if scenario is None else scenario
     true = sc.true_mechanism(nominal, seed)
-    traj = default_excitation(nominal) if excitation is None else excitation
+    if excitation is None:
+        traj = default_excitation(nominal)
+    elif isinstance(excitation, str):
+        traj = named_excitation(nominal, excitation)
+        settings = identification_settings(excitation)
+        if differentiator is None:
+            differentiator = Differentiator(cutoff_hz=settings["cutoff_hz"])
+        if deadband is None:
+            deadband = settings["deadband"]
+    else:
+        traj = excitation
+    if deadband is None:
+        deadband = DEFAULT_DEADBAND
     ctrl = sc.wrap_controller(make_controller("apd", nominal, traj, sample_time))
     run = simulate(sc.wrap_plant(make_plant(plant, true)), ctrl, traj, nominal, sample_time)
     if not run.stable:
@@ -167,4 +207,5 @@ def run_plant_experiment(
         identified=identified,
         tracking=tracking,
         excitation=traj,
+        truth_inertial=nominal_inertial(true),
     )
