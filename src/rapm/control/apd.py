@@ -14,7 +14,7 @@ import numpy as np
 
 from .._jit import kernel
 from ..dynamics.distribution import distribute_min_norm
-from ..dynamics.friction import friction
+from ..dynamics.friction import add_compensation
 from ..dynamics.task import task_terms
 from .base import LAW_APD, TaskSpacePD
 
@@ -40,11 +40,7 @@ def apd_torque(P, me, qe, dqe, dqa, qed, dqed, ddqed, dqad, Kp, Kv, fric_mode):
             + Kv[r, 1] * de1
         )
     tau = distribute_min_norm(S, tau_e)
-    if fric_mode == 0:
-        tau += friction(P, dqa, 0.0)
-    elif fric_mode == 1:
-        tau += friction(P, dqad, 0.0)
-    return tau
+    return add_compensation(P, tau, dqa, dqad, fric_mode)
 
 
 class APD(TaskSpacePD):

@@ -14,7 +14,7 @@ import numpy as np
 
 from .._jit import kernel
 from ..dynamics.distribution import distribute_min_norm
-from ..dynamics.friction import friction
+from ..dynamics.friction import add_compensation
 from ..dynamics.task import task_terms
 from .base import LAW_COMPUTED_TORQUE, TaskSpacePD
 
@@ -37,11 +37,7 @@ def computed_torque(P, me, qe, dqe, dqa, qed, dqed, ddqed, dqad, Kp, Kv, fric_mo
     for r in range(2):
         tau_e[r] = Me[r, 0] * v[0] + Me[r, 1] * v[1] + Ce[r, 0] * dqe[0] + Ce[r, 1] * dqe[1]
     tau = distribute_min_norm(S, tau_e)
-    if fric_mode == 0:
-        tau += friction(P, dqa, 0.0)
-    elif fric_mode == 1:
-        tau += friction(P, dqad, 0.0)
-    return tau
+    return add_compensation(P, tau, dqa, dqad, fric_mode)
 
 
 class ComputedTorque(TaskSpacePD):

@@ -35,6 +35,7 @@ from ..dynamics.friction import friction_one
 from ..dynamics.task import task_terms
 from ..errors import ParameterError
 from ..kinematics.chain import wrap_angle
+from ..kinematics.parallel import solve_normal_2_terms
 from .base import FRICTION_VELOCITY, LAW_COORDINATION, EncoderController, Gains
 from .observer import EncoderObserver
 
@@ -46,22 +47,14 @@ FRICTION_PLACES = ("task", "joint")
 @kernel
 def map_to_task_terms(S, v, use_pinv):
     """:func:`map_to_task` as two scalars (no array)."""
+    if use_pinv:
+        return solve_normal_2_terms(S, v)  # S^+ v = (S^T S)^{-1} S^T v
     a0 = 0.0
     a1 = 0.0
     for i in range(S.shape[0]):
         a0 += S[i, 0] * v[i]
         a1 += S[i, 1] * v[i]
-    if not use_pinv:
-        return a0, a1
-    g00 = 0.0
-    g01 = 0.0
-    g11 = 0.0
-    for i in range(S.shape[0]):
-        g00 += S[i, 0] * S[i, 0]
-        g01 += S[i, 0] * S[i, 1]
-        g11 += S[i, 1] * S[i, 1]
-    det = g00 * g11 - g01 * g01
-    return (g11 * a0 - g01 * a1) / det, (g00 * a1 - g01 * a0) / det
+    return a0, a1
 
 
 @kernel

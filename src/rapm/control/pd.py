@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import kernel
-from ..dynamics.friction import friction
+from ..dynamics.friction import add_compensation
 from ..errors import ParameterError
 from ..kinematics.chain import wrap_angle
 from .base import FRICTION_VELOCITY, LAW_PD, EncoderController, check_number
@@ -26,11 +26,7 @@ def joint_pd_torque(P, qa, dqa, qad, dqad, kp, kd, fric_mode):
     tau = np.empty(n)
     for i in range(n):
         tau[i] = kp * wrap_angle(qad[i] - qa[i]) + kd * (dqad[i] - dqa[i])
-    if fric_mode == 0:
-        tau += friction(P, dqa, 0.0)
-    elif fric_mode == 1:
-        tau += friction(P, dqad, 0.0)
-    return tau
+    return add_compensation(P, tau, dqa, dqad, fric_mode)
 
 
 class JointPD(EncoderController):

@@ -54,3 +54,15 @@ def friction(P, dqa, smoothing):
     for i in range(n):
         out[i] = friction_one(P, i, dqa[i], smoothing)
     return out
+
+
+@kernel
+def add_compensation(P, tau, dqa, dqad, mode):
+    """``tau`` (n,) plus the model friction at the measured rates ``dqa`` (``mode`` 0),
+    at the desired rates ``dqad`` (1), or nothing (2): the controllers' joint-space
+    friction compensation (unsmoothed sign)."""
+    if mode == 0:
+        tau += friction(P, dqa, 0.0)
+    elif mode == 1:
+        tau += friction(P, dqad, 0.0)
+    return tau
