@@ -8,10 +8,11 @@ OUT ?= results
 
 .PHONY: run test lint bench clean
 
-$(BIN)/.installed: pyproject.toml
+$(BIN)/.installed: pyproject.toml examples/sliding_mode_law/pyproject.toml examples/adaptive_friction_law/pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[test,mujoco]"
+	$(BIN)/python -m pip install --quiet -e examples/sliding_mode_law -e examples/adaptive_friction_law
 	touch $@
 
 run: $(BIN)/.installed
@@ -19,8 +20,8 @@ run: $(BIN)/.installed
 	$(BIN)/rapm reproduce --scenario realistic --fair --seeds 20 --out $(OUT)/realistic
 
 test: $(BIN)/.installed
-	$(BIN)/ruff check src tests
-	$(BIN)/ruff format --check src tests
+	$(BIN)/ruff check src tests examples
+	$(BIN)/ruff format --check src tests examples
 	$(BIN)/python -m pytest -q
 
 bench: $(BIN)/.installed

@@ -18,3 +18,8 @@ def shang():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="session")
+def fivebar():
+    return rapm.load_mechanism("fivebar")

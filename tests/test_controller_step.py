@@ -1,10 +1,7 @@
-"""The compiled controller step (observer + law in one kernel) equals the Python
-composition ``observer.update`` + ``_law`` bit for bit, for every law and option.
-
-The Python engine and the compiled loop both run :func:`rapm.control.step.controller_step`
-(so ``tests/test_fast_loop.py`` compares the loop glue); this file checks the step
-itself against the controllers' original Python path, which keeps the observer and the
-law's memory in Python objects and calls the kernels one by one.
+"""The compiled controller step (observer + law in one specialised kernel,
+:func:`rapm.control.law.controller_step`) equals the Python composition -- the
+observer's ``update``, then the law's kernel called from Python -- bit for bit, for
+every law and option, signals included.
 """
 
 from __future__ import annotations
@@ -12,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rapm.control import make_controller
+from rapm.control import Law, make_controller
 from rapm.control.coordination import Coordination
 from rapm.errors import WorkspaceError
 from rapm.experiments.run import Experiment, run
@@ -42,8 +39,16 @@ def readings():
 
 
 def _python_path(ctl):
-    ctl._law_kernel = None  # after reset: the observer.update + _law composition
-    return ctl
+    """The same law, its step run in Python (observer.update, then the kernel)."""
+
+    class Py(type(ctl)):
+        def law(self, k, est, ref):
+            return Law.law(self, k, est, ref)
+
+    py = object.__new__(Py)
+    py.__dict__.update(ctl.__dict__)
+    assert py.compiled_step() is None
+    return py
 
 
 @pytest.mark.parametrize("kind, options", CASES)
@@ -51,11 +56,11 @@ def test_compiled_step_equals_the_python_composition(shang, readings, kind, opti
     traj = paper_circle()
     a = make_controller(kind, shang, traj, TS, **options)
     b = make_controller(kind, shang, traj, TS, **options)
+    b = _python_path(b)
     a.reset(readings[0])
     b.reset(readings[0])
-    assert a._law_kernel is not None
-    _python_path(b)
-    horizon = len(a.ref.qe)
+    assert a.compiled_step() is not None
+    horizon = len(a.ref)
     # the last steps run past the reference table (rows computed on demand)
     ks = [*range(len(readings)), horizon - 1, horizon, horizon + 3]
     for j, k in enumerate(ks):
@@ -71,13 +76,13 @@ def test_compiled_step_equals_the_python_composition(shang, readings, kind, opti
 
 def test_a_subclass_overriding_the_law_runs_its_own(shang):
     class Zero(Coordination):
-        def _law(self, k, qe, dqe, dqa, qa, ref):
+        def law(self, k, est, ref):
             return np.zeros(self.n)
 
     ctl = Zero(shang, paper_circle(), TS)
     qa = shang.inverse_kinematics(paper_circle().evaluate(0.0)[0])
     ctl.reset(qa)
-    assert ctl._law_kernel is None
+    assert ctl.compiled_step() is None
     np.testing.assert_array_equal(ctl.step(0, 0.0, qa), np.zeros(3))
     assert "qe_hat" in ctl.signals()
 
@@ -87,7 +92,11 @@ def test_readings_that_do_not_assemble_raise_and_keep_the_state(shang):
     qa = shang.inverse_kinematics(paper_circle().evaluate(0.0)[0])
     ctl.reset(qa)
     ctl.step(0, 0.0, qa)
-    state = ctl._state.copy()
+    state = [a.copy() for a in ctl.state]
+    obs = [a.copy() for a in ctl.observer.data[2:]]
     with pytest.raises(WorkspaceError, match="do not assemble"):
         ctl.step(1, TS, qa + np.array([2.0, -2.0, 2.5]))
-    np.testing.assert_array_equal(ctl._state, state)
+    for a, b in zip(ctl.state, state, strict=True):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(ctl.observer.data[2:], obs, strict=True):
+        np.testing.assert_array_equal(a, b)

@@ -12,7 +12,7 @@ import pytest
 
 from rapm.control import (
     APD,
-    CONTROLLER_KINDS,
+    BUILTINS,
     ComputedTorque,
     Controller,
     Coordination,
@@ -22,8 +22,8 @@ from rapm.control import (
     TorqueSaturation,
     make_controller,
 )
-from rapm.control.base import Gains
 from rapm.control.coordination import map_to_task, neighbour_differences
+from rapm.control.params import gain_matrix as Gains
 from rapm.dynamics.distribution import distribute_min_norm
 from rapm.errors import ParameterError
 from rapm.simulation.base import Plant
@@ -392,7 +392,7 @@ def test_literal_transpose_runs_on_every_plant_at_half_a_millisecond(shang):
 
 
 # ------------------------------------------------------------------ bad options
-@pytest.mark.parametrize("kind", sorted(CONTROLLER_KINDS))
+@pytest.mark.parametrize("kind", sorted(BUILTINS))
 def test_make_controller_names_an_unknown_option(shang, kind):
     with pytest.raises(ParameterError) as ei:
         make_controller(kind, shang, paper_circle(), TS, gain_typo=3.0)

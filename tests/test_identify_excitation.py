@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import rapm
-from rapm.control.factory import make_controller
+from rapm.control.registry import make_controller
 from rapm.identify import check_excitation, default_excitation, estimate, synthetic_log
 from rapm.identify.closed_loop import make_plant, run_plant_experiment
 from rapm.identify.excitation import excitation_quality, rich_excitation

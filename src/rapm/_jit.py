@@ -8,6 +8,14 @@ steppable in a debugger). The interpreted function of a compiled kernel stays
 reachable as ``kernel_fn.py_func``, which the tests use to check that both paths
 agree.
 
+Specialisation: :func:`specialize` makes a copy of a *template* function (the closed
+loop, the controller step) whose global names are bound to other kernels -- a law's
+step, a plant's integrator -- and compiles it like any kernel. Numba inlines and caches
+calls of global kernels, but not of kernels passed as arguments (those are neither
+cacheable nor inlined), so this is how one loop written once serves every law and
+plant at compiled speed. Each specialisation has its own cache entry, named by a digest
+of what was bound (and of the bound kernels' source files).
+
 Cache: numba invalidates a cached kernel only when *its own* file changes, not when a
 kernel it calls (in another file) does, which would silently run stale physics after
 an edit or an upgrade. So unless ``NUMBA_CACHE_DIR`` is already set, the cache lives in
@@ -18,8 +26,10 @@ digest of every rapm source file: any change to the package starts a fresh cache
 from __future__ import annotations
 
 import hashlib
+import inspect
 import os
 import sys
+import types
 from pathlib import Path
 
 JIT_ENABLED = os.environ.get("RAPM_DISABLE_JIT", "").strip() in ("", "0", "false", "False")
@@ -71,3 +81,57 @@ else:  # pragma: no cover - exercised by the RAPM_DISABLE_JIT test run
     inline_kernel = kernel
     parallel_kernel = kernel
     prange = range
+
+
+def _source_of(obj) -> bytes:
+    fn = getattr(obj, "py_func", obj)
+    try:
+        path = inspect.getsourcefile(fn)
+        return Path(path).read_bytes() if path else b""
+    except (TypeError, OSError):
+        return b""
+
+
+def _identity(obj) -> str:
+    fn = getattr(obj, "py_func", obj)
+    return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
+
+
+_SPECIALIZED: dict = {}
+
+
+def specialize(template, compile: bool = True, **bindings):
+    """``template`` with its global names ``bindings`` rebound, compiled as a kernel.
+
+    ``template`` is a plain Python function written in numba's subset that calls
+    ``bindings``' names as globals (e.g. ``LAW``); the copy shares its code object and
+    sees the template module's other globals. With ``compile=False`` (or with
+    ``RAPM_DISABLE_JIT=1``) the copy runs interpreted, calling whatever the names are
+    bound to: Python callables, or compiled kernels from Python. Compiled
+    specialisations are memoised per process on the identity of what was bound (the
+    kernels of a law or a plant: a handful per process).
+    """
+    compile = compile and JIT_ENABLED
+    key = (template, tuple(sorted((k, id(v)) for k, v in bindings.items())))
+    if compile:
+        hit = _SPECIALIZED.get(key)
+        if hit is not None:
+            return hit[0]
+    h = hashlib.sha256(_identity(template).encode())
+    for name, obj in sorted(bindings.items()):
+        h.update(name.encode())
+        h.update(_identity(obj).encode())
+        h.update(_source_of(obj))
+    g = dict(template.__globals__)
+    g.update(bindings)
+    fn = types.FunctionType(
+        template.__code__, g, template.__name__, template.__defaults__, template.__closure__
+    )
+    fn.__qualname__ = f"{template.__qualname__}__{h.hexdigest()[:16]}"
+    fn.__module__ = template.__module__
+    fn.__doc__ = template.__doc__
+    if not compile:  # cheap: a new function object each time, nothing memoised
+        return fn
+    fn = kernel(fn)
+    _SPECIALIZED[key] = (fn, tuple(bindings.values()))  # keep the bound objects alive
+    return fn

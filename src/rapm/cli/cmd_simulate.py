@@ -22,7 +22,8 @@ def register(sub) -> None:
         help="run one experiment described in a TOML file",
         description="Runs the experiment of FILE ([experiment] mechanism, duration, "
         "sample_time, scenario, seed, plant; [trajectory] kind and parameters; [controller] "
-        "kind (apd, coordination, computed_torque, pd), gains and options) and writes "
+        "kind (apd, coordination, computed_torque, pd, an installed law's name, or "
+        "'package.module:ClassName') and its parameters) and writes "
         "fig3-5.png, results.npz, metrics.json and metrics.md into DIR.",
     )
     p.add_argument("experiment", help="experiment TOML file (see examples/)")

@@ -1,30 +1,41 @@
-"""Discrete-time controllers: APD, the coordination controller, computed torque, joint PD.
+"""Discrete-time controllers: APD, the coordination controller, computed torque, joint PD
+-- and yours, defined the same way (:class:`Law`) or as any class with the protocol.
 
 Each controller sees only what the real one saw: the measured active-joint angles
 at each sample. It estimates ``qe`` by least-squares forward kinematics over all
 chains and velocities with a named estimator (:mod:`.observer`), then applies its law.
-The laws themselves are pure kernels (one per module) that the batch engine reuses.
 """
 
 from .apd import APD
-from .base import Controller, Gains
 from .computed_torque import ComputedTorque
 from .coordination import Coordination
-from .factory import CONTROLLER_KINDS, make_controller
-from .observer import EncoderObserver
+from .law import Law, RefRow, Signal
+from .observer import EncoderObserver, Estimate
+from .params import Gain, LawParams, ObserverParams, gain_matrix
 from .pd import JointPD
+from .protocol import Controller
+from .registry import BUILTINS, available, make_controller, resolve
 from .wrappers import OneSampleDelay, TorqueSaturation
 
 __all__ = [
     "APD",
-    "CONTROLLER_KINDS",
+    "BUILTINS",
     "ComputedTorque",
     "Controller",
     "Coordination",
     "EncoderObserver",
-    "Gains",
+    "Estimate",
+    "Gain",
     "JointPD",
+    "Law",
+    "LawParams",
+    "ObserverParams",
     "OneSampleDelay",
+    "RefRow",
+    "Signal",
     "TorqueSaturation",
+    "available",
+    "gain_matrix",
     "make_controller",
+    "resolve",
 ]

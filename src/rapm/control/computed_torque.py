@@ -3,12 +3,15 @@
     tau = (S^T)^+ (Me (qe_d'' + Kv e' + Kp e) + Ce qe') + f_a,   e = qe_d - qe.
 
 On an exact model with exact state this linearises the error dynamics to
-``e'' + Kv e' + Kp e = 0``. Default gains give a natural frequency of 138 rad/s and
-damping ratio 0.7 (about the bandwidth of the paper's APD gains with the estimated
-inertia ``Me ~ 1.8 kg``).
+``e'' + Kv e' + Kp e = 0``. The gains are given either as ``Kp, Kv`` or as a natural
+frequency and damping ratio, ``omega`` [rad/s] and ``zeta`` (``Kp = omega^2 I``,
+``Kv = 2 zeta omega I``); by default ``omega = 138 rad/s``, ``zeta = 0.7`` (about the
+bandwidth of the paper's APD gains with the estimated inertia ``Me ~ 1.8 kg``).
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -16,16 +19,53 @@ from .._jit import kernel
 from ..dynamics.distribution import distribute_min_norm
 from ..dynamics.friction import add_compensation
 from ..dynamics.task import task_terms
-from .base import LAW_COMPUTED_TORQUE, TaskSpacePD
+from ..errors import ParameterError
+from .apd import pd_gains
+from .law import Law
+from .params import FrictionVelocity, Gain, ObserverParams, gain_matrix
 
 DEFAULT_OMEGA = 138.0
 DEFAULT_ZETA = 0.7
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ComputedTorqueParams(ObserverParams):
+    """Gains as ``Kp, Kv`` or as ``omega, zeta`` (not both); friction compensation."""
+
+    Kp: Gain | None = None  # [1/s^2]
+    Kv: Gain | None = None  # [1/s]
+    omega: float | None = dataclasses.field(default=None, metadata={"strict": True})
+    zeta: float | None = None
+    friction_velocity: FrictionVelocity = "measured"
+
+    def check(self):
+        pd = self.Kp is not None or self.Kv is not None
+        wz = self.omega is not None or self.zeta is not None
+        if pd and wz:
+            raise ParameterError(
+                "controller.omega" if self.omega is not None else "controller.zeta",
+                self.omega if self.omega is not None else self.zeta,
+                "give the gains as Kp, Kv or as omega, zeta, not both",
+            )
+        w = DEFAULT_OMEGA if self.omega is None else self.omega
+        z = DEFAULT_ZETA if self.zeta is None else self.zeta
+        if self.Kp is None:
+            object.__setattr__(self, "Kp", _gain(w**2))
+        if self.Kv is None:
+            object.__setattr__(self, "Kv", _gain(2 * z * w))
+
+
+def _gain(x):
+    return tuple(tuple(float(v) for v in row) for row in gain_matrix(x, "gain"))
+
+
 @kernel
-def computed_torque(P, me, qe, dqe, dqa, qed, dqed, ddqed, dqad, Kp, Kv, fric_mode):
-    """Computed-torque torques (n,) [N m]; ``fric_mode`` as in :func:`.apd.apd_torque`."""
-    Me, Ce, S, _, _, _, _ = task_terms(P, me, qe, dqe)
+def computed_torque(model, g, est, ref):
+    """Computed-torque torques (n,) [N m] (arguments as :func:`.apd.apd_torque`)."""
+    Me, Ce, S, _, _, _, _ = task_terms(model.P, model.me, est.qe, est.dqe)
+    qed, dqed, ddqed = ref.qe, ref.dqe, ref.ddqe
+    qe, dqe = est.qe, est.dqe
+    Kp, Kv = g.Kp, g.Kv
     e0 = qed[0] - qe[0]
     e1 = qed[1] - qe[1]
     de0 = dqed[0] - dqe[0]
@@ -37,14 +77,24 @@ def computed_torque(P, me, qe, dqe, dqa, qed, dqed, ddqed, dqad, Kp, Kv, fric_mo
     for r in range(2):
         tau_e[r] = Me[r, 0] * v[0] + Me[r, 1] * v[1] + Ce[r, 0] * dqe[0] + Ce[r, 1] * dqe[1]
     tau = distribute_min_norm(S, tau_e)
-    return add_compensation(P, tau, dqa, dqad, fric_mode)
+    return add_compensation(model.P, tau, est.dqa, ref.dqa, g.friction_mode)
 
 
-class ComputedTorque(TaskSpacePD):
+@kernel
+def computed_torque_step(model, params, state, est, ref, tau, sig):
+    """The computed-torque law step (the :class:`~.law.Law` kernel form)."""
+    u = computed_torque(model, params, est, ref)
+    for i in range(tau.shape[0]):
+        tau[i] = u[i]
+
+
+class ComputedTorque(Law):
     """Task-space computed torque on encoder-only feedback."""
 
     name = "computed_torque"
-    law_id = LAW_COMPUTED_TORQUE
-    DEFAULT_KP = DEFAULT_OMEGA**2
-    DEFAULT_KV = 2 * DEFAULT_ZETA * DEFAULT_OMEGA
-    torque_kernel = staticmethod(computed_torque)
+    label = "computed torque"
+    Params = ComputedTorqueParams
+    kernel = computed_torque_step
+
+    def kernel_params(self):
+        return pd_gains(self.params)

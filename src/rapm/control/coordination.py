@@ -27,21 +27,58 @@ Choices the paper leaves open, each explicit and switchable:
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Literal, NamedTuple
+
 import numpy as np
 
 from .._jit import kernel
 from ..dynamics.distribution import distribute_min_norm_terms
 from ..dynamics.friction import friction_one
 from ..dynamics.task import task_terms
-from ..errors import ParameterError
 from ..kinematics.chain import wrap_angle
 from ..kinematics.parallel import solve_normal_2_terms
-from .base import FRICTION_VELOCITY, LAW_COORDINATION, EncoderController, Gains
-from .observer import EncoderObserver
+from .law import Law, Signal
+from .params import FRICTION_VELOCITY, FrictionVelocity, Gain, ObserverParams, gain_array
 
 MAPS = ("transpose", "pinv")
 EPS_RATES = ("no_sdot", "difference")
 FRICTION_PLACES = ("task", "joint")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class CoordinationParams(ObserverParams):
+    """The coordination controller's gains (the paper's by default) and the choices the
+    paper leaves open (see the module docstring)."""
+
+    R: Gain = 30.0
+    P: Gain = 100.0  # [1/s]
+    Kd: Gain = 210.0  # [N s/m]
+    map: Literal["transpose", "pinv"] = "transpose"
+    eps_rate: Literal["no_sdot", "difference"] = "no_sdot"
+    friction: Literal["task", "joint"] = "task"
+    friction_velocity: FrictionVelocity = "measured"
+
+
+class CoordinationGains(NamedTuple):
+    """:class:`CoordinationParams` as the kernel reads them."""
+
+    R: np.ndarray  # (m, m)
+    P: np.ndarray  # (m, m) [1/s]
+    Kd: np.ndarray  # (m, m) [N s/m]
+    use_pinv: bool  # map == "pinv"
+    rate_mode: int  # index in EPS_RATES
+    friction_place: int  # index in FRICTION_PLACES
+    friction_mode: int  # index in FRICTION_VELOCITY
+    dt: float  # the sample time [s]
+
+
+class CoordinationState(NamedTuple):
+    """The law's memory (updated in place)."""
+
+    integ: np.ndarray  # (m,) int eps_e dt
+    eps_e_prev: np.ndarray  # (m,) the previous sample's eps_e
+    first: np.ndarray  # (1,) 1.0 until the first step
 
 
 @kernel
@@ -66,15 +103,6 @@ def map_to_task(S, v, use_pinv):
 
 
 @kernel
-def _mv(A, x):
-    """``A x`` (2,) for a 2x2 ``A`` (written out: ``@`` inside a kernel calls BLAS)."""
-    out = np.empty(2)
-    out[0] = A[0, 0] * x[0] + A[0, 1] * x[1]
-    out[1] = A[1, 0] * x[0] + A[1, 1] * x[1]
-    return out
-
-
-@kernel
 def _neighbour_differences_inplace(e):
     """``e_i <- e_i - e_{i+1}`` (cyclic), the numbers of :func:`neighbour_differences`."""
     n = e.shape[0]
@@ -93,36 +121,18 @@ def neighbour_differences(e):
 
 
 @kernel
-def coordination_torque(
-    P,
-    me,
-    qe,
-    dqe,
-    dqa,
-    qa,
-    qed,
-    dqed,
-    ddqed,
-    qad,
-    dqad,
-    integ,
-    eps_e_prev,
-    first,
-    R,
-    Pg,
-    Kd,
-    use_pinv,
-    rate_mode,
-    fric_place,
-    fric_mode,
-    dt,
-):
-    """One step of eqs. (2)-(16). Returns ``(tau (n,), integ (2,), eps_a (n,), eps_e (2,),
-    s (2,))``; ``integ`` is the updated ``int eps_e dt``.
+def coordination_torque(model, g, state, est, ref):
+    """One step of eqs. (2)-(16) from the estimate ``est`` and the reference row ``ref``,
+    with the memory ``state`` (:class:`CoordinationState`, updated in place). Returns
+    ``(tau (n,), eps_a (n,), eps_e0, eps_e1, s0, s1)``.
 
-    Written on scalars (2-vectors as pairs, ``A x`` as in :func:`_mv`): the only arrays
-    made are the ones returned and ``eps_a'``."""
-    Me, Ce, S, _, _, _, _ = task_terms(P, me, qe, dqe)
+    Written on scalars (2-vectors as pairs, ``A x`` written out): the only arrays made
+    are ``tau``, ``eps_a`` and ``eps_a'``."""
+    P = model.P
+    qe, dqe, dqa, qa = est.qe, est.dqe, est.dqa, est.qa
+    qed, dqed, ddqed, qad, dqad = ref.qe, ref.dqe, ref.ddqe, ref.qa, ref.dqa
+    R, Pg, Kd, dt = g.R, g.P, g.Kd, g.dt
+    Me, Ce, S, _, _, _, _ = task_terms(P, model.me, qe, dqe)
     n = P.shape[0]
     eps_a = np.empty(n)
     deps_a = np.empty(n)
@@ -131,17 +141,17 @@ def coordination_torque(
         deps_a[i] = dqad[i] - dqa[i]
     _neighbour_differences_inplace(eps_a)
     _neighbour_differences_inplace(deps_a)
-    ee0, ee1 = map_to_task_terms(S, eps_a, use_pinv)
-    if rate_mode == 0:
-        de0, de1 = map_to_task_terms(S, deps_a, use_pinv)
-    elif first:
+    ee0, ee1 = map_to_task_terms(S, eps_a, g.use_pinv)
+    if g.rate_mode == 0:
+        de0, de1 = map_to_task_terms(S, deps_a, g.use_pinv)
+    elif state.first[0] != 0.0:
         de0 = 0.0
         de1 = 0.0
     else:
-        de0 = (ee0 - eps_e_prev[0]) / dt
-        de1 = (ee1 - eps_e_prev[1]) / dt
-    i0 = integ[0] + dt * ee0
-    i1 = integ[1] + dt * ee1
+        de0 = (ee0 - state.eps_e_prev[0]) / dt
+        de1 = (ee1 - state.eps_e_prev[1]) / dt
+    i0 = state.integ[0] + dt * ee0
+    i1 = state.integ[1] + dt * ee1
     # e_cc = e_t + R int, e_cc' = e_t' + R eps_e, s = e_cc' + P e_cc
     rx0 = R[0, 0] * ee0 + R[0, 1] * ee1
     rx1 = R[1, 0] * ee0 + R[1, 1] * ee1
@@ -169,7 +179,8 @@ def coordination_torque(
         + (Ce[1, 0] * vr0 + Ce[1, 1] * vr1)
         + (Kd[1, 0] * s0 + Kd[1, 1] * s1)
     )
-    if fric_place == 0:
+    fric_mode = g.friction_mode
+    if g.friction_place == 0:
         if fric_mode < 2:
             for i in range(n):
                 v = dqa[i] if fric_mode == 0 else dqad[i]
@@ -183,119 +194,59 @@ def coordination_torque(
             for i in range(n):
                 v = dqa[i] if fric_mode == 0 else dqad[i]
                 tau[i] = tau[i] + friction_one(P, i, v, 0.0)
-    integ_out = np.empty(2)
-    integ_out[0] = i0
-    integ_out[1] = i1
-    eps_e = np.empty(2)
-    eps_e[0] = ee0
-    eps_e[1] = ee1
-    s = np.empty(2)
-    s[0] = s0
-    s[1] = s1
-    return tau, integ_out, eps_a, eps_e, s
+    state.integ[0] = i0
+    state.integ[1] = i1
+    state.eps_e_prev[0] = ee0
+    state.eps_e_prev[1] = ee1
+    state.first[0] = 0.0
+    return tau, eps_a, ee0, ee1, s0, s1
 
 
-class Coordination(EncoderController):
-    """The coordination controller (eqs. 2-16) on encoder-only feedback."""
+@kernel
+def coordination_step(model, params, state, est, ref, tau, sig):
+    """The coordination law step (the :class:`~.law.Law` kernel form); signals
+    ``eps_e`` (m), ``s`` (m)."""
+    u, _, ee0, ee1, s0, s1 = coordination_torque(model, params, state, est, ref)
+    for i in range(tau.shape[0]):
+        tau[i] = u[i]
+    sig[0] = ee0
+    sig[1] = ee1
+    sig[2] = s0
+    sig[3] = s1
+
+
+class Coordination(Law):
+    """The coordination controller (eqs. 2-16) on encoder-only feedback; its ``name`` is
+    ``coordination_<map>``."""
 
     name = "coordination"
-    law_id = LAW_COORDINATION
-    _law_signals = ("eps_e", "s")
+    label = "coordination"
+    Params = CoordinationParams
+    kernel = coordination_step
+    signals_spec = (
+        Signal("eps_e", "m", "m (pinv map) or rad^2/m (transpose map)", "eps_e, eq. (8)"),
+        Signal("s", "m", "m/s", "the sliding variable s, eq. (11)"),
+    )
 
-    def __init__(
-        self,
-        model,
-        trajectory,
-        sample_time: float = 0.002,
-        R=30.0,
-        P=100.0,
-        Kd=210.0,
-        map: str = "transpose",
-        eps_rate: str = "no_sdot",
-        friction: str = "task",
-        friction_velocity: str = "measured",
-        velocity: str = "backward_difference",
-        cutoff_hz: float = 100.0,
-    ):
-        super().__init__(
-            model, trajectory, sample_time, EncoderObserver(model, sample_time, velocity, cutoff_hz)
-        )
-        self.R = Gains(R, "R")
-        self.P = Gains(P, "P")
-        self.Kd = Gains(Kd, "Kd")
-        for name, value, allowed in (
-            ("map", map, MAPS),
-            ("eps_rate", eps_rate, EPS_RATES),
-            ("friction", friction, FRICTION_PLACES),
-            ("friction_velocity", friction_velocity, FRICTION_VELOCITY),
-        ):
-            if value not in allowed:
-                raise ParameterError(name, value, f"must be one of {allowed}")
-        self.map = map
-        self.eps_rate = eps_rate
-        self.friction = friction
-        self.friction_velocity = friction_velocity
-        self.name = f"coordination_{map}"
+    def __init__(self, model, trajectory, sample_time: float = 0.002, **parameters):
+        super().__init__(model, trajectory, sample_time, **parameters)
+        self.name = f"coordination_{self.params.map}"
 
     def settings(self) -> dict:
-        return {
-            "kind": "coordination",
-            "R": self.R.tolist(),
-            "P": self.P.tolist(),
-            "Kd": self.Kd.tolist(),
-            "map": self.map,
-            "eps_rate": self.eps_rate,
-            "friction": self.friction,
-            "friction_velocity": self.friction_velocity,
-            **self.observer.settings(),
-        }
+        return {**super().settings(), "kind": "coordination"}
 
-    def kernel_inputs(self):
-        gains = np.zeros((3, 2, 2))
-        gains[0], gains[1], gains[2] = self.R, self.P, self.Kd
-        iopts = np.array(
-            [
-                FRICTION_VELOCITY.index(self.friction_velocity),
-                1 if self.map == "pinv" else 0,
-                EPS_RATES.index(self.eps_rate),
-                FRICTION_PLACES.index(self.friction),
-            ],
-            dtype=np.int64,
-        )
-        return gains, iopts
-
-    def _reset_law(self) -> None:
-        self._integ = np.zeros(2)
-        self._eps_e = np.zeros(2)
-        self._first = True
-
-    def _law(self, k, qe, dqe, dqa, qa, ref):
-        qed, dqed, ddqed, qad, dqad = ref
-        tau, self._integ, _eps_a, eps_e, s = coordination_torque(
-            self.model.P,
-            self.model.me,
-            qe,
-            dqe,
-            dqa,
-            qa,
-            qed,
-            dqed,
-            ddqed,
-            qad,
-            dqad,
-            self._integ,
-            self._eps_e,
-            self._first,
-            self.R,
-            self.P,
-            self.Kd,
-            self.map == "pinv",
-            EPS_RATES.index(self.eps_rate),
-            FRICTION_PLACES.index(self.friction),
-            FRICTION_VELOCITY.index(self.friction_velocity),
+    def kernel_params(self):
+        p = self.params
+        return CoordinationGains(
+            gain_array(p.R),
+            gain_array(p.P),
+            gain_array(p.Kd),
+            p.map == "pinv",
+            EPS_RATES.index(p.eps_rate),
+            FRICTION_PLACES.index(p.friction),
+            FRICTION_VELOCITY.index(p.friction_velocity),
             self.sample_time,
         )
-        self._eps_e = eps_e
-        self._first = False
-        self._signals.update(eps_e=eps_e, s=s)
-        return tau
+
+    def initial_state(self):
+        return CoordinationState(np.zeros(2), np.zeros(2), np.ones(1))

@@ -16,17 +16,16 @@ come from one of two named estimators on the encoder angles:
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from .._jit import kernel
-from ..errors import ParameterError, WorkspaceError
+from ..errors import WorkspaceError
 from ..kinematics.chain import wrap_angle
 from ..kinematics.parallel import forward_kinematics, jacobian, solve_normal_2
 from ..mechanism import Mechanism
-from .base import check_number, check_sample_time
-
-VELOCITY_ESTIMATORS = ("backward_difference", "filtered")
+from .params import ObserverParams, check_sample_time
 
 
 @kernel
@@ -46,8 +45,54 @@ def observe(P, qa, qa_prev, qe_guess, dqa_prev, dt, alpha):
     return qe, r, dqa, dqe, status
 
 
+class Estimate(NamedTuple):
+    """What a law sees of the machine at one sample (the observer's output)."""
+
+    qe: np.ndarray  # (m,) [m] least-squares FK of the encoders
+    dqe: np.ndarray  # (m,) [m/s]
+    qa: np.ndarray  # (n,) [rad] the encoder readings
+    dqa: np.ndarray  # (n,) [rad/s] estimated joint rates
+    inconsistency: np.ndarray  # (n,) [rad] qa - IK(qe_hat)
+
+
+class ObserverData(NamedTuple):
+    """The observer's constants and memory, as compiled kernels read them."""
+
+    alpha: float
+    dt: float
+    qa_prev: np.ndarray  # (n,) updated in place
+    dqa_prev: np.ndarray  # (n,)
+    qe_prev: np.ndarray  # (m,)
+
+
+@kernel
+def observe_into(P, obs, qa, est):
+    """:func:`observe` with the memory in ``obs`` (:class:`ObserverData`) and the result
+    written into ``est`` (:class:`Estimate`); both updated in place. Returns the status
+    (1: the readings do not assemble; then nothing is updated)."""
+    qe, r, dqa, dqe, st = observe(P, qa, obs.qa_prev, obs.qe_prev, obs.dqa_prev, obs.dt, obs.alpha)
+    if st == 1:
+        return st
+    n = qa.shape[0]
+    for i in range(n):
+        est.qa[i] = qa[i]
+        est.dqa[i] = dqa[i]
+        est.inconsistency[i] = r[i]
+        obs.qa_prev[i] = qa[i]
+        obs.dqa_prev[i] = dqa[i]
+    for j in range(qe.shape[0]):
+        est.qe[j] = qe[j]
+        est.dqe[j] = dqe[j]
+        obs.qe_prev[j] = qe[j]
+    return st
+
+
 class EncoderObserver:
-    """Estimates ``qe, dqe, dqa`` from encoder angles with a named velocity estimator."""
+    """Estimates ``qe, dqe, dqa`` from encoder angles with a named velocity estimator.
+
+    Its memory (:attr:`data`) and its last estimate (:attr:`estimate`) are arrays
+    updated in place, so a compiled law step can run it without a copy.
+    """
 
     def __init__(
         self,
@@ -56,37 +101,34 @@ class EncoderObserver:
         velocity: str = "backward_difference",
         cutoff_hz: float = 100.0,
     ):
-        if velocity not in VELOCITY_ESTIMATORS:
-            raise ParameterError("velocity", velocity, f"must be one of {VELOCITY_ESTIMATORS}")
-        cutoff_hz = check_number("cutoff_hz", cutoff_hz, strict=True)
+        self.params = ObserverParams(velocity=velocity, cutoff_hz=cutoff_hz)
         self.model = model
         self.dt = check_sample_time(sample_time)
-        self.velocity = velocity
-        self.cutoff_hz = float(cutoff_hz)
         self.alpha = (
-            math.exp(-2 * math.pi * cutoff_hz * sample_time) if velocity == "filtered" else 0.0
+            math.exp(-2 * math.pi * self.params.cutoff_hz * self.dt)
+            if self.params.velocity == "filtered"
+            else 0.0
         )
+        n, m = model.n, 2
+        self.data = ObserverData(self.alpha, self.dt, np.zeros(n), np.zeros(n), np.zeros(m))
+        self.estimate = Estimate(np.zeros(m), np.zeros(m), np.zeros(n), np.zeros(n), np.zeros(n))
 
     def settings(self) -> dict:
-        return {"velocity": self.velocity, "cutoff_hz": self.cutoff_hz}
+        return self.params.settings()
 
     def reset(self, qa) -> None:
         qa = np.asarray(qa, dtype=float)
-        self._qa_prev = qa.copy()
-        self._dqa = np.zeros(self.model.n)
-        self._qe = self.model.forward_kinematics(qa)
+        self.data.qa_prev[:] = qa
+        self.data.dqa_prev[:] = 0.0
+        self.data.qe_prev[:] = self.model.forward_kinematics(qa)
 
     def update(self, qa):
-        """``(qe_hat, inconsistency, dqa_hat, dqe_hat)`` from this sample's encoders."""
-        qa = np.asarray(qa, dtype=float)
-        qe, r, dqa, dqe, status = observe(
-            self.model.P, qa, self._qa_prev, self._qe, self._dqa, self.dt, self.alpha
-        )
-        if status == 1:
+        """``(qe_hat, inconsistency, dqa_hat, dqe_hat)`` from this sample's encoders
+        (copies; :attr:`estimate` holds the same numbers in place)."""
+        qa = np.ascontiguousarray(qa, dtype=float)
+        if observe_into(self.model.P, self.data, qa, self.estimate) == 1:
             raise WorkspaceError(
                 f"the encoder readings qa = {np.round(qa, 6).tolist()} rad do not assemble"
             )
-        self._qa_prev = qa
-        self._dqa = dqa
-        self._qe = qe
-        return qe, r, dqa, dqe
+        e = self.estimate
+        return e.qe.copy(), e.inconsistency.copy(), e.dqa.copy(), e.dqe.copy()

@@ -10,80 +10,60 @@ about the task-space stiffness of the paper's APD (``Kp_task ~ S^T S Kp``).
 
 from __future__ import annotations
 
+import dataclasses
+from typing import NamedTuple
+
 import numpy as np
 
 from .._jit import kernel
 from ..dynamics.friction import add_compensation
-from ..errors import ParameterError
 from ..kinematics.chain import wrap_angle
-from .base import FRICTION_VELOCITY, LAW_PD, EncoderController, check_number
-from .observer import EncoderObserver
+from .law import Law
+from .params import FRICTION_VELOCITY, FrictionVelocity, ObserverParams
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class JointPDParams(ObserverParams):
+    """Joint gains (the same for every joint) and the friction compensation."""
+
+    Kp: float = 1500.0  # [N m / rad]
+    Kd: float = 13.0  # [N m s / rad]
+    friction_velocity: FrictionVelocity = "desired"
+
+
+class JointPDGains(NamedTuple):
+    kp: float
+    kd: float
+    friction_mode: int
 
 
 @kernel
-def joint_pd_torque(P, qa, dqa, qad, dqad, kp, kd, fric_mode):
+def joint_pd_torque(model, g, est, ref):
+    """Joint PD torques (n,) [N m]."""
+    qa, dqa = est.qa, est.dqa
     n = qa.shape[0]
     tau = np.empty(n)
     for i in range(n):
-        tau[i] = kp * wrap_angle(qad[i] - qa[i]) + kd * (dqad[i] - dqa[i])
-    return add_compensation(P, tau, dqa, dqad, fric_mode)
+        tau[i] = g.kp * wrap_angle(ref.qa[i] - qa[i]) + g.kd * (ref.dqa[i] - dqa[i])
+    return add_compensation(model.P, tau, dqa, ref.dqa, g.friction_mode)
 
 
-class JointPD(EncoderController):
+@kernel
+def joint_pd_step(model, params, state, est, ref, tau, sig):
+    """The joint PD law step (the :class:`~.law.Law` kernel form)."""
+    u = joint_pd_torque(model, params, est, ref)
+    for i in range(tau.shape[0]):
+        tau[i] = u[i]
+
+
+class JointPD(Law):
     """Decentralised joint PD on encoder feedback."""
 
     name = "pd"
-    law_id = LAW_PD
+    label = "joint PD"
+    Params = JointPDParams
+    kernel = joint_pd_step
 
-    def __init__(
-        self,
-        model,
-        trajectory,
-        sample_time: float = 0.002,
-        Kp: float = 1500.0,
-        Kd: float = 13.0,
-        friction_velocity: str = "desired",
-        velocity: str = "backward_difference",
-        cutoff_hz: float = 100.0,
-    ):
-        super().__init__(
-            model, trajectory, sample_time, EncoderObserver(model, sample_time, velocity, cutoff_hz)
-        )
-        Kp = check_number("Kp", Kp)
-        Kd = check_number("Kd", Kd)
-        if friction_velocity not in FRICTION_VELOCITY:
-            raise ParameterError(
-                "friction_velocity", friction_velocity, f"must be one of {FRICTION_VELOCITY}"
-            )
-        self.Kp = float(Kp)
-        self.Kd = float(Kd)
-        self.friction_velocity = friction_velocity
-
-    def settings(self) -> dict:
-        return {
-            "kind": "pd",
-            "Kp": self.Kp,
-            "Kd": self.Kd,
-            "friction_velocity": self.friction_velocity,
-            **self.observer.settings(),
-        }
-
-    def kernel_inputs(self):
-        gains = np.zeros((3, 2, 2))
-        gains[0, 0, 0] = self.Kp
-        gains[1, 0, 0] = self.Kd
-        iopts = np.array([FRICTION_VELOCITY.index(self.friction_velocity), 0, 0, 0], dtype=np.int64)
-        return gains, iopts
-
-    def _law(self, k, qe, dqe, dqa, qa, ref):
-        _, _, _, qad, dqad = ref
-        return joint_pd_torque(
-            self.model.P,
-            qa,
-            dqa,
-            qad,
-            dqad,
-            self.Kp,
-            self.Kd,
-            FRICTION_VELOCITY.index(self.friction_velocity),
-        )
+    def kernel_params(self):
+        p = self.params
+        return JointPDGains(p.Kp, p.Kd, FRICTION_VELOCITY.index(p.friction_velocity))

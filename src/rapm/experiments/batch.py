@@ -7,8 +7,9 @@ and, with ``keep_series=True``, ``"result"``: the run's :class:`RunResult`). Wit
 ``keep_series`` only the metrics outlive a run, so memory stays bounded by the runs in
 flight (one per worker), whatever the batch size.
 
-Where the compiled loop applies (rigid plant, known controller), each run's work is
-one call of :func:`rapm.simulation.fast_loop.run_closed_loop`, which releases the GIL:
+Where the loop runs compiled (a plant and a law with kernels: the rigid plant and every
+built-in law or user law with a ``kernel``), each run's work is one call of the compiled
+:func:`rapm.simulation.loop.closed_loop`, which releases the GIL:
 the default ``backend="threads"`` then keeps every core busy with no process start-up,
 no pickling and one copy of the compiled code. ``backend="processes"`` uses a
 :class:`concurrent.futures.ProcessPoolExecutor` instead (for plants that hold the
@@ -34,14 +35,12 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..control.factory import make_controller
+from ..control.registry import make_controller
 from ..errors import ParameterError
 from ..mechanism import Mechanism, load_mechanism
-from ..simulation.fast_loop import Unsupported, simulate_fast
 from ..simulation.result import RunResult, metrics
-from ..simulation.rigid import RigidPlant
 from ..trajectories import check_trajectory
-from .run import Experiment, run
+from .run import Experiment, finish, make_plant, simulate_built
 
 BACKENDS = ("threads", "processes")
 
@@ -55,8 +54,9 @@ def seeded(base: Experiment, n: int, root_seed: int = 0) -> list[Experiment]:
 
 
 class _Setup:
-    """Per-batch cache of what runs share: nominal models, checked trajectories and the
-    controllers (their reference tables); the plant and the wrappers are per run.
+    """Per-batch cache of what runs share: nominal models, checked trajectories and a
+    prototype controller per configuration (its reference table); each run gets its own
+    controller (``prototype.clone()``), plant and wrappers.
 
     Mirrors :func:`.run.build`; the tests check a batch run equals :func:`.run.run`.
     """
@@ -81,37 +81,28 @@ class _Setup:
             repr(sorted(exp.controller_options.items())),
         )
         with self._lock:
-            ctl = self._controllers.get(key)
-        if ctl is None:
+            proto = self._controllers.get(key)
+        if proto is None:
             check_trajectory(nominal, exp.trajectory, exp.sample_time)
-            ctl = make_controller(
+            proto = make_controller(
                 exp.controller, nominal, exp.trajectory, exp.sample_time, **exp.controller_options
             )
             with self._lock:
-                self._controllers[key] = ctl
-        return ctl
+                self._controllers[key] = proto
+            return proto if not hasattr(proto, "clone") else proto.clone()
+        if hasattr(proto, "clone"):
+            return proto.clone()
+        return make_controller(
+            exp.controller, nominal, exp.trajectory, exp.sample_time, **exp.controller_options
+        )
 
     def run(self, exp: Experiment) -> RunResult:
-        if exp.plant != "rigid" or exp.engine != "fast":
-            return run(exp, self.model(exp.model or exp.mechanism))
         nominal = self.model(exp.model or exp.mechanism)
         ctl = exp.scenario.wrap_controller(self.controller(exp, nominal))
         true = exp.scenario.true_mechanism(self.model(exp.mechanism), exp.seed)
-        plant = exp.scenario.wrap_plant(RigidPlant(true, substeps=exp.substeps))
-        try:
-            r = simulate_fast(
-                plant,
-                ctl,
-                exp.trajectory,
-                nominal,
-                exp.sample_time,
-                exp.duration,
-                exp.max_task_error,
-            )
-        except Unsupported:
-            return run(exp, nominal)
-        r.settings = {"experiment": exp.settings(), "controller": r.settings}
-        return r
+        options = {"substeps": exp.substeps} if exp.plant == "rigid" else {}
+        plant = exp.scenario.wrap_plant(make_plant(exp.plant, true, **options))
+        return finish(exp, simulate_built(exp, nominal, plant, ctl))
 
 
 def _summarise(r: RunResult, exp: Experiment, index, keep_series, model_P, after) -> dict:

@@ -26,13 +26,12 @@ from dataclasses import replace
 
 import numpy as np
 
-from .._jit import JIT_ENABLED, kernel
+from .._jit import JIT_ENABLED, kernel, specialize
 from ..control.observer import observe
-from ..control.step import controller_step
 from ..dynamics.task import task_model
 from ..mechanism import load_mechanism
-from ..simulation.fast_loop import simulate_fast
 from ..simulation.integrators import rk4_advance
+from ..simulation.loop import simulate
 from ..simulation.scenario import REALISTIC
 from .batch import run_batch, seeded
 from .output import provenance
@@ -133,17 +132,15 @@ def _time_observer(P, qa, qe, dqa, Ts, reps):
     return s
 
 
-@kernel
-def _time_controller(law, P, me, qa, table, state0, gains, iopts, Ts, reps):
-    """The whole controller step (observer + law) over a recorded encoder series."""
+def _time_controller(ctl, qa, sig, reps):
+    """Template (``CTL_STEP`` bound to a law's compiled step): the whole controller step
+    (observer + law) over a recorded encoder series, inside one compiled loop."""
     s = 0.0
+    tau = np.empty(qa.shape[1])
     for _ in range(reps):
-        state = state0.copy()
         for k in range(1, qa.shape[0]):
-            u, _sig, _st = controller_step(
-                law, P, me, qa[k], table, k, state, gains, iopts, 0.0, Ts
-            )
-            s += u[0]
+            CTL_STEP(ctl, k, qa[k], tau, sig)  # noqa: F821
+            s += tau[0]
     return s
 
 
@@ -173,9 +170,9 @@ def kernel_split(exp: Experiment, repeats: int, reps: int) -> dict:
     while hasattr(inner, "inner"):
         inner = inner.inner
     inner.reset(qa_rec[0])
-    gains, iopts = inner.kernel_inputs()
-    state0 = inner.initial_state(qa_rec[0])
-    qe0 = np.array(state0[2 * nominal.n : 2 * nominal.n + 2])
+    qe0 = inner.observer.data.qe_prev.copy()
+    time_controller = specialize(_time_controller, CTL_STEP=inner.compiled_step())
+    sig = np.empty(max(sl.stop for sl in inner.signal_names().values()))
     steps = len(qa_rec) - 1
     args = {
         "plant_rk4_us": (_time_plant, (P, me, x, tau, exp.sample_time, exp.substeps), 1),
@@ -185,18 +182,8 @@ def kernel_split(exp: Experiment, repeats: int, reps: int) -> dict:
             steps,
         ),
         "controller_step_us": (
-            _time_controller,
-            (
-                inner.law_id,
-                P,
-                me,
-                qa_rec,
-                inner.ref.table,
-                state0,
-                gains,
-                iopts,
-                exp.sample_time,
-            ),
+            time_controller,
+            (inner.kernel_data(len(qa_rec)), qa_rec, sig),
             steps,
         ),
         "task_model_us": (_time_model, (P, me, qe, dqe), 1),
@@ -249,7 +236,7 @@ def paper_run(repeats: int) -> dict:
     nominal, plant, ctl = build(exp, model)
     out["paper_run_loop_ms"] = (
         _median_time(
-            lambda: simulate_fast(plant, ctl, exp.trajectory, nominal, exp.sample_time), repeats
+            lambda: simulate(plant, ctl, exp.trajectory, nominal, exp.sample_time), repeats
         )
         * 1e3
     )

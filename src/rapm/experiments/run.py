@@ -12,7 +12,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..control.factory import make_controller
+from ..control.registry import make_controller
 from ..errors import MechanismFileError, ParameterError, RapmError
 from ..mechanism import Mechanism, load_mechanism
 from ..simulation.loop import DEFAULT_MAX_TASK_ERROR, simulate
@@ -23,9 +23,9 @@ from ..trajectories import Trajectory, check_trajectory, from_dict, paper_circle
 
 PLANTS = ("rigid", "mujoco")
 
-#: Loop engines: ``"fast"`` the compiled loop (:mod:`rapm.simulation.fast_loop`) where it
-#: applies (rigid plant, known controller and wrappers), else the Python loop;
-#: ``"python"`` always the Python loop (:func:`rapm.simulation.loop.simulate`).
+#: Loop engines (:func:`rapm.simulation.loop.simulate`): ``"fast"`` compiles the loop end
+#: to end where the plant and the law supply kernels, else runs it interpreted;
+#: ``"python"`` always runs the same loop interpreted (the reference path).
 ENGINES = ("fast", "python")
 
 
@@ -121,16 +121,12 @@ def build(exp: Experiment, model: Mechanism | None = None):
 def run(exp: Experiment, model: Mechanism | None = None, progress=None) -> RunResult:
     """Run ``exp``; the result's ``settings`` record the whole experiment."""
     nominal, plant, ctl = build(exp, model)
-    loop = simulate
-    if exp.engine == "fast":
-        from ..simulation.fast_loop import Unsupported, simulate_fast, unwrap
+    return finish(exp, simulate_built(exp, nominal, plant, ctl, progress))
 
-        try:
-            unwrap(plant, ctl)
-            loop = simulate_fast
-        except Unsupported:
-            pass
-    r = loop(
+
+def simulate_built(exp: Experiment, nominal, plant, ctl, progress=None) -> RunResult:
+    """The closed loop of ``exp`` on objects already built (:func:`build`)."""
+    return simulate(
         plant,
         ctl,
         exp.trajectory,
@@ -139,7 +135,12 @@ def run(exp: Experiment, model: Mechanism | None = None, progress=None) -> RunRe
         exp.duration,
         exp.max_task_error,
         progress=progress,
+        compiled=exp.engine == "fast",
     )
+
+
+def finish(exp: Experiment, r: RunResult) -> RunResult:
+    """``r`` with the whole experiment recorded in its settings."""
     r.settings = {"experiment": exp.settings(), "controller": r.settings}
     return r
 
@@ -183,10 +184,17 @@ def load_experiment(path: str | Path) -> Experiment:
         )
     try:
         traj = from_dict(data["trajectory"]) if "trajectory" in data else paper_circle()
-        c = dict(data.get("controller", {"kind": "apd"}))
+        c = data.get("controller", {"kind": "apd"})
+        if not isinstance(c, dict):
+            raise ParameterError(
+                "controller", c, "must be a table: [controller] with kind = ... and parameters"
+            )
+        c = dict(c)
         kind = c.pop("kind", None)
         if kind is None:
-            raise ParameterError("controller.kind", None, "is required")
+            raise ParameterError(
+                "controller.kind", None, "is required (a built-in name, or 'package.module:Class')"
+            )
         if "scenario" in e:
             e["scenario"] = from_spec(e["scenario"])
         exp = Experiment(trajectory=traj, controller=kind, controller_options=c, **e)

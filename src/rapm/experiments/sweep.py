@@ -37,7 +37,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..control.factory import make_controller
+from ..control.registry import make_controller
 from ..errors import ParameterError
 from ..mechanism import load_mechanism
 from ..simulation.scenario import Scenario, from_spec

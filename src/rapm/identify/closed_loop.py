@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.factory import make_controller
+from ..control.registry import make_controller
 from ..mechanism import Mechanism
 from ..model.layout import FC, FV
 from ..simulation.loop import simulate

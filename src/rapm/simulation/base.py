@@ -10,11 +10,11 @@ Timing contract, sample ``k`` at ``t_k = k T_s``: the loop reads
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..control.base import Controller  # the controller protocol lives with the controllers
+from ..control.protocol import Controller  # the controller protocol lives with the controllers
 
 
 @runtime_checkable
@@ -52,7 +52,25 @@ class Plant(Protocol):
         ...
 
 
-__all__ = ["Controller", "Plant", "PlantFailure"]
+class PlantKernels(NamedTuple):
+    """A plant's compiled form, for the closed loop to run it compiled end to end.
+
+    Each kernel takes ``data`` first: ``measure(data, qa) -> status`` writes the encoder
+    readings into ``qa`` (n,); ``advance(data, tau, dt) -> status`` integrates under the
+    held torques; ``truth(data, qe, dqe)`` writes the true task state; ``closure(data)
+    -> float``. A status is -1 (fine), a chain index >= 0 (it left its reach), or a
+    negative code explained by ``messages``.
+    """
+
+    measure: object
+    advance: object
+    truth: object
+    closure: object
+    data: tuple
+    messages: dict
+
+
+__all__ = ["Controller", "Plant", "PlantFailure", "PlantKernels"]
 
 
 class PlantFailure(RuntimeError):

@@ -1,26 +1,300 @@
-"""The sampled-data closed loop: a discrete controller on a continuous plant.
+"""The closed loop: a discrete controller on a continuous plant -- one engine.
 
 At ``t_k = k T_s``: read the encoders, compute the torques, hold them for ``T_s``
 (zero-order hold) while the plant integrates. The run stops early, marked unstable,
-if the plant fails (leaves its workspace, non-finite state), the torques are not
-finite, or the true task error exceeds ``max_task_error``.
+if the plant fails (leaves its workspace, non-finite state), the controller fails
+(raises, returns a wrongly shaped or non-finite torque, or its readings do not
+assemble), or the true task error exceeds ``max_task_error``.
+
+The loop is written once, in :func:`closed_loop`. Its calls of the plant and the
+controller are global names bound per run by :func:`rapm._jit.specialize`:
+
+* when the plant supplies kernels (``plant.kernels()``, e.g.
+  :class:`~.rigid.RigidPlant`) and the controller a compiled step
+  (``controller.compiled_step()``, every :class:`~rapm.control.law.Law` with a
+  ``kernel``), the loop is compiled end to end with them inlined;
+* otherwise the *same* function runs interpreted, calling the plant's and the
+  controller's Python methods (and any compiled kernels it has) -- MuJoCo, a user's
+  Python law, a wrapper the loop does not know.
+
+The drives and sensors the scenarios add -- encoder quantisation
+(:class:`~.wrappers.QuantizedEncoders`), computation delay and torque saturation
+(:mod:`rapm.control.wrappers`) -- are unwrapped from the objects and applied by the loop
+with the same kernels those wrappers use, on both paths.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-from ..control.base import check_sample_time
+from .._jit import kernel, specialize
+from ..control.params import check_sample_time
+from ..control.wrappers import ControllerWrapper, delay_push, saturate
 from ..errors import ParameterError, RapmError
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
 from .base import PlantFailure
 from .result import RunResult
+from .wrappers import PlantWrapper, quantize
 
 #: A run whose true task error exceeds this [m] is declared diverged.
 DEFAULT_MAX_TASK_ERROR = 0.02
+
+#: Outcome codes of :func:`closed_loop`.
+OK, MEASURE_FAILED, CONTROLLER_FAILED, NONFINITE_TORQUE, DIVERGED, ADVANCE_FAILED = range(6)
+
+#: Statuses of the Python adapters (below any plant kernel's own codes).
+PY_ERROR = -100
+
+
+class Drives(NamedTuple):
+    """The sensor and drive model the loop applies: encoder ``resolution`` [rad] (0:
+    exact), the ``pending`` commands of a ``d``-sample delay (d, n), torque ``limit``
+    (n,) [N m] (``inf``: none)."""
+
+    resolution: float
+    pending: np.ndarray
+    limit: np.ndarray
+
+
+class Record(NamedTuple):
+    """The series the loop fills, one row per sample (NaN where not reached)."""
+
+    qa: np.ndarray  # (N+1, n) encoder readings
+    qe: np.ndarray  # (N+1, m) true task position
+    dqe: np.ndarray  # (N+1, m)
+    tau: np.ndarray  # (N+1, n) applied torques
+    sig: np.ndarray  # (N+1, s) the controller's packed signals (compiled laws)
+    closure: np.ndarray  # (N+1,) loop-closure residual
+
+
+def closed_loop(plant, ctl, drv, rec, qe_d, max_err, dt):
+    """Template of the closed loop over ``N + 1 = len(qe_d)`` samples (see the module
+    docstring for the bound names ``PLANT_*``, ``CTL_STEP``, ``PROGRESS``).
+
+    ``drv`` a :class:`Drives`, ``rec`` a :class:`Record`, ``qe_d`` (N+1, m) the desired
+    path (the divergence test), ``max_err`` [m], ``dt`` the sample time [s]. Returns
+    ``(last, code, info, err)``: the last complete sample (-1 if none), the outcome
+    code, the failing status, and the task error at the divergence test.
+    """
+    N1 = qe_d.shape[0]
+    n = rec.qa.shape[1]
+    m = rec.qe.shape[1]
+    qa = np.empty(n)
+    u = np.empty(n)
+    qe = np.empty(m)
+    dqe = np.empty(m)
+    last = -1
+    code = OK
+    info = -1
+    err = 0.0
+    for k in range(N1):
+        st = PLANT_MEASURE(plant, qa)  # noqa: F821
+        if st != -1:
+            code, info = MEASURE_FAILED, st
+            break
+        quantize(qa, drv.resolution)
+        PLANT_TRUTH(plant, qe, dqe)  # noqa: F821
+        for i in range(n):
+            rec.qa[k, i] = qa[i]
+        for j in range(m):
+            rec.qe[k, j] = qe[j]
+            rec.dqe[k, j] = dqe[j]
+        rec.closure[k] = PLANT_CLOSURE(plant)  # noqa: F821
+        st = CTL_STEP(ctl, k, qa, u, rec.sig[k])  # noqa: F821
+        if st != 0:
+            code, info = CONTROLLER_FAILED, st
+            break
+        delay_push(drv.pending, u)
+        saturate(u, drv.limit)
+        finite = True
+        for i in range(n):
+            finite = finite and np.isfinite(u[i])
+        if not finite:  # this sample is not kept
+            code = NONFINITE_TORQUE
+            break
+        for i in range(n):
+            rec.tau[k, i] = u[i]
+        last = k
+        if m == 2:
+            err = math.hypot(qe_d[k, 0] - qe[0], qe_d[k, 1] - qe[1])
+        else:
+            err = 0.0
+            for j in range(m):
+                err += (qe_d[k, j] - qe[j]) ** 2
+            err = math.sqrt(err)
+        if err > max_err:
+            code = DIVERGED
+            break
+        if k < N1 - 1:
+            st = PLANT_ADVANCE(plant, u, dt)  # noqa: F821
+            if st != -1:
+                code, info = ADVANCE_FAILED, st
+                break
+        PROGRESS(k)  # noqa: F821
+    return last, code, info, err
+
+
+@kernel
+def _no_progress(k):
+    """The compiled loop reports progress once, after the run."""
+
+
+# ------------------------------------------------------------ Python adapters
+class _PythonPlant:
+    """The plant protocol behind the loop's plant calls (its errors kept for the
+    message)."""
+
+    def __init__(self, plant):
+        self.plant = plant
+        self.error: Exception | None = None
+
+
+def _py_measure(h, qa):
+    try:
+        qa[:] = h.plant.measure()
+    except (PlantFailure, RapmError) as exc:
+        h.error = exc
+        return PY_ERROR
+    return -1
+
+
+def _py_truth(h, qe, dqe):
+    a, b = h.plant.state()
+    qe[:] = a
+    dqe[:] = b
+
+
+def _py_closure(h):
+    return float(h.plant.closure_residual())
+
+
+def _py_advance(h, tau, dt):
+    try:
+        h.plant.advance(tau.copy(), dt)
+    except (PlantFailure, RapmError) as exc:
+        h.error = exc
+        return PY_ERROR
+    return -1
+
+
+class _PythonController:
+    """A controller run through its ``step`` (and ``signals``), with its failures kept."""
+
+    def __init__(self, ctl, t, n):
+        self.ctl = ctl
+        self.t = t
+        self.n = n
+        self.error = ""
+        self.signals: list[dict] = []
+
+    def record(self, k, sig):
+        if sig:
+            while len(self.signals) < k:
+                self.signals.append({})
+            self.signals.append({key: np.array(v, dtype=float) for key, v in sig.items()})
+
+
+def _py_ctl_step(h, k, qa, tau, sig):
+    try:
+        out = h.ctl.step(k, float(h.t[k]), qa.copy())
+        u = np.asarray(out, dtype=float)
+    except Exception as exc:  # a user's law: the run stops, naming it
+        h.error = f"the controller raised {type(exc).__name__}: {exc}"
+        return 2
+    if u.shape != (h.n,):
+        h.error = f"the controller returned a torque of shape {u.shape}, not ({h.n},)"
+        return 3
+    tau[:] = u
+    try:
+        h.record(k, h.ctl.signals())
+    except Exception as exc:
+        h.error = f"the controller's signals() raised {type(exc).__name__}: {exc}"
+        return 2
+    return 0
+
+
+# ----------------------------------------------------------------- unwrapping
+def unwrap_controller(controller):
+    """``(inner, delay samples, limit (n,) | None)``: the known drive wrappers taken off."""
+    delay, limit, c = 0, None, controller
+    while isinstance(c, ControllerWrapper) and c.drive() is not None:
+        d = c.drive()
+        delay += int(d.get("delay", 0))
+        if "limit" in d:
+            lim = np.asarray(d["limit"], dtype=float)
+            limit = lim if limit is None else np.minimum(limit, lim)
+        c = c.inner
+    return c, delay, limit
+
+
+def unwrap_plant(plant):
+    """``(inner, encoder resolution)``: one known sensor wrapper taken off."""
+    if isinstance(plant, PlantWrapper) and plant.sensor() is not None:
+        return plant.plant, float(plant.sensor().get("resolution", 0.0))
+    return plant, 0.0
+
+
+def _identity(controller, attr):
+    c = controller
+    while True:
+        if hasattr(c, attr):
+            return getattr(c, attr)
+        c = getattr(c, "inner", None)
+        if c is None:
+            return None
+
+
+def check_compatible(plant, controller, model: Mechanism, sample_time: float) -> None:
+    """Refuse, naming both values, a controller built for another sample time or another
+    number of chains, or a plant of another number of chains."""
+    ts = _identity(controller, "sample_time")
+    if ts is not None and not math.isclose(float(ts), sample_time, rel_tol=1e-12):
+        raise ParameterError(
+            "controller.sample_time",
+            ts,
+            f"the controller was built for T_s = {ts} s but the loop runs at {sample_time} s",
+        )
+    n = getattr(controller, "n", None)
+    if n != model.n:
+        raise ParameterError(
+            "controller.n", n, f"the controller drives {n} chains, the mechanism has {model.n}"
+        )
+    if getattr(plant, "n", None) != model.n:
+        raise ParameterError(
+            "plant.n", getattr(plant, "n", None), f"the mechanism has {model.n} chains"
+        )
+
+
+# ---------------------------------------------------------------- the engine
+def _messages(code, info, err, t, last, max_err, pk_messages, plant_h, ctl_h, qa_row):
+    if code == OK:
+        return True, ""
+    at = f" (at t = {t[max(last, 0)]:.4f} s)"
+    if code == NONFINITE_TORQUE:
+        k = last + 1
+        return False, f"non-finite torque at sample {k}, t = {t[k]:.4f} s"
+    if code == DIVERGED:
+        return False, (
+            f"diverged: task error {err * 1e3:.1f} mm > "
+            f"{max_err * 1e3:.1f} mm at t = {t[last]:.4f} s"
+        )
+    if code in (MEASURE_FAILED, ADVANCE_FAILED):
+        if info == PY_ERROR:
+            return False, f"{plant_h.error}" + at
+        if info >= 0:
+            return False, f"the plant left the reach of chain {info + 1}" + at
+        return False, pk_messages.get(info, f"plant status {info}") + at
+    # CONTROLLER_FAILED
+    k = last + 1
+    if info == 1:
+        return False, (
+            f"the encoder readings qa = {np.round(qa_row, 6).tolist()} rad do not assemble" + at
+        )
+    return False, f"{ctl_h.error} at sample {k}, t = {t[k]:.4f} s"
 
 
 def simulate(
@@ -32,81 +306,146 @@ def simulate(
     duration: float | None = None,
     max_task_error: float = DEFAULT_MAX_TASK_ERROR,
     progress=None,
+    compiled: bool = True,
 ) -> RunResult:
     """Run ``controller`` on ``plant`` along ``trajectory`` from rest at its start.
 
-    ``model`` is the nominal model (defines ``qa_d = IK(qe_d)``). ``duration``
-    defaults to the trajectory's. ``progress``, if given, is called with the number of
-    samples done (e.g. a tqdm ``update``).
+    ``model`` is the nominal model (defines ``qa_d = IK(qe_d)`` for the errors).
+    ``duration`` defaults to the trajectory's. ``progress``, if given, is called with
+    numbers of samples done (e.g. a tqdm ``update``). ``compiled=False`` runs the loop
+    interpreted even where it could be compiled (the reference path: the same code).
     """
     Ts = check_sample_time(sample_time)
-    T = trajectory.duration if duration is None else float(duration)
-    if not (math.isfinite(T) and T > 0):
+    T = trajectory.duration if duration is None else duration
+    if isinstance(T, bool) or not isinstance(T, (int, float)) or not (math.isfinite(T) and T > 0):
         raise ParameterError("duration", duration, "must be a finite number > 0 [s]")
+    if not (isinstance(max_task_error, (int, float)) and max_task_error > 0):
+        raise ParameterError("max_task_error", max_task_error, "must be a number > 0 [m]")
+    check_compatible(plant, controller, model, Ts)
     N = round(T / Ts)
     n = model.n
     t = np.arange(N + 1) * Ts
     qe_d, dqe_d, _ = trajectory.evaluate(t)
-    qa_d = np.array([model.inverse_kinematics(p) for p in qe_d])
-    qa = np.full((N + 1, n), np.nan)
-    qe = np.full((N + 1, 2), np.nan)
-    dqe = np.full((N + 1, 2), np.nan)
-    tau = np.full((N + 1, n), np.nan)
-    inc = np.full((N + 1, n), np.nan)
-    qe_hat = np.full((N + 1, 2), np.nan)
-    closure = np.full(N + 1, np.nan)
+    qe_d = np.ascontiguousarray(qe_d)
+    dqe_d = np.ascontiguousarray(dqe_d)
+    qa_d = np.array([model.inverse_kinematics(p) for p in qe_d])  # raises if unreachable
 
+    inner_ctl, delay, limit = unwrap_controller(controller)
+    inner_plant, resolution = unwrap_plant(plant)
+    drives = Drives(
+        resolution, np.zeros((delay, n)), np.full(n, np.inf) if limit is None else limit
+    )
     plant.reset(qe_d[0], np.zeros(2))
-    stable = True
+
+    pk = inner_plant.kernels() if hasattr(inner_plant, "kernels") else None
+    step = inner_ctl.compiled_step() if hasattr(inner_ctl, "compiled_step") else None
+    plant_h = _PythonPlant(inner_plant)
+    ctl_h = _PythonController(inner_ctl, t, n)
+    m = 2
+    rec = Record(
+        np.full((N + 1, n), np.nan),
+        np.full((N + 1, m), np.nan),
+        np.full((N + 1, m), np.nan),
+        np.full((N + 1, n), np.nan),
+        np.full((N + 1, _packed_size(inner_ctl) if step is not None else 0), np.nan),
+        np.full(N + 1, np.nan),
+    )
     failure = ""
-    last = -1
     try:
-        controller.reset(plant.measure())
-        for k in range(N + 1):
-            qa[k] = plant.measure()
-            qe[k], dqe[k] = plant.state()
-            closure[k] = plant.closure_residual()
-            u = np.asarray(controller.step(k, t[k], qa[k]), dtype=float)
-            sig = controller.signals()
-            if "inconsistency" in sig:
-                inc[k] = sig["inconsistency"]
-                qe_hat[k] = sig["qe_hat"]
-            if not np.all(np.isfinite(u)):
-                stable, failure = False, f"non-finite torque at t = {t[k]:.4f} s"
-                break
-            tau[k] = u
-            last = k
-            err = float(np.hypot(*(qe_d[k] - qe[k])))
-            if err > max_task_error:
-                stable = False
-                failure = (
-                    f"diverged: task error {err * 1e3:.1f} mm > "
-                    f"{max_task_error * 1e3:.1f} mm at t = {t[k]:.4f} s"
-                )
-                break
-            if k < N:
-                plant.advance(u, Ts)
-            if progress is not None:
-                progress(1)
+        qa0 = np.array(inner_plant.measure(), dtype=float)
+        quantize(qa0, resolution)
+        inner_ctl.reset(qa0)
     except (PlantFailure, RapmError) as exc:
-        stable = False
-        failure = f"{exc} (at t = {t[max(last, 0)]:.4f} s)"
+        failure = f"{exc} (at t = {t[0]:.4f} s)"
+    if failure:
+        last, code = -1, -1
+    else:
+        if pk is not None and step is not None and compiled:
+            loop = specialize(
+                closed_loop,
+                PLANT_MEASURE=pk.measure,
+                PLANT_ADVANCE=pk.advance,
+                PLANT_TRUTH=pk.truth,
+                PLANT_CLOSURE=pk.closure,
+                CTL_STEP=step,
+                PROGRESS=_no_progress,
+            )
+            ticks = None
+        else:
+            ticks = (lambda k: progress(1)) if progress is not None else (lambda k: None)
+            py_plant = pk is None or not compiled
+            loop = specialize(
+                closed_loop,
+                compile=False,
+                PLANT_MEASURE=_py_measure if py_plant else pk.measure,
+                PLANT_ADVANCE=_py_advance if py_plant else pk.advance,
+                PLANT_TRUTH=_py_truth if py_plant else pk.truth,
+                PLANT_CLOSURE=_py_closure if py_plant else pk.closure,
+                CTL_STEP=_py_ctl_step if step is None else step,
+                PROGRESS=ticks,
+            )
+        plant_arg = plant_h if (pk is None or not compiled) else pk.data
+        ctl_arg = ctl_h if step is None else inner_ctl.kernel_data(N + 1)
+        last, code, info, err = loop(
+            plant_arg, ctl_arg, drives, rec, qe_d, float(max_task_error), Ts
+        )
+        qa_row = rec.qa[last + 1] if last + 1 <= N else rec.qa[last]
+        pk_messages = pk.messages if pk is not None else {}
+        _, failure = _messages(
+            code, info, err, t, last, max_task_error, pk_messages, plant_h, ctl_h, qa_row
+        )
+        if progress is not None and ticks is None:  # the compiled loop: once, after the run
+            done = code in (OK, MEASURE_FAILED, CONTROLLER_FAILED, NONFINITE_TORQUE)
+            progress(max(last + 1 if done else last, 0))
     keep = slice(0, last + 1)
+    signals, units = _signals(inner_ctl, step, rec, ctl_h, last + 1)
+    inc = signals.get("inconsistency", np.full((last + 1, n), np.nan))
+    qe_hat = signals.get("qe_hat", np.full((last + 1, 2), np.nan))
+    settings_fn = getattr(controller, "settings", None)
     return RunResult(
         controller=getattr(controller, "name", type(controller).__name__),
         t=t[keep],
-        qa=qa[keep],
+        qa=rec.qa[keep],
         qa_d=qa_d[keep],
-        qe=qe[keep],
-        dqe=dqe[keep],
+        qe=rec.qe[keep],
+        dqe=rec.dqe[keep],
         qe_d=qe_d[keep],
         dqe_d=dqe_d[keep],
-        tau=tau[keep],
-        inconsistency=inc[keep],
-        qe_hat=qe_hat[keep],
-        closure_residual=closure[keep],
-        stable=stable,
+        tau=rec.tau[keep],
+        inconsistency=inc,
+        qe_hat=qe_hat,
+        closure_residual=rec.closure[keep],
+        stable=not failure,
         failure=failure,
         sample_time=Ts,
-        settings=getattr(controller, "settings", dict)(),
+        settings=settings_fn() if callable(settings_fn) else {},
+        signals=signals,
+        signal_units=units,
     )
+
+
+def _packed_size(ctl) -> int:
+    return max((sl.stop for sl in ctl.signal_names().values()), default=0)
+
+
+def _signals(inner_ctl, step, rec, ctl_h, count):
+    """The controller's signals as named series (count, size), and their units."""
+    units_fn = getattr(inner_ctl, "signal_units", None)
+    units = units_fn() if callable(units_fn) else {}
+    if step is not None:
+        lay = inner_ctl.signal_names()
+        return {key: rec.sig[:count, sl].copy() for key, sl in lay.items()}, units
+    rows = ctl_h.signals[:count]
+    keys: dict[str, int] = {}
+    for r in rows:
+        for key, v in r.items():
+            keys.setdefault(key, np.size(v))
+    out = {}
+    for key, size in keys.items():
+        a = np.full((count, size), np.nan)
+        for k, r in enumerate(rows):
+            v = r.get(key)
+            if v is not None and np.size(v) == size:
+                a[k] = np.ravel(v)
+        out[key] = a
+    return out, units

@@ -55,6 +55,9 @@ class RunResult:
     failure: str = ""
     sample_time: float = 0.002
     settings: dict = field(default_factory=dict)
+    #: The controller's signals as series (len(t), size), by name, and their units.
+    signals: dict = field(default_factory=dict)
+    signal_units: dict = field(default_factory=dict)
 
     @property
     def e_a(self) -> np.ndarray:

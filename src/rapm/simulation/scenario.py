@@ -29,9 +29,11 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
+from ..control.wrappers import OneSampleDelay, TorqueSaturation
 from ..errors import ParameterError
 from ..mechanism import Mechanism
 from ..model.parameters import MechanismParameters
+from .wrappers import QuantizedEncoders
 
 PARTS = ("parameters", "friction", "quantization", "delay", "saturation", "calibration")
 
@@ -140,16 +142,12 @@ class Scenario:
 
     def wrap_plant(self, plant):
         """The plant as the controller sees it (encoder quantization)."""
-        from .wrappers import QuantizedEncoders
-
         if self.encoder_resolution > 0:
             plant = QuantizedEncoders(plant, self.encoder_resolution)
         return plant
 
     def wrap_controller(self, controller):
         """The controller as the drives see it (delay, then saturation)."""
-        from ..control.wrappers import OneSampleDelay, TorqueSaturation
-
         if self.delay_samples == 1:
             controller = OneSampleDelay(controller)
         if math.isfinite(self.torque_limit):

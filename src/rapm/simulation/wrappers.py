@@ -1,22 +1,32 @@
-"""Plant wrappers that model the sensors; they compose around any plant."""
+"""Plant wrappers that model the sensors; they compose around any plant.
+
+A known wrapper describes itself to the closed loop (:meth:`QuantizedEncoders.sensor`),
+which then applies the same kernel (:func:`quantize`) itself, compiled or not.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
+from .._jit import kernel
 from ..errors import ParameterError
 
 
-class QuantizedEncoders:
-    """Rounds every encoder reading to a multiple of ``resolution`` [rad]
-    (e.g. ``2 pi / 2**17`` for a 17-bit absolute encoder on the joint)."""
+@kernel
+def quantize(qa, resolution):
+    """Round each reading of ``qa`` (n,) to a multiple of ``resolution`` [rad], in place
+    (``resolution = 0``: exact encoders)."""
+    if resolution > 0.0:
+        for i in range(qa.shape[0]):
+            qa[i] = np.round(qa[i] / resolution) * resolution
 
-    def __init__(self, plant, resolution: float):
-        if not (np.isfinite(resolution) and resolution > 0):
-            raise ParameterError("encoder_resolution", resolution, "must be finite and > 0 [rad]")
+
+class PlantWrapper:
+    """Base of the plant wrappers: forwards the protocol to ``plant``."""
+
+    def __init__(self, plant):
         self.plant = plant
         self.n = plant.n
-        self.resolution = float(resolution)
 
     def reset(self, qe, dqe) -> None:
         self.plant.reset(qe, dqe)
@@ -25,10 +35,33 @@ class QuantizedEncoders:
         self.plant.advance(tau, duration)
 
     def measure(self) -> np.ndarray:
-        return np.round(self.plant.measure() / self.resolution) * self.resolution
+        return self.plant.measure()
 
     def state(self):
         return self.plant.state()
 
     def closure_residual(self) -> float:
         return self.plant.closure_residual()
+
+    def sensor(self):
+        """``{"resolution": rad}`` if the loop may apply this wrapper itself, else None."""
+        return None
+
+
+class QuantizedEncoders(PlantWrapper):
+    """Rounds every encoder reading to a multiple of ``resolution`` [rad]
+    (e.g. ``2 pi / 2**17`` for a 17-bit absolute encoder on the joint)."""
+
+    def __init__(self, plant, resolution: float):
+        if not (np.isfinite(resolution) and resolution > 0):
+            raise ParameterError("encoder_resolution", resolution, "must be finite and > 0 [rad]")
+        super().__init__(plant)
+        self.resolution = float(resolution)
+
+    def measure(self) -> np.ndarray:
+        qa = np.array(self.plant.measure(), dtype=float)
+        quantize(qa, self.resolution)
+        return qa
+
+    def sensor(self):
+        return {"resolution": self.resolution}

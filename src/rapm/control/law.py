@@ -1,0 +1,319 @@
+"""The one way to define a controller law on encoder feedback.
+
+A law is one class deriving from :class:`Law`, in one file, with
+
+* ``name`` -- its short name (``"apd"``); optional ``label`` and ``color`` for figures;
+* ``Params`` -- its parameter record, a frozen :class:`~.params.LawParams` dataclass
+  (derive from :class:`~.params.ObserverParams` to get the shared estimator options
+  ``velocity`` and ``cutoff_hz``);
+* ``signals_spec`` -- the law's own signals, each a :class:`Signal` (name, size, unit);
+* its step, in one or both of two forms:
+
+  - ``law(self, k, est, ref) -> tau`` in Python (or ``(tau, {signal: value})``), where
+    ``est`` is the observer's :class:`~.observer.Estimate` and ``ref`` the
+    :class:`RefRow` of sample ``k``;
+  - ``kernel`` -- a compiled function (``rapm._jit.kernel`` or ``numba.njit``)
+    ``kernel(model, params, state, est, ref, tau, sig)`` that writes the torques into
+    ``tau`` (n,) and the law's signals, packed in ``signals_spec`` order, into ``sig``.
+    ``model`` is a :class:`KernelModel`, ``params`` what :meth:`Law.kernel_params`
+    returns (a ``NamedTuple``), ``state`` what :meth:`Law.initial_state` returns (an
+    array or a ``NamedTuple`` of arrays, updated in place). With a kernel the closed
+    loop is compiled end to end; without one it calls ``law`` from Python.
+
+Everything else -- the reference on the sample grid, the observer, ``reset``/``step``/
+``signals``/``settings``, the checks -- is this base class's. The built-in laws (APD,
+coordination, computed torque, joint PD) are defined exactly this way; so is the worked
+example in docs/controllers.md.
+
+Timing: at sample ``k`` (``t_k = k T_s``) the loop calls ``step(k, t_k, qa)`` with the
+encoder angles read at ``t_k``; the returned torques are held until ``t_{k+1}``.
+"""
+
+from __future__ import annotations
+
+import difflib
+from typing import ClassVar, NamedTuple
+
+import numpy as np
+
+from .._jit import specialize
+from ..errors import ParameterError, WorkspaceError
+from ..mechanism import Mechanism
+from ..trajectories import Trajectory
+from .observer import EncoderObserver, Estimate, ObserverData, observe_into
+from .params import LawParams, ObserverParams, check_sample_time
+from .reference import Reference
+
+
+class Signal(NamedTuple):
+    """One named signal of a law: ``size`` a number, or ``"n"`` (one per chain) or
+    ``"m"`` (one per task coordinate); ``unit`` in SI."""
+
+    name: str
+    size: int | str
+    unit: str
+    description: str = ""
+
+
+#: The observer's signals, which every encoder law reports first.
+OBSERVER_SIGNALS = (
+    Signal("qe_hat", "m", "m", "least-squares forward kinematics of the encoders"),
+    Signal("dqe_hat", "m", "m/s", "task velocity estimate"),
+    Signal("dqa_hat", "n", "rad/s", "joint rate estimate"),
+    Signal("inconsistency", "n", "rad", "encoder inconsistency qa - IK(qe_hat)"),
+)
+
+
+def signal_layout(spec, n: int, m: int = 2) -> dict[str, slice]:
+    """Where each signal of ``spec`` lives in a packed signal array."""
+    out, i = {}, 0
+    for s in spec:
+        size = n if s.size == "n" else m if s.size == "m" else int(s.size)
+        out[s.name] = slice(i, i + size)
+        i += size
+    return out
+
+
+class KernelModel(NamedTuple):
+    """The nominal model as compiled law kernels read it."""
+
+    P: np.ndarray  # (n, k) chain data (rapm.model.layout)
+    me: float  # end-effector mass [kg]
+
+
+class RefRow(NamedTuple):
+    """The reference at one sample: desired task motion and nominal joint references."""
+
+    qe: np.ndarray  # (m,) [m]
+    dqe: np.ndarray  # (m,) [m/s]
+    ddqe: np.ndarray  # (m,) [m/s^2]
+    qa: np.ndarray  # (n,) [rad] IK(qe_d) of the nominal model
+    dqa: np.ndarray  # (n,) [rad/s] S(qe_d) dqe_d
+
+
+class LawData(NamedTuple):
+    """Everything a compiled controller step reads and updates (one record)."""
+
+    model: KernelModel
+    obs: ObserverData
+    est: Estimate
+    ref: np.ndarray  # (N, 3 m + 2 n) reference rows (rapm.control.reference)
+    params: tuple
+    state: object
+
+
+def controller_step(ctl, k, qa, tau, sig):
+    """Template of one compiled controller step (observer, then the law ``LAW``, bound by
+    :func:`rapm._jit.specialize`): from the encoder angles ``qa`` (n,) at sample ``k``
+    write the torques into ``tau`` (n,) and the packed signals (observer's first) into
+    ``sig``. ``ctl`` is a :class:`LawData`. Returns 0, or 1 when the readings do not
+    assemble (``tau`` is then NaN and nothing is updated)."""
+    n = qa.shape[0]
+    m = ctl.est.qe.shape[0]
+    if observe_into(ctl.model.P, ctl.obs, qa, ctl.est) == 1:
+        for i in range(n):
+            tau[i] = np.nan
+        return 1
+    row = ctl.ref[k]
+    ref = RefRow(
+        row[0:m], row[m : 2 * m], row[2 * m : 3 * m], row[3 * m : 3 * m + n], row[3 * m + n :]
+    )
+    LAW(ctl.model, ctl.params, ctl.state, ctl.est, ref, tau, sig[2 * m + 2 * n :])  # noqa: F821
+    est = ctl.est
+    for j in range(m):
+        sig[j] = est.qe[j]
+        sig[m + j] = est.dqe[j]
+    for i in range(n):
+        sig[2 * m + i] = est.dqa[i]
+        sig[2 * m + n + i] = est.inconsistency[i]
+    return 0
+
+
+def did_you_mean(word: str, choices) -> str:
+    close = difflib.get_close_matches(str(word), list(choices), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+class Law:
+    """Base of every encoder-feedback controller law (see the module docstring).
+
+    Constructed as ``Law(model, trajectory, sample_time, **parameters)``: ``model`` the
+    nominal :class:`~rapm.mechanism.Mechanism`, ``trajectory`` anything with
+    ``duration`` and ``evaluate(t)``, ``sample_time`` [s]; the parameters are the
+    fields of ``Params``.
+    """
+
+    name: ClassVar[str] = "law"
+    label: ClassVar[str | None] = None
+    color: ClassVar[str | None] = None
+    Params: ClassVar[type[LawParams]] = ObserverParams
+    signals_spec: ClassVar[tuple[Signal, ...]] = ()
+    kernel: ClassVar = None
+
+    def __init__(
+        self, model: Mechanism, trajectory: Trajectory, sample_time: float = 0.002, **parameters
+    ):
+        fields = self.Params.fields()
+        for key in parameters:
+            if key not in fields:
+                raise ParameterError(
+                    f"controller.{key}",
+                    parameters[key],
+                    f"not a parameter of '{self.name}'{did_you_mean(key, fields)}; "
+                    f"its parameters: {', '.join(fields)}",
+                )
+        self.params = self.Params(**parameters)
+        self.model = model
+        self.n = model.n
+        self.trajectory = trajectory
+        self.sample_time = check_sample_time(sample_time)
+        p = self.params
+        self.observer = EncoderObserver(
+            model,
+            self.sample_time,
+            getattr(p, "velocity", "backward_difference"),
+            getattr(p, "cutoff_hz", 100.0),
+        )
+        self.ref = Reference(model, trajectory, self.sample_time)
+        self._layout = signal_layout((*OBSERVER_SIGNALS, *self.signals_spec), self.n)
+        self._nsig = max((s.stop for s in self._layout.values()), default=0)
+        self._kparams = self.kernel_params()
+        self.state = self.initial_state()
+        self._tau = np.zeros(self.n)
+        self._sig = np.full(self._nsig, np.nan)
+        self._nobs = self._layout["inconsistency"].stop
+        self._data = None
+
+    # ------------------------------------------------------- what a law defines
+    def kernel_params(self):
+        """The parameters as the kernel reads them (a ``NamedTuple`` of arrays and
+        numbers); None by default."""
+        return ()
+
+    def initial_state(self):
+        """The law's memory after ``reset`` (an array or a ``NamedTuple`` of arrays);
+        none by default."""
+        return np.zeros(0)
+
+    def law(self, k: int, est: Estimate, ref: RefRow):
+        """The law in Python: torques ``tau`` (n,) [N m], or ``(tau, {signal: value})``.
+        By default the compiled ``kernel`` called from Python."""
+        if self.kernel is None:
+            raise NotImplementedError(f"{type(self).__name__} defines neither law() nor kernel")
+        tau = np.zeros(self.n)
+        type(self).kernel(
+            KernelModel(self.model.P, self.model.me),
+            self._kparams,
+            self.state,
+            est,
+            ref,
+            tau,
+            self._sig[self._nobs :],
+        )
+        return tau
+
+    # ----------------------------------------------------------- the protocol
+    def settings(self) -> dict:
+        """Every parameter of this controller, for the record beside results."""
+        return {"kind": self.name, **self.params.settings()}
+
+    def signal_units(self) -> dict[str, str]:
+        return {s.name: s.unit for s in (*OBSERVER_SIGNALS, *self.signals_spec)}
+
+    def reset(self, qa) -> None:
+        self.observer.reset(qa)
+        self.state = self.initial_state()
+        self._sig[:] = np.nan
+        self._data = None
+
+    def compiled_step(self):
+        """The compiled controller step of this law (:func:`controller_step` with the
+        law's kernel bound), or None if the law runs in Python."""
+        if _python_law(type(self)):
+            return None
+        return specialize(controller_step, LAW=type(self).kernel)
+
+    def kernel_data(self, steps: int | None = None) -> LawData:
+        """The compiled step's :class:`LawData`, sharing this object's memory (a run
+        through it leaves this object where the run ended). ``steps``: the samples
+        the reference must cover."""
+        grew = self.ref.extend(steps) if steps is not None else False
+        if self._data is None or grew:
+            self._data = LawData(
+                KernelModel(self.model.P, self.model.me),
+                self.observer.data,
+                self.observer.estimate,
+                self.ref.table,
+                self._kparams,
+                self.state,
+            )
+        return self._data
+
+    def step(self, k: int, t: float, qa) -> np.ndarray:
+        qa = np.ascontiguousarray(qa, dtype=float)
+        fn = self.compiled_step()
+        if fn is not None:
+            data = self.kernel_data(k + 1)
+            if fn(data, k, qa, self._tau, self._sig) == 1:
+                raise WorkspaceError(
+                    f"the encoder readings qa = {np.round(qa, 6).tolist()} rad do not assemble"
+                )
+            return self._tau.copy()
+        self.observer.update(qa)
+        est = self.observer.estimate
+        out = self.law(k, est, RefRow(*self.ref.at(k)))
+        if isinstance(out, tuple):
+            out, extra = out
+            for key, value in extra.items():
+                if key not in self._layout:
+                    raise ParameterError(
+                        f"{self.name}.signals",
+                        key,
+                        f"not in signals_spec{did_you_mean(key, self._layout)}",
+                    )
+                self._sig[self._layout[key]] = value
+        lay = self._layout
+        self._sig[lay["qe_hat"]] = est.qe
+        self._sig[lay["dqe_hat"]] = est.dqe
+        self._sig[lay["dqa_hat"]] = est.dqa
+        self._sig[lay["inconsistency"]] = est.inconsistency
+        return np.asarray(out, dtype=float)
+
+    def signals(self) -> dict[str, np.ndarray]:
+        """The last step's signals, by name (views of one packed array)."""
+        return {key: self._sig[sl] for key, sl in self._layout.items()}
+
+    def signal_names(self) -> dict[str, slice]:
+        """The packed layout of :meth:`signals` (name -> slice)."""
+        return dict(self._layout)
+
+    def clone(self):
+        """A fresh controller with the same parameters, sharing the reference (cheap:
+        for many runs of one configuration)."""
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        other.observer = EncoderObserver(
+            self.model,
+            self.sample_time,
+            self.observer.params.velocity,
+            self.observer.params.cutoff_hz,
+        )
+        other.state = other.initial_state()
+        other._tau = np.zeros(self.n)
+        other._sig = np.full(self._nsig, np.nan)
+        other._data = None
+        return other
+
+
+def _python_law(cls) -> bool:
+    """Whether ``cls`` runs its law in Python: the nearest class in its MRO that defines
+    ``law`` or ``kernel`` decides (a subclass of a compiled law that overrides ``law``
+    runs its own Python law)."""
+    for klass in cls.__mro__:
+        if klass is Law:
+            return True
+        if klass.__dict__.get("kernel") is not None:
+            return False
+        if "law" in klass.__dict__:
+            return True
+    return True

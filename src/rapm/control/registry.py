@@ -1,0 +1,204 @@
+"""Naming controllers: built-ins by short name, a user's law by import path or by an
+installed package's entry point, and the check that a class meets the interface.
+
+``kind`` in an experiment file's ``[controller]`` table (or ``Experiment.controller``):
+
+* a built-in's short name: ``"apd"``, ``"coordination"``, ``"computed_torque"``, ``"pd"``;
+* an import path ``"package.module:ClassName"``;
+* the name of an entry point in the group ``rapm.controllers`` of an installed
+  package (``[project.entry-points."rapm.controllers"] mylaw = "pkg.mod:MyLaw"``).
+
+The class is constructed as ``ClassName(model, trajectory, sample_time, **parameters)``
+and must have ``name``, ``reset(qa)``, ``step(k, t, qa)`` and ``signals()``; ``n`` is
+read from the instance. Everything else is optional (see docs/controllers.md).
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from importlib.metadata import entry_points
+
+from ..errors import ParameterError, RapmError
+from .law import Law, did_you_mean
+
+#: The shipped laws: short name -> import path.
+BUILTINS = {
+    "apd": "rapm.control.apd:APD",
+    "coordination": "rapm.control.coordination:Coordination",
+    "computed_torque": "rapm.control.computed_torque:ComputedTorque",
+    "pd": "rapm.control.pd:JointPD",
+}
+
+#: The entry-point group installed packages register their laws in.
+ENTRY_POINT_GROUP = "rapm.controllers"
+
+#: Constructor arguments every controller takes; never a law parameter.
+RESERVED = ("model", "trajectory", "sample_time")
+
+REQUIRED_METHODS = ("reset", "step", "signals")
+
+
+class ControllerError(RapmError, ValueError):
+    """A controller kind that cannot be resolved, or a class that does not meet the
+    controller interface."""
+
+
+def _entry_points() -> dict:
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def available() -> list[str]:
+    """Every kind that resolves by name: the built-ins and the installed entry points."""
+    return sorted({*BUILTINS, *_entry_points()})
+
+
+def _import(path: str, kind: str):
+    module, _, attr = path.partition(":")
+    if not module or not attr:
+        raise ControllerError(
+            f"controller.kind = {kind!r}: an import path must read 'package.module:ClassName'"
+        )
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as exc:
+        raise ControllerError(
+            f"controller.kind = {kind!r}: module '{module}' does not import ({exc})"
+        ) from None
+    except Exception as exc:  # the user's module raised while importing
+        raise ControllerError(
+            f"controller.kind = {kind!r}: importing '{module}' raised {type(exc).__name__}: {exc}"
+        ) from None
+    obj = mod
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            names = [n for n in dir(mod) if not n.startswith("_")]
+            raise ControllerError(
+                f"controller.kind = {kind!r}: module '{module}' has no '{attr}'"
+                f"{did_you_mean(attr, names)}"
+            )
+        obj = getattr(obj, part)
+    return obj
+
+
+def resolve(kind) -> type:
+    """The controller class ``kind`` names (see the module docstring)."""
+    if not isinstance(kind, str) or not kind.strip():
+        raise ParameterError(
+            "controller.kind", kind, f"must be a name ({', '.join(available())}) or 'module:Class'"
+        )
+    if kind in BUILTINS:
+        cls = _import(BUILTINS[kind], kind)
+    elif ":" in kind:
+        cls = _import(kind, kind)
+    else:
+        eps = _entry_points()
+        if kind not in eps:
+            names = available()
+            raise ParameterError(
+                "controller.kind",
+                kind,
+                f"unknown controller{did_you_mean(kind, names)}; one of {', '.join(names)}, "
+                "or an import path 'package.module:ClassName'",
+            )
+        try:
+            cls = eps[kind].load()
+        except Exception as exc:
+            raise ControllerError(
+                f"controller.kind = {kind!r}: its entry point {eps[kind].value!r} does not "
+                f"load ({type(exc).__name__}: {exc})"
+            ) from None
+    check_interface(cls, kind)
+    return cls
+
+
+def check_interface(cls, kind: str = "") -> None:
+    """Raise :class:`ControllerError` saying what ``cls`` lacks of the interface."""
+    where = f"controller.kind = {kind!r}: " if kind else ""
+    if not inspect.isclass(cls):
+        what = type(cls).__name__
+        raise ControllerError(f"{where}names a {what}, not a controller class")
+    missing = [m for m in REQUIRED_METHODS if not callable(getattr(cls, m, None))]
+    if not hasattr(cls, "name"):
+        missing.insert(0, "name")
+    if missing:
+        raise ControllerError(
+            f"{where}class {cls.__qualname__} does not meet the controller interface: "
+            f"missing {', '.join(missing)} (needs name, n, reset(qa), step(k, t, qa) -> tau, "
+            "signals())"
+        )
+    if issubclass(cls, Law):
+        return
+    try:
+        sig = inspect.signature(cls)
+    except (TypeError, ValueError):
+        return
+    params = list(sig.parameters.values())
+    positional = [
+        p
+        for p in params
+        if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL)
+    ]
+    if len(positional) < 3 and not any(p.kind == p.VAR_POSITIONAL for p in params):
+        raise ControllerError(
+            f"{where}class {cls.__qualname__} must be constructed as "
+            f"{cls.__qualname__}(model, trajectory, sample_time, **parameters); its "
+            f"constructor is {cls.__qualname__}{sig}"
+        )
+
+
+def parameters(cls) -> dict | None:
+    """``{name: default}`` of the parameters ``cls`` accepts (None: any keyword)."""
+    if issubclass(cls, Law):
+        return cls.Params.defaults()
+    sig = inspect.signature(cls)
+    out = {}
+    for i, p in enumerate(sig.parameters.values()):
+        if p.kind == p.VAR_KEYWORD:
+            return None
+        if i < 3 or p.kind in (p.VAR_POSITIONAL, p.POSITIONAL_ONLY):
+            continue
+        out[p.name] = None if p.default is p.empty else p.default
+    return out
+
+
+def make_controller(kind, model, trajectory, sample_time: float, /, **params):
+    """A controller of ``kind`` for the nominal ``model``; a parameter the law does not
+    have is refused with a did-you-mean, and so are the reserved names."""
+    cls = resolve(kind)
+    for key in params:
+        if key in RESERVED:
+            raise ParameterError(
+                f"controller.{key}",
+                params[key],
+                "is not a controller parameter: the experiment sets it"
+                + (
+                    " (the [trajectory] table)" if key == "trajectory" else f" ([experiment] {key})"
+                ),
+            )
+    allowed = parameters(cls)
+    if allowed is not None:
+        for key in params:
+            if key not in allowed:
+                raise ParameterError(
+                    f"controller.{key}",
+                    params[key],
+                    f"not a parameter of '{kind}'{did_you_mean(key, allowed)}; "
+                    f"its parameters: {', '.join(allowed) or '(none)'}",
+                )
+    try:
+        ctl = cls(model, trajectory, sample_time, **params)
+    except RapmError:
+        raise
+    except Exception as exc:
+        raise ControllerError(
+            f"controller.kind = {kind!r}: constructing {cls.__qualname__} raised "
+            f"{type(exc).__name__}: {exc}"
+        ) from None
+    n = getattr(ctl, "n", None)
+    if n != model.n:
+        raise ControllerError(
+            f"controller.kind = {kind!r}: its n = {n!r} is not the mechanism's "
+            f"number of chains, {model.n}"
+        )
+    return ctl
