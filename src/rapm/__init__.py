@@ -1,5 +1,6 @@
 """rapm: model, simulate, identify and control redundantly actuated parallel manipulators."""
 
+from .check import check_mechanism
 from .errors import (
     MechanismCheckError,
     MechanismFileError,
@@ -32,10 +33,3 @@ __all__ = [
     "preset_names",
     "preset_path",
 ]
-
-
-def check_mechanism(m, **kwargs):
-    """Run the physics identities on ``m``; see :func:`rapm.check.check_mechanism`."""
-    from .check import check_mechanism as _check
-
-    return _check(m, **kwargs)

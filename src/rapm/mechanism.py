@@ -24,7 +24,7 @@ from .dynamics import distribution as _dist
 from .dynamics import friction as _fric
 from .dynamics import open_chain as _oc
 from .dynamics import task as _task
-from .errors import ParameterError, SingularityError, WorkspaceError
+from .errors import MechanismFileError, ParameterError, SingularityError, WorkspaceError
 from .kinematics import chain as _chain
 from .kinematics import parallel as _par
 from .model.loading import load_parameters
@@ -371,8 +371,6 @@ def _load_mechanism(name_or_path: str | Path) -> Mechanism:
     home = m.home
     qa, phi, bad = _chain.inverse_kinematics(m.P, home)
     where = str(name_or_path)
-    from .errors import MechanismFileError
-
     if bad >= 0:
         raise MechanismFileError(
             where,

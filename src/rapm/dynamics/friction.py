@@ -7,7 +7,8 @@
 compensate with), and the *tanh smoothing* ``tanh(dqa_i / smoothing)`` when
 ``smoothing > 0`` [rad/s]; the smooth form keeps the right-hand side of the
 equations of motion Lipschitz for fixed-step integration. ``F_c, F_v, F_s, v_s`` are
-the columns ``FC, FV, FS, VS`` of the packed parameters.
+the columns ``FC, FV, FS, VS`` of the packed parameters
+(:func:`rapm.model.derived.friction_constants`).
 """
 
 from __future__ import annotations
@@ -17,14 +18,14 @@ import math
 import numpy as np
 
 from .._jit import inline_kernel, kernel
-from ..model.layout import FC, FS, FV, VS
+from ..model.derived import friction_constants
 
 
 @inline_kernel
 def friction_one(P, i, v, smoothing):
     """Friction torque [N m] of active joint ``i`` at the rate ``v`` [rad/s]."""
-    ivs = 1.0 / P[i, VS] if P[i, VS] > 0.0 else 0.0
-    return friction_core(P[i, FC], P[i, FV], P[i, FS] - P[i, FC], ivs, v, smoothing)
+    fc, fv, dfs, ivs = friction_constants(P, i)
+    return friction_core(fc, fv, dfs, ivs, v, smoothing)
 
 
 @inline_kernel

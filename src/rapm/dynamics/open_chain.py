@@ -25,19 +25,7 @@ import math
 import numpy as np
 
 from .._jit import inline_kernel, kernel
-from ..model.layout import C1, C2, I1, I2, JR, L1, M1, M2
-
-
-@inline_kernel
-def chain_inertia_constants(P, i):
-    """``(J1, J2, h)`` of chain ``i`` [kg m^2] (see the module docstring)."""
-    l1 = P[i, L1]
-    c1 = P[i, C1]
-    c2 = P[i, C2]
-    J1 = P[i, I1] + P[i, M1] * (c1 * c1) + P[i, JR] + P[i, M2] * l1 * l1
-    J2 = P[i, I2] + P[i, M2] * (c2 * c2)
-    h = P[i, M2] * l1 * P[i, C2]
-    return J1, J2, h
+from ..model.derived import chain_inertia_constants
 
 
 @inline_kernel

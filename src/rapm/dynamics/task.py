@@ -18,6 +18,7 @@ two must agree, which the tests check.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,10 +29,22 @@ from ..kinematics.chain import (
     chain_directions_k,
     inverse_kinematics,
 )
-from ..model.derived import KDFS, KFC, KFV, KH, KIVS, KJ1, KJ2, KL1, KL2, chain_constants
+from ..model.derived import (
+    KDFS,
+    KFC,
+    KFV,
+    KH,
+    KIVS,
+    KJ1,
+    KJ2,
+    KL1,
+    KL2,
+    chain_constants,
+    chain_inertia_constants,
+)
 from ..model.layout import L1, L2
 from .friction import friction_core
-from .open_chain import chain_inertia_constants, open_chain_core, open_chain_relative
+from .open_chain import open_chain_core, open_chain_relative
 
 
 @kernel
@@ -166,7 +179,7 @@ def chain_task_terms(P, i, ca, sa, cp, sp, sd, cd, v0, v1):
 @inline_kernel
 def chain_task_core(l1, l2, J1, J2, h, ca, sa, cp, sp, sd, cd, v0, v1):
     """The body of :func:`chain_task_terms` on scalars (``J1, J2, h`` of
-    :func:`~.open_chain.chain_inertia_constants`)."""
+    :func:`~rapm.model.derived.chain_inertia_constants`)."""
     # J = [[-l1 sa, -l2 sp], [l1 ca, l2 cp]], G = J^{-1}, Jd = dJ/dt
     j00 = -l1 * sa
     j01 = -l2 * sp
@@ -251,6 +264,32 @@ def _task_model(P, me, qe, dqe, angles):
     return Me, Ce, S, Sd, qa, phi, dqa, -1, singular
 
 
+class TaskModel(NamedTuple):
+    """What :func:`task_model` returns (see there)."""
+
+    Me: np.ndarray
+    Ce: np.ndarray
+    S: np.ndarray
+    Sd_dqe: np.ndarray
+    qa: np.ndarray
+    phi: np.ndarray
+    dqa: np.ndarray
+    bad: int
+    singular: int
+
+
+class TaskTerms(NamedTuple):
+    """What :func:`task_terms` returns: :class:`TaskModel` without the angles."""
+
+    Me: np.ndarray
+    Ce: np.ndarray
+    S: np.ndarray
+    Sd_dqe: np.ndarray
+    dqa: np.ndarray
+    bad: int
+    singular: int
+
+
 @kernel
 def task_model(P, me, qe, dqe):
     """Everything the task-space model gives at one state, in one pass.
@@ -258,7 +297,8 @@ def task_model(P, me, qe, dqe):
     Parameters: ``P`` (n, NCOL) packed parameters, ``me`` end-effector mass [kg],
     ``qe`` (2,) [m], ``dqe`` (2,) [m/s].
 
-    Returns ``(Me, Ce, S, Sd_dqe, qa, phi, dqa, bad, singular)``: ``Me`` (2, 2) [kg],
+    Returns a :class:`TaskModel` ``(Me, Ce, S, Sd_dqe, qa, phi, dqa, bad, singular)``:
+    ``Me`` (2, 2) [kg],
     ``Ce`` (2, 2) [kg/s], ``S`` (n, 2) [rad/m], ``Sd_dqe`` = ``S' dqe`` (n,)
     [rad/s^2], the active and passive angles ``qa, phi`` (n,) [rad], the active rates
     ``dqa`` (n,) [rad/s], ``bad`` = first chain that cannot reach ``qe`` and
@@ -266,17 +306,18 @@ def task_model(P, me, qe, dqe):
     When ``bad >= 0``, ``qa, phi`` are NaN from chain ``bad`` on (as
     :func:`~rapm.kinematics.chain.inverse_kinematics`) and ``S, Sd_dqe, dqa`` NaN.
     """
-    return _task_model(P, me, qe, dqe, True)
+    Me, Ce, S, Sd, qa, phi, dqa, bad, singular = _task_model(P, me, qe, dqe, True)
+    return TaskModel(Me, Ce, S, Sd, qa, phi, dqa, bad, singular)
 
 
 @kernel
 def task_terms(P, me, qe, dqe):
     """:func:`task_model` without the angles (the controllers' kernel: trig-free).
 
-    Returns ``(Me, Ce, S, Sd_dqe, dqa, bad, singular)``.
+    Returns a :class:`TaskTerms` ``(Me, Ce, S, Sd_dqe, dqa, bad, singular)``.
     """
     Me, Ce, S, Sd, _, _, dqa, bad, singular = _task_model(P, me, qe, dqe, False)
-    return Me, Ce, S, Sd, dqa, bad, singular
+    return TaskTerms(Me, Ce, S, Sd, dqa, bad, singular)
 
 
 @kernel

@@ -20,7 +20,7 @@ from ..model.layout import FC, FV
 from ..simulation.loop import simulate
 from ..simulation.result import metrics
 from ..simulation.rigid import RigidPlant
-from ..simulation.scenario import Scenario
+from ..simulation.scenario import Scenario, from_spec
 from ..trajectories import paper_circle
 from .differentiate import Differentiator
 from .excitation import SumOfSines, default_excitation, identification_settings, named_excitation
@@ -137,8 +137,6 @@ def run_plant_experiment(
     paper's circle on a fresh true plant with the nominal and with the identified
     model, returning both runs' metrics for ``t >= STEADY_AFTER`` (and, under
     ``whole_run``, for the whole run)."""
-    from ..simulation.scenario import from_spec
-
     sc = from_spec("friction") if scenario is None else scenario
     true = sc.true_mechanism(nominal, seed)
     if excitation is None:

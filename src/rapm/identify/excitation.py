@@ -30,9 +30,11 @@ from .._jit import kernel
 from ..dynamics.distribution import distribute_min_norm
 from ..dynamics.friction import friction as _friction
 from ..dynamics.task import task_model
-from ..errors import TrajectoryError
-from ..trajectories import Trajectory
-from .regressor import regressor_rows
+from ..errors import ParameterError, TrajectoryError
+from ..model.layout import FC, FV
+from ..trajectories import Trajectory, check_trajectory
+from .inertial import find_base_parameters, nominal_inertial
+from .regressor import friction_names, regressor_rows, whitening
 
 
 @dataclass(frozen=True)
@@ -251,10 +253,6 @@ def regressor_matrix(
     ``mechanism``'s inertia, then its Coulomb and viscous friction), ``names`` theirs.
     ``base``: the :func:`~rapm.identify.find_base_parameters` reduction, if known.
     """
-    from ..model.layout import FC, FV
-    from .inertial import find_base_parameters, nominal_inertial
-    from .regressor import friction_names, whitening
-
     t = np.arange(traj.ramp, traj.duration + 0.5 * dt, dt)
     qe, dqe, ddqe = (np.ascontiguousarray(a) for a in traj.evaluate(t))
     n = mechanism.n
@@ -317,8 +315,6 @@ def excitation_quality(
 def _passes(mechanism, traj: SumOfSines, dt: float, full: bool = False) -> bool:
     """Inside the margins at every sample (compiled check); with ``full`` also
     :func:`check_excitation` (every joint reverses)."""
-    from ..trajectories import check_trajectory
-
     try:
         check_trajectory(mechanism, traj, dt)
         if full:
@@ -377,8 +373,6 @@ def rich_excitation(
     poor excitation loses); ``"condition_number"`` ranks by the column-normalised one.
     Deterministic for a given ``seed`` (the default takes about 1 s once compiled).
     """
-    from .inertial import find_base_parameters
-
     rng = np.random.default_rng(seed)
     base = find_base_parameters(mechanism)
     c = tuple(float(v) for v in mechanism.home)
@@ -447,8 +441,6 @@ def identification_settings(name: str) -> dict:
         return {"cutoff_hz": RICH_CUTOFF_HZ, "deadband": RICH_DEADBAND}
     if name == "default":
         return {"cutoff_hz": 10.0, "deadband": 0.05}
-    from ..errors import ParameterError
-
     raise ParameterError("excitation", name, f"must be one of {EXCITATIONS}")
 
 
@@ -458,6 +450,4 @@ def named_excitation(mechanism, name: str) -> SumOfSines:
         return default_excitation(mechanism)
     if name == "rich":
         return rich_excitation(mechanism)
-    from ..errors import ParameterError
-
     raise ParameterError("excitation", name, f"must be one of {EXCITATIONS}")

@@ -29,6 +29,7 @@ import numpy as np
 from .._jit import kernel
 from ..dynamics.task import task_model
 from ..kinematics.parallel import chain_inverse_jacobian
+from ..model.derived import chain_inertia_constants
 from ..model.layout import L1, L2
 
 
@@ -124,8 +125,6 @@ def inertial_names(n: int) -> list[str]:
 
 def inertial_vector(P: np.ndarray, me: float) -> np.ndarray:
     """``pi = [J1_1, J2_1, h_1, ..., me]`` of a packed parameter array."""
-    from ..dynamics.open_chain import chain_inertia_constants
-
     out = []
     for i in range(P.shape[0]):
         out += list(chain_inertia_constants(P, i))

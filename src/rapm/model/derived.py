@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
 from .layout import AX, AY, C1, C2, FC, FS, FV, I1, I2, JR, L1, L2, M1, M2, MODE, VS
 
 KAX = 0  # x of A_i [m]
@@ -25,7 +25,7 @@ KDIFF = 5  # |l1 - l2| [m]
 KH1 = 6  # 0.5 / l1 [1/m]
 KIL2 = 7  # 1 / l2 [1/m]
 KMODE = 8  # working mode +-1
-KJ1 = 9  # J1 [kg m^2] (rapm.dynamics.open_chain.chain_inertia_constants)
+KJ1 = 9  # J1 [kg m^2] (chain_inertia_constants)
 KJ2 = 10  # J2 [kg m^2]
 KH = 11  # h [kg m^2]
 KFC = 12  # Coulomb friction [N m]
@@ -33,6 +33,29 @@ KFV = 13  # viscous friction [N m s/rad]
 KDFS = 14  # F_s - F_c [N m]
 KIVS = 15  # 1 / v_s [s/rad], 0 without Stribeck effect
 KCOL = 16
+
+
+@inline_kernel
+def chain_inertia_constants(P, i):
+    """``(J1, J2, h)`` of chain ``i`` [kg m^2]: ``J1 = I1 + m1 c1^2 + Jr + m2 l1^2``,
+    ``J2 = I2 + m2 c2^2``, ``h = m2 l1 c2`` (rapm.dynamics.open_chain). The one place
+    they are computed."""
+    l1 = P[i, L1]
+    c1 = P[i, C1]
+    c2 = P[i, C2]
+    J1 = P[i, I1] + P[i, M1] * (c1 * c1) + P[i, JR] + P[i, M2] * l1 * l1
+    J2 = P[i, I2] + P[i, M2] * (c2 * c2)
+    h = P[i, M2] * l1 * P[i, C2]
+    return J1, J2, h
+
+
+@inline_kernel
+def friction_constants(P, i):
+    """``(F_c, F_v, F_s - F_c, 1 / v_s)`` of joint ``i`` (``1 / v_s = 0``: no Stribeck
+    effect), the form :func:`rapm.dynamics.friction.friction_core` reads. The one place
+    they are computed."""
+    ivs = 1.0 / P[i, VS] if P[i, VS] > 0.0 else 0.0
+    return P[i, FC], P[i, FV], P[i, FS] - P[i, FC], ivs
 
 
 @kernel
@@ -52,13 +75,6 @@ def chain_constants(P):
         K[i, KH1] = 0.5 / l1
         K[i, KIL2] = 1.0 / l2
         K[i, KMODE] = P[i, MODE]
-        c1 = P[i, C1]
-        c2 = P[i, C2]
-        K[i, KJ1] = P[i, I1] + P[i, M1] * (c1 * c1) + P[i, JR] + P[i, M2] * l1 * l1
-        K[i, KJ2] = P[i, I2] + P[i, M2] * (c2 * c2)
-        K[i, KH] = P[i, M2] * l1 * P[i, C2]
-        K[i, KFC] = P[i, FC]
-        K[i, KFV] = P[i, FV]
-        K[i, KDFS] = P[i, FS] - P[i, FC]
-        K[i, KIVS] = 1.0 / P[i, VS] if P[i, VS] > 0.0 else 0.0
+        K[i, KJ1], K[i, KJ2], K[i, KH] = chain_inertia_constants(P, i)
+        K[i, KFC], K[i, KFV], K[i, KDFS], K[i, KIVS] = friction_constants(P, i)
     return K

@@ -11,9 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..control.apd import APD
 from ..mechanism import Mechanism, load_mechanism
 from ..model.loading import preset_names
+from ..simulation.loop import simulate
 from ..simulation.rigid import RigidPlant
+from ..trajectories import paper_circle
 from .mjcf import MUJOCO_DEFAULT_CLOSURE, MjcfOptions
 from .plant import MujocoPlant
 
@@ -145,10 +148,6 @@ def closed_loop_gap(options: MjcfOptions | None = None, friction: bool = True) -
     """The paper's APD experiment (circle, T_s = 2 ms, Kp = 35000, Kv = 300) on both
     plants of the nominal shang2009: largest differences of the encoders [rad], of the
     end-effector [m] and of the torques [N m], against the run's own largest joint error."""
-    from ..control.apd import APD
-    from ..simulation.loop import simulate
-    from ..trajectories import paper_circle
-
     m = load_mechanism("shang2009")
     traj = paper_circle()
     options = MjcfOptions() if options is None else options

@@ -31,9 +31,9 @@ from collections.abc import Callable
 import numpy as np
 
 from ..dynamics.friction import friction as _friction
-from ..dynamics.open_chain import chain_inertia_constants
 from ..errors import ParameterError
 from ..mechanism import Mechanism
+from ..model.derived import chain_inertia_constants
 from ..model.layout import FC, FS, FV, L1, L2, VS
 from ..simulation.base import PlantFailure
 from .mjcf import MjcfOptions, compile_mechanism, require_mujoco, tip_separation
