@@ -28,12 +28,62 @@ def register(sub) -> None:
     )
     p.add_argument("experiment", help="experiment TOML file (see examples/)")
     p.add_argument("--out", default="results", help="output folder (default: results)")
+    p.add_argument(
+        "--fair",
+        action="store_true",
+        help="apply the paper's fairness rule: scale the law's gains (--fair-params) down "
+        "together until its peak torque is no larger than the reference's on the same plant",
+    )
+    p.add_argument(
+        "--fair-params",
+        default=None,
+        metavar="NAMES",
+        help="comma-separated gains to scale with --fair (default: the law's fair_gains)",
+    )
+    p.add_argument(
+        "--fair-reference",
+        default="apd",
+        help="the reference run of --fair (default: apd, APD at the paper's gains)",
+    )
     p.set_defaults(func=run_cmd)
+
+
+def _fair(args, exp, model):
+    """``(experiment, notes)``: ``exp`` with its gains scaled by the fairness rule."""
+    from dataclasses import replace
+
+    from ..control.registry import resolve
+    from ..errors import ParameterError
+    from ..experiments.fair import match_peak_torque, reference_peak
+
+    if args.fair_params:
+        names = [n.strip() for n in args.fair_params.split(",") if n.strip()]
+    else:
+        names = list(getattr(resolve(exp.controller), "fair_gains", ()))
+        if not names:
+            raise ParameterError(
+                "--fair-params",
+                None,
+                f"'{exp.controller}' declares no fair_gains: name the gains to scale",
+            )
+    peak = reference_peak(exp, args.fair_reference, model)
+    scale, opts = match_peak_torque(exp, names, peak, model)
+    notes = {
+        "rule": f"peak torque <= {args.fair_reference}'s ({peak:.4g} N m) on the same plant",
+        "reference": args.fair_reference,
+        "peak_limit_Nm": peak,
+        "scaled": names,
+        "gain_scale": scale,
+    }
+    return replace(exp, controller_options=opts), notes
 
 
 def run_cmd(args) -> int:
     exp = load_experiment(args.experiment)
     model = load_mechanism(exp.model or exp.mechanism)
+    fair = None
+    if args.fair:
+        exp, fair = _fair(args, exp, model)
     T = exp.duration or exp.trajectory.duration
     with tqdm(
         total=round(T / exp.sample_time) + 1,
@@ -64,6 +114,14 @@ def run_cmd(args) -> int:
                 metrics_table({name: ms}),
                 "",
                 *([f"UNSTABLE: {r.failure}"] if not r.stable else []),
+                *(
+                    [
+                        f"Fairness rule: {fair['rule']}: {', '.join(fair['scaled'])} scaled by "
+                        f"{fair['gain_scale']:.4g}."
+                    ]
+                    if fair
+                    else []
+                ),
             ]
         )
         + "\n"
@@ -76,7 +134,11 @@ def run_cmd(args) -> int:
             "title": title,
             "controller_settings": r.settings["controller"],
         },
-        {"controllers": {name: m}, "controllers_steady_state": {name: ms}},
+        {
+            "controllers": {name: m},
+            "controllers_steady_state": {name: ms},
+            **({"fair": fair} if fair else {}),
+        },
         text,
     )
     print(text)

@@ -86,6 +86,7 @@ class APD(Law):
     label = "APD"
     Params = APDParams
     kernel = apd_step
+    fair_gains = ("Kp", "Kv")
 
     def kernel_params(self):
         return pd_gains(self.params)

@@ -95,6 +95,7 @@ class ComputedTorque(Law):
     label = "computed torque"
     Params = ComputedTorqueParams
     kernel = computed_torque_step
+    fair_gains = ("Kp", "Kv")
 
     def kernel_params(self):
         return pd_gains(self.params)

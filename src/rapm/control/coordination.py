@@ -223,6 +223,7 @@ class Coordination(Law):
     label = "coordination"
     Params = CoordinationParams
     kernel = coordination_step
+    fair_gains = ("P", "Kd")
     signals_spec = (
         Signal("eps_e", "m", "m (pinv map) or rad^2/m (transpose map)", "eps_e, eq. (8)"),
         Signal("s", "m", "m/s", "the sliding variable s, eq. (11)"),

@@ -7,6 +7,7 @@ A law is one class deriving from :class:`Law`, in one file, with
   (derive from :class:`~.params.ObserverParams` to get the shared estimator options
   ``velocity`` and ``cutoff_hz``);
 * ``signals_spec`` -- the law's own signals, each a :class:`Signal` (name, size, unit);
+* optionally ``fair_gains`` -- the gains the fairness rule scales together;
 * its step, in one or both of two forms:
 
   - ``law(self, k, est, ref) -> tau`` in Python (or ``(tau, {signal: value})``), where
@@ -149,6 +150,8 @@ class Law:
     Params: ClassVar[type[LawParams]] = ObserverParams
     signals_spec: ClassVar[tuple[Signal, ...]] = ()
     kernel: ClassVar = None
+    #: The gains the paper's fairness rule scales together (``rapm simulate --fair``).
+    fair_gains: ClassVar[tuple[str, ...]] = ()
 
     def __init__(
         self, model: Mechanism, trajectory: Trajectory, sample_time: float = 0.002, **parameters

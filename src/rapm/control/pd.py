@@ -63,6 +63,7 @@ class JointPD(Law):
     label = "joint PD"
     Params = JointPDParams
     kernel = joint_pd_step
+    fair_gains = ("Kp", "Kd")
 
     def kernel_params(self):
         p = self.params

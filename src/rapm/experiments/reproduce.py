@@ -15,6 +15,7 @@ from ..mechanism import load_mechanism
 from ..simulation.result import RunResult, metrics
 from ..simulation.scenario import PARTS, Scenario, only
 from ..trajectories import paper_circle
+from .fair import match_peak_torque
 from .run import Experiment, run
 
 #: The three controllers of the reproduction: name -> (kind, options).
@@ -110,26 +111,11 @@ def fair_scale(base: Experiment, model, peak_limit: float, iterations: int = 14)
     """The paper's fairness rule, made explicit: the largest ``s`` in (0, 1] such that the
     coordination controller (``S^+`` map, R = 30) with gains ``P s`` and ``Kd s`` stays
     stable with a whole-run peak torque no larger than ``peak_limit`` [N m] (APD's), found
-    by bisection on the same plant draw. Returns ``(s, options)``."""
-    _, opts = PAPER_CONTROLLERS["coordination_pinv"]
-
-    def options(sc):
-        return {**opts, "P": opts["P"] * sc, "Kd": opts["Kd"] * sc}
-
-    def ok(sc):
-        exp = replace(base, controller="coordination", controller_options=options(sc))
-        m = metrics(run(exp, model), model.P)
-        return m["stable"] and max(m["peak_torque_Nm"]) <= peak_limit
-
-    if ok(1.0):
-        return 1.0, options(1.0)
-    lo, hi = 0.0, 1.0
-    for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
-    if lo == 0.0:
-        lo = hi * 2.0**-iterations
-    return lo, options(lo)
+    by bisection on the same plant draw (:func:`.fair.match_peak_torque`). Returns
+    ``(s, options)``."""
+    kind, opts = PAPER_CONTROLLERS["coordination_pinv"]
+    exp = replace(base, controller=kind, controller_options=dict(opts))
+    return match_peak_torque(exp, ("P", "Kd"), peak_limit, model, iterations)
 
 
 #: The figures of merit summarised over seeds (mean over joints where per joint).

@@ -93,6 +93,7 @@ class AdaptiveFriction(Law):
     label = "adaptive (Slotine-Li)"
     color = "#17becf"
     Params = AdaptiveFrictionParams
+    fair_gains = ("K",)
     kernel = adaptive_step
     signals_spec = (
         Signal("s", "m", "m/s", "the sliding variable s = e' + Lambda e"),

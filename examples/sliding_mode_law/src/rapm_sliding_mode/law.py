@@ -44,6 +44,7 @@ class SlidingMode(Law):
     label = "sliding mode"
     color = "#8c564b"
     Params = SlidingModeParams
+    fair_gains = ("K", "Ks")
     signals_spec = (Signal("s", "m", "m/s", "the sliding variable s = e' + Lambda e"),)
 
     def __init__(self, model, trajectory, sample_time=0.002, **parameters):

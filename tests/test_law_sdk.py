@@ -1,0 +1,95 @@
+"""A user's law is as first class as a built-in: named in an experiment file (by entry
+point or import path), run by simulate, swept, batched, torque-matched, with its
+signals and settings in the result files. Uses the two example packages in examples/
+(installed by ``make test``)."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from rapm.cli.main import main
+from rapm.control import available, resolve
+from rapm.control.registry import ControllerError, check_interface
+from rapm.errors import ParameterError
+from rapm.experiments.batch import run_batch, seeded
+from rapm.experiments.run import Experiment, load_experiment, run
+from rapm.simulation.scenario import REALISTIC
+
+pytest.importorskip("rapm_sliding_mode")
+pytest.importorskip("rapm_adaptive_friction")
+
+EXAMPLES = __import__("pathlib").Path(__file__).parents[1] / "examples"
+
+
+def test_the_installed_laws_are_listed_beside_the_builtins():
+    names = available()
+    for n in ("apd", "coordination", "computed_torque", "pd", "sliding_mode", "adaptive_friction"):
+        assert n in names
+    with pytest.raises(ParameterError, match="did you mean 'sliding_mode'"):
+        resolve("sliding_mod")
+
+
+def test_batch_api_runs_a_registered_law_and_equals_single_runs():
+    base = Experiment(controller="adaptive_friction", scenario=REALISTIC, duration=0.3)
+    exps = seeded(base, 4, root_seed=1)
+    rows = run_batch(exps, workers=2, keep_series=True)
+    for e, row in zip(exps, rows, strict=True):
+        alone = run(e)
+        np.testing.assert_array_equal(row["result"].tau, alone.tau)
+        assert row["seed"] == e.seed and row["stable"] == alone.stable
+    py = run_batch([replace(exps[0], controller="sliding_mode")], workers=1)
+    assert py[0]["stable"]
+
+
+def test_simulate_and_sweep_a_registered_law_from_its_experiment_file(tmp_path, capsys):
+    f = EXAMPLES / "adaptive_friction_law" / "experiment.toml"
+    out = tmp_path / "sim"
+    assert main(["simulate", str(f), "--out", str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["experiment"]["controller"] == "adaptive_friction"
+    assert m["experiment"]["controller_settings"]["theta0_scale"] == 0.5
+    with np.load(out / "results.npz", allow_pickle=False) as z:
+        assert any("adaptive_friction" in k for k in z.files)
+    sw = tmp_path / "sweep"
+    argv = ["sweep", str(f), "--grid", "Lambda=40,80", "--grid", "gamma_coulomb=5,40"]
+    assert main([*argv, "--scenario", "realistic", "--seeds", "4", "--out", str(sw)]) == 0
+    cells = json.loads((sw / "sweep.json").read_text())["cells"]
+    assert len(cells) == 4 and all(c["n_runs"] == 4 for c in cells)
+
+
+def test_fair_rule_scales_a_registered_laws_gains(tmp_path):
+    f = EXAMPLES / "sliding_mode_law" / "experiment.toml"
+    exp = load_experiment(f)
+    tmp = tmp_path / "hot.toml"
+    # a stiff variant uses more torque than APD: the rule must scale it down
+    tmp.write_text(f.read_text().replace("K = 200.0", "K = 2000.0"))
+    out = tmp_path / "fair"
+    assert main(["simulate", str(tmp), "--fair", "--out", str(out)]) == 0
+    fair = json.loads((out / "metrics.json").read_text())["fair"]
+    assert fair["scaled"] == ["K", "Ks"] and 0 < fair["gain_scale"] < 1
+    peak = max(
+        json.loads((out / "metrics.json").read_text())["controllers"]["sliding_mode"][
+            "peak_torque_Nm"
+        ]
+    )
+    assert peak <= fair["peak_limit_Nm"] + 1e-9
+    assert exp.controller == "sliding_mode"
+
+
+def test_interface_check_says_what_is_missing():
+    class NoSignals:
+        name = "x"
+
+        def __init__(self, model, trajectory, sample_time):
+            pass
+
+        def reset(self, qa):
+            pass
+
+        def step(self, k, t, qa):
+            return np.zeros(3)
+
+    with pytest.raises(ControllerError, match="missing signals"):
+        check_interface(NoSignals, "m:NoSignals")
