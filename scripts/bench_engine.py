@@ -7,8 +7,9 @@ paper's experiment (realistic scenario, seed 0, rigid plant, 10 RK4 substeps) fo
 and the coordination controller (S+ map) on this tree and on a checkout of the baseline
 commit, and reports the median wall time per run and per loop. Then, on this tree:
 a user's compiled law of APD's arithmetic (the worked example of docs/controllers.md)
-against the built-in APD, per sample; and a user's Python law (zero torque) through the
-interpreted loop, per sample, beside the plant's own compiled cost per sample.
+against the built-in APD, per sample (and a verbatim copy of APD's kernel in a user's
+module: the engine's cost of a law being external); and a user's Python law (zero
+torque) through the interpreted loop, per sample, beside the plant's own compiled cost per sample.
 """
 
 from __future__ import annotations
@@ -33,12 +34,15 @@ TIMER = textwrap.dedent(
     from rapm.mechanism import load_mechanism
     out = {}
     model = load_mechanism("shang2009")
-    for name, kind, opts in (("apd", "apd", {}), ("coordination_pinv", "coordination", {"map": "pinv"})):
+    laws = (("apd", "apd", {}), ("coordination_pinv", "coordination", {"map": "pinv"}))
+    for name, kind, opts in laws:
         exp = Experiment(controller=kind, controller_options=opts, scenario=REALISTIC, seed=0)
         run(exp, model)  # compile / warm
         ts = []
         for _ in range(int(sys.argv[1])):
-            t0 = time.perf_counter(); run(exp, model); ts.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            run(exp, model)
+            ts.append(time.perf_counter() - t0)
         nominal, plant, ctl = build(exp, model)
         try:
             from rapm.simulation.fast_loop import simulate_fast as loop
@@ -47,7 +51,9 @@ TIMER = textwrap.dedent(
         loop(plant, ctl, exp.trajectory, nominal, exp.sample_time)
         tl = []
         for _ in range(int(sys.argv[1])):
-            t0 = time.perf_counter(); loop(plant, ctl, exp.trajectory, nominal, exp.sample_time); tl.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            loop(plant, ctl, exp.trajectory, nominal, exp.sample_time)
+            tl.append(time.perf_counter() - t0)
         out[name] = {"run_ms": statistics.median(ts) * 1e3, "loop_ms": statistics.median(tl) * 1e3}
     print(json.dumps(out))
     """
@@ -58,7 +64,11 @@ def _time_tree(src: Path, reps: int) -> dict:
     env = {**os.environ, "PYTHONPATH": str(src), "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
     env.pop("NUMBA_CACHE_DIR", None)
     p = subprocess.run(
-        [sys.executable, "-c", TIMER, str(reps)], env=env, capture_output=True, text=True, check=True
+        [sys.executable, "-c", TIMER, str(reps)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
     )
     return json.loads(p.stdout.strip().splitlines()[-1])
 
@@ -103,8 +113,22 @@ def per_sample(samples: int = 701) -> dict:
     blocks = re.findall(r"```python\n(.*?)```", (ROOT / "docs/controllers.md").read_text(), re.S)
     tmp = Path(tempfile.mkdtemp())
     (tmp / "doc_law_bench.py").write_text("import numpy as np\n" + blocks[0] + blocks[1])
+    src = (ROOT / "src/rapm/control/apd.py").read_text()
+    body = src[src.index("@kernel\ndef apd_torque") : src.index("class APD(Law):")]
+    (tmp / "user_apd_bench.py").write_text(
+        "import numpy as np\nfrom numba import njit\nfrom rapm.control import Law\n"
+        "from rapm.control.apd import APDParams, pd_gains\n"
+        "from rapm.dynamics.distribution import distribute_min_norm\n"
+        "from rapm.dynamics.friction import add_compensation\n"
+        "from rapm.dynamics.task import task_terms\n\n"
+        + body.replace("@kernel", "@njit(cache=True)")
+        + "\n\nclass UserAPD(Law):\n    name = 'user_apd'\n    Params = APDParams\n"
+        "    kernel = apd_step\n\n    def kernel_params(self):\n"
+        "        return pd_gains(self.params)\n"
+    )
     sys.path.insert(0, str(tmp))
     mod = importlib.import_module("doc_law_bench")
+    user_apd = importlib.import_module("user_apd_bench")
     model = load_mechanism("shang2009")
     traj = paper_circle()
 
@@ -122,6 +146,13 @@ def per_sample(samples: int = 701) -> dict:
     nominal, plant, ctl = build(exp, model)
     out["builtin_apd_loop_us_per_sample"] = (
         med(lambda: simulate(plant, ctl, traj, nominal, 0.002)) / samples * 1e6
+    )
+    clone = REALISTIC.wrap_controller(user_apd.UserAPD(model, traj, 0.002))
+    out["user_apd_clone_loop_us_per_sample"] = (
+        med(lambda: simulate(plant, clone, traj, nominal, 0.002)) / samples * 1e6
+    )
+    out["user_apd_clone_over_builtin"] = (
+        out["user_apd_clone_loop_us_per_sample"] / out["builtin_apd_loop_us_per_sample"]
     )
     user = REALISTIC.wrap_controller(mod.MyLaw(model, traj, 0.002))
     out["user_compiled_law_loop_us_per_sample"] = (

@@ -51,7 +51,9 @@ def test_simulate_and_sweep_a_registered_law_from_its_experiment_file(tmp_path, 
     assert m["experiment"]["controller"] == "adaptive_friction"
     assert m["experiment"]["controller_settings"]["theta0_scale"] == 0.5
     with np.load(out / "results.npz", allow_pickle=False) as z:
-        assert any("adaptive_friction" in k for k in z.files)
+        assert z["adaptive_friction/signal/Fc_hat"].shape == (701, 3)
+        units = json.loads(str(z["adaptive_friction/signal_units_json"]))
+        assert units["Fc_hat"] == "N m" and units["qe_hat"] == "m"
     sw = tmp_path / "sweep"
     argv = ["sweep", str(f), "--grid", "Lambda=40,80", "--grid", "gamma_coulomb=5,40"]
     assert main([*argv, "--scenario", "realistic", "--seeds", "4", "--out", str(sw)]) == 0

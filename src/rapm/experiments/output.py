@@ -79,7 +79,10 @@ def write_npz(path: Path, runs: dict, settings: dict) -> None:
     for name, r in runs.items():
         for k, v in r.arrays().items():
             arrays[f"{name}/{k}"] = v
+        for k, v in getattr(r, "signals", {}).items():  # the controller's own signals
+            arrays[f"{name}/signal/{k}"] = np.asarray(v)
         arrays[f"{name}/stable"] = np.array(r.stable)
+        arrays[f"{name}/signal_units_json"] = np.array(json.dumps(getattr(r, "signal_units", {})))
     arrays["settings_json"] = np.array(json.dumps(_clean(settings)))
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)

@@ -34,6 +34,7 @@ from .._jit import kernel, specialize
 from ..control.params import check_sample_time
 from ..control.wrappers import ControllerWrapper, delay_push, saturate
 from ..errors import ParameterError, RapmError
+from ..kinematics.parallel import joint_reference
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
 from .base import PlantFailure
@@ -328,7 +329,9 @@ def simulate(
     qe_d, dqe_d, _ = trajectory.evaluate(t)
     qe_d = np.ascontiguousarray(qe_d)
     dqe_d = np.ascontiguousarray(dqe_d)
-    qa_d = np.array([model.inverse_kinematics(p) for p in qe_d])  # raises if unreachable
+    qa_d, _, bad = joint_reference(model.P, qe_d, dqe_d)
+    if bad >= 0:
+        model.inverse_kinematics(qe_d[bad])  # raises WorkspaceError naming the chain
 
     inner_ctl, delay, limit = unwrap_controller(controller)
     inner_plant, resolution = unwrap_plant(plant)
