@@ -37,7 +37,7 @@ from typing import ClassVar, NamedTuple
 
 import numpy as np
 
-from .._jit import specialize
+from .._jit import JIT_ENABLED, kernel, specialize
 from ..errors import ParameterError, WorkspaceError
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
@@ -130,6 +130,29 @@ def controller_step(ctl, k, qa, tau, sig):
     return 0
 
 
+def boxed_step(box, k, qa, tau, sig):
+    """Template: :func:`controller_step` (bound as ``CTL_STEP``) on the :class:`LawData`
+    held in ``box`` (a one-element typed list). Calling compiled code from Python with
+    one boxed object costs one pointer to unbox, not the ~15 arrays of the record."""
+    return CTL_STEP(box[0], k, qa, tau, sig)  # noqa: F821
+
+
+if JIT_ENABLED:
+    from numba.typed import List as _TypedList
+
+    @kernel
+    def box_data(data):
+        """``data`` in a one-element typed list (see :func:`boxed_step`)."""
+        out = _TypedList()
+        out.append(data)
+        return out
+
+else:  # pragma: no cover - the interpreted reference path needs no boxing
+
+    def box_data(data):
+        return [data]
+
+
 def did_you_mean(word: str, choices) -> str:
     close = difflib.get_close_matches(str(word), list(choices), n=1)
     return f" (did you mean '{close[0]}'?)" if close else ""
@@ -186,6 +209,8 @@ class Law:
         self._sig = np.full(self._nsig, np.nan)
         self._nobs = self._layout["inconsistency"].stop
         self._data = None
+        self._boxed = None
+        self._entry = None
 
     # ------------------------------------------------------- what a law defines
     def kernel_params(self):
@@ -228,6 +253,8 @@ class Law:
         self.state = self.initial_state()
         self._sig[:] = np.nan
         self._data = None
+        self._boxed = None
+        self._entry = None
 
     def compiled_step(self):
         """The compiled controller step of this law (:func:`controller_step` with the
@@ -235,6 +262,17 @@ class Law:
         if _python_law(type(self)):
             return None
         return specialize(controller_step, LAW=type(self).kernel)
+
+    def python_step(self, steps: int | None = None):
+        """``(fn, arg)`` to run the compiled step from Python as ``fn(arg, k, qa, tau,
+        sig)`` (the record boxed once: see :func:`boxed_step`), or None for a Python law."""
+        step = self.compiled_step()
+        if step is None:
+            return None
+        data = self.kernel_data(steps)
+        if self._boxed is None or self._boxed[0] is not data:
+            self._boxed = (data, box_data(data))
+        return specialize(boxed_step, CTL_STEP=step), self._boxed[1]
 
     def kernel_data(self, steps: int | None = None) -> LawData:
         """The compiled step's :class:`LawData`, sharing this object's memory (a run
@@ -254,10 +292,12 @@ class Law:
 
     def step(self, k: int, t: float, qa) -> np.ndarray:
         qa = np.ascontiguousarray(qa, dtype=float)
-        fn = self.compiled_step()
-        if fn is not None:
-            data = self.kernel_data(k + 1)
-            if fn(data, k, qa, self._tau, self._sig) == 1:
+        entry = self._entry
+        if entry is None or k >= len(self.ref.table):
+            entry = self._entry = self.python_step(k + 1) or ()
+        if entry:
+            fn, arg = entry
+            if fn(arg, k, qa, self._tau, self._sig) == 1:
                 raise WorkspaceError(
                     f"the encoder readings qa = {np.round(qa, 6).tolist()} rad do not assemble"
                 )
@@ -305,6 +345,8 @@ class Law:
         other._tau = np.zeros(self.n)
         other._sig = np.full(self._nsig, np.nan)
         other._data = None
+        other._boxed = None
+        other._entry = None
         return other
 
 

@@ -364,6 +364,7 @@ def simulate(
         last, code = -1, -1
     else:
         if pk is not None and step is not None and compiled:
+            # compiled end to end: the plant's and the law's kernels inlined
             loop = specialize(
                 closed_loop,
                 PLANT_MEASURE=pk.measure,
@@ -374,21 +375,23 @@ def simulate(
                 PROGRESS=_no_progress,
             )
             ticks = None
+            plant_arg, ctl_arg = pk.data, inner_ctl.kernel_data(N + 1)
         else:
+            # interpreted: the plant through its methods, the controller through its
+            # step -- or, for a compiled law, its compiled step on the record boxed once
             ticks = (lambda k: progress(1)) if progress is not None else (lambda k: None)
-            py_plant = pk is None or not compiled
+            entry = inner_ctl.python_step(N + 1) if step is not None else None
             loop = specialize(
                 closed_loop,
                 compile=False,
-                PLANT_MEASURE=_py_measure if py_plant else pk.measure,
-                PLANT_ADVANCE=_py_advance if py_plant else pk.advance,
-                PLANT_TRUTH=_py_truth if py_plant else pk.truth,
-                PLANT_CLOSURE=_py_closure if py_plant else pk.closure,
-                CTL_STEP=_py_ctl_step if step is None else step,
+                PLANT_MEASURE=_py_measure,
+                PLANT_ADVANCE=_py_advance,
+                PLANT_TRUTH=_py_truth,
+                PLANT_CLOSURE=_py_closure,
+                CTL_STEP=_py_ctl_step if entry is None else entry[0],
                 PROGRESS=ticks,
             )
-        plant_arg = plant_h if (pk is None or not compiled) else pk.data
-        ctl_arg = ctl_h if step is None else inner_ctl.kernel_data(N + 1)
+            plant_arg, ctl_arg = plant_h, (ctl_h if entry is None else entry[1])
         last, code, info, err = loop(
             plant_arg, ctl_arg, drives, rec, qe_d, float(max_task_error), Ts
         )

@@ -134,15 +134,24 @@ class RigidPlant:
         self._x[2:] = np.asarray(dqe, float)
 
     def advance(self, tau, duration: float) -> None:
-        st = self.kernels().advance(self._data(), np.asarray(tau, dtype=float), float(duration))
+        x, st = INTEGRATORS[self.integrator](
+            self.mechanism.P,
+            self.mechanism.me,
+            self._x,
+            np.asarray(tau, dtype=float),
+            float(duration),
+            self.substeps,
+            self.friction,
+            self.smoothing,
+        )
         if st >= 0:
             raise PlantFailure(f"the plant left the reach of chain {st + 1}")
-        if st != -1:
-            raise PlantFailure(PLANT_STATUS[st])
+        if not np.all(np.isfinite(x)):
+            raise PlantFailure(PLANT_STATUS[-2])
+        self._x[:] = x
 
     def measure(self) -> np.ndarray:
-        qa = np.empty(self.n)
-        bad = rigid_measure(self._data(), qa)
+        qa, _, bad = inverse_kinematics(self.mechanism.P, self._x[:2])
         if bad >= 0:
             raise PlantFailure(f"the plant left the reach of chain {bad + 1}")
         return qa
