@@ -1,4 +1,9 @@
-"""rapm: model, simulate, identify and control redundantly actuated parallel manipulators."""
+"""rapm: model, simulate, identify and control redundantly actuated parallel manipulators.
+
+The error classes are imported eagerly (standard library only); everything else on
+first access (PEP 562), so that ``import rapm`` -- and ``rapm --help`` -- loads neither
+NumPy nor numba nor a compiled kernel.
+"""
 
 from .errors import (
     MechanismCheckError,
@@ -9,8 +14,6 @@ from .errors import (
     TrajectoryError,
     WorkspaceError,
 )
-from .mechanism import ForwardKinematicsSolution, Mechanism, load_mechanism
-from .model import ChainParameters, MechanismParameters, preset_names, preset_path
 
 __version__ = "0.1.0"
 
@@ -32,6 +35,31 @@ __all__ = [
     "preset_names",
     "preset_path",
 ]
+
+#: Public names imported on first access: name -> submodule.
+_LAZY = {
+    "ForwardKinematicsSolution": ".mechanism",
+    "Mechanism": ".mechanism",
+    "load_mechanism": ".mechanism",
+    "ChainParameters": ".model",
+    "MechanismParameters": ".model",
+    "preset_names": ".model",
+    "preset_path": ".model",
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
 
 
 def check_mechanism(m, **kwargs):

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..mechanism import load_mechanism
-from ..model.loading import preset_names
+from ._light import preset_names
 
 
 def register(sub) -> None:
@@ -66,6 +65,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from ..mechanism import load_mechanism
     from ..mujoco import MjcfOptions, compile_mechanism
 
     m = load_mechanism(args.mechanism)

@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import ParameterError
-from ..mechanism import Mechanism, load_mechanism
-from ..model.loading import dumps, preset_names
+from ._light import preset_names
+
+if TYPE_CHECKING:
+    from ..mechanism import Mechanism
 
 
 def register(sub) -> None:
@@ -109,6 +112,8 @@ def _differentiator(args):
 
 def _write_outputs(out: Path, mech: Mechanism, result, source: str) -> Mechanism:
     from ..identify import IdentificationError, apply_friction
+    from ..mechanism import Mechanism
+    from ..model.loading import dumps
     from ..plots.identification import fig_torques
 
     out.mkdir(parents=True, exist_ok=True)
@@ -160,6 +165,7 @@ def _print_table(result, truth=None) -> None:
 def run(args) -> int:
     from ..identify import identify_log, read_log
     from ..identify.excitation import identification_settings
+    from ..mechanism import load_mechanism
 
     if args.log is not None and args.excitation != "default":
         raise ParameterError("--excitation", args.excitation, "applies to --plant only")

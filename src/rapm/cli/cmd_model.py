@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from ..check import check_mechanism
-from ..mechanism import load_mechanism
-from ..model.loading import dumps, preset_names
+from ._light import preset_names
 
 
 def register(sub) -> None:
@@ -32,6 +28,12 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    import numpy as np
+
+    from ..check import check_mechanism
+    from ..mechanism import load_mechanism
+    from ..model.loading import dumps
+
     m = load_mechanism(args.mechanism)
     if args.dump:
         print(dumps(m.params), end="")

@@ -5,13 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from tqdm import tqdm
-
 from ..errors import ParameterError
-from ..experiments.report import ablation_table, fairness_notes, metrics_table
-from ..experiments.reproduce import PAPER_CONTROLLERS, reproduce, seed_study, seed_table
-from ..simulation.scenario import PARTS, from_spec
-from ._results import write_result_set
+from ._light import SCENARIO_PARTS
 
 
 def register(sub) -> None:
@@ -27,7 +22,7 @@ def register(sub) -> None:
         "--scenario",
         default="ideal",
         help="ideal | realistic | realistic-PART | comma list of "
-        f"{', '.join(PARTS)} (default: ideal)",
+        f"{', '.join(SCENARIO_PARTS)} (default: ideal)",
     )
     p.add_argument("--plant", default="rigid", choices=("rigid", "mujoco"))
     p.add_argument("--seed", type=int, default=0, help="seed of the scenario's draws (0)")
@@ -61,6 +56,13 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from tqdm import tqdm
+
+    from ..experiments.report import ablation_table, fairness_notes, metrics_table
+    from ..experiments.reproduce import PAPER_CONTROLLERS, reproduce, seed_study, seed_table
+    from ..simulation.scenario import PARTS, from_spec
+    from ._results import write_result_set
+
     scenario = from_spec(args.scenario)
     if not (args.ramp >= 0 and args.ramp < 1.4):
         raise ParameterError("--ramp", args.ramp, "must be in [0, 1.4) s")

@@ -5,14 +5,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from tqdm import tqdm
-
-from ..experiments.report import metrics_table
-from ..experiments.run import load_experiment, run
-from ..mechanism import load_mechanism
-from ..simulation.result import metrics
-from ._results import write_result_set
-
 STEADY_AFTER = 0.3
 
 
@@ -31,6 +23,14 @@ def register(sub) -> None:
 
 
 def run_cmd(args) -> int:
+    from tqdm import tqdm
+
+    from ..experiments.report import metrics_table
+    from ..experiments.run import load_experiment, run
+    from ..mechanism import load_mechanism
+    from ..simulation.result import metrics
+    from ._results import write_result_set
+
     exp = load_experiment(args.experiment)
     model = load_mechanism(exp.model or exp.mechanism)
     T = exp.duration or exp.trajectory.duration

@@ -5,13 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from tqdm import tqdm
-
 from ..errors import ParameterError
-from ..experiments.output import ResultDir, provenance, write_json
-from ..experiments.stability import DEFAULT_R, DEFAULT_TS, stability_map, stability_table
-from ..plots.stability import stability_figure
-from ..simulation.scenario import from_spec
+from ._light import STABILITY_R as DEFAULT_R
+from ._light import STABILITY_TS as DEFAULT_TS
 
 
 def _floats(name, text):
@@ -48,6 +44,13 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from tqdm import tqdm
+
+    from ..experiments.output import ResultDir, provenance, write_json
+    from ..experiments.stability import stability_map, stability_table
+    from ..plots.stability import stability_figure
+    from ..simulation.scenario import from_spec
+
     R = _floats("--R", args.R)
     Ts = [v * 1e-3 for v in _floats("--Ts", args.Ts)]
     if any(t <= 0 for t in Ts):

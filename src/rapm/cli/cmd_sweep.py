@@ -7,14 +7,14 @@ import io
 import math
 import sys
 from pathlib import Path
-
-from tqdm import tqdm
+from typing import TYPE_CHECKING
 
 from .. import __version__
 from ..errors import ParameterError
-from ..experiments.output import ResultDir, provenance, write_json
-from ..experiments.run import load_experiment
-from ..experiments.sweep import DEFAULT_AFTER, Sweep, SweepResult, run_sweep
+from ._light import SWEEP_AFTER as DEFAULT_AFTER
+
+if TYPE_CHECKING:
+    from ..experiments.sweep import SweepResult
 
 
 def parse_grid(items: list[str]) -> dict:
@@ -173,6 +173,12 @@ def sweep_table(res: SweepResult) -> str:
 
 
 def run_cmd(args) -> int:
+    from tqdm import tqdm
+
+    from ..experiments.output import ResultDir, provenance, write_json
+    from ..experiments.run import load_experiment
+    from ..experiments.sweep import Sweep, run_sweep
+
     grid = parse_grid(args.grid)
     seeds = _int("--seeds", args.seeds, 1)
     after = _float("--after", args.after)

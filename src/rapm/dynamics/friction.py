@@ -8,6 +8,11 @@ compensate with), and the *tanh smoothing* ``tanh(dqa_i / smoothing)`` when
 ``smoothing > 0`` [rad/s]; the smooth form keeps the right-hand side of the
 equations of motion Lipschitz for fixed-step integration. ``F_c, F_v, F_s, v_s`` are
 the columns ``FC, FV, FS, VS`` of the packed parameters.
+
+The Stribeck term skips ``exp`` once ``(v / v_s)^2 >= STRIBECK_CUTOFF`` (708): there
+``exp(-r^2) < 3.3e-308`` would be a subnormal or zero, which libm computes on its slow
+underflow path, and adding ``(F_s - F_c) exp(-r^2)`` to any Coulomb level above
+1e-290 N m changes nothing, so the result is bit for bit the unclamped formula's.
 """
 
 from __future__ import annotations
@@ -18,6 +23,9 @@ import numpy as np
 
 from .._jit import inline_kernel, kernel
 from ..model.layout import FC, FS, FV, VS
+
+#: ``(v / v_s)^2`` beyond which ``exp(-(v / v_s)^2)`` (< 3.3e-308) is not evaluated.
+STRIBECK_CUTOFF = 708.0
 
 
 @inline_kernel
@@ -42,8 +50,41 @@ def friction_core(fc, fv, dfs, ivs, v, smoothing):
     g = fc
     if ivs > 0.0:
         r = v * ivs
-        g += dfs * math.exp(-r * r)
+        r2 = r * r
+        if r2 < STRIBECK_CUTOFF:  # else exp underflows (libm's slow path) to nothing
+            g += dfs * math.exp(-r2)
     return g * sg + fv * v
+
+
+@inline_kernel
+def friction_core_slope(fc, fv, dfs, ivs, v, smoothing):
+    """:func:`friction_core` and its derivative: ``(f, df/dv)`` [N m, N m s/rad].
+
+    ``f`` is bit for bit :func:`friction_core`'s. With ``smoothing = 0`` the sign's
+    derivative is taken as 0 (the jump is not differentiable).
+    """
+    if smoothing > 0.0:
+        iv = 1.0 / smoothing
+        sg = math.tanh(v * iv)
+        dsg = (1.0 - sg * sg) * iv
+    else:
+        dsg = 0.0
+        if v > 0.0:
+            sg = 1.0
+        elif v < 0.0:
+            sg = -1.0
+        else:
+            sg = 0.0
+    g = fc
+    dg = 0.0
+    if ivs > 0.0:
+        r = v * ivs
+        r2 = r * r
+        if r2 < STRIBECK_CUTOFF:
+            e = dfs * math.exp(-r2)
+            g += e
+            dg = -2.0 * r * ivs * e
+    return g * sg + fv * v, dg * sg + g * dsg + fv
 
 
 @kernel

@@ -15,6 +15,7 @@ from pathlib import Path
 from ..control.factory import make_controller
 from ..errors import MechanismFileError, ParameterError, RapmError
 from ..mechanism import Mechanism, load_mechanism
+from ..simulation.integrators import INTEGRATORS
 from ..simulation.loop import DEFAULT_MAX_TASK_ERROR, simulate
 from ..simulation.result import RunResult
 from ..simulation.rigid import DEFAULT_SUBSTEPS, RigidPlant
@@ -57,12 +58,26 @@ class Experiment:
     max_task_error: float = DEFAULT_MAX_TASK_ERROR
     model: str | None = None  # the controllers' model file, if not the mechanism itself
     engine: str = "fast"  # "fast" (compiled loop where it applies) or "python"
+    integrator: str = "rk4"  # the rigid plant's (rapm.simulation.integrators.INTEGRATORS)
 
     def __post_init__(self):
         if self.plant not in PLANTS:
             raise ParameterError("experiment.plant", self.plant, f"must be one of {PLANTS}")
         if self.engine not in ENGINES:
             raise ParameterError("experiment.engine", self.engine, f"must be one of {ENGINES}")
+        if not isinstance(self.integrator, str) or self.integrator not in INTEGRATORS:
+            raise ParameterError(
+                "experiment.integrator", self.integrator, f"must be one of {tuple(INTEGRATORS)}"
+            )
+        if self.integrator != "rk4":
+            # issue 12: build() does not pass the integrator to the plant yet (the loop
+            # engine is being rewritten, issue 9); refuse rather than run RK4 silently
+            raise ParameterError(
+                "experiment.integrator",
+                self.integrator,
+                "only 'rk4' runs through experiments for now (other integrators: "
+                "RigidPlant(mechanism, integrator=...))",
+            )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError("experiment.seed", self.seed, "must be an integer >= 0")
         st = self.sample_time
@@ -102,6 +117,7 @@ class Experiment:
             "substeps": self.substeps,
             "max_task_error": self.max_task_error,
             "engine": self.engine,
+            "integrator": self.integrator,
         }
 
 
@@ -155,6 +171,7 @@ EXPERIMENT_KEYS = (
     "substeps",
     "max_task_error",
     "engine",
+    "integrator",
 )
 
 

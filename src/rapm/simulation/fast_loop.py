@@ -220,6 +220,8 @@ def unwrap(plant, controller):
         plant = plant.plant
     if type(plant) is not RigidPlant:
         raise Unsupported(f"plant {type(plant).__name__}")
+    if plant.integrator != "rk4":  # issue 12: the compiled loop runs rk4_advance only
+        raise Unsupported(f"integrator {plant.integrator}")
     limit = None
     delay = 0
     ctl = controller

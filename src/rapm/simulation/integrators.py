@@ -1,4 +1,8 @@
-"""Fixed-step Runge-Kutta 4 integration of the rigid task-space model (pure kernels).
+"""Integration of the rigid task-space model (pure kernels): fixed-step RK4 (the
+default), semi-implicit Euler with the friction linearised implicitly, and
+Dormand-Prince 5(4) with step-size control. Each has a module-level kernel with the
+signature and return of :func:`rk4_advance` (:data:`INTEGRATORS`); their accuracy and
+cost on the paper run are measured in docs/performance.md.
 
 State ``x = [qe, dqe]`` (4,) [m, m/s]. The right-hand side is
 :func:`rapm.dynamics.task.forward_dynamics_k`; the actuator torques are held constant
@@ -10,8 +14,10 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import inline_kernel, kernel
-from ..dynamics.task import forward_dynamics_k
-from ..model.derived import chain_constants
+from ..dynamics.friction import friction_core_slope
+from ..dynamics.task import chain_task_core, forward_dynamics_k
+from ..kinematics.chain import chain_directions_k
+from ..model.derived import KDFS, KFC, KFV, KH, KIVS, KJ1, KJ2, KL1, KL2, chain_constants
 
 
 @inline_kernel
@@ -91,3 +97,254 @@ def rk4_advance(P, me, x, tau, dt, substeps, use_friction, smoothing):
     out[2] = y2
     out[3] = y3
     return out, status
+
+
+# --------------------------------------------------------------------------------------
+# Semi-implicit (linearised implicit) friction: first order, stable for any tanh slope
+# --------------------------------------------------------------------------------------
+
+
+@inline_kernel
+def semi_implicit_step_terms(K, me, q0, q1, v0, v1, tau, h, use_friction, smoothing):
+    """One step of semi-implicit Euler with the friction linearised implicitly.
+
+    With ``f(dqa)`` the active-joint friction, ``F' = diag(df_i/d dqa_i) >= 0`` and
+    ``dqa = S dqe``, the velocity update solves
+
+        (Me + h S^T F' S) d = h (S^T (tau - f(S dqe)) - Ce dqe),   dqe+ = dqe + d,
+
+    i.e. ``f`` evaluated at the *new* rates to first order (MuJoCo's treatment of joint
+    damping), then ``qe+ = qe + h dqe+``. Order 1; the friction's stiffness does not
+    limit ``h``. Returns ``(q0, q1, v0, v1, status)`` as :func:`rk4_step_terms`.
+    """
+    nan = np.nan
+    n = K.shape[0]
+    a00 = me
+    a01 = 0.0
+    a10 = 0.0
+    a11 = me
+    c00 = 0.0
+    c01 = 0.0
+    c10 = 0.0
+    c11 = 0.0
+    r0 = 0.0
+    r1 = 0.0
+    w00 = 0.0
+    w01 = 0.0
+    w11 = 0.0
+    for i in range(n):
+        ok, ca, sa, cp, sp, sd, cd = chain_directions_k(K, i, q0, q1)
+        if not ok:
+            return nan, nan, nan, nan, i
+        g00, g01, w_a, _, e00, e01, e10, e11, f00, f01, f10, f11 = chain_task_core(
+            K[i, KL1], K[i, KL2], K[i, KJ1], K[i, KJ2], K[i, KH], ca, sa, cp, sp, sd, cd, v0, v1
+        )
+        a00 += e00
+        a01 += e01
+        a10 += e10
+        a11 += e11
+        c00 += f00
+        c01 += f01
+        c10 += f10
+        c11 += f11
+        u = tau[i]
+        if use_friction:
+            fr, fs = friction_core_slope(
+                K[i, KFC], K[i, KFV], K[i, KDFS], K[i, KIVS], w_a, smoothing
+            )
+            u = u - fr
+            w00 += g00 * fs * g00
+            w01 += g00 * fs * g01
+            w11 += g01 * fs * g01
+        r0 += g00 * u
+        r1 += g01 * u
+    b0 = h * (r0 - (c00 * v0 + c01 * v1))
+    b1 = h * (r1 - (c10 * v0 + c11 * v1))
+    m00 = a00 + h * w00
+    m01 = a01 + h * w01
+    m10 = a10 + h * w01
+    m11 = a11 + h * w11
+    idet = 1.0 / (m00 * m11 - m01 * m10)
+    v0n = v0 + (m11 * b0 - m01 * b1) * idet
+    v1n = v1 + (m00 * b1 - m10 * b0) * idet
+    return q0 + h * v0n, q1 + h * v1n, v0n, v1n, -1
+
+
+@kernel
+def semi_implicit_advance(P, me, x, tau, dt, substeps, use_friction, smoothing):
+    """``substeps`` steps of :func:`semi_implicit_step_terms` of ``dt / substeps`` each;
+    same arguments and return as :func:`rk4_advance`."""
+    h = dt / substeps
+    K = chain_constants(P)
+    y0 = x[0]
+    y1 = x[1]
+    y2 = x[2]
+    y3 = x[3]
+    status = -1
+    for _ in range(substeps):
+        y0, y1, y2, y3, status = semi_implicit_step_terms(
+            K, me, y0, y1, y2, y3, tau, h, use_friction, smoothing
+        )
+        if status >= 0:
+            break
+    out = np.empty(4)
+    out[0] = y0
+    out[1] = y1
+    out[2] = y2
+    out[3] = y3
+    return out, status
+
+
+# --------------------------------------------------------------------------------------
+# Embedded explicit Runge-Kutta pairs with error control inside each sample
+# --------------------------------------------------------------------------------------
+
+#: Error tolerances [m] of :func:`dopri5_advance` and :func:`bs3_advance` on the position;
+#: the velocity error is weighted by the sample time (``|e_v| dt``). Chosen by the
+#: accuracy-cost measurement of docs/performance.md (the accuracy contract:
+#: tests/test_integrators.py).
+DOPRI5_TOL = 1e-10
+BS3_TOL = 1e-9
+
+#: Step budget of one call before it gives up (state NaN).
+ERK_MAX_STEPS = 100000
+
+#: Dormand & Prince (1980) 5(4), FSAL: rows of A (the last row is b, the 5th-order
+#: weights), and E = b - b_hat (the embedded 4th-order weights' difference).
+DP5_A = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [1 / 5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [3 / 40, 9 / 40, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0, 0.0, 0.0],
+        [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0, 0.0],
+        [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0, 0.0],
+        [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0],
+    ]
+)
+DP5_E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
+
+#: Bogacki & Shampine (1989) 3(2), FSAL (the pair of MATLAB's ode23).
+BS3_A = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0],
+        [1 / 2, 0.0, 0.0, 0.0],
+        [0.0, 3 / 4, 0.0, 0.0],
+        [2 / 9, 1 / 3, 4 / 9, 0.0],
+    ]
+)
+BS3_E = np.array([2 / 9 - 7 / 24, 1 / 3 - 1 / 4, 4 / 9 - 1 / 3, -1 / 8])
+
+
+@inline_kernel
+def _rhs(K, me, y, out, tau, use_friction, smoothing):
+    """``out = dx/dt`` at ``y`` (4,): ``(dqe, ddqe)``; returns the reach status."""
+    a0, a1, bad, _ = forward_dynamics_k(K, me, y[0], y[1], y[2], y[3], tau, use_friction, smoothing)
+    out[0] = y[2]
+    out[1] = y[3]
+    out[2] = a0
+    out[3] = a1
+    return bad
+
+
+@kernel
+def erk_advance(P, me, x, tau, dt, substeps, use_friction, smoothing, A, E, order, tol):
+    """An embedded FSAL Runge-Kutta pair (``A`` (s, s) with the last row the weights of
+    the propagated solution, ``E`` (s,) the error weights, ``order`` the lower order)
+    over ``dt`` [s] with step-size control: the first trial step ``dt / substeps``, the
+    error ``max(|e_q|, |e_v| dt) <= tol`` [m] per step, steps clipped to end on ``dt``.
+
+    Returns ``(x_next (4,), status, evaluations)`` (status as :func:`rk4_advance`;
+    state NaN with status -1 after :data:`ERK_MAX_STEPS` steps).
+    """
+    s_n = A.shape[0]
+    K = chain_constants(P)
+    k = np.empty((s_n, 4))
+    y = x.copy()
+    s = np.empty(4)
+    t = 0.0
+    h = dt / substeps
+    expo = -1.0 / (order + 1.0)
+    nev = 1
+    status = _rhs(K, me, y, k[0], tau, use_friction, smoothing)
+    if status >= 0:
+        y[:] = np.nan
+        return y, status, nev
+    steps = 0
+    while t < dt:
+        last = t + h >= dt * (1.0 - 1e-12)
+        if last:
+            h = dt - t
+        steps += 1
+        if steps > ERK_MAX_STEPS:
+            y[:] = np.nan
+            return y, -1, nev
+        bad = -1
+        for st in range(1, s_n):
+            for j in range(4):
+                acc = 0.0
+                for m in range(st):
+                    acc += A[st, m] * k[m, j]
+                s[j] = y[j] + h * acc
+            bad = _rhs(K, me, s, k[st], tau, use_friction, smoothing)
+            nev += 1
+            if bad >= 0:
+                break
+        if bad >= 0:  # a stage left the workspace: retry shorter, or give up
+            if h < dt * 1e-9:
+                y[:] = np.nan
+                return y, bad, nev
+            h *= 0.25
+            continue
+        err = 0.0
+        for j in range(4):
+            e = 0.0
+            for m in range(s_n):
+                e += E[m] * k[m, j]
+            e = abs(h * e)
+            if j >= 2:
+                e *= dt
+            e /= tol
+            if e > err:
+                err = e
+        if not err <= 1.0:  # reject (also when NaN)
+            h *= max(0.1, 0.9 * err**expo) if np.isfinite(err) else 0.1
+            continue
+        t = dt if last else t + h
+        for j in range(4):
+            y[j] = s[j]  # the last stage point is the new state (FSAL)
+            k[0, j] = k[s_n - 1, j]
+        h *= 5.0 if err == 0.0 else min(5.0, 0.9 * err**expo)
+    return y, -1, nev
+
+
+@kernel
+def dopri5_advance(P, me, x, tau, dt, substeps, use_friction, smoothing):
+    """Dormand-Prince 5(4) over ``dt`` [s] with step-size control (:func:`erk_advance`,
+    tolerance :data:`DOPRI5_TOL`); same arguments and return as :func:`rk4_advance`.
+    Steps shrink only where the friction is stiff (joint rates within a few smoothing
+    scales of zero) or the forces change fast."""
+    y, status, _ = erk_advance(
+        P, me, x, tau, dt, substeps, use_friction, smoothing, DP5_A, DP5_E, 4, DOPRI5_TOL
+    )
+    return y, status
+
+
+@kernel
+def bs3_advance(P, me, x, tau, dt, substeps, use_friction, smoothing):
+    """Bogacki-Shampine 3(2) over ``dt`` [s] with step-size control (:func:`erk_advance`,
+    tolerance :data:`BS3_TOL`); same arguments and return as :func:`rk4_advance`."""
+    y, status, _ = erk_advance(
+        P, me, x, tau, dt, substeps, use_friction, smoothing, BS3_A, BS3_E, 2, BS3_TOL
+    )
+    return y, status
+
+
+#: The plant integrators by name: kernel with the signature and return of
+#: :func:`rk4_advance`.
+INTEGRATORS = {
+    "rk4": rk4_advance,
+    "semi_implicit": semi_implicit_advance,
+    "dopri5": dopri5_advance,
+    "bs3": bs3_advance,
+}

@@ -1,0 +1,78 @@
+"""``rapm --help``, ``--version`` and argument errors load no heavy module."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+HEAVY = ("numpy", "numba", "matplotlib", "scipy", "tqdm", "mujoco", "rapm.mechanism")
+
+PROBE = """
+import json, sys
+from rapm.cli.main import main
+try:
+    code = main(sys.argv[1:])
+except SystemExit as exc:
+    code = exc.code
+heavy = [m for m in {heavy!r} if m in sys.modules]
+kernels = [m for m in sys.modules if m.startswith("rapm.") and not m.startswith("rapm.cli")
+           and m != "rapm.errors"]
+print(json.dumps({{"code": code, "heavy": heavy, "rapm": kernels}}), file=sys.stderr)
+"""
+
+
+def _probe(*argv):
+    src = os.path.join(os.path.dirname(__file__), "..", "src")
+    env = dict(os.environ, PYTHONPATH=os.path.abspath(src))
+    p = subprocess.run(
+        [sys.executable, "-c", PROBE.format(heavy=HEAVY), *argv],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
+    return json.loads(p.stderr.strip().splitlines()[-1]), p
+
+
+@pytest.mark.parametrize(
+    "argv,code",
+    [
+        (["--help"], 0),
+        (["--version"], 0),
+        (["bench", "--help"], 0),
+        (["simulate", "--help"], 0),
+        (["simulate"], 2),  # missing argument
+        (["model", "--bogus"], 2),
+        (["nosuchcommand"], 2),
+    ],
+)
+def test_no_heavy_import(argv, code):
+    out, p = _probe(*argv)
+    assert out["code"] == code, p.stderr
+    assert out["heavy"] == [], out
+    assert out["rapm"] == [], out
+
+
+def test_help_constants_are_the_librarys():
+    from rapm.cli import _light
+    from rapm.experiments.stability import DEFAULT_R, DEFAULT_TS
+    from rapm.experiments.sweep import DEFAULT_AFTER
+    from rapm.model.loading import preset_names
+    from rapm.simulation.scenario import PARTS
+
+    assert _light.SCENARIO_PARTS == PARTS
+    assert _light.STABILITY_R == DEFAULT_R
+    assert _light.STABILITY_TS == DEFAULT_TS
+    assert _light.SWEEP_AFTER == DEFAULT_AFTER
+    assert _light.preset_names() == preset_names()
+
+
+def test_lazy_package_names():
+    import rapm
+
+    assert rapm.load_mechanism("shang2009").n == 3
+    assert "Mechanism" in dir(rapm)
+    with pytest.raises(AttributeError):
+        rapm.no_such_name  # noqa: B018

@@ -1,0 +1,88 @@
+"""The plant integrators' accuracy contract on the paper run, and their kernels' shape.
+
+Reference: RK4 with 200 substeps per 2 ms sample. Measure: max over the run and the
+joints of |delta qa| [rad] of one sample advanced from the reference's states under its
+held torques (the contract), and of the whole closed-loop run with exact encoders.
+"""
+
+import numpy as np
+import pytest
+
+from rapm.errors import ParameterError
+from rapm.experiments.accuracy import (
+    CONTRACT,
+    CONTRACT_RAD,
+    closed_loop_error,
+    one_sample_errors,
+    reference,
+)
+from rapm.experiments.bench import paper_experiment
+from rapm.experiments.reproduce import PAPER_CONTROLLERS
+from rapm.experiments.run import Experiment
+from rapm.mechanism import load_mechanism
+from rapm.simulation.integrators import INTEGRATORS, rk4_advance
+from rapm.simulation.rigid import INTEGRATOR_SUBSTEPS, RigidPlant
+
+
+@pytest.fixture(scope="module", params=["apd", "coordination_pinv"])
+def refs(request):
+    kind, opts = PAPER_CONTROLLERS[request.param]
+    exp = paper_experiment(controller=kind, controller_options=dict(opts))
+    return reference(exp), reference(exp, encoders=False)
+
+
+def test_default_meets_the_contract(refs):
+    ref, _ = refs
+    plant = RigidPlant(ref.mechanism)
+    assert plant.integrator == "rk4"
+    e = one_sample_errors(ref, plant.integrator, plant.substeps)
+    assert np.max(e) <= CONTRACT_RAD
+    assert CONTRACT["rk4"][0] <= CONTRACT_RAD
+
+
+@pytest.mark.parametrize("name", sorted(INTEGRATORS))
+def test_each_integrator_states_and_meets_its_bounds(refs, name):
+    ref, ref_exact = refs
+    one, closed = CONTRACT[name]
+    sub = INTEGRATOR_SUBSTEPS[name]
+    e = one_sample_errors(ref, name, sub)
+    assert np.all(np.isfinite(e))
+    assert np.max(e) <= one
+    assert closed_loop_error(ref_exact, name, sub, encoders=False) <= closed
+
+
+def test_the_measure_can_fail(refs):
+    """A coarse RK4 (one step per sample) misses the contract: the test has teeth."""
+    ref, _ = refs
+    assert np.max(one_sample_errors(ref, "rk4", 1)) > CONTRACT_RAD
+
+
+@pytest.mark.parametrize("name", sorted(INTEGRATORS))
+def test_kernels_share_rk4s_signature_and_converge(name):
+    """Same arguments and return as rk4_advance; without friction every integrator
+    agrees with a fine RK4 to its order (smooth dynamics, one 2 ms sample)."""
+    m = load_mechanism("shang2009")
+    x = np.concatenate([m.home + [0.01, -0.005], [0.05, 0.03]])
+    tau = np.array([0.3, -0.2, 0.1])
+    ref, st = rk4_advance(m.P, m.me, x, tau, 0.002, 100, False, 1e-3)
+    y, st2 = INTEGRATORS[name](m.P, m.me, x, tau, 0.002, INTEGRATOR_SUBSTEPS[name], False, 1e-3)
+    assert y.shape == (4,) and st == -1 and st2 == -1
+    tol = 1e-6 if name == "semi_implicit" else 1e-10
+    assert np.max(np.abs(y - ref)) < tol
+    # out of reach: status names a chain, as rk4_advance
+    far = np.concatenate([m.home + [5.0, 5.0], [0.0, 0.0]])
+    _, bad = INTEGRATORS[name](m.P, m.me, far, tau, 0.002, 1, True, 1e-3)
+    assert bad >= 0
+
+
+def test_plant_attributes_and_bad_names():
+    m = load_mechanism("shang2009")
+    p = RigidPlant(m, integrator="bs3")
+    assert (p.integrator, p.substeps, p.friction, p.smoothing) == ("bs3", 1, True, 1e-3)
+    assert p.kernel is INTEGRATORS["bs3"]
+    assert RigidPlant(m).substeps == 10
+    with pytest.raises(ParameterError, match="integrator"):
+        RigidPlant(m, integrator="euler")
+    with pytest.raises(ParameterError, match="experiment.integrator"):
+        Experiment(integrator="euler")
+    assert Experiment().settings()["integrator"] == "rk4"
