@@ -76,3 +76,24 @@ def test_lazy_package_names():
     assert "Mechanism" in dir(rapm)
     with pytest.raises(AttributeError):
         rapm.no_such_name  # noqa: B018
+
+
+def test_cold_cache_is_announced(tmp_path, monkeypatch, capsys):
+    from rapm import _cache
+    from rapm.cli.main import main
+
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.delenv("RAPM_DISABLE_JIT", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert _cache.cache_is_cold()
+    assert main(["model", "--dump", "shang2009"]) == 0
+    assert "compiling numeric kernels (first run only" in capsys.readouterr().err
+    folder = tmp_path / "rapm" / "numba" / _cache._source_digest() / "sub"
+    folder.mkdir(parents=True)
+    (folder / "k.nbi").write_bytes(b"")
+    assert not _cache.cache_is_cold()
+    assert main(["model", "--dump", "shang2009"]) == 0
+    assert "compiling" not in capsys.readouterr().err
+    monkeypatch.setenv("RAPM_DISABLE_JIT", "1")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "empty"))
+    assert not _cache.cache_is_cold()  # nothing compiles on the interpreted path

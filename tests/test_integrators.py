@@ -62,7 +62,7 @@ def test_kernels_share_rk4s_signature_and_converge(name):
     """Same arguments and return as rk4_advance; without friction every integrator
     agrees with a fine RK4 to its order (smooth dynamics, one 2 ms sample)."""
     m = load_mechanism("shang2009")
-    x = np.concatenate([m.home + [0.01, -0.005], [0.05, 0.03]])
+    x = np.array([m.home[0] + 0.01, m.home[1] - 0.005, 0.05, 0.03])
     tau = np.array([0.3, -0.2, 0.1])
     ref, st = rk4_advance(m.P, m.me, x, tau, 0.002, 100, False, 1e-3)
     y, st2 = INTEGRATORS[name](m.P, m.me, x, tau, 0.002, INTEGRATOR_SUBSTEPS[name], False, 1e-3)
@@ -70,7 +70,7 @@ def test_kernels_share_rk4s_signature_and_converge(name):
     tol = 1e-6 if name == "semi_implicit" else 1e-10
     assert np.max(np.abs(y - ref)) < tol
     # out of reach: status names a chain, as rk4_advance
-    far = np.concatenate([m.home + [5.0, 5.0], [0.0, 0.0]])
+    far = np.array([m.home[0] + 5.0, m.home[1] + 5.0, 0.0, 0.0])
     _, bad = INTEGRATORS[name](m.P, m.me, far, tau, 0.002, 1, True, 1e-3)
     assert bad >= 0
 
@@ -83,6 +83,6 @@ def test_plant_attributes_and_bad_names():
     assert RigidPlant(m).substeps == 10
     with pytest.raises(ParameterError, match="integrator"):
         RigidPlant(m, integrator="euler")
-    with pytest.raises(ParameterError, match="experiment.integrator"):
+    with pytest.raises(ParameterError, match=r"experiment\.integrator"):
         Experiment(integrator="euler")
     assert Experiment().settings()["integrator"] == "rk4"

@@ -17,27 +17,12 @@ digest of every rapm source file: any change to the package starts a fresh cache
 
 from __future__ import annotations
 
-import hashlib
 import os
 import sys
-from pathlib import Path
+
+from ._cache import _source_digest, cache_dir  # noqa: F401  (re-exported)
 
 JIT_ENABLED = os.environ.get("RAPM_DISABLE_JIT", "").strip() in ("", "0", "false", "False")
-
-
-def _source_digest() -> str:
-    h = hashlib.sha256()
-    root = Path(__file__).resolve().parent
-    for p in sorted(root.rglob("*.py")):
-        h.update(str(p.relative_to(root)).encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:16]
-
-
-def cache_dir() -> str:
-    """Where compiled kernels are cached (see the module docstring)."""
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "rapm", "numba", _source_digest())
 
 
 if JIT_ENABLED:

@@ -42,9 +42,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Printed on stderr before a command runs with an empty kernel cache (measured cold
+#: start of a paper run on the benchmark machine: BENCHMARKS.md, "Start-up").
+COMPILE_NOTICE = "rapm: compiling numeric kernels (first run only, ~{} s; cached afterwards)"
+COLD_START_S = "20-60"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from .._cache import cache_is_cold
+
+    if cache_is_cold():
+        print(COMPILE_NOTICE.format(COLD_START_S), file=sys.stderr, flush=True)
     try:
         return int(args.func(args) or 0)
     except RapmError as exc:
