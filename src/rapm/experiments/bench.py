@@ -43,15 +43,20 @@ from .run import Experiment, build, run
 #: benchmarked figure, is the rigid plant's DEFAULT_SUBSTEPS = 10).
 COARSE_SUBSTEPS = 2
 
-#: Targets of issue #6: key -> (comparison, value).
+#: Targets of issue #6 (and #12 for the MuJoCo ratio): key -> (comparison, value).
 TARGETS = {
     "controller_step_us": ("<=", 10.0),
     "model_eval_us": ("<=", 5.0),
     "paper_run_ms": ("<=", 20.0),
     "batch_runs_per_s": (">=", 500.0),
-    "speedup_vs_mujoco": (">=", 40.0),
+    "mujoco_ratio_matched_accuracy": (">=", 8.0),
     "batch_peak_memory_mb": ("<=", 1024.0),
 }
+
+#: Steps per 2 ms sample scanned for the MuJoCo comparison (RK4 and implicitfast), and
+#: rapm's RK4 substeps scanned for its cheapest setting meeting the contract.
+MUJOCO_SCAN = {"RK4": (5, 6, 8, 10), "implicitfast": (10, 100)}
+RAPM_SCAN = (5, 6, 8, 10)
 
 
 def paper_experiment(seed: int = 0, **changes) -> Experiment:
@@ -344,6 +349,98 @@ def mujoco_run(quick: bool) -> dict:
     return {"mujoco_run_ms": t * 1e3 * scale, "mujoco_note": note}
 
 
+def _thread_time(fn, repeats: int) -> tuple[float, float]:
+    """Median over ``repeats`` of ``(thread CPU time, wall time)`` [s] of ``fn()`` (one
+    warm-up call first). Thread CPU time is what a shared machine distorts least."""
+    fn()
+    cpu, wall = [], []
+    for _ in range(repeats):
+        c0, w0 = time.thread_time(), time.perf_counter()
+        fn()
+        cpu.append(time.thread_time() - c0)
+        wall.append(time.perf_counter() - w0)
+    return statistics.median(cpu), statistics.median(wall)
+
+
+def mujoco_comparison(quick: bool, log=None) -> dict:
+    """rapm single thread against a plain MuJoCo loop single thread
+    (:mod:`rapm.mujoco.plain_loop`: exported MJCF, the controller from Python every 2 ms,
+    ``mj_step(m, d, nstep)``, rapm's friction law per MuJoCo force evaluation through a
+    compiled ``mjcb_passive``), on the paper run, coordination "pinv", realistic, seed 0:
+
+    (a) at the same integrator and step: RK4 at 0.2 ms in both;
+    (b) each at its cheapest scanned setting meeting the accuracy contract: one-sample
+        max |delta qa| <= 1e-6 rad against the same converged reference (RK4 x 200,
+        :mod:`rapm.experiments.accuracy`), with the same friction law.
+
+    Times are per run of the closed loop (rapm: ``run(exp)``, fast engine, setup
+    included; MuJoCo: the loop, its setup not counted), median thread CPU time (and
+    wall time) over repeats; the ratios use CPU time, one thread each.
+    """
+    log = log or (lambda s: None)
+    try:
+        from ..mujoco import plain_loop
+        from ..mujoco.mjcf import require_mujoco
+
+        require_mujoco()
+    except Exception as exc:  # not installed: say so, never fake it
+        return {"mujoco_comparison": {"note": f"unavailable: {exc}"}}
+    from .accuracy import CONTRACT_RAD, one_sample_errors, reference
+
+    exp = paper_experiment()
+    ref = reference(exp)
+    reps = 1 if quick else 5
+    Ts = exp.sample_time
+    model = load_mechanism(exp.mechanism)
+    rapm_rows, mj_rows = {}, {}
+    for sub in (10,) if quick else RAPM_SCAN:
+        e = float(np.max(one_sample_errors(ref, "rk4", sub)))
+        ex = paper_experiment(substeps=sub)
+        cpu, wall = _thread_time(lambda ex=ex: run(ex, model), reps)
+        rapm_rows[f"rk4/{sub}"] = {"one_sample_rad": e, "cpu_ms": cpu * 1e3, "wall_ms": wall * 1e3}
+        log(f"  rapm rk4/{sub}: {e:.2e} rad, {cpu * 1e3:.2f} ms")
+    scan = {"RK4": (10,)} if quick else MUJOCO_SCAN
+    for integ, steps in scan.items():
+        for n in steps:
+            h = Ts / n
+            plant = plain_loop.make_plant(ref.mechanism, h, integ)
+            e = float(np.max(plain_loop.one_sample_errors(ref, h, integ, plant)))
+            row = {"one_sample_rad": e, "timestep_s": h}
+            cpu, wall = _thread_time(
+                lambda h=h, integ=integ, plant=plant: plain_loop.closed_loop(exp, h, integ, plant),
+                reps,
+            )
+            row.update(cpu_ms=cpu * 1e3, wall_ms=wall * 1e3)
+            mj_rows[f"{integ}/{n}"] = row
+            log(f"  mujoco {integ}/{n}: {e:.2e} rad, {cpu * 1e3:.1f} ms")
+
+    def cheapest(rows):
+        ok = {k: r for k, r in rows.items() if r["one_sample_rad"] <= CONTRACT_RAD}
+        return min(ok, key=lambda k: ok[k]["cpu_ms"]) if ok else None
+
+    a_r, a_m = rapm_rows["rk4/10"], mj_rows["RK4/10"]
+    out = {
+        "rapm": rapm_rows,
+        "mujoco": mj_rows,
+        "contract_rad": CONTRACT_RAD,
+        "same_integrator": {"rapm": "rk4/10", "mujoco": "RK4/10"},
+        "ratio_same_integrator": a_m["cpu_ms"] / a_r["cpu_ms"],
+        "ratio_same_integrator_wall": a_m["wall_ms"] / a_r["wall_ms"],
+    }
+    br, bm = cheapest(rapm_rows), cheapest(mj_rows)
+    out["matched_accuracy"] = {"rapm": br, "mujoco": bm}
+    if br and bm:
+        out["ratio_matched_accuracy"] = mj_rows[bm]["cpu_ms"] / rapm_rows[br]["cpu_ms"]
+        out["ratio_matched_accuracy_wall"] = mj_rows[bm]["wall_ms"] / rapm_rows[br]["wall_ms"]
+    else:
+        out["ratio_matched_accuracy"] = None
+    return {
+        "mujoco_comparison": out,
+        "mujoco_ratio_same_integrator": out["ratio_same_integrator"],
+        "mujoco_ratio_matched_accuracy": out["ratio_matched_accuracy"],
+    }
+
+
 def single_core_peak() -> dict:
     """Measured double-precision GFLOP/s on one core: numpy matmul (OpenBLAS, one
     thread, in a child process) and a compiled scalar multiply-add loop."""
@@ -418,12 +515,10 @@ def bench(quick: bool = False, log=None) -> dict:
     summary_c, rows_c = batch(n, substeps=COARSE_SUBSTEPS, key="batch_coarse")
     res.update(summary_c)
     res["batch_coarse_error"] = integrator_error(rows, rows_c, 5 if quick else 100)
-    log("mujoco run ...")
+    log("mujoco run (MujocoPlant, Python loop) ...")
     res.update(mujoco_run(quick))
-    if res.get("mujoco_run_ms") is not None:
-        res["speedup_vs_mujoco"] = res["mujoco_run_ms"] / (1000.0 / res["batch_runs_per_s"])
-    else:
-        res["speedup_vs_mujoco"] = None
+    log("plain MuJoCo loop against rapm, single thread each ...")
+    res.update(mujoco_comparison(quick, log))
     log("single-core peak ...")
     res.update(single_core_peak())
     res["targets_met"] = check_targets(res)
@@ -440,10 +535,24 @@ def table(res: dict) -> str:
         ("paper_run_setup_ms", "  of which setup (build: draw, checks, reference)", "ms"),
         ("paper_run_loop_ms", "  of which the compiled loop", "ms"),
         ("paper_run_python_engine_ms", "the same run on the Python loop", "ms"),
-        ("batch_runs_per_s", f"batch of {res.get('batch_runs')} runs, all cores", "runs/s"),
+        (
+            "batch_runs_per_s",
+            f"batch of {res.get('batch_runs')} runs, {res.get('batch_workers')} worker threads",
+            "runs/s",
+        ),
         ("batch_cpu_ms_per_run", "CPU time per batch run (all threads)", "ms"),
-        ("mujoco_run_ms", "the same run on the MuJoCo plant", "ms"),
-        ("speedup_vs_mujoco", "mujoco_run_ms / (1000 / batch_runs_per_s)", "×"),
+        ("mujoco_run_ms", "the same run on MujocoPlant (Python loop, Python per step)", "ms"),
+        (
+            "mujoco_ratio_same_integrator",
+            "plain MuJoCo loop / rapm, RK4 at 0.2 ms both, 1 thread each (CPU time)",
+            "×",
+        ),
+        (
+            "mujoco_ratio_matched_accuracy",
+            "plain MuJoCo loop / rapm, each at its cheapest setting with one-sample "
+            "max |Δqa| ≤ 1e-6 rad, 1 thread each",
+            "×",
+        ),
         ("batch_peak_memory_mb", "peak RSS of the process after the batch", "MB"),
         (
             "batch_coarse_runs_per_s",
