@@ -18,15 +18,21 @@ import json
 import statistics
 import sys
 import time
-from dataclasses import replace
-
 import numba
 import numpy as np
 
 from rapm.experiments.accuracy import closed_loop_error, one_sample_errors, reference
 from rapm.experiments.bench import paper_experiment
 from rapm.experiments.reproduce import PAPER_CONTROLLERS
-from rapm.simulation.integrators import BS3_A, BS3_E, DP5_A, DP5_E, INTEGRATORS, erk_advance
+from rapm.simulation.integrators import (
+    BS3_A,
+    BS3_E,
+    DP5_A,
+    DP5_E,
+    INTEGRATORS,
+    bs3_advance_tol,
+    erk_advance,
+)
 
 
 @numba.njit(nogil=True)
@@ -46,6 +52,15 @@ def _replay_tol(P, me, X, TAU, dt, substeps, sm, A, E, order, tol):
     nev = 0
     for k in range(X.shape[0] - 1):
         y, st, ne = erk_advance(P, me, X[k], TAU[k], dt, substeps, True, sm, A, E, order, tol)
+        nev += ne
+    return nev
+
+
+@numba.njit(nogil=True)
+def _replay_bs3(P, me, X, TAU, dt, substeps, sm, A, E, order, tol):
+    nev = 0
+    for k in range(X.shape[0] - 1):
+        y, st, ne = bs3_advance_tol(P, me, X[k], TAU[k], dt, substeps, True, sm, tol)
         nev += ne
     return nev
 
@@ -113,16 +128,15 @@ def main(argv=None):
                 )
                 row["evaluations"] = (4 if integ == "rk4" else 1) * sub * (len(X) - 1)
             else:
+                rep = _replay_bs3 if integ == "bs3" else _replay_tol  # bs3: the scalar kernel
                 row["plant_ms"] = _plant_ms(
-                    lambda: _replay_tol(P, me, X, TAU, Ts, sub, 1e-3, *tab, tol),
+                    lambda rep=rep: rep(P, me, X, TAU, Ts, sub, 1e-3, *tab, tol),
                     3 if a.quick else 7,
                 )
-                row["evaluations"] = int(_replay_tol(P, me, X, TAU, Ts, sub, 1e-3, *tab, tol))
+                row["evaluations"] = int(rep(P, me, X, TAU, Ts, sub, 1e-3, *tab, tol))
             if a.closed_loop:
                 row["closed_loop_quantized_rad"] = closed_loop_error(ref, integ, sub, True, kern)
-                row["closed_loop_exact_rad"] = closed_loop_error(
-                    ref_exact, integ, sub, False, kern
-                )
+                row["closed_loop_exact_rad"] = closed_loop_error(ref_exact, integ, sub, False, kern)
             rows.append(row)
             print(
                 f"{name:18s} {integ:13s} sub {sub:5d} tol {tol!s:7s} "

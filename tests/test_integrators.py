@@ -86,3 +86,18 @@ def test_plant_attributes_and_bad_names():
     with pytest.raises(ParameterError, match=r"experiment\.integrator"):
         Experiment(integrator="euler")
     assert Experiment().settings()["integrator"] == "rk4"
+
+
+def test_bs3_scalar_kernel_is_the_generic_pair(refs):
+    """bs3_advance_tol (scalars) and erk_advance with the BS3 tableau: same numbers."""
+    from rapm.simulation.integrators import BS3_A, BS3_E, bs3_advance_tol, erk_advance
+
+    ref, _ = refs
+    P, me = ref.mechanism.P, ref.mechanism.me
+    for k in range(0, len(ref.x) - 1, 7):
+        for tol in (1e-7, 1e-9):
+            a, sa, na = bs3_advance_tol(P, me, ref.x[k], ref.tau[k], 0.002, 1, True, 1e-3, tol)
+            b, sb, nb = erk_advance(
+                P, me, ref.x[k], ref.tau[k], 0.002, 1, True, 1e-3, BS3_A, BS3_E, 2, tol
+            )
+            assert np.array_equal(a, b) and sa == sb and na == nb

@@ -331,12 +331,102 @@ def dopri5_advance(P, me, x, tau, dt, substeps, use_friction, smoothing):
 
 
 @kernel
+def bs3_advance_tol(P, me, x, tau, dt, substeps, use_friction, smoothing, tol):
+    """:func:`erk_advance` with the Bogacki-Shampine pair written out on scalars (no
+    arrays but the result; the same operations in the same order, so the same numbers):
+    ``(x_next (4,), status, evaluations)``."""
+    K = chain_constants(P)
+    y0 = x[0]
+    y1 = x[1]
+    y2 = x[2]
+    y3 = x[3]
+    out = np.empty(4)
+    # k1 = f(y): (y2, y3, a0, a1)
+    p0, p1, bad, _ = forward_dynamics_k(K, me, y0, y1, y2, y3, tau, use_friction, smoothing)
+    nev = 1
+    if bad >= 0:
+        out[:] = np.nan
+        return out, bad, nev
+    k10, k11, k12, k13 = y2, y3, p0, p1
+    t = 0.0
+    h = dt / substeps
+    steps = 0
+    a21 = BS3_A[1, 0]
+    a32 = BS3_A[2, 1]
+    a41 = BS3_A[3, 0]
+    a42 = BS3_A[3, 1]
+    a43 = BS3_A[3, 2]
+    e1 = BS3_E[0]
+    e2 = BS3_E[1]
+    e3 = BS3_E[2]
+    e4 = BS3_E[3]
+    while t < dt:
+        last = t + h >= dt * (1.0 - 1e-12)
+        if last:
+            h = dt - t
+        steps += 1
+        if steps > ERK_MAX_STEPS:
+            out[:] = np.nan
+            return out, -1, nev
+        s0 = y0 + h * (a21 * k10)
+        s1 = y1 + h * (a21 * k11)
+        s2 = y2 + h * (a21 * k12)
+        s3 = y3 + h * (a21 * k13)
+        p0, p1, bad, _ = forward_dynamics_k(K, me, s0, s1, s2, s3, tau, use_friction, smoothing)
+        nev += 1
+        k20, k21, k22, k23 = s2, s3, p0, p1
+        if bad < 0:
+            s0 = y0 + h * (a32 * k20)
+            s1 = y1 + h * (a32 * k21)
+            s2 = y2 + h * (a32 * k22)
+            s3 = y3 + h * (a32 * k23)
+            p0, p1, bad, _ = forward_dynamics_k(K, me, s0, s1, s2, s3, tau, use_friction, smoothing)
+            nev += 1
+        k30, k31, k32, k33 = s2, s3, p0, p1
+        if bad < 0:
+            s0 = y0 + h * ((a41 * k10 + a42 * k20) + a43 * k30)
+            s1 = y1 + h * ((a41 * k11 + a42 * k21) + a43 * k31)
+            s2 = y2 + h * ((a41 * k12 + a42 * k22) + a43 * k32)
+            s3 = y3 + h * ((a41 * k13 + a42 * k23) + a43 * k33)
+            p0, p1, bad, _ = forward_dynamics_k(K, me, s0, s1, s2, s3, tau, use_friction, smoothing)
+            nev += 1
+        if bad >= 0:  # a stage left the workspace: retry shorter, or give up
+            if h < dt * 1e-9:
+                out[:] = np.nan
+                return out, bad, nev
+            h *= 0.25
+            continue
+        k40, k41, k42, k43 = s2, s3, p0, p1
+        err = 0.0
+        e = abs(h * (((e1 * k10 + e2 * k20) + e3 * k30) + e4 * k40)) / tol
+        err = max(err, e)
+        e = abs(h * (((e1 * k11 + e2 * k21) + e3 * k31) + e4 * k41)) / tol
+        err = max(err, e)
+        e = abs(h * (((e1 * k12 + e2 * k22) + e3 * k32) + e4 * k42)) * dt / tol
+        err = max(err, e)
+        e = abs(h * (((e1 * k13 + e2 * k23) + e3 * k33) + e4 * k43)) * dt / tol
+        err = max(err, e)
+        if not err <= 1.0:  # reject (also when NaN)
+            h *= max(0.1, 0.9 * err ** (-1.0 / 3.0)) if np.isfinite(err) else 0.1
+            continue
+        t = dt if last else t + h
+        y0, y1, y2, y3 = s0, s1, s2, s3
+        k10, k11, k12, k13 = k40, k41, k42, k43
+        h *= 5.0 if err == 0.0 else min(5.0, 0.9 * err ** (-1.0 / 3.0))
+    out[0] = y0
+    out[1] = y1
+    out[2] = y2
+    out[3] = y3
+    return out, -1, nev
+
+
+@kernel
 def bs3_advance(P, me, x, tau, dt, substeps, use_friction, smoothing):
-    """Bogacki-Shampine 3(2) over ``dt`` [s] with step-size control (:func:`erk_advance`,
-    tolerance :data:`BS3_TOL`); same arguments and return as :func:`rk4_advance`."""
-    y, status, _ = erk_advance(
-        P, me, x, tau, dt, substeps, use_friction, smoothing, BS3_A, BS3_E, 2, BS3_TOL
-    )
+    """Bogacki-Shampine 3(2) over ``dt`` [s] with step-size control (tolerance
+    :data:`BS3_TOL`; :func:`bs3_advance_tol`); same arguments and return as
+    :func:`rk4_advance`. Third order, four force evaluations per step (the last one is
+    the next step's first), one step per 2 ms sample where the dynamics is smooth."""
+    y, status, _ = bs3_advance_tol(P, me, x, tau, dt, substeps, use_friction, smoothing, BS3_TOL)
     return y, status
 
 
