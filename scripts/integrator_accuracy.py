@@ -7,7 +7,7 @@ the reference (RK4, 200 substeps per sample), then for each integrator setting t
 one-sample error (max |dqa| over the run, the contract's measure), the closed-loop error
 with the scenario's 17-bit encoders and with exact encoders, and the cost: the plant's
 time for the 700 samples of the run (its kernel called in a compiled loop along the
-reference states, single thread, median of repeats) and its forward-dynamics
+reference states, single thread, median thread CPU time of repeats) and its forward-dynamics
 evaluations per run.
 """
 
@@ -66,12 +66,13 @@ def _replay_bs3(P, me, X, TAU, dt, substeps, sm, A, E, order, tol):
 
 
 def _plant_ms(call, repeats):
+    """Median thread CPU time [ms] of ``call()`` (a shared machine distorts it least)."""
     call()
     ts = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         call()
-        ts.append(time.perf_counter() - t0)
+        ts.append(time.thread_time() - t0)
     return statistics.median(ts) * 1e3
 
 

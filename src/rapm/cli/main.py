@@ -44,8 +44,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 #: Printed on stderr before a command runs with an empty kernel cache (measured cold
 #: start of a paper run on the benchmark machine: BENCHMARKS.md, "Start-up").
-COMPILE_NOTICE = "rapm: compiling numeric kernels (first run only, ~{} s; cached afterwards)"
-COLD_START_S = "20-60"
+COMPILE_NOTICE = (
+    "rapm: compiling numeric kernels (first run only, ~{} s of CPU, longer on a busy machine; "
+    "cached afterwards)"
+)
+COLD_START_S = "25"
 
 
 def main(argv: list[str] | None = None) -> int:
