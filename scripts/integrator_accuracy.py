@@ -14,10 +14,12 @@ evaluations per run.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import statistics
 import sys
 import time
+
 import numba
 import numpy as np
 
@@ -39,7 +41,7 @@ from rapm.simulation.integrators import (
 def _replay(fn, P, me, X, TAU, dt, substeps, sm):
     s = 0.0
     for k in range(X.shape[0] - 1):
-        y, st = fn(P, me, X[k], TAU[k], dt, substeps, True, sm)
+        y, _st = fn(P, me, X[k], TAU[k], dt, substeps, True, sm)
         s += y[0]
     return s
 
@@ -51,7 +53,7 @@ TABLEAUX = {"dopri5": (DP5_A, DP5_E, 4), "bs3": (BS3_A, BS3_E, 2)}
 def _replay_tol(P, me, X, TAU, dt, substeps, sm, A, E, order, tol):
     nev = 0
     for k in range(X.shape[0] - 1):
-        y, st, ne = erk_advance(P, me, X[k], TAU[k], dt, substeps, True, sm, A, E, order, tol)
+        _y, _st, ne = erk_advance(P, me, X[k], TAU[k], dt, substeps, True, sm, A, E, order, tol)
         nev += ne
     return nev
 
@@ -60,7 +62,7 @@ def _replay_tol(P, me, X, TAU, dt, substeps, sm, A, E, order, tol):
 def _replay_bs3(P, me, X, TAU, dt, substeps, sm, A, E, order, tol):
     nev = 0
     for k in range(X.shape[0] - 1):
-        y, st, ne = bs3_advance_tol(P, me, X[k], TAU[k], dt, substeps, True, sm, tol)
+        _y, _st, ne = bs3_advance_tol(P, me, X[k], TAU[k], dt, substeps, True, sm, tol)
         nev += ne
     return nev
 
@@ -125,13 +127,14 @@ def main(argv=None):
             if tol is None:
                 fn = INTEGRATORS[integ]
                 row["plant_ms"] = _plant_ms(
-                    lambda: _replay(fn, P, me, X, TAU, Ts, sub, 1e-3), 3 if a.quick else 7
+                    functools.partial(_replay, fn, P, me, X, TAU, Ts, sub, 1e-3),
+                    3 if a.quick else 7,
                 )
                 row["evaluations"] = (4 if integ == "rk4" else 1) * sub * (len(X) - 1)
             else:
                 rep = _replay_bs3 if integ == "bs3" else _replay_tol  # bs3: the scalar kernel
                 row["plant_ms"] = _plant_ms(
-                    lambda rep=rep: rep(P, me, X, TAU, Ts, sub, 1e-3, *tab, tol),
+                    functools.partial(rep, P, me, X, TAU, Ts, sub, 1e-3, *tab, tol),
                     3 if a.quick else 7,
                 )
                 row["evaluations"] = int(rep(P, me, X, TAU, Ts, sub, 1e-3, *tab, tol))
