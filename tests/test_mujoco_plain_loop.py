@@ -6,11 +6,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-pytest.importorskip("mujoco")
-
+from rapm import _jit
 from rapm.experiments.accuracy import one_sample_errors, reference
 from rapm.experiments.bench import paper_experiment
 from rapm.mujoco import plain_loop
+
+pytest.importorskip("mujoco")
+pytestmark = pytest.mark.skipif(not _jit.JIT_ENABLED, reason="the callback is compiled")
 
 
 @pytest.fixture(scope="module")

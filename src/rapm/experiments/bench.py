@@ -32,7 +32,7 @@ from ..control.step import controller_step
 from ..dynamics.task import task_model
 from ..mechanism import load_mechanism
 from ..simulation.fast_loop import simulate_fast
-from ..simulation.integrators import rk4_advance
+from ..simulation.integrators import BS3_TOL, bs3_advance_tol, rk4_advance
 from ..simulation.scenario import REALISTIC
 from .batch import run_batch, seeded
 from .output import provenance
@@ -159,6 +159,27 @@ def _time_model(P, me, qe, dqe, reps):
         Me, _c, _s, _d, _qa, _p, _dq, _b, _g = task_model(P, me, qe, dqe)
         s += Me[0, 0]
     return s
+
+
+@kernel
+def _replay_rk4(P, me, X, TAU, dt, substeps):
+    """The plant's RK4 over a recorded run: one sample from each state (N, 4) under its
+    held torque (N, n)."""
+    s = 0.0
+    for k in range(X.shape[0] - 1):
+        y, _st = rk4_advance(P, me, X[k], TAU[k], dt, substeps, True, 1e-3)
+        s += y[0]
+    return s
+
+
+@kernel
+def _replay_bs3(P, me, X, TAU, dt):
+    """:func:`_replay_rk4` for the ``bs3`` integrator; returns its evaluations."""
+    nev = 0
+    for k in range(X.shape[0] - 1):
+        _y, _st, ne = bs3_advance_tol(P, me, X[k], TAU[k], dt, 1, True, 1e-3, BS3_TOL)
+        nev += ne
+    return nev
 
 
 def kernel_split(exp: Experiment, repeats: int, reps: int) -> dict:
@@ -414,6 +435,21 @@ def mujoco_comparison(quick: bool, log=None) -> dict:
             mj_rows[f"{integ}/{n}"] = row
             log(f"  mujoco {integ}/{n}: {e:.2e} rad, {cpu * 1e3:.1f} ms")
 
+    # the plant kernel alone along the reference run: RK4/10 against bs3 (bs3 is not on
+    # the compiled loop yet, so it is not in the ratios)
+    X, TAU = np.ascontiguousarray(ref.x), np.ascontiguousarray(ref.tau)
+    P, me = ref.mechanism.P, ref.mechanism.me
+    plant_only = {}
+    for key, call in (
+        ("rk4/10", lambda: _replay_rk4(P, me, X, TAU, Ts, 10)),
+        ("bs3", lambda: _replay_bs3(P, me, X, TAU, Ts)),
+    ):
+        cpu, _ = _thread_time(call, 3 if quick else 7)
+        integ, sub = ("rk4", 10) if key == "rk4/10" else ("bs3", 1)
+        e = float(np.max(one_sample_errors(ref, integ, sub)))
+        plant_only[key] = {"one_sample_rad": e, "plant_cpu_ms": cpu * 1e3}
+        log(f"  rapm plant kernel {key}: {e:.2e} rad, {cpu * 1e3:.2f} ms")
+
     def cheapest(rows):
         ok = {k: r for k, r in rows.items() if r["one_sample_rad"] <= CONTRACT_RAD}
         return min(ok, key=lambda k: ok[k]["cpu_ms"]) if ok else None
@@ -422,6 +458,7 @@ def mujoco_comparison(quick: bool, log=None) -> dict:
     out = {
         "rapm": rapm_rows,
         "mujoco": mj_rows,
+        "rapm_plant_kernel_only": plant_only,
         "contract_rad": CONTRACT_RAD,
         "same_integrator": {"rapm": "rk4/10", "mujoco": "RK4/10"},
         "ratio_same_integrator": a_m["cpu_ms"] / a_r["cpu_ms"],

@@ -48,6 +48,13 @@ _CALLBACK = None
 def _compile_callback():
     """The ``mjcb_passive`` callback as a numba ``cfunc`` (compiled once per process:
     it reads its buffers at addresses fixed in the code)."""
+    from .._jit import JIT_ENABLED
+    from ..errors import RapmError
+
+    if not JIT_ENABLED:
+        raise RapmError(
+            "the plain MuJoCo loop compiles its friction callback: unset RAPM_DISABLE_JIT"
+        )
     import numba
     from numba import types
     from numba.extending import intrinsic
