@@ -226,3 +226,18 @@ def test_a_python_law_on_the_base_gets_the_observer_signals(shang):
     assert r.stable and np.all(r.tau == 0.0)
     np.testing.assert_allclose(r.qe_hat, r.qe, atol=1e-9)  # exact encoders: FK is exact
     assert r.settings == {"kind": "zero", "velocity": "backward_difference", "cutoff_hz": 100.0}
+
+
+def test_another_integrator_runs_compiled_and_equals_interpreted():
+    exp = Experiment(
+        integrator="bs3",
+        scenario=REALISTIC,
+        duration=0.2,
+        controller="coordination",
+        controller_options={"map": "pinv"},
+    )
+    a, b = _both(exp)
+    _assert_same(a, b)
+    assert a.stable and a.settings["experiment"]["integrator"] == "bs3"
+    ref = run(replace(exp, integrator="rk4", substeps=200, engine="fast"))
+    assert np.max(np.abs(a.qe - ref.qe)) < 1e-5  # the same physics, to the encoder level

@@ -40,7 +40,7 @@ from ..errors import ParameterError
 from ..mechanism import Mechanism, load_mechanism
 from ..simulation.result import RunResult, metrics
 from ..trajectories import check_trajectory
-from .run import Experiment, finish, make_plant, simulate_built
+from .run import Experiment, finish, make_plant, plant_options, simulate_built
 
 BACKENDS = ("threads", "processes")
 
@@ -100,8 +100,7 @@ class _Setup:
         nominal = self.model(exp.model or exp.mechanism)
         ctl = exp.scenario.wrap_controller(self.controller(exp, nominal))
         true = exp.scenario.true_mechanism(self.model(exp.mechanism), exp.seed)
-        options = {"substeps": exp.substeps} if exp.plant == "rigid" else {}
-        plant = exp.scenario.wrap_plant(make_plant(exp.plant, true, **options))
+        plant = exp.scenario.wrap_plant(make_plant(exp.plant, true, **plant_options(exp)))
         return finish(exp, simulate_built(exp, nominal, plant, ctl))
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 from ..control.registry import make_controller
 from ..errors import MechanismFileError, ParameterError, RapmError
 from ..mechanism import Mechanism, load_mechanism
+from ..simulation.integrators import INTEGRATORS
 from ..simulation.loop import DEFAULT_MAX_TASK_ERROR, simulate
 from ..simulation.result import RunResult
 from ..simulation.rigid import DEFAULT_SUBSTEPS, RigidPlant
@@ -57,12 +58,17 @@ class Experiment:
     max_task_error: float = DEFAULT_MAX_TASK_ERROR
     model: str | None = None  # the controllers' model file, if not the mechanism itself
     engine: str = "fast"  # "fast" (compiled loop where it applies) or "python"
+    integrator: str = "rk4"  # the rigid plant's (rapm.simulation.integrators.INTEGRATORS)
 
     def __post_init__(self):
         if self.plant not in PLANTS:
             raise ParameterError("experiment.plant", self.plant, f"must be one of {PLANTS}")
         if self.engine not in ENGINES:
             raise ParameterError("experiment.engine", self.engine, f"must be one of {ENGINES}")
+        if not isinstance(self.integrator, str) or self.integrator not in INTEGRATORS:
+            raise ParameterError(
+                "experiment.integrator", self.integrator, f"must be one of {tuple(INTEGRATORS)}"
+            )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError("experiment.seed", self.seed, "must be an integer >= 0")
         st = self.sample_time
@@ -102,7 +108,15 @@ class Experiment:
             "substeps": self.substeps,
             "max_task_error": self.max_task_error,
             "engine": self.engine,
+            "integrator": self.integrator,
         }
+
+
+def plant_options(exp: Experiment) -> dict:
+    """The plant's options of ``exp`` (the rigid plant's integrator and substeps)."""
+    if exp.plant == "rigid":
+        return {"substeps": exp.substeps, "integrator": exp.integrator}
+    return {}
 
 
 def build(exp: Experiment, model: Mechanism | None = None):
@@ -110,8 +124,7 @@ def build(exp: Experiment, model: Mechanism | None = None):
     nominal = model if model is not None else load_mechanism(exp.model or exp.mechanism)
     check_trajectory(nominal, exp.trajectory, exp.sample_time)
     true = exp.scenario.true_mechanism(load_mechanism(exp.mechanism), exp.seed)
-    options = {"substeps": exp.substeps} if exp.plant == "rigid" else {}
-    plant = exp.scenario.wrap_plant(make_plant(exp.plant, true, **options))
+    plant = exp.scenario.wrap_plant(make_plant(exp.plant, true, **plant_options(exp)))
     ctl = make_controller(
         exp.controller, nominal, exp.trajectory, exp.sample_time, **exp.controller_options
     )
@@ -156,6 +169,7 @@ EXPERIMENT_KEYS = (
     "substeps",
     "max_task_error",
     "engine",
+    "integrator",
 )
 
 

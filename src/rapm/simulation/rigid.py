@@ -1,5 +1,6 @@
 """The rigid-body plant: the task-space model of a (possibly perturbed) mechanism,
-integrated by fixed-step RK4 under zero-order-hold torques.
+integrated under zero-order-hold torques by one of the kernels of
+:mod:`.integrators` (default: fixed-step RK4, 10 substeps per sample).
 
 Besides the plant protocol it supplies compiled kernels of itself (:meth:`RigidPlant.kernels`:
 measure, advance, truth, closure on a :class:`RigidData` record that shares the plant's
@@ -13,18 +14,28 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import kernel, specialize
+from ..errors import ParameterError
 from ..kinematics.chain import inverse_kinematics
 from ..mechanism import Mechanism
 from .base import PlantFailure, PlantKernels
-from .integrators import rk4_advance
+from .integrators import INTEGRATORS
+
+#: The default integrator (a key of :data:`.integrators.INTEGRATORS`).
+DEFAULT_INTEGRATOR = "rk4"
 
 #: Default RK4 substeps per controller sample (0.2 ms at T_s = 2 ms; see the tests'
-#: convergence study).
+#: convergence study and the accuracy contract, rapm.experiments.accuracy).
 DEFAULT_SUBSTEPS = 10
 
-#: The integrators a rigid plant can use: name -> advance kernel
-#: ``(P, me, x, tau, dt, substeps, use_friction, smoothing) -> (x_next, status)``.
-INTEGRATORS = {"rk4": rk4_advance}
+#: ``substeps`` when not given, per integrator: fixed-step schemes take
+#: :data:`DEFAULT_SUBSTEPS`; the error-controlled pairs start with one trial step per
+#: sample and shorten it only where needed.
+INTEGRATOR_SUBSTEPS = {
+    "rk4": DEFAULT_SUBSTEPS,
+    "semi_implicit": DEFAULT_SUBSTEPS,
+    "dopri5": 1,
+    "bs3": 1,
+}
 
 
 class RigidData(NamedTuple):
@@ -87,7 +98,15 @@ PLANT_STATUS = {-2: "the plant state became non-finite"}
 
 
 class RigidPlant:
-    """A rigid mechanism integrated by RK4 with ``substeps`` steps per ``advance``.
+    """A rigid mechanism integrated by ``integrator`` (a name of
+    :data:`~.integrators.INTEGRATORS`: ``"rk4"``, ``"semi_implicit"``, ``"dopri5"``,
+    ``"bs3"``) with ``substeps`` steps per ``advance`` (default
+    :data:`INTEGRATOR_SUBSTEPS`; for the error-controlled ``"dopri5"`` and ``"bs3"`` the
+    first trial step is ``duration / substeps``, then the error control chooses). The
+    kernel is :attr:`kernel`, with the arguments and return of
+    :func:`~.integrators.rk4_advance`; :meth:`kernels` binds it into the compiled loop.
+    Each integrator's accuracy on the paper run is stated in
+    :data:`rapm.experiments.accuracy.CONTRACT` and checked by a test.
 
     ``mechanism`` is the *true* machine (its parameters may differ from the
     controller's model). Friction, if ``friction``, uses the tanh smoothing with
@@ -98,23 +117,26 @@ class RigidPlant:
     def __init__(
         self,
         mechanism: Mechanism,
-        substeps: int = DEFAULT_SUBSTEPS,
+        substeps: int | None = None,
         friction: bool = True,
         smoothing: float = 1e-3,
-        integrator: str = "rk4",
+        integrator: str = DEFAULT_INTEGRATOR,
     ):
+        if not isinstance(integrator, str) or integrator not in INTEGRATORS:
+            raise ParameterError("integrator", integrator, f"must be one of {tuple(INTEGRATORS)}")
+        if substeps is None:
+            substeps = INTEGRATOR_SUBSTEPS[integrator]
         if isinstance(substeps, bool) or int(substeps) != substeps or int(substeps) < 1:
             raise ValueError(f"substeps = {substeps!r}: must be an integer >= 1")
         if not smoothing >= 0:
             raise ValueError(f"smoothing = {smoothing!r}: must be >= 0 [rad/s]")
-        if integrator not in INTEGRATORS:
-            raise ValueError(f"integrator = {integrator!r}: must be one of {sorted(INTEGRATORS)}")
         self.mechanism = mechanism
+        self.integrator = integrator
+        self.kernel = INTEGRATORS[integrator]
         self.n = mechanism.n
         self.substeps = int(substeps)
         self.friction = bool(friction)
         self.smoothing = float(smoothing)
-        self.integrator = integrator
         self._x = np.concatenate([mechanism.home, np.zeros(2)])
 
     def _data(self) -> RigidData:
@@ -123,7 +145,7 @@ class RigidPlant:
 
     def kernels(self) -> PlantKernels:
         """The compiled kernels of this plant and their record (sharing its state)."""
-        advance = specialize(rigid_advance, INTEGRATE=INTEGRATORS[self.integrator])
+        advance = specialize(rigid_advance, INTEGRATE=self.kernel)
         return PlantKernels(
             rigid_measure, advance, rigid_truth, rigid_closure, self._data(), PLANT_STATUS
         )
@@ -134,7 +156,7 @@ class RigidPlant:
         self._x[2:] = np.asarray(dqe, float)
 
     def advance(self, tau, duration: float) -> None:
-        x, st = INTEGRATORS[self.integrator](
+        x, st = self.kernel(
             self.mechanism.P,
             self.mechanism.me,
             self._x,
