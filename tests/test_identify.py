@@ -186,7 +186,7 @@ def test_closed_loop_rigid_plant(tmp_path):
     rep = json.loads((tmp_path / "report.json").read_text())
     c = rep["estimates_vs_truth"]
     assert c["max_abs_error_percent"] < 3.0
-    tr = rep["tracking_paper_circle_coordination_pinv"]
+    tr = rep["tracking_coordination_pinv"]
     assert tr["identified"]["stable"] and tr["nominal"]["stable"]
     assert tr["identified"]["rms_task_error_m"] <= tr["nominal"]["rms_task_error_m"]
     m = rapm.load_mechanism(tmp_path / "identified.toml")

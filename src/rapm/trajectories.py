@@ -128,13 +128,21 @@ class Circle(Trajectory):
 @dataclass(frozen=True)
 class Line(Trajectory):
     """Straight line from ``start`` towards ``end`` at constant ``speed`` [m/s], held at
-    ``end`` once reached; ``ramp`` as for :class:`Circle`."""
+    ``end`` once reached; ``ramp`` as for :class:`Circle`.
+
+    ``stop`` [s] = 0 arrives at full speed and stops dead at ``end`` (a velocity step:
+    an error spike on any real loop); ``stop > 0`` brings the speed down smoothly
+    (the quintic ramp mirrored, zero velocity and acceleration at ``end``) over the
+    last ``stop`` s of the motion. The ramps must fit the line:
+    ``speed * (ramp + stop) / 2 <= |end - start|``.
+    """
 
     start: tuple[float, float]
     end: tuple[float, float]
     speed: float = 0.1
     duration: float = 1.0
     ramp: float = 0.0
+    stop: float = 0.0
     kind = "line"
 
     def __post_init__(self):
@@ -145,6 +153,21 @@ class Line(Trajectory):
         for f in ("speed", "duration"):
             object.__setattr__(self, f, _pos(f, getattr(self, f)))
         object.__setattr__(self, "ramp", _nonneg("ramp", self.ramp))
+        object.__setattr__(self, "stop", _nonneg("stop", self.stop))
+        L = math.dist(self.start, self.end)
+        if self.speed * (self.ramp + self.stop) / 2 > L * (1 + 1e-12):
+            raise ParameterError(
+                "stop",
+                self.stop,
+                f"with ramp {self.ramp:g} s at {self.speed:g} m/s must satisfy speed * "
+                f"(ramp + stop) / 2 <= the line's length {L:.6g} m",
+            )
+
+    @property
+    def arrival_time(self) -> float:
+        """When the motion reaches ``end`` [s]."""
+        L = math.dist(self.start, self.end)
+        return L / self.speed + 0.5 * (self.ramp + self.stop)
 
     def _evaluate(self, t):
         a = np.array(self.start)
@@ -152,6 +175,8 @@ class Line(Trajectory):
         L = float(np.linalg.norm(u))
         u = u / L
         v0 = self.speed
+        if self.stop > 0:
+            return self._evaluate_with_stop(t, a, u, L)
         if self.ramp > 0:
             s, S, ds = _smooth_ramp(t / self.ramp)
             dist = np.where(
@@ -165,6 +190,31 @@ class Line(Trajectory):
             acc = np.zeros_like(t)
         done = dist >= L
         dist = np.minimum(dist, L)
+        v = np.where(done, 0.0, v)
+        acc = np.where(done, 0.0, acc)
+        return a + dist[:, None] * u, v[:, None] * u, acc[:, None] * u
+
+    def _evaluate_with_stop(self, t, a, u, L):
+        v0, r, st = self.speed, self.ramp, self.stop
+        t_stop = self.arrival_time - st  # deceleration starts
+        # cruise (and the ramp up), as without a stop
+        if r > 0:
+            s, S, ds = _smooth_ramp(t / r)
+            dist = np.where(t > r, v0 * (t - r) + 0.5 * v0 * r, v0 * r * S)
+            v = v0 * s
+            acc = v0 * ds / r
+        else:
+            dist, v, acc = v0 * t, np.full_like(t, v0), np.zeros_like(t)
+        # the mirrored ramp down: v = v0 (1 - s(tau)), tau = (t - t_stop) / stop
+        tau = (t - t_stop) / st
+        s2, S2, ds2 = _smooth_ramp(tau)
+        d_stop = L - 0.5 * v0 * st
+        down = t > t_stop
+        dist = np.where(down, d_stop + v0 * st * (np.clip(tau, 0, 1) - S2), dist)
+        v = np.where(down, v0 * (1 - s2), v)
+        acc = np.where(down, -v0 * ds2 / st, acc)
+        done = tau >= 1
+        dist = np.where(done, L, dist)
         v = np.where(done, 0.0, v)
         acc = np.where(done, 0.0, acc)
         return a + dist[:, None] * u, v[:, None] * u, acc[:, None] * u
@@ -223,6 +273,32 @@ class FigureEight(Trajectory):
         dqe = np.column_stack([a * w * np.cos(w * t), a * w * np.cos(2 * w * t)])
         ddqe = np.column_stack([-a * w**2 * np.sin(w * t), -2 * a * w**2 * np.sin(2 * w * t)])
         return qe, dqe, ddqe
+
+
+def workspace_circle(m: Mechanism, sample_time: float = 0.002, **changes) -> Circle:
+    """The paper's experiment moved to the mechanism ``m``'s own workspace: a circle
+    about ``m.home`` with the paper's radius (0.04 m), angular rate (5 rad/s: 0.2 m/s
+    at 0.04 m) and duration, starting at the top; if it does not pass
+    :func:`check_trajectory`, the radius (and the speed with it) is halved until it
+    does (down to 5 mm). For ``shang2009`` (home = the paper's centre) it is exactly
+    :func:`paper_circle`. ``changes`` override any field (then no shrinking)."""
+    cx, cy = (float(v) for v in m.home)
+    if changes:
+        return Circle(center=(cx, cy), **changes)
+    r = 0.04
+    last = None
+    while r >= 0.005 - 1e-12:
+        c = Circle(center=(cx, cy), radius=r, speed=5.0 * r)
+        try:
+            check_trajectory(m, c, sample_time)
+            return c
+        except TrajectoryError as exc:
+            last = exc
+        r /= 2
+    raise TrajectoryError(
+        f"no circle of radius >= 5 mm about the home point {m.home.tolist()} fits "
+        f"mechanism '{m.name}': {last}"
+    )
 
 
 def paper_circle(**changes) -> Circle:

@@ -9,6 +9,10 @@ from pathlib import Path
 from ..errors import ParameterError
 from ..mechanism import Mechanism, load_mechanism
 from ..model.loading import dumps, preset_names
+from ._figargs import add_figure_args, figure_options
+
+#: The series of the torque figure, kept in torques.npz so ``rapm plot`` redraws it.
+TORQUE_SERIES = ("t", "tau", "tau_predicted", "measured", "predicted")
 
 
 def register(sub) -> None:
@@ -98,6 +102,7 @@ def register(sub) -> None:
         "'rich' (larger, faster, optimised for the inertial base parameters, see "
         "docs/identification.md; implies --cutoff 20 --deadband 0.2 unless given)",
     )
+    add_figure_args(p)
     p.set_defaults(func=run)
 
 
@@ -107,7 +112,14 @@ def _differentiator(args):
     return Differentiator(method=args.filter, cutoff_hz=args.cutoff, window_s=args.window)
 
 
-def _write_outputs(out: Path, mech: Mechanism, result, source: str) -> Mechanism:
+def _write_outputs(
+    out: Path, mech: Mechanism, result, source: str, formats=("png",), dpi=150
+) -> Mechanism:
+    import io
+
+    import numpy as np
+
+    from ..experiments.output import atomic_write_bytes
     from ..identify import IdentificationError, apply_friction
     from ..plots.identification import fig_torques
 
@@ -139,7 +151,17 @@ def _write_outputs(out: Path, mech: Mechanism, result, source: str) -> Mechanism
         f"{result.residual_rms:.4g} N m"
     )
     (out / "identified.toml").write_text(dumps(params, header=header))
-    fig_torques(result, out / "torques.png", title=f"{mech.name}: {source}")
+    title = f"{mech.name}: {source}"
+    fig_torques(result, out / "torques", title, formats, dpi)
+    buf = io.BytesIO()
+    np.savez_compressed(
+        buf,
+        **{k: np.asarray(getattr(result, k)) for k in TORQUE_SERIES},
+        residual_rms=np.float64(result.residual_rms),
+        condition_number_scaled=np.float64(result.condition_number_scaled),
+        title=np.array(title),
+    )
+    atomic_write_bytes(out / "torques.npz", buf.getvalue())
     return Mechanism(params)
 
 
@@ -161,6 +183,7 @@ def run(args) -> int:
     from ..identify import identify_log, read_log
     from ..identify.excitation import identification_settings
 
+    formats, dpi = figure_options(args)
     if args.log is not None and args.excitation != "default":
         raise ParameterError("--excitation", args.excitation, "applies to --plant only")
     settings = identification_settings(args.excitation)
@@ -190,7 +213,7 @@ def run(args) -> int:
             parallel=not args.no_parallel_filter,
             torque_timing=args.torque_timing or "sampled",
         )
-        _write_outputs(out, mech, result, str(args.log))
+        _write_outputs(out, mech, result, str(args.log), formats, dpi)
         _print_table(result)
         print(f"wrote {out / 'identified.json'}, {out / 'identified.toml'}, {out / 'torques.png'}")
         return 0
@@ -215,7 +238,7 @@ def run(args) -> int:
         torque_timing=args.torque_timing or "zoh",
     )
     src = f"{args.plant} plant, scenario {scenario.name}, seed {args.seed}"
-    _write_outputs(out, mech, exp.result, src)
+    _write_outputs(out, mech, exp.result, src, formats, dpi)
     write_log(out / "excitation_log.csv", exp.log.t, exp.log.qa, exp.log.tau)
     report = {
         "plant": args.plant,
@@ -225,7 +248,8 @@ def run(args) -> int:
         "torque_noise_Nm": args.torque_noise,
         "excitation": exp.excitation.settings(),
         "estimates_vs_truth": exp.comparison(),
-        "tracking_paper_circle_coordination_pinv": exp.tracking,
+        "tracking_trajectory": exp.tracking_trajectory,
+        "tracking_coordination_pinv": exp.tracking,
     }
     (out / "report.json").write_text(json.dumps(report, indent=2, default=float) + "\n")
     n = mech.n
@@ -241,9 +265,13 @@ def run(args) -> int:
             + ", ".join(f"{e:+.2f}" for e in ib["error_percent"])
         )
     if exp.tracking:
+        tr = exp.tracking_trajectory
+        circle = (
+            f"the circle about ({tr['center'][0]:g}, {tr['center'][1]:g}) m, r = {tr['radius']:g} m"
+        )
         for k, v in exp.tracking.items():
             print(
-                f"coordination (S+) on the paper's circle, {k} model, t >= "
+                f"coordination (S+) on {circle}, {k} model, t >= "
                 f"{v['window_start_s']:g} s: RMS task error "
                 f"{v['rms_task_error_m'] * 1e6:.2f} um, RMS joint errors "
                 + ", ".join(f"{e * 1e3:.4f}" for e in v["rms_tracking_error_rad"])

@@ -2,16 +2,12 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from tqdm import tqdm
+from ._figargs import add_figure_args, figure_options
 
-from ..errors import ParameterError
-from ..experiments.report import ablation_table, fairness_notes, metrics_table
-from ..experiments.reproduce import PAPER_CONTROLLERS, reproduce, seed_study, seed_table
-from ..simulation.scenario import PARTS, from_spec
-from ._results import write_result_set
+#: The scenario parts (rapm.simulation.scenario.PARTS), named here for a fast --help.
+PARTS = ("parameters", "friction", "quantization", "delay", "saturation", "calibration")
 
 
 def register(sub) -> None:
@@ -57,10 +53,19 @@ def register(sub) -> None:
     p.add_argument(
         "--no-ablation", action="store_true", help="skip the one-effect-at-a-time ablation"
     )
+    add_figure_args(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from ..errors import ParameterError
+    from ..experiments.report import ablation_table, fairness_notes, metrics_table
+    from ..experiments.reproduce import PAPER_CONTROLLERS, reproduce, seed_study, seed_table
+    from ..simulation.scenario import from_spec
+    from ._progress import compile_notice, progress
+    from ._results import write_result_set
+
+    formats, dpi = figure_options(args)
     scenario = from_spec(args.scenario)
     if not (args.ramp >= 0 and args.ramp < 1.4):
         raise ParameterError("--ramp", args.ramp, "must be in [0, 1.4) s")
@@ -70,14 +75,8 @@ def run(args) -> int:
         raise ParameterError("--sample-time", args.sample_time, "must be in (0, 0.1] s")
     n_runs = len(PAPER_CONTROLLERS) * (1 + (0 if args.no_ablation else len(PARTS) + 1))
     steps = round(1.4 / args.sample_time) + 1
-    with tqdm(
-        total=n_runs * steps,
-        unit="sample",
-        desc="reproduce",
-        disable=None,
-        file=sys.stderr,
-        leave=False,
-    ) as bar:
+    compile_notice()
+    with progress(n_runs * steps, "reproduce", "sample") as update:
         rep = reproduce(
             scenario,
             plant=args.plant,
@@ -85,7 +84,7 @@ def run(args) -> int:
             sample_time=args.sample_time,
             mechanism=args.mechanism,
             ablation=not args.no_ablation,
-            progress=bar.update,
+            progress=update,
             ramp=args.ramp,
             fair=args.fair,
         )
@@ -125,21 +124,14 @@ def run(args) -> int:
         ]
     study = None
     if args.seeds:
-        with tqdm(
-            total=args.seeds * len(PAPER_CONTROLLERS),
-            unit="run",
-            desc="seeds",
-            disable=None,
-            file=sys.stderr,
-            leave=False,
-        ) as bar:
+        with progress(args.seeds * len(PAPER_CONTROLLERS), "seeds", "run") as update:
             study = seed_study(
                 scenario,
                 args.seeds,
                 plant=args.plant,
                 sample_time=args.sample_time,
                 mechanism=args.mechanism,
-                progress=bar.update,
+                progress=update,
                 ramp=args.ramp,
             )
         md += ["", f"Seed study, scenario {scenario.name}:", "", seed_table(study)]
@@ -156,6 +148,8 @@ def run(args) -> int:
             "seed_study": study,
         },
         text,
+        formats,
+        dpi,
     )
     print(text)
     print(f"wrote {', '.join(files)} to {out}/")

@@ -2,16 +2,9 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from tqdm import tqdm
-
-from ..experiments.report import metrics_table
-from ..experiments.run import load_experiment, run
-from ..mechanism import load_mechanism
-from ..simulation.result import metrics
-from ._results import write_result_set
+from ._figargs import add_figure_args, figure_options
 
 STEADY_AFTER = 0.3
 
@@ -27,22 +20,25 @@ def register(sub) -> None:
     )
     p.add_argument("experiment", help="experiment TOML file (see examples/)")
     p.add_argument("--out", default="results", help="output folder (default: results)")
+    add_figure_args(p)
     p.set_defaults(func=run_cmd)
 
 
 def run_cmd(args) -> int:
+    from ..experiments.report import metrics_table
+    from ..experiments.run import load_experiment, run
+    from ..mechanism import load_mechanism
+    from ..simulation.result import metrics
+    from ._progress import compile_notice, progress
+    from ._results import write_result_set
+
+    formats, dpi = figure_options(args)
     exp = load_experiment(args.experiment)
     model = load_mechanism(exp.model or exp.mechanism)
     T = exp.duration or exp.trajectory.duration
-    with tqdm(
-        total=round(T / exp.sample_time) + 1,
-        unit="sample",
-        desc="simulate",
-        disable=None,
-        file=sys.stderr,
-        leave=False,
-    ) as bar:
-        r = run(exp, model, progress=bar.update)
+    compile_notice()
+    with progress(round(T / exp.sample_time) + 1, "simulate", "sample") as update:
+        r = run(exp, model, progress=update)
     name = r.controller
     m = metrics(r, model.P)
     ms = metrics(r, model.P, after=STEADY_AFTER)
@@ -77,6 +73,8 @@ def run_cmd(args) -> int:
         },
         {"controllers": {name: m}, "controllers_steady_state": {name: ms}},
         text,
+        formats,
+        dpi,
     )
     print(text)
     print(f"wrote {', '.join(files)} to {args.out}/")

@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from tqdm import tqdm
+from ._figargs import add_figure_args, figure_options
 
-from ..errors import ParameterError
-from ..experiments.output import ResultDir, provenance, write_json
-from ..experiments.stability import DEFAULT_R, DEFAULT_TS, stability_map, stability_table
-from ..plots.stability import stability_figure
-from ..simulation.scenario import from_spec
+#: rapm.experiments.stability's defaults, named here for a fast --help.
+DEFAULT_R = (0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 50.0)
+DEFAULT_TS = (0.00025, 0.0005, 0.001, 0.002, 0.004)
 
 
 def _floats(name, text):
+    from ..errors import ParameterError
+
     try:
         vals = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
@@ -28,8 +27,9 @@ def register(sub) -> None:
     p = sub.add_parser(
         "stability",
         help="map the coordination controller's closed-loop stability over R and T_s",
-        description="Runs the coordination controller on the paper's circle for every (R, T_s) "
-        "and each task-space map of the coordination error, and writes stability.png, "
+        description="Runs the coordination controller on the paper's circle (on another "
+        "--mechanism: the same circle about its home point, halved until it fits) for every "
+        "(R, T_s) and each task-space map of the coordination error, and writes stability.png, "
         "stability.md and stability.json into DIR.",
     )
     p.add_argument("--out", default="results", help="output folder (default: results)")
@@ -44,32 +44,52 @@ def register(sub) -> None:
     p.add_argument("--map", default="both", choices=("both", "transpose", "pinv"))
     p.add_argument("--scenario", default="ideal", help="plant scenario (ideal)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--mechanism", default="shang2009", help="preset or mechanism TOML (shang2009)")
+    add_figure_args(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from ..errors import ParameterError
+    from ..experiments.output import ResultDir, provenance, write_json
+    from ..experiments.stability import stability_map, stability_table
+    from ..mechanism import load_mechanism
+    from ..plots.stability import stability_figure
+    from ..simulation.scenario import from_spec
+    from ._progress import compile_notice, progress
+
+    formats, dpi = figure_options(args)
+    mech = load_mechanism(args.mechanism)  # a bad file fails here, in one line
     R = _floats("--R", args.R)
     Ts = [v * 1e-3 for v in _floats("--Ts", args.Ts)]
     if any(t <= 0 for t in Ts):
         raise ParameterError("--Ts", args.Ts, "sample times must be > 0")
     maps = ("transpose", "pinv") if args.map == "both" else (args.map,)
     sc = from_spec(args.scenario)
-    with tqdm(
-        total=len(R) * len(Ts) * len(maps),
-        unit="run",
-        desc="stability",
-        disable=None,
-        file=sys.stderr,
-        leave=False,
-    ) as bar:
-        sm = stability_map(R, Ts, maps, scenario=sc, seed=args.seed, progress=bar.update)
+    compile_notice()
+    with progress(len(R) * len(Ts) * len(maps), "stability", "run") as update:
+        sm = stability_map(
+            R,
+            Ts,
+            maps,
+            scenario=sc,
+            seed=args.seed,
+            mechanism=args.mechanism,
+            progress=update,
+        )
+    tr = sm.settings["trajectory"]
+    circle = (
+        "paper circle"
+        if args.mechanism == "shang2009"
+        else f"circle about ({tr['center'][0]:g}, {tr['center'][1]:g}) m, r = {tr['radius']:g} m"
+    )
     title = (
-        f"coordination controller, paper circle, P = 100, Kd = 210, scenario {sc.name}, "
-        f"seed {args.seed}"
+        f"coordination controller, {mech.name}, {circle}, P = 100, Kd = 210, "
+        f"scenario {sc.name}, seed {args.seed}"
     )
     text = f"# Stability map: {title}\n\n" + stability_table(sm)
     with ResultDir(Path(args.out)) as rd:
-        stability_figure(sm, rd.path("stability.png"), title)
+        stability_figure(sm, rd.path("stability"), title, formats, dpi)
         rd.path("stability.md").write_text(text)
         write_json(
             rd.path("stability.json"),

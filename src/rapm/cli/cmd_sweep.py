@@ -8,13 +8,12 @@ import math
 import sys
 from pathlib import Path
 
-from tqdm import tqdm
-
-from .. import __version__
 from ..errors import ParameterError
-from ..experiments.output import ResultDir, provenance, write_json
-from ..experiments.run import load_experiment
-from ..experiments.sweep import DEFAULT_AFTER, Sweep, SweepResult, run_sweep
+from ._figargs import add_figure_args, figure_options
+
+#: rapm.experiments.sweep.DEFAULT_AFTER, named here for a fast --help.
+DEFAULT_AFTER = 0.3
+EXECUTORS = ("local", "dask", "ray")
 
 
 def parse_grid(items: list[str]) -> dict:
@@ -70,8 +69,11 @@ def register(sub) -> None:
         description="Runs the experiment of FILE for every combination of the --grid values "
         "(Cartesian product; they override or extend the file's [controller] options), on "
         "each --scenario, with --seeds plant draws per cell (seeded from the file's seed), "
-        "on all cores, and writes sweep.csv, sweep.json and sweep.md (and runs.csv with "
-        "--runs) into DIR. Per cell: the fraction of stable runs and mean/std/min/max over "
+        "on all cores (or on a Dask or Ray cluster: --executor, --address), and writes "
+        "sweep.csv, sweep.json, sweep.md, runs.parquet (one row per run: settings, seed, "
+        "verdict, metrics), sweep_heatmap and sweep_distributions figures (and runs.csv "
+        "with --runs) into DIR. A deterministic scenario (ideal) runs one seed per cell. "
+        "Per cell: the fraction of stable runs and mean/std/min/max over "
         "the stable runs of the RMS tracking, coordination and task errors, the max task "
         "error, the peak torque and the control energy, after --after seconds.",
     )
@@ -99,9 +101,32 @@ def register(sub) -> None:
         metavar="T",
         help=f"metrics window start [s] (default {DEFAULT_AFTER})",
     )
-    p.add_argument("--workers", default=None, metavar="W", help="threads (default: all cores)")
+    p.add_argument(
+        "--workers",
+        default=None,
+        metavar="W",
+        help="local threads, or workers of a local Dask/Ray cluster (default: all cores)",
+    )
+    p.add_argument(
+        "--executor",
+        default="local",
+        choices=EXECUTORS,
+        help="where the runs go: local threads, Dask or Ray (extras rapm[dask], rapm[ray]; "
+        "see docs/cluster.md) (default: local)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="A",
+        help="the cluster to use: a Dask scheduler (tcp://host:8786) or a Ray address "
+        "(auto, ray://host:10001); default: start a local one",
+    )
+    p.add_argument(
+        "--retries", default="1", metavar="K", help="tries again a run that raised (default 1)"
+    )
     p.add_argument("--runs", action="store_true", help="also write runs.csv, one row per run")
     p.add_argument("--out", default="results", help="output folder (default: results)")
+    add_figure_args(p)
     p.set_defaults(func=run_cmd)
 
 
@@ -135,7 +160,7 @@ def _ms(cell: dict, name: str, scale: float, fmt: str) -> str:
     return _f(m, scale, fmt) + ("" if not math.isfinite(s) else " ± " + _f(s, scale, fmt))
 
 
-def sweep_table(res: SweepResult) -> str:
+def sweep_table(res) -> str:
     """The per-cell markdown table (mean ± std over the stable runs)."""
     params = res.sweep.parameters
     head = [
@@ -173,21 +198,54 @@ def sweep_table(res: SweepResult) -> str:
 
 
 def run_cmd(args) -> int:
+    from .. import __version__
+    from ..experiments.executors import map_runs
+    from ..experiments.output import ResultDir, provenance, write_json
+    from ..experiments.run import load_experiment
+    from ..experiments.sweep import Sweep, aggregate, run_scalars
+    from ..experiments.tables import TABLE, runs_frame, write_table
+    from ..plots.sweep import sweep_figures
+    from ._progress import compile_notice, progress
+
     grid = parse_grid(args.grid)
     seeds = _int("--seeds", args.seeds, 1)
     after = _float("--after", args.after)
     workers = None if args.workers is None else _int("--workers", args.workers, 1)
+    retries = _int("--retries", args.retries, 0)
+    formats, dpi = figure_options(args)
+    if args.address is not None and args.executor == "local":
+        raise ParameterError("--address", args.address, "needs --executor dask or ray")
     exp = load_experiment(args.experiment)
     sweep = Sweep(exp, grid, tuple(args.scenario), seeds=seeds, root_seed=exp.seed, after=after)
-    with tqdm(
-        total=sweep.n_runs,
-        unit="run",
-        desc="sweep",
-        disable=None,
-        file=sys.stderr,
-        leave=False,
-    ) as bar:
-        res = run_sweep(sweep, workers=workers, progress=bar.update, keep_runs=args.runs)
+    notes = [
+        f"scenario {name} is deterministic (it draws nothing from the seed): one run per "
+        f"cell instead of {sweep.seeds}, whose std is undefined"
+        for name in sweep.deterministic_scenarios
+        if sweep.seeds > 1
+    ]
+    for n in notes:
+        print(f"rapm sweep: note: {n}", file=sys.stderr)
+    runs = sweep.experiments()
+    if args.executor == "local":
+        compile_notice()
+    with progress(sweep.n_runs, f"sweep ({args.executor})", "run") as update:
+        rows = map_runs(
+            [e for _, e in runs],
+            args.executor,
+            args.address,
+            workers=workers,
+            retries=retries,
+            progress=update,
+            after=sweep.after,
+        )
+    res = aggregate(sweep, rows, keep_runs=args.runs)
+    errors = [r for r in rows if r.get("error")]
+    if errors:
+        print(
+            f"rapm sweep: {len(errors)} run(s) raised and are recorded as failed "
+            f"(column 'error' of {TABLE}); first: {errors[0]['failure']}",
+            file=sys.stderr,
+        )
     grid_text = (
         " ".join(f"{n}={','.join(_label(v) for v in vs)}" for n, vs in sweep.grid) or "(none)"
     )
@@ -200,21 +258,41 @@ def run_cmd(args) -> int:
         f"# Sweep: {title}\n\n"
         + sweep_table(res)
         + "\n\nmean ± sample std over the stable runs of each cell; — : no stable run "
-        "(or one, for the std).\n"
+        "(or one, for the std).\n" + "".join(f"\nNote: {n}.\n" for n in notes)
+    )
+    settings = {
+        **sweep.settings(),
+        "workers": workers,
+        "executor": args.executor,
+        "address": args.address,
+        "retries": retries,
+    }
+    df = runs_frame(
+        [e.settings() for _, e in runs],
+        rows,
+        [{"cell": c, **run_scalars(m)} for (c, _), m in zip(runs, rows, strict=True)],
     )
     with ResultDir(Path(args.out)) as rd:
         rd.path("sweep.csv").write_text(_csv(res.columns, res.cells))
         if res.runs is not None:
             rd.path("runs.csv").write_text(_csv(res.run_columns, res.runs))
         rd.path("sweep.md").write_text(text)
+        write_table(
+            rd.path(TABLE),
+            df,
+            {"command": "rapm sweep", "settings": settings, "provenance": provenance()},
+        )
+        sweep_figures(df, sweep.parameters, rd.tmp, title, formats, dpi)
         write_json(
             rd.path("sweep.json"),
             {
                 "command": "rapm sweep",
                 "experiment_file": str(args.experiment),
                 "rapm_version": __version__,
-                "settings": {**sweep.settings(), "workers": workers},
+                "title": title,
+                "settings": settings,
                 "provenance": provenance(),
+                "notes": notes,
                 "columns": res.columns,
                 "cells": res.cells,
             },

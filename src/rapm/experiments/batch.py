@@ -156,6 +156,8 @@ def run_batch(
     after: float = 0.0,
     backend: str = "threads",
     progress: Callable[[int], object] | None = None,
+    executor: str | None = None,
+    address=None,
 ) -> list[dict]:
     """Run every experiment; one metrics dict per run, in input order.
 
@@ -165,6 +167,8 @@ def run_batch(
     ``"result"`` (memory grows with the batch); ``internal_torque`` adds
     ``rms_internal_torque_Nm`` (a Python loop over samples: slower); ``after`` [s] is
     the metrics window start. ``progress`` is called with the number of runs finished.
+    ``executor`` ``"local"``/``"dask"``/``"ray"`` (with ``address``) runs them through
+    :func:`.executors.map_runs` instead (retries, a record per failed run).
     """
     if callable(experiments):
         if n is None:
@@ -174,6 +178,20 @@ def run_batch(
     for e in exps:
         if not isinstance(e, Experiment):
             raise ParameterError("experiments", type(e).__name__, "must be Experiment objects")
+    if executor is not None:
+        from .executors import map_runs
+
+        return map_runs(
+            exps,
+            executor,
+            address,
+            workers=workers,
+            backend=backend,
+            progress=progress,
+            keep_series=keep_series,
+            internal_torque=internal_torque,
+            after=after,
+        )
     if backend not in BACKENDS:
         raise ParameterError("backend", backend, f"must be one of {BACKENDS}")
     workers = (os.cpu_count() or 1) if workers is None else int(workers)

@@ -1,6 +1,8 @@
 """A map of closed-loop stability of the coordination controller over (R, T_s, map).
 
-Each cell is one nonlinear closed-loop run of the paper's experiment (encoder-only
+Each cell is one nonlinear closed-loop run of the paper's experiment (on another
+mechanism: the same circle about its home point, :func:`rapm.trajectories.
+workspace_circle`) (encoder-only
 feedback, backward-difference velocities, the chosen scenario). A cell is *stable* when
 the run completes its 1.4 s without diverging (task error below
 ``max_task_error``); for stable cells the RMS joint tracking error after the start-up
@@ -17,7 +19,7 @@ import numpy as np
 from ..mechanism import load_mechanism
 from ..simulation.result import metrics
 from ..simulation.scenario import Scenario
-from ..trajectories import paper_circle
+from ..trajectories import workspace_circle
 from .run import Experiment, run
 
 DEFAULT_R = (0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 50.0)
@@ -52,7 +54,7 @@ def stability_map(
     sc = scenario or Scenario()
     base = Experiment(
         mechanism=mechanism,
-        trajectory=paper_circle(),
+        trajectory=workspace_circle(model, min(Ts)),
         controller="coordination",
         scenario=sc,
         seed=seed,

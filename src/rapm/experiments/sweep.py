@@ -16,7 +16,10 @@ the fraction of stable runs and, over the **stable** runs only, mean / std (samp
 ``ddof=1``; NaN with fewer than 2 stable runs) / min / max of each of
 :data:`RUN_METRICS`, computed over ``t >= after``. A cell with no stable run has NaN
 aggregates. Cells are ordered combination-major (the grid's first parameter varying
-slowest, as :func:`itertools.product`), scenario-minor.
+slowest, as :func:`itertools.product`), scenario-minor. On a deterministic scenario
+(:func:`is_deterministic`: ``ideal``, or quantization/delay/saturation alone) every seed gives the same plant, so its cells
+run one seed, not ``seeds`` (their std is NaN: there is no spread to estimate);
+:attr:`Sweep.deterministic_scenarios` names them.
 
 On a cluster, run the same list of runs anywhere and aggregate here::
 
@@ -60,6 +63,19 @@ RUN_METRICS = (
 STATS = ("mean", "std", "min", "max")
 
 DEFAULT_AFTER = 0.3
+
+
+def is_deterministic(scenario: Scenario) -> bool:
+    """True when ``scenario`` draws nothing from the seed (no parameter, friction or
+    calibration error): every seed gives the same plant, so one run per cell says all
+    that ``seeds`` runs would (quantization, delay, saturation and a Stribeck peak are
+    deterministic)."""
+    return (
+        scenario.parameter_error == 0
+        and scenario.friction_error == 0
+        and scenario.base_error == 0
+        and scenario.length_error == 0
+    )
 
 
 def run_scalars(m: dict) -> dict:
@@ -216,9 +232,19 @@ class Sweep:
         """The plant seeds every cell runs (from ``SeedSequence(root_seed)``)."""
         return list(self._seeds)
 
+    def cell_seeds(self, scenario: Scenario) -> list[int]:
+        """The seeds a cell on ``scenario`` runs: all of them, or only the first on a
+        deterministic scenario (:func:`is_deterministic`)."""
+        return list(self._seeds[:1] if is_deterministic(scenario) else self._seeds)
+
+    @property
+    def deterministic_scenarios(self) -> list[str]:
+        """The names of the scenarios whose cells run once (they draw nothing)."""
+        return [s.name for s in self.scenarios if is_deterministic(s)]
+
     @property
     def n_runs(self) -> int:
-        return len(self.cells()) * self.seeds
+        return sum(len(self.cell_seeds(sc)) for _, sc in self.cells())
 
     def cell_experiment(self, options: dict, scenario: Scenario) -> Experiment:
         b = self.base
@@ -229,7 +255,7 @@ class Sweep:
         out = []
         for c, (opts, sc) in enumerate(self.cells()):
             cell = self.cell_experiment(opts, sc)
-            out.extend((c, replace(cell, seed=s)) for s in self._seeds)
+            out.extend((c, replace(cell, seed=s)) for s in self.cell_seeds(sc))
         return out
 
     def settings(self) -> dict:
@@ -240,6 +266,8 @@ class Sweep:
             "seeds": self.seeds,
             "root_seed": self.root_seed,
             "seed_values": self.seed_values,
+            "deterministic_scenarios": self.deterministic_scenarios,
+            "runs_per_cell": "seeds, or 1 on a deterministic scenario (it draws nothing)",
             "after_s": self.after,
             "n_cells": len(self.cells()),
             "n_runs": self.n_runs,
@@ -254,6 +282,7 @@ class SweepResult:
     sweep: Sweep
     cells: list[dict]
     runs: list[dict] | None = None
+    records: list[dict] | None = None  # the per-run metrics dicts, as run (if kept)
 
     @property
     def columns(self) -> list[str]:
@@ -319,7 +348,7 @@ def aggregate(sweep: Sweep, rows: Sequence[dict], keep_runs: bool = False) -> Sw
             cell.update({f"{name}_{k}": st[k] for k in STATS})
         cell["first_failure"] = fails[0] if fails else ""
         cells.append(cell)
-    return SweepResult(sweep, cells, run_rows if keep_runs else None)
+    return SweepResult(sweep, cells, run_rows if keep_runs else None, list(rows))
 
 
 def run_sweep(
@@ -327,10 +356,21 @@ def run_sweep(
     workers: int | None = None,
     progress: Callable[[int], object] | None = None,
     keep_runs: bool = False,
+    executor: str | None = None,
+    address=None,
 ) -> SweepResult:
     """Run every run of ``sweep`` with :func:`.batch.run_batch` (threads, ``workers``
     default all cores; ``progress`` is called with the number of runs finished) and
-    return the per-cell aggregates; ``keep_runs`` also keeps one row per run."""
+    return the per-cell aggregates; ``keep_runs`` also keeps one row per run.
+    ``executor``/``address``: run them on ``"local"``, ``"dask"`` or ``"ray"``
+    (:mod:`.executors`)."""
     exps = [e for _, e in sweep.experiments()]
-    rows = run_batch(exps, workers=workers, after=sweep.after, progress=progress)
+    rows = run_batch(
+        exps,
+        workers=workers,
+        after=sweep.after,
+        progress=progress,
+        executor=executor,
+        address=address,
+    )
     return aggregate(sweep, rows, keep_runs=keep_runs)

@@ -21,7 +21,7 @@ from ..simulation.loop import simulate
 from ..simulation.result import metrics
 from ..simulation.rigid import RigidPlant
 from ..simulation.scenario import Scenario
-from ..trajectories import paper_circle
+from ..trajectories import workspace_circle
 from .differentiate import Differentiator
 from .excitation import SumOfSines, default_excitation, identification_settings, named_excitation
 from .friction import DEFAULT_DEADBAND, Identification, identify_log
@@ -58,6 +58,7 @@ class PlantExperiment:
     tracking: dict
     excitation: SumOfSines
     truth_inertial: np.ndarray | None = None
+    tracking_trajectory: dict | None = None  # the circle of the tracking comparison
 
     def inertial_comparison(self) -> dict | None:
         """The identified inertial base parameters against the true plant's (``None``
@@ -134,8 +135,10 @@ def run_plant_experiment(
     ``differentiator`` and ``deadband`` not given to :func:`identification_settings`),
     identify from the log, and (if
     ``compare_tracking``) run the coordination controller (``map="pinv"``) round the
-    paper's circle on a fresh true plant with the nominal and with the identified
-    model, returning both runs' metrics for ``t >= STEADY_AFTER`` (and, under
+    mechanism's own circle (:func:`rapm.trajectories.workspace_circle`: the paper's
+    circle for shang2009, the same circle about ``home`` otherwise) on a fresh true
+    plant with the nominal and with the identified model, returning both runs' metrics
+    for ``t >= STEADY_AFTER`` (and, under
     ``whole_run``, for the whole run)."""
     from ..simulation.scenario import from_spec
 
@@ -180,7 +183,7 @@ def run_plant_experiment(
     identified = Mechanism(params.replace(name=f"{nominal.name}-identified"))
     tracking = {}
     if compare_tracking:
-        circle = paper_circle()
+        circle = workspace_circle(nominal, sample_time)
         for label, model in (("nominal", nominal), ("identified", identified)):
             c = sc.wrap_controller(
                 make_controller("coordination", model, circle, sample_time, map="pinv")
@@ -208,4 +211,5 @@ def run_plant_experiment(
         tracking=tracking,
         excitation=traj,
         truth_inertial=nominal_inertial(true),
+        tracking_trajectory=circle.settings() if compare_tracking else None,
     )

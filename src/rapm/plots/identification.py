@@ -8,8 +8,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from .save import DEFAULT_DPI, save_figure
+from .style import legend_below, wrap_title
 
-def fig_torques(result, path, title: str = "") -> None:
+
+def fig_torques(result, path, title: str = "", formats=None, dpi=DEFAULT_DPI) -> list[str]:
     """Per joint, the measured torque and the model's prediction (top rows), and the
     task-space balance ``S^T tau`` measured and predicted (bottom row).
 
@@ -18,7 +21,9 @@ def fig_torques(result, path, title: str = "") -> None:
     """
     n = result.n
     t = result.t
-    fig, axes = plt.subplots(n + 2, 1, figsize=(10, 1.9 * (n + 2)), sharex=True)
+    fig, axes = plt.subplots(
+        n + 2, 1, figsize=(10, 1.9 * (n + 2) + 0.6), sharex=True, layout="constrained"
+    )
     gap = np.flatnonzero(np.diff(t) > 1.5 * np.median(np.diff(t)))
 
     def _plot(ax, y, **kw):
@@ -39,14 +44,12 @@ def fig_torques(result, path, title: str = "") -> None:
         _plot(ax, result.measured[:, j], color="0.4", lw=1.0, label="measured")
         _plot(ax, result.predicted[:, j], color="tab:red", lw=0.9, ls="--", label="predicted")
         ax.set_ylabel(f"(Sᵀτ)_{lab} [N]")
-    axes[0].legend(loc="upper right", fontsize=8)
+    legend_below(fig, axes[:1], ncol=2)
     axes[-1].set_xlabel("t [s]")
     head = title or "identification: measured vs predicted torques"
-    fig.suptitle(
+    full = (
         f"{head}  (residual RMS {result.residual_rms:.3g} N m, "
-        f"cond {result.condition_number_scaled:.3g})",
-        fontsize=10,
+        f"cond {result.condition_number_scaled:.3g})"
     )
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.suptitle(wrap_title(full, 10, 10), fontsize=10)
+    return save_figure(fig, path, formats, dpi)

@@ -10,9 +10,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import LogNorm
 
+from .save import DEFAULT_DPI, save_figure
+from .style import wrap_title
 
-def stability_figure(sm, path, title: str = "") -> None:
-    fig, axes = plt.subplots(1, len(sm.maps), figsize=(5.2 * len(sm.maps), 4.2), squeeze=False)
+
+def stability_figure(sm, path, title: str = "", formats=None, dpi=DEFAULT_DPI) -> list[str]:
+    """Save the figure as ``path`` (str or Path) in each of ``formats``; the names."""
+    w = 5.2 * len(sm.maps)
+    fig, axes = plt.subplots(1, len(sm.maps), figsize=(w, 4.4), squeeze=False, layout="constrained")
     vals = np.concatenate([sm.rms_error[m][sm.stable[m]] for m in sm.maps])
     norm = LogNorm(vmin=max(np.min(vals), 1e-7), vmax=np.max(vals)) if vals.size else None
     for ax, mp in zip(axes[0], sm.maps, strict=True):
@@ -42,7 +47,5 @@ def stability_figure(sm, path, title: str = "") -> None:
         )
         if vals.size:
             fig.colorbar(im, ax=ax, label="RMS e_a after transient (rad)")
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    fig.suptitle(wrap_title(title, w), fontsize=9)
+    return save_figure(fig, path, formats, dpi)

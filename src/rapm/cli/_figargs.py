@@ -1,0 +1,34 @@
+"""The figure options every drawing command shares: ``--format`` and ``--dpi``."""
+
+from __future__ import annotations
+
+DEFAULT_FORMAT = "png"
+DEFAULT_DPI = 150
+
+
+def add_figure_args(p) -> None:
+    p.add_argument(
+        "--format",
+        default=DEFAULT_FORMAT,
+        metavar="png,pdf,svg",
+        help=f"figure formats, a comma list of png, pdf, svg (default: {DEFAULT_FORMAT})",
+    )
+    p.add_argument(
+        "--dpi",
+        default=str(DEFAULT_DPI),
+        metavar="D",
+        help=f"resolution of raster figures [dots per inch] (default: {DEFAULT_DPI})",
+    )
+
+
+def figure_options(args) -> tuple[tuple[str, ...], float]:
+    """``(formats, dpi)`` from the parsed arguments, checked (ParameterError if bad)."""
+    from ..errors import ParameterError
+    from ..plots.save import check_dpi, parse_formats
+
+    formats = parse_formats(args.format)
+    try:
+        dpi = float(args.dpi)
+    except ValueError:
+        raise ParameterError("--dpi", args.dpi, "must be a number in [10, 2400]") from None
+    return formats, check_dpi(dpi)

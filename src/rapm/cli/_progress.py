@@ -1,0 +1,109 @@
+"""Progress for long commands: a bar on a terminal, log lines everywhere else.
+
+:func:`progress` yields an ``update(k)`` callable. On a terminal it drives a tqdm bar
+on stderr; when stderr is a file or a pipe (a batch job's log, CI) it prints one line
+every ``interval`` seconds and at the end: ``DESC: done/total unit (pct %), rate
+unit/s, ETA``. :func:`compile_notice` says, once, that numba is about to compile the
+numeric kernels when their on-disk cache is cold.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import sys
+import time
+from contextlib import contextmanager
+
+#: Seconds between two log lines when stderr is not a terminal.
+LOG_INTERVAL = 5.0
+
+
+def _duration(s: float) -> str:
+    if s != s or s == float("inf"):
+        return "?"
+    s = round(s)
+    h, rem = divmod(s, 3600)
+    m, sec = divmod(rem, 60)
+    return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
+
+
+class LogProgress:
+    """``update(k)`` adds ``k`` done; a line at most every ``interval`` s, and at the end."""
+
+    def __init__(self, total: int, desc: str, unit: str, stream, interval: float = LOG_INTERVAL):
+        self.total, self.desc, self.unit, self.stream = int(total), desc, unit, stream
+        self.interval = float(interval)
+        self.done = 0
+        self.t0 = time.monotonic()
+        self.last = self.t0
+        self.shown = -1  # the count the last line showed
+
+    def line(self) -> str:
+        el = time.monotonic() - self.t0
+        rate = self.done / el if el > 0 else float("nan")
+        left = (self.total - self.done) / rate if rate > 0 else float("inf")
+        pct = 100.0 * self.done / self.total if self.total else 100.0
+        return (
+            f"{self.desc}: {self.done}/{self.total} {self.unit}s ({pct:.0f} %), "
+            f"{rate:.3g} {self.unit}/s, elapsed {_duration(el)}, ETA {_duration(left)}"
+        )
+
+    def update(self, k: int = 1) -> None:
+        self.done += int(k)
+        now = time.monotonic()
+        if now - self.last >= self.interval:
+            self.show(now)
+
+    def show(self, now=None) -> None:
+        self.last = time.monotonic() if now is None else now
+        self.shown = self.done
+        print(self.line(), file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.shown != self.done:
+            self.show()
+
+
+@contextmanager
+def progress(total: int, desc: str, unit: str = "run", stream=None, interval=LOG_INTERVAL):
+    """An ``update(k)`` for ``total`` items: a tqdm bar on a terminal, else log lines."""
+    stream = sys.stderr if stream is None else stream
+    if getattr(stream, "isatty", lambda: False)():
+        from tqdm import tqdm
+
+        with tqdm(total=total, unit=unit, desc=desc, file=stream, leave=False) as bar:
+            yield bar.update
+        return
+    log = LogProgress(total, desc, unit, stream, interval)
+    try:
+        yield log.update
+    finally:
+        log.close()
+
+
+def kernels_cached() -> bool:
+    """Whether the closed-loop kernel's compiled code is in the on-disk cache (the
+    folder :mod:`rapm._jit` chose, or ``NUMBA_CACHE_DIR``); True with the JIT off."""
+    from .._jit import JIT_ENABLED, cache_dir
+
+    if not JIT_ENABLED:
+        return True
+    root = os.environ.get("NUMBA_CACHE_DIR") or cache_dir()
+    return bool(glob.glob(os.path.join(root, "**", "*run_closed_loop*.nbi"), recursive=True))
+
+
+def compile_notice(stream=None) -> bool:
+    """Print "compiling numeric kernels (first run only)" if the cache is cold; returns
+    whether it printed."""
+    if kernels_cached():
+        return False
+    from .._jit import cache_dir
+
+    root = os.environ.get("NUMBA_CACHE_DIR") or cache_dir()
+    print(
+        f"rapm: compiling numeric kernels (first run only; cached in {root}) ...",
+        file=sys.stderr if stream is None else stream,
+        flush=True,
+    )
+    return True

@@ -1,0 +1,118 @@
+"""One colour and one label per controller, the same in every figure; titles that wrap.
+
+:func:`controller_style` gives ``(color, label)`` for a controller's name (its
+``name`` attribute, the key of a run in a results folder): fixed for the built-in
+laws, and for any other name (a law you registered) a colour derived from the name
+alone, so it is the same in every figure, every run and every session, and kept away
+from the built-ins' hues. :func:`register_style` lets a law declare its own (call it
+where the law is defined)::
+
+    from rapm.plots.style import register_style
+    register_style("my_sliding_mode", color="#e377c2", label="Sliding mode")
+
+:func:`line_kwargs` adds the line style and marks an unstable run.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import hashlib
+import textwrap
+
+from ..errors import ParameterError
+
+#: The built-in laws: name -> (color, label, line style).
+BUILTIN = {
+    "apd": ("#1f77b4", "APD", "--"),
+    "coordination_transpose": ("#d62728", "Coordination (Sᵀ, eq. 8)", "-"),
+    "coordination_pinv": ("#2ca02c", "Coordination (S⁺)", "-"),
+    "coordination_pinv_fair": ("#9467bd", "Coordination (S⁺), torque ≤ APD's", "-."),
+    "computed_torque": ("#ff7f0e", "Computed torque", ":"),
+    "pd": ("#8c564b", "Joint PD", (0, (5, 1, 1, 1))),
+}
+
+_registered: dict[str, tuple[str | None, str | None]] = {}
+
+
+def register_style(name: str, color=None, label: str | None = None) -> None:
+    """Give the controller ``name`` its own colour (any matplotlib colour) and/or label
+    in every figure; ``None`` keeps the default one."""
+    from matplotlib.colors import is_color_like, to_hex
+
+    if not isinstance(name, str) or not name:
+        raise ParameterError("name", name, "must be a non-empty controller name")
+    if color is not None and not is_color_like(color):
+        raise ParameterError("color", color, "must be a matplotlib colour (e.g. '#e377c2')")
+    if label is not None and not isinstance(label, str):
+        raise ParameterError("label", label, "must be a string")
+    _registered[name] = (None if color is None else to_hex(color), label)
+
+
+def _hue(hex_color: str) -> float:
+    r, g, b = (int(hex_color[i : i + 2], 16) / 255 for i in (1, 3, 5))
+    return colorsys.rgb_to_hsv(r, g, b)[0]
+
+
+_BUILTIN_HUES = [_hue(c) for c, _, _ in BUILTIN.values()]
+
+
+def _derived_color(name: str) -> str:
+    """A colour from the name's SHA-256: a hue at least 0.04 from every built-in's."""
+    d = hashlib.sha256(name.encode()).digest()
+    h = int.from_bytes(d[:8], "big") / 2**64
+    for _ in range(50):
+        if all(min(abs(h - b), 1 - abs(h - b)) >= 0.04 for b in _BUILTIN_HUES):
+            break
+        h = (h + 0.618033988749895) % 1.0
+    s = 0.55 + 0.35 * d[8] / 255
+    v = 0.55 + 0.3 * d[9] / 255
+    r, g, b = colorsys.hsv_to_rgb(h, s, v)
+    return "#{:02x}{:02x}{:02x}".format(*(round(255 * x) for x in (r, g, b)))
+
+
+def controller_style(name: str) -> tuple[str, str]:
+    """``(color, label)`` of the controller ``name`` (see the module docstring)."""
+    color, label, _ = BUILTIN.get(name, (None, None, "-"))
+    rc, rl = _registered.get(name, (None, None))
+    color = rc or color or _derived_color(name)
+    return color, rl or label or name.replace("_", " ")
+
+
+def line_kwargs(name: str, stable: bool = True, stopped_at: float | None = None) -> dict:
+    """Keyword arguments of ``Axes.plot`` for the controller ``name``'s curve."""
+    color, label = controller_style(name)
+    ls = BUILTIN.get(name, (None, None, "-"))[2]
+    kw = {"color": color, "ls": ls, "label": label}
+    if not stable:
+        kw["label"] = f"{label} — unstable" + (
+            f", stopped at {stopped_at:.3f} s" if stopped_at is not None else ""
+        )
+        kw["alpha"] = 0.6
+    return kw
+
+
+def wrap_title(text: str, fig_width_in: float, fontsize: float = 9) -> str:
+    """``text`` broken into lines that fit a figure ``fig_width_in`` inches wide."""
+    chars = max(30, int(fig_width_in * 72 / (0.55 * fontsize)))
+    return "\n".join(textwrap.wrap(text, chars)) if text else ""
+
+
+def legend_below(fig, axes, ncol: int | None = None, fontsize: float = 8):
+    """One legend for the figure, below every axes (outside the data)."""
+    handles, labels = [], []
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    if not handles:
+        return None
+    ncol = ncol or min(len(labels), 3)
+    return fig.legend(
+        handles,
+        labels,
+        loc="outside lower center",
+        ncol=ncol,
+        fontsize=fontsize,
+        frameon=False,
+    )
