@@ -94,6 +94,7 @@ def run(args) -> int:
         write_json(
             rd.path("stability.json"),
             {
+                "title": title,
                 "experiment": sm.settings,
                 "provenance": provenance(),
                 "R": sm.R,

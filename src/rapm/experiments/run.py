@@ -190,6 +190,15 @@ def load_experiment(path: str | Path) -> Experiment:
         if "scenario" in e:
             e["scenario"] = from_spec(e["scenario"])
         exp = Experiment(trajectory=traj, controller=kind, controller_options=c, **e)
+        if exp.duration is not None and exp.duration > traj.duration + 1e-12:
+            # the trajectory is checked (and defined) only over its own duration
+            raise ParameterError(
+                "experiment.duration",
+                exp.duration,
+                f"must be <= trajectory.duration = {traj.duration:g} s (the trajectory is "
+                "defined and checked over its own duration; set [trajectory] duration, or "
+                "leave [experiment] duration out to use the trajectory's)",
+            )
         # the trajectory first: its error names the first bad instant
         check_trajectory(load_mechanism(exp.model or exp.mechanism), traj, exp.sample_time)
         make_controller(

@@ -17,8 +17,9 @@ the fraction of stable runs and, over the **stable** runs only, mean / std (samp
 :data:`RUN_METRICS`, computed over ``t >= after``. A cell with no stable run has NaN
 aggregates. Cells are ordered combination-major (the grid's first parameter varying
 slowest, as :func:`itertools.product`), scenario-minor. On a deterministic scenario
-(:func:`is_deterministic`: ``ideal``, or quantization/delay/saturation alone) every seed gives the same plant, so its cells
-run one seed, not ``seeds`` (their std is NaN: there is no spread to estimate);
+(:func:`is_deterministic`: ``ideal``, or quantization/delay/saturation alone) every
+seed gives the same plant, so its cells run one seed, not ``seeds`` (their std is NaN:
+there is no spread to estimate);
 :attr:`Sweep.deterministic_scenarios` names them.
 
 On a cluster, run the same list of runs anywhere and aggregate here::

@@ -1,0 +1,83 @@
+"""``rapm animate RESULTS --out run.mp4|run.gif|run.html``: watch the machine move."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "animate",
+        help="animate a results folder: the machine moving beside its live errors",
+        description="Reads RESULTS/results.npz (written by rapm reproduce or rapm simulate) "
+        "and writes an animation of the mechanism (links, joints, the end-effector's trail "
+        "over the desired path) beside the live joint and coordination errors, one column "
+        "per controller. The suffix of --out picks the format: .mp4 (H.264, needs the "
+        "extra rapm[animate]), .gif (Pillow) or .html (self-contained JavaScript player).",
+    )
+    p.add_argument("results", help="a results folder (or its results.npz)")
+    p.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a run to show (repeatable; default: every run in the folder)",
+    )
+    p.add_argument("--out", required=True, help="output file: NAME.mp4, NAME.gif or NAME.html")
+    p.add_argument("--fps", default="25", help="frames per second (25)")
+    p.add_argument(
+        "--speed", default="1", help="playback speed: 1 real time, 0.25 four times slower (1)"
+    )
+    p.add_argument(
+        "--frames", default=None, help="number of frames, evenly over the run (default: from fps)"
+    )
+    p.add_argument("--dpi", default="100", help="resolution [dots per inch] (100)")
+    p.add_argument(
+        "--mechanism",
+        default=None,
+        help="the mechanism to draw (default: the one the results record)",
+    )
+    p.set_defaults(func=run)
+
+
+def _num(name, text, kind=float):
+    from ..errors import ParameterError
+
+    try:
+        return kind(text)
+    except ValueError:
+        raise ParameterError(
+            name, text, f"must be {'an integer' if kind is int else 'a number'}"
+        ) from None
+
+
+def run(args) -> int:
+    from ..errors import ParameterError
+    from ..experiments.load import load_runs
+    from ..mechanism import load_mechanism
+    from ..plots.animation import animate
+
+    runs, settings = load_runs(args.results)
+    if args.controller:
+        bad = [c for c in args.controller if c not in runs]
+        if bad:
+            raise ParameterError("--controller", bad[0], f"must be one of {sorted(runs)}")
+        runs = {c: runs[c] for c in args.controller}
+    mech_name = args.mechanism or settings.get("mechanism") or "shang2009"
+    mech = load_mechanism(mech_name)
+    n = next(iter(runs.values())).qa.shape[1]
+    if mech.n != n:
+        raise ParameterError("--mechanism", mech_name, f"must have {n} chains like the runs")
+    frames = None if args.frames is None else _num("--frames", args.frames, int)
+    count = animate(
+        runs,
+        mech,
+        args.out,
+        fps=_num("--fps", args.fps),
+        frames=frames,
+        speed=_num("--speed", args.speed),
+        dpi=_num("--dpi", args.dpi),
+        title=settings.get("title", ""),
+    )
+    print(f"wrote {Path(args.out)} ({count} frames of {', '.join(runs)})")
+    return 0

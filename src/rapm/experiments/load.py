@@ -1,0 +1,56 @@
+"""Reading a results folder back: the runs of ``results.npz`` as :class:`RunResult`.
+
+``results.npz`` (written by ``rapm reproduce`` and ``rapm simulate``,
+:func:`.output.write_npz`) holds, for each run ``NAME`` (a controller's name, e.g.
+``apd``, ``coordination_pinv``), the arrays ``NAME/FIELD`` for every ``FIELD`` of
+:data:`rapm.simulation.result.SERIES` (one row per sample; documented in
+docs/results.md), ``NAME/stable`` (a 0-d bool), and ``settings_json`` (a 0-d string:
+the JSON of the command's settings: mechanism, trajectory, sample time, title...).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import RapmError
+from ..simulation.result import SERIES, RunResult
+
+
+class ResultsFolderError(RapmError, ValueError):
+    """A results folder that lacks, or has a broken, file asked for."""
+
+
+def load_runs(path) -> tuple[dict[str, RunResult], dict]:
+    """``(runs, settings)`` of ``DIR/results.npz`` (or of an ``.npz`` file)."""
+    p = Path(path)
+    f = p / "results.npz" if p.is_dir() else p
+    if not f.is_file():
+        raise ResultsFolderError(
+            f"{path}: no results.npz (written by rapm reproduce and rapm simulate)"
+        )
+    try:
+        data = np.load(f, allow_pickle=False)
+        settings = json.loads(str(data["settings_json"])) if "settings_json" in data else {}
+        names = []
+        for k in data.files:
+            name, _, field = k.rpartition("/")
+            if field == "stable" and name not in names:
+                names.append(name)
+        runs = {}
+        for name in names:
+            arrays = {k: np.asarray(data[f"{name}/{k}"]) for k in SERIES}
+            t = arrays["t"]
+            runs[name] = RunResult(
+                controller=name,
+                stable=bool(data[f"{name}/stable"]),
+                sample_time=float(settings.get("sample_time") or (t[1] - t[0])),
+                **{k: v for k, v in arrays.items() if k not in ("e_a", "eps_a", "e_task")},
+            )
+    except (KeyError, ValueError, OSError) as exc:
+        raise ResultsFolderError(f"{f}: not a rapm results.npz ({exc})") from None
+    if not runs:
+        raise ResultsFolderError(f"{f}: holds no run")
+    return runs, settings
