@@ -276,6 +276,11 @@ def _ray(groups, store, lost, retries, options, task, workers, backend, address,
             if address is not None:
                 ray.init(address=address, log_to_driver=False)
             else:
+                if scratch is not None and len(os.path.abspath(scratch)) > 48:
+                    # Ray puts Unix sockets (107-byte paths at most) a few levels below it
+                    raise ParameterError(
+                        "scratch", str(scratch), "must be a path of at most 48 characters for Ray"
+                    )
                 sc = _Scratch(scratch, "rapm-ray-")
                 spill = os.path.join(sc.path, "spill")
                 ray.init(
