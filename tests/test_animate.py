@@ -1,0 +1,48 @@
+"""rapm animate: MP4 (imageio-ffmpeg), GIF (Pillow) and HTML, read back: frame count
+and size."""
+
+import imageio_ffmpeg
+import pytest
+from PIL import Image
+
+from rapm.cli.main import main
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    d = tmp_path_factory.mktemp("anim")
+    f = d / "e.toml"
+    f.write_text(
+        '[experiment]\nscenario = "ideal"\n[trajectory]\nkind = "circle"\nduration = 0.1\n'
+        '[controller]\nkind = "apd"\n'
+    )
+    assert main(["simulate", str(f), "--out", str(d / "r")]) == 0
+    return d / "r"
+
+
+def test_gif_and_mp4_decode_with_the_asked_frames_and_size(results, tmp_path):
+    args = ["animate", str(results), "--frames", "5", "--dpi", "40"]
+    assert main([*args, "--out", str(tmp_path / "run.gif")]) == 0
+    im = Image.open(tmp_path / "run.gif")
+    assert im.n_frames == 5
+    w, h = im.size
+    assert (w, h) == (160, 304)  # 4.0 x 7.6 in at 40 dpi
+    assert main([*args, "--out", str(tmp_path / "run.mp4")]) == 0
+    reader = imageio_ffmpeg.read_frames(str(tmp_path / "run.mp4"))
+    meta = next(reader)
+    assert tuple(meta["size"]) == (160, 304)
+    frames = list(reader)
+    assert len(frames) == 5 and len(frames[0]) == 160 * 304 * 3
+    # frames differ (the machine moves)
+    assert frames[0] != frames[-1]
+
+
+def test_html_and_bad_arguments(results, tmp_path, capsys):
+    out = tmp_path / "run.html"
+    assert main(["animate", str(results), "--frames", "3", "--dpi", "30", "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "<script" in text and text.count("data:image/png;base64") == 3
+    assert main(["animate", str(results), "--out", str(tmp_path / "x.avi")]) == 2
+    assert main(["animate", str(results), "--controller", "nope", "--out", str(out)]) == 2
+    assert "--controller" in capsys.readouterr().err
+    assert not list(tmp_path.glob(".*partial*"))
