@@ -8,7 +8,15 @@ import pytest
 from rapm.cli.main import main
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-FILES = {"fig3.png", "fig4.png", "fig5.png", "results.npz", "metrics.json", "metrics.md"}
+FILES = {
+    "fig3.png",
+    "fig4.png",
+    "fig5.png",
+    "results.npz",
+    "runs.parquet",
+    "metrics.json",
+    "metrics.md",
+}
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in EXAMPLES.glob("*.toml")))

@@ -33,7 +33,8 @@ def _same(a, b):
 
 
 def test_cartesian_product_and_cell_count(base):
-    sw = Sweep(base, {"R": [0, 10, 30], "Kd": [105, 210]}, ("ideal", "realistic"), seeds=2)
+    # two random scenarios (a deterministic one runs once per cell: tests/test_gaps.py)
+    sw = Sweep(base, {"R": [0, 10, 30], "Kd": [105, 210]}, ("friction", "realistic"), seeds=2)
     combos = sw.combinations()
     assert len(combos) == 6 and len(sw.cells()) == 12 and sw.n_runs == 24
     assert combos[0] == {"R": 0, "Kd": 105} and combos[1] == {"R": 0, "Kd": 210}
@@ -147,9 +148,12 @@ def test_cli_writes_the_files(tmp_path, capsys):
     assert rc == 0
     assert sorted(p.name for p in out.iterdir()) == [
         "runs.csv",
+        "runs.parquet",
         "sweep.csv",
         "sweep.json",
         "sweep.md",
+        "sweep_distributions.png",
+        "sweep_heatmap.png",
     ]
     assert not list(out.rglob("*partial*"))
     printed = capsys.readouterr().out
@@ -160,7 +164,8 @@ def test_cli_writes_the_files(tmp_path, capsys):
     assert len(cells) == 8 and {"R", "map", "scenario", "stable_fraction"} <= set(cells[0])
     assert {c["scenario"] for c in cells} == {"ideal", "friction,delay"}
     with open(out / "runs.csv") as fh:
-        assert len(list(csv.DictReader(fh))) == 16
+        # ideal is deterministic: one run per cell (4), friction,delay: 2 per cell (8)
+        assert len(list(csv.DictReader(fh))) == 12
     d = json.loads((out / "sweep.json").read_text())
     s = d["settings"]
     assert s["grid"] == {"R": [0.0, 30.0], "map": ["transpose", "pinv"]}

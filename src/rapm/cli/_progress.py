@@ -61,7 +61,9 @@ class LogProgress:
         print(self.line(), file=self.stream, flush=True)
 
     def close(self) -> None:
-        if self.shown != self.done:
+        # the last count, unless already shown or the whole job took under one interval
+        quick = self.shown < 0 and time.monotonic() - self.t0 < self.interval
+        if self.shown != self.done and not quick:
             self.show()
 
 
