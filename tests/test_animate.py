@@ -46,3 +46,19 @@ def test_html_and_bad_arguments(results, tmp_path, capsys):
     assert main(["animate", str(results), "--controller", "nope", "--out", str(out)]) == 2
     assert "--controller" in capsys.readouterr().err
     assert not list(tmp_path.glob(".*partial*"))
+
+
+def test_two_controllers_side_by_side(results, tmp_path):
+    """Two runs, two columns: the frame is twice as wide; a registered-law name works."""
+    from rapm.experiments.load import load_runs
+    from rapm.experiments.output import write_npz
+
+    runs, settings = load_runs(results)
+    (r,) = runs.values()
+    d = tmp_path / "two"
+    d.mkdir()
+    write_npz(d / "results.npz", {"apd": r, "my_law": r}, settings)
+    args = ["animate", str(d), "--controller", "apd", "--controller", "my_law"]
+    assert main([*args, "--frames", "2", "--dpi", "40", "--out", str(tmp_path / "two.gif")]) == 0
+    im = Image.open(tmp_path / "two.gif")
+    assert im.n_frames == 2 and im.size == (320, 304)

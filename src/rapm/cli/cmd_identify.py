@@ -219,6 +219,9 @@ def run(args) -> int:
         return 0
 
     from ..identify.closed_loop import run_plant_experiment
+    from ._progress import compile_notice
+
+    compile_notice()
     from ..identify.logs import write_log
     from ..simulation.scenario import from_spec
 

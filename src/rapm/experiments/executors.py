@@ -45,6 +45,7 @@ docs/cluster.md.
 
 from __future__ import annotations
 
+import atexit
 import math
 import os
 import shutil
@@ -221,10 +222,12 @@ class _Scratch:
     def close(self):
         if not self.given:
             shutil.rmtree(self.path, ignore_errors=True)
+            # Dask may re-create its lock files while shutting down: remove them at exit
+            atexit.register(shutil.rmtree, self.path, True)
 
 
 def _dask(groups, store, lost, retries, options, task, workers, backend, address, scratch):
-    dask = _require("dask", "dask")
+    _require("dask", "dask")
     _require("distributed", "dask")
     from distributed import Client, LocalCluster, as_completed
 
@@ -237,7 +240,6 @@ def _dask(groups, store, lost, retries, options, task, workers, backend, address
             client, own = Client(address), True
         else:
             sc = _Scratch(scratch, "rapm-dask-")
-            dask.config.set({"temporary-directory": sc.path})
             cluster = LocalCluster(
                 n_workers=workers,
                 threads_per_worker=1,

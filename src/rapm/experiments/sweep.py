@@ -22,11 +22,12 @@ seed gives the same plant, so its cells run one seed, not ``seeds`` (their std i
 there is no spread to estimate);
 :attr:`Sweep.deterministic_scenarios` names them.
 
-On a cluster, run the same list of runs anywhere and aggregate here::
+On a cluster, ``run_sweep(sweep, executor="dask" | "ray", address=...)``, or run the
+same list of runs anywhere and aggregate here::
 
-    runs = sweep.experiments()                     # [(cell index, Experiment), ...]
-    rows = client.gather(client.map(run_one, [e for _, e in runs],
-                                    after=sweep.after))   # Dask, or Ray
+    from rapm.experiments.executors import map_runs
+    exps = [e for _, e in sweep.experiments()]     # [(cell index, Experiment), ...]
+    rows = map_runs(exps, "dask", client, after=sweep.after)   # or "ray"
     cells = aggregate(sweep, rows)
 
 This module is pure: no printing, no files (``rapm sweep`` writes them).
