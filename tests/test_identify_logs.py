@@ -56,6 +56,11 @@ def test_good_csv_and_npz_logs_round_trip(tmp_path, clean, capsys):
         m = rapm.load_mechanism(out / "identified.toml")
         assert [c.coulomb_friction for c in m.params.chains] == doc["coulomb"]
         assert (out / "torques.png").is_file()
+        if ext == "csv":  # rapm plot re-draws it from torques.npz, no re-identification
+            from rapm.cli.main import main
+
+            assert main(["plot", str(out), "--format", "svg", "--dpi", "50"]) == 0
+            assert (out / "torques.svg").is_file()
 
 
 @pytest.mark.parametrize(
