@@ -136,3 +136,20 @@ def test_plot_identification_folder(tmp_path):
         title=np.array("shang2009: a log"),
     )
     assert redraw(Path(tmp_path), Path(tmp_path), ("svg",), 100) == ["torques.svg"]
+
+
+def test_str_paths_everywhere(tmp_path, sim_dir):
+    """Every writer and reader of results takes a str as well as a Path."""
+    from rapm.experiments.load import load_runs
+    from rapm.experiments.output import ResultDir, write_json, write_npz
+    from rapm.plots.paper import fig_panels
+
+    runs, settings = load_runs(str(sim_dir))
+    d = str(tmp_path)
+    write_json(d + "/a.json", {"x": 1})
+    write_npz(d + "/r.npz", runs, settings)
+    assert load_runs(d + "/r.npz")[0].keys() == runs.keys()
+    with ResultDir(d + "/rd") as rd:
+        (rd.path("f.txt")).write_text("x")
+        rd.commit()
+    assert fig_panels(runs, "e_a", "e{i}", "c{i}", "t", d + "/p.png", dpi=50) == ["p.png"]

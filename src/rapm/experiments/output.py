@@ -33,7 +33,7 @@ def provenance() -> dict:
     }
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
@@ -52,7 +52,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         raise
 
 
-def atomic_write_text(path: Path, text: str) -> None:
+def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
@@ -70,11 +70,11 @@ def _clean(x):
     return x
 
 
-def write_json(path: Path, obj) -> None:
+def write_json(path: str | Path, obj) -> None:
     atomic_write_text(path, json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")
 
 
-def write_npz(path: Path, runs: dict, settings: dict) -> None:
+def write_npz(path: str | Path, runs: dict, settings: dict) -> None:
     arrays = {}
     for name, r in runs.items():
         for k, v in r.arrays().items():
