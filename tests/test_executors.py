@@ -3,6 +3,7 @@ per-run numbers for the same seeds; failures become per-run records (retried fir
 workers use the compiled-kernel cache; the cluster recipes' local variants run."""
 
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -189,3 +190,11 @@ def test_cluster_doc_slurm_recipe_makes_a_job_script(monkeypatch):
     script = ns["cluster"].job_script()
     assert "#SBATCH" in script and "distributed.cli.dask_worker" in script
     ns["cluster"].close()
+
+
+def test_a_missing_extra_is_one_line(monkeypatch, exps):
+    from rapm.experiments.executors import ExecutorNotInstalledError
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if not installed
+    with pytest.raises(ExecutorNotInstalledError, match=r"pip install 'rapm\[ray\]'"):
+        map_runs(exps, "ray")
