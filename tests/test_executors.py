@@ -119,25 +119,26 @@ def _sweep_file(tmp_path):
     return f
 
 
-def test_sweep_cli_on_each_executor_gives_identical_tables(tmp_path, monkeypatch):
-    """The local variants of docs/cluster.md's recipes: the same command with
-    --executor local, dask and ray; same per-run numbers; nothing written outside --out."""
+def test_sweep_cli_on_dask_gives_the_local_table(tmp_path, monkeypatch):
+    """The command-line local variant of docs/cluster.md: ``rapm sweep --executor dask``
+    (a LocalCluster started and stopped by the command) writes the same per-run numbers
+    as ``--executor local``, and nothing outside --out. (Ray: the Python recipe below.)"""
     f = _sweep_file(tmp_path)
     work = tmp_path / "work"
     work.mkdir()
     monkeypatch.chdir(work)
     tables = {}
-    for ex in ("local", "dask", "ray"):
+    for ex in ("local", "dask"):
         out = work / ex
         args = ["sweep", str(f), "--grid", "R=0,30", "--seeds", "2", "--after", "0.1"]
         workers = "2" if ex == "local" else "1"  # one worker process starts faster
         assert main([*args, "--executor", ex, "--workers", workers, "--out", str(out)]) == 0
         tables[ex] = load_results(out)
         assert (out / "sweep_heatmap.png").is_file()
-    assert sorted(p.name for p in work.iterdir()) == ["dask", "local", "ray"]
+    assert sorted(p.name for p in work.iterdir()) == ["dask", "local"]
     metrics = [c for c in tables["local"].columns if c.startswith(("rms_", "max_", "peak_"))]
     assert len(tables["local"]) == 4 and len(metrics) > 10
-    for ex in ("dask", "ray"):
+    for ex in ("dask",):
         pd.testing.assert_frame_equal(
             tables[ex][["seed", "controller.R", *metrics]],
             tables["local"][["seed", "controller.R", *metrics]],

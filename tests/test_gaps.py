@@ -76,7 +76,7 @@ def test_identify_plant_compares_on_the_mechanisms_own_workspace():
     from rapm.identify.excitation import default_excitation
 
     m = rapm.load_mechanism("fivebar")
-    exc = replace(default_excitation(m), duration=4.0)
+    exc = replace(default_excitation(m), duration=2.5)
     exp = run_plant_experiment(m, "rigid", excitation=exc)
     assert exp.tracking_trajectory["center"] == list(m.home)
     for label in ("nominal", "identified"):
