@@ -167,12 +167,12 @@ def test_cluster_doc_local_python_variants_run(tmp_path, monkeypatch):
         rows = ns["rows"]
         assert len(rows) == 8 and all(r["stable"] for r in rows)
         results.append(_numbers(rows))
-        if "status" in ns:  # the Dask variant asks every worker about its kernel cache
-            assert len(ns["status"]) == 2
-            for st in ns["status"].values():
-                assert st["cache_dir"] == str(numba.config.CACHE_DIR)
-                # the closed-loop kernel came from the on-disk cache, never compiled there
-                assert st["closed_loop_cache_hits"] >= 1 and st["closed_loop_cache_misses"] == 0
+        # each variant asks workers about their kernel cache (Dask: every one, Ray: one)
+        assert len(ns["status"]) in (1, 2)
+        for st in ns["status"].values():
+            assert st["cache_dir"] == str(numba.config.CACHE_DIR)
+            # the closed-loop kernel came from the on-disk cache, never compiled there
+            assert st["closed_loop_cache_hits"] >= 1 and st["closed_loop_cache_misses"] == 0
     # Dask and Ray: the same numbers as here
     exps = seeded(Experiment(controller="coordination", controller_options={"map": "pinv"},
                              scenario=REALISTIC), 8, root_seed=0)  # fmt: skip

@@ -106,13 +106,20 @@ def run_chunk(items, retries: int, options: dict, task=run_one) -> list[dict]:
     return [_attempt(task, e, i, retries, options) for i, e in items]
 
 
-def kernel_cache_status() -> dict:
+def kernel_cache_status(run: bool = False) -> dict:
     """Where this process caches compiled kernels, and the closed-loop kernel's cache
-    hits/misses so far (hits and no misses: its machine code came from the cache)."""
+    hits/misses so far (hits and no misses: its machine code came from the cache).
+    ``run=True`` first runs one 10 ms experiment here, so that a fresh worker process
+    loads (or compiles) the kernels before it answers."""
     import numba
 
     from .._jit import JIT_ENABLED, cache_dir
     from ..simulation import fast_loop
+
+    if run:
+        from ..trajectories import paper_circle
+
+        run_one(Experiment(trajectory=paper_circle(duration=0.01)))
 
     stats = getattr(fast_loop.run_closed_loop, "stats", None)
     return {
@@ -237,7 +244,12 @@ def _dask(groups, store, lost, retries, options, task, workers, backend, address
             client = address
             own = False
         elif address is not None:
-            client, own = Client(address), True
+            try:
+                client, own = Client(address), True
+            except (OSError, ValueError, TypeError) as exc:
+                raise ParameterError(
+                    "address", address, f"is not a reachable Dask scheduler ({exc})"
+                ) from None
         else:
             sc = _Scratch(scratch, "rapm-dask-")
             cluster = LocalCluster(
@@ -276,7 +288,12 @@ def _ray(groups, store, lost, retries, options, task, workers, backend, address,
     try:
         if not ray.is_initialized():
             if address is not None:
-                ray.init(address=address, log_to_driver=False)
+                try:
+                    ray.init(address=address, log_to_driver=False)
+                except (ConnectionError, OSError, ValueError, RuntimeError) as exc:
+                    raise ParameterError(
+                        "address", address, f"is not a reachable Ray cluster ({exc})"
+                    ) from None
             else:
                 if scratch is not None and len(os.path.abspath(scratch)) > 48:
                     # Ray puts Unix sockets (107-byte paths at most) a few levels below it
