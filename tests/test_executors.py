@@ -103,6 +103,7 @@ def test_bad_arguments_are_refused(exps):
         ({"workers": 0}, "workers"),
         ({"retries": -1}, "retries"),
         ({"executor": "local", "address": "tcp://x:1"}, "address"),
+        ({"executor": "ray", "address": "127.0.0.1:1"}, "address"),  # nobody listens
     ):
         with pytest.raises(ParameterError) as e:
             map_runs(exps, **kw)

@@ -281,6 +281,23 @@ def _dask(groups, store, lost, retries, options, task, workers, backend, address
             sc.close()
 
 
+def _reachable(address: str, timeout: float = 5.0) -> None:
+    """Refuse a ``host:port`` (or ``ray://host:port``) nobody listens on: ``ray.init``
+    would wait for it indefinitely. ``"auto"`` and other forms go to Ray as they are."""
+    import socket
+
+    text = str(address).removeprefix("ray://")
+    host, sep, port = text.rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise ParameterError(
+            "address", address, f"is not a reachable Ray cluster ({exc})"
+        ) from None
+
+
 def _ray(groups, store, lost, retries, options, task, workers, backend, address, scratch):
     ray = _require("ray", "ray")
     started = False
@@ -288,6 +305,7 @@ def _ray(groups, store, lost, retries, options, task, workers, backend, address,
     try:
         if not ray.is_initialized():
             if address is not None:
+                _reachable(address)
                 try:
                     ray.init(address=address, log_to_driver=False)
                 except (ConnectionError, OSError, ValueError, RuntimeError) as exc:
