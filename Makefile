@@ -11,7 +11,7 @@ OUT ?= results
 $(BIN)/.installed: pyproject.toml examples/sliding_mode_law/pyproject.toml examples/adaptive_friction_law/pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[test,mujoco]"
+	$(BIN)/python -m pip install --quiet -e ".[test,mujoco,dask,ray,animate,cluster]"
 	$(BIN)/python -m pip install --quiet -e examples/sliding_mode_law -e examples/adaptive_friction_law
 	touch $@
 

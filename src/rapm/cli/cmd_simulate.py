@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
+
+from ._figargs import add_figure_args, figure_options
 
 STEADY_AFTER = 0.3
 
@@ -37,6 +38,7 @@ def register(sub) -> None:
         default="apd",
         help="the reference run of --fair (default: apd, APD at the paper's gains)",
     )
+    add_figure_args(p)
     p.set_defaults(func=run_cmd)
 
 
@@ -71,29 +73,23 @@ def _fair(args, exp, model):
 
 
 def run_cmd(args) -> int:
-    from tqdm import tqdm
-
     from ..experiments.report import metrics_table
     from ..experiments.run import load_experiment, run
     from ..mechanism import load_mechanism
     from ..simulation.result import metrics
+    from ._progress import compile_notice, progress
     from ._results import write_result_set
 
+    formats, dpi = figure_options(args)
     exp = load_experiment(args.experiment)
     model = load_mechanism(exp.model or exp.mechanism)
     fair = None
     if args.fair:
         exp, fair = _fair(args, exp, model)
     T = exp.duration or exp.trajectory.duration
-    with tqdm(
-        total=round(T / exp.sample_time) + 1,
-        unit="sample",
-        desc="simulate",
-        disable=None,
-        file=sys.stderr,
-        leave=False,
-    ) as bar:
-        r = run(exp, model, progress=bar.update)
+    compile_notice()
+    with progress(round(T / exp.sample_time) + 1, "simulate", "sample") as update:
+        r = run(exp, model, progress=update)
     name = r.controller
     m = metrics(r, model.P)
     ms = metrics(r, model.P, after=STEADY_AFTER)
@@ -140,6 +136,8 @@ def run_cmd(args) -> int:
             **({"fair": fair} if fair else {}),
         },
         text,
+        formats,
+        dpi,
     )
     print(text)
     print(f"wrote {', '.join(files)} to {args.out}/")

@@ -271,6 +271,31 @@ def check_compatible(plant, controller, model: Mechanism, sample_time: float) ->
 
 
 # ---------------------------------------------------------------- the engine
+def _compiled(pk, step):
+    return specialize(
+        closed_loop,
+        PLANT_MEASURE=pk.measure,
+        PLANT_ADVANCE=pk.advance,
+        PLANT_TRUTH=pk.truth,
+        PLANT_CLOSURE=pk.closure,
+        CTL_STEP=step,
+        PROGRESS=_no_progress,
+    )
+
+
+def compiled_loop(plant, controller):
+    """The compiled closed loop that :func:`simulate` runs for ``plant`` and
+    ``controller`` (a numba dispatcher, e.g. for its cache statistics), or None where
+    the loop runs interpreted."""
+    inner_ctl, _, _ = unwrap_controller(controller)
+    inner_plant, _ = unwrap_plant(plant)
+    pk = inner_plant.kernels() if hasattr(inner_plant, "kernels") else None
+    step = inner_ctl.compiled_step() if hasattr(inner_ctl, "compiled_step") else None
+    if pk is None or step is None:
+        return None
+    return _compiled(pk, step)
+
+
 def _messages(code, info, err, t, last, max_err, pk_messages, plant_h, ctl_h, qa_row):
     if code == OK:
         return True, ""
@@ -365,15 +390,7 @@ def simulate(
     else:
         if pk is not None and step is not None and compiled:
             # compiled end to end: the plant's and the law's kernels inlined
-            loop = specialize(
-                closed_loop,
-                PLANT_MEASURE=pk.measure,
-                PLANT_ADVANCE=pk.advance,
-                PLANT_TRUTH=pk.truth,
-                PLANT_CLOSURE=pk.closure,
-                CTL_STEP=step,
-                PROGRESS=_no_progress,
-            )
+            loop = _compiled(pk, step)
             ticks = None
             plant_arg, ctl_arg = pk.data, inner_ctl.kernel_data(N + 1)
         else:
