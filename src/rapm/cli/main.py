@@ -22,6 +22,7 @@ COMMANDS = (
     "simulate",
     "stability",
     "sweep",
+    "tune",
     "export_mjcf",
     "identify",
     "bench",

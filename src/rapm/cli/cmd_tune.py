@@ -1,0 +1,319 @@
+"""``rapm tune EXPERIMENT.toml --params R,P,Kd``: a law at its best under a budget."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+STUDY = "study.jsonl"
+
+
+def parse_params(text: str) -> tuple:
+    from ..errors import ParameterError
+
+    names = tuple(p.strip() for p in text.split(","))
+    if not text.strip() or any(not p for p in names):
+        raise ParameterError("--params", text, "must be a comma list of option names, e.g. R,P,Kd")
+    return names
+
+
+def parse_bounds(items: list[str]) -> dict:
+    """``["R=0:60,P=20:300"]`` -> ``{"R": (0.0, 60.0), "P": (20.0, 300.0)}``."""
+    from ..errors import ParameterError
+
+    out = {}
+    for item in items:
+        for part in item.split(","):
+            name, sep, rng = part.partition("=")
+            lo, sep2, hi = rng.partition(":")
+            try:
+                if not (sep and sep2 and name.strip()):
+                    raise ValueError
+                b = (float(lo), float(hi))
+            except ValueError:
+                raise ParameterError(
+                    "--bounds", part, "must be NAME=LO:HI[,NAME=LO:HI...], e.g. R=0:60"
+                ) from None
+            out[name.strip()] = b
+    return out
+
+
+def default_bounds(kind: str, options: dict, name: str):
+    """A decade either side of the file's value (or the law's default) of ``name``."""
+    import inspect
+
+    from ..control.factory import CONTROLLER_KINDS
+    from ..errors import ParameterError
+
+    v = options.get(name)
+    if v is None and kind in CONTROLLER_KINDS:
+        cls = CONTROLLER_KINDS[kind]
+        p = inspect.signature(cls.__init__).parameters.get(name)
+        v = None if p is None else p.default
+        if v is None:
+            v = getattr(cls, f"DEFAULT_{name.upper()}", None)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+        raise ParameterError(
+            "--bounds", name, f"give --bounds {name}=LO:HI (no positive value to centre on)"
+        )
+    return (float(v) / 10.0, float(v) * 10.0)
+
+
+def _int(name, text, lo):
+    from ..errors import ParameterError
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise ParameterError(name, text, f"must be an integer >= {lo}") from None
+    if v < lo:
+        raise ParameterError(name, v, f"must be an integer >= {lo}")
+    return v
+
+
+def _float(name, text):
+    from ..errors import ParameterError
+
+    try:
+        return float(text)
+    except ValueError:
+        raise ParameterError(name, text, "must be a number") from None
+
+
+def add_common(p, trials_default: str, seeds_default: str) -> None:
+    p.add_argument(
+        "--objective",
+        default="rms_e_a",
+        help="the metric to minimise: rms_e_a, "
+        "max_e_a, rms_eps_a, max_eps_a, rms_task_error, max_task_error, rms_torque, "
+        "peak_torque, energy (or a metrics key) (default rms_e_a)",
+    )
+    p.add_argument(
+        "--statistic",
+        default="mean",
+        help="over draws, for objective and budget alike: mean or qP, e.g. q0.9",
+    )
+    p.add_argument(
+        "--seeds",
+        default=seeds_default,
+        metavar="N",
+        help=f"training plant draws (default {seeds_default})",
+    )
+    p.add_argument("--heldout", default="20", metavar="H", help="held-out draws (default 20)")
+    p.add_argument(
+        "--trials",
+        default=trials_default,
+        metavar="T",
+        help=f"candidates the optimiser may evaluate (default {trials_default})",
+    )
+    p.add_argument(
+        "--optimiser", default="de", help="de (default), nelder-mead, sobol, grid, tpe, cmaes"
+    )
+    p.add_argument(
+        "--margin",
+        default="0",
+        metavar="M",
+        help="tighten the budget limit by a fraction M on the training draws",
+    )
+    p.add_argument(
+        "--after",
+        default="0.3",
+        metavar="T",
+        help="objective window start [s] (default 0.3; the budget: whole run)",
+    )
+    p.add_argument("--workers", default=None, metavar="W", help="threads (default: all cores)")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "tune",
+        help="tune a law's options on plant draws, under a budget (resumable)",
+        description="Minimises the --statistic of --objective over --seeds plant draws (the "
+        "same draws for every candidate) subject to the same statistic of the --budget "
+        "metric (whole run) being <= REF (a number or a named run on the same draws: "
+        "apd-paper, coordination-paper, computed-torque-default, base), with unstable or "
+        "badly rated runs infeasible. Writes tuned.toml, the study (study.jsonl: an "
+        "interrupted tuning continues from it), history.csv, sensitivity.csv, report.md, "
+        "figures and tune.json into DIR.",
+    )
+    p.add_argument("experiment", help="experiment TOML file (see examples/)")
+    p.add_argument("--params", required=True, help="options to tune, e.g. R,P,Kd")
+    p.add_argument(
+        "--bounds",
+        action="append",
+        default=[],
+        metavar="NAME=LO:HI,...",
+        help="search box (LO > 0: log-uniform; LO = 0: linear); default a decade "
+        "either side of the file's value",
+    )
+    p.add_argument(
+        "--budget",
+        default=None,
+        metavar="METRIC<=REF",
+        help="e.g. peak_torque<=apd-paper or energy<=2.5",
+    )
+    p.add_argument(
+        "--scenario", default=None, metavar="S", help="plant scenario (default: the file's)"
+    )
+    add_common(p, "120", "10")
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=run_cmd)
+
+
+def make_spec(args, exp):
+    from dataclasses import replace
+
+    from ..errors import ParameterError
+    from ..experiments.tuning import Budget, TuneSpec
+    from ..simulation.scenario import from_spec
+
+    params = parse_params(args.params)
+    given = parse_bounds(args.bounds)
+    extra = sorted(set(given) - set(params))
+    if extra:
+        raise ParameterError("--bounds", extra[0], f"is not in --params {','.join(params)}")
+    if args.scenario is not None:
+        exp = replace(exp, scenario=from_spec(args.scenario))
+    # the law must know every name before bounds are derived from its defaults
+    from ..control.factory import make_controller
+    from ..mechanism import load_mechanism
+
+    model = load_mechanism(exp.model or exp.mechanism)
+    probe = {}
+    for p in params:  # an unknown option (or a law without it) fails here, naming it
+        v = exp.controller_options.get(p)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            v = math.sqrt(given[p][0] * given[p][1]) if p in given else 1.0
+        probe[p] = v
+    make_controller(
+        exp.controller,
+        model,
+        exp.trajectory,
+        exp.sample_time,
+        **{**exp.controller_options, **probe},
+    )
+    bounds = tuple(
+        given[p] if p in given else default_bounds(exp.controller, exp.controller_options, p)
+        for p in params
+    )
+    return TuneSpec(
+        exp,
+        params,
+        bounds,
+        objective=args.objective,
+        statistic=args.statistic,
+        budget=None if args.budget is None else Budget.parse(args.budget),
+        margin=_float("--margin", args.margin),
+        seeds=_int("--seeds", args.seeds, 1),
+        heldout=_int("--heldout", args.heldout, 0),
+        root_seed=exp.seed,
+        after=_float("--after", args.after),
+        trials=_int("--trials", args.trials, 1),
+        optimiser=args.optimiser,
+    )
+
+
+def runner_for(workers):
+    if workers is None:
+        return None
+    from ..experiments.batch import run_batch
+
+    def run(exps, **kw):
+        return run_batch(exps, workers=workers, **kw)
+
+    return run
+
+
+def run_cmd(args) -> int:
+    from tqdm import tqdm
+
+    from ..experiments.run import load_experiment
+    from ..experiments.tune import run_tuning
+    from ..experiments.tuning import TuningError
+
+    exp = load_experiment(args.experiment)
+    spec = make_spec(args, exp)
+    workers = None if args.workers is None else _int("--workers", args.workers, 1)
+    out = Path(args.out)
+    existed = out.exists()
+    study = out / STUDY
+    fresh = not study.exists()
+    try:
+        with tqdm(
+            total=spec.trials, unit="trial", desc="tune", disable=None, file=sys.stderr, leave=False
+        ) as bar:
+            res = run_tuning(spec, study, runner_for(workers), on_trials=bar.update)
+    except TuningError:
+        if fresh and study.exists():  # nothing of a failed fresh tuning stays behind
+            study.unlink()
+            if not existed and not any(out.iterdir()):
+                out.rmdir()
+        raise
+    files = write_tuning(out, res, args)
+    print(short_summary(res))
+    print(f"wrote {', '.join(files)} to {out}/ (study: {STUDY})")
+    return 0
+
+
+def short_summary(res) -> str:
+    from ..experiments.tuning import SCALARS
+
+    s = res.spec
+    _, _, scale, unit = SCALARS[s.objective]
+    opts = ", ".join(f"{k} = {v:.4g}" for k, v in res.best.params.items())
+    best = res.best.objective * scale
+    line = f"{s.base.controller}: {opts}; {s.statistic} {s.objective} {best:.4g} {unit}"
+    if res.heldout is not None:
+        line += f" (held-out {res.heldout.objective * scale:.4g})"
+    if s.budget is not None:
+        line += f"; {s.budget.metric} {res.best.budget:.4g} <= {res.limit:.4g}"
+        if res.heldout is not None and math.isfinite(res.heldout_limit):
+            ok = res.heldout.budget <= res.heldout_limit
+            line += f" (held-out {res.heldout.budget:.4g} vs {res.heldout_limit:.4g}: " + (
+                "holds)" if ok else "EXCEEDED)"
+            )
+    return line
+
+
+def write_tuning(out: Path, res, args) -> list[str]:
+    from dataclasses import replace
+
+    from .. import __version__
+    from ..experiments.output import ResultDir, provenance, write_json
+    from ..experiments.tune import experiment_toml
+    from ..experiments.tune_report import history_csv, report_md, sensitivity_csv
+    from ..experiments.tuning import SCALARS
+    from ..plots.tuning import heldout_figure, history_figure, sensitivity_figure
+
+    s = res.spec
+    _, _, scale, unit = SCALARS[s.objective]
+    cmd = "rapm tune " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "rapm tune"
+    tuned = replace(s.base, controller_options=res.tuned_options)
+    header = (
+        f"Tuned by rapm {__version__}: {cmd}\n"
+        f"{s.statistic} {s.objective} over {s.seeds} draws of scenario {s.base.scenario.name}"
+        + (f", budget {s.budget.text()}" if s.budget else "")
+    )
+    with ResultDir(out) as rd:
+        rd.path("tuned.toml").write_text(experiment_toml(tuned, header))
+        rd.path("history.csv").write_text(history_csv(res))
+        rd.path("sensitivity.csv").write_text(sensitivity_csv(res))
+        history_figure(res, rd.path("history.png"), scale, unit)
+        if res.sensitivity:
+            sensitivity_figure(res, rd.path("sensitivity.png"), scale, unit)
+        if res.heldout is not None:
+            heldout_figure(res, rd.path("heldout.png"), scale, unit)
+        rd.path("report.md").write_text(report_md(res, cmd))
+        write_json(
+            rd.path("tune.json"),
+            {
+                "command": cmd,
+                "experiment_file": str(args.experiment),
+                "rapm_version": __version__,
+                "settings": {**s.settings(), "workers": args.workers},
+                "provenance": provenance(),
+                **res.summary(),
+            },
+        )
+        return rd.commit()
