@@ -14,6 +14,7 @@ import argparse
 import json
 import math
 import time
+from dataclasses import replace
 
 from rapm.experiments.run import load_experiment
 from rapm.experiments.tune import run_tuning
@@ -69,9 +70,11 @@ def main():
     ap.add_argument("--grid", type=int, default=8, help="points per parameter (0: no grid)")
     ap.add_argument("--optimisers", default="de,nelder-mead,sobol,tpe,cmaes")
     ap.add_argument("--reps", type=int, default=2, help="optimiser seeds each")
+    ap.add_argument("--map", default="pinv", help="the coordination map: pinv or transpose")
     ap.add_argument("--out", default="bench_tuning.json")
     a = ap.parse_args()
     base = load_experiment("examples/paper_coordination_pinv.toml")
+    base = replace(base, controller_options={**base.controller_options, "map": a.map})
     rows = []
     for opt in a.optimisers.split(","):
         for s in range(a.reps):

@@ -23,6 +23,7 @@ COMMANDS = (
     "stability",
     "sweep",
     "tune",
+    "compare",
     "export_mjcf",
     "identify",
     "bench",

@@ -83,6 +83,65 @@ def _nelder_mead(objective, spec):
         simplex = [z0] + [np.clip(z0 + 0.05 * e, 0, 1) for e in np.eye(d)]
 
 
+class _Stage(Exception):
+    """A stage of a composite optimiser spent its share of the budget."""
+
+
+def _staged(objective, n):
+    """``objective`` limited to ``n`` more candidates (then :class:`_Stage`)."""
+    stop = len(objective.history) + n
+
+    def f(Z):
+        Z = np.atleast_2d(Z)
+        left = stop - len(objective.history)
+        if left <= 0:
+            raise _Stage
+        vals = objective(Z[:left])
+        if len(Z) > left:
+            raise _Stage
+        return vals
+
+    return f
+
+
+def _de_nm(objective, spec):
+    """``de`` for 60 % of the budget, then Nelder-Mead from the best feasible point
+    (simplex edge 0.05) for the rest."""
+    from scipy.optimize import minimize
+
+    share = max(1, int(0.6 * spec.trials))
+    try:
+        _de(_staged(objective, share), spec)
+    except _Stage:
+        pass
+    feas = [c for c in objective.history if c.feasible]
+    best = (
+        min(feas, key=lambda c: c.objective)
+        if feas
+        else min(objective.history, key=lambda c: c.value)
+    )
+    d = len(spec.params)
+    z0 = np.clip(spec.to_unit(best.params), 0.0, 1.0)
+    while True:
+        simplex = [z0] + [
+            np.clip(z0 + 0.05 * e, 0, 1) if z0[j] <= 0.95 else z0 - 0.05 * e
+            for j, e in enumerate(np.eye(d))
+        ]
+        res = minimize(
+            lambda z: float(objective(z[None, :])[0]),
+            z0,
+            method="Nelder-Mead",
+            bounds=[(0.0, 1.0)] * d,
+            options={
+                "initial_simplex": np.array(simplex),
+                "xatol": 1e-4,
+                "fatol": 1e-5,
+                "maxfev": spec.trials,
+            },
+        )
+        z0 = np.clip(res.x, 0.0, 1.0)
+
+
 def _sobol(objective, spec):
     from scipy.stats import qmc
 
@@ -117,12 +176,14 @@ def _optuna(objective, spec, kind):
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     d = len(spec.params)
     if kind == "tpe":
+        modern = hasattr(optuna.trial.Trial, "set_constraint")  # optuna >= 5
         sampler = optuna.samplers.TPESampler(
             seed=spec.optimiser_seed,
             multivariate=True,
-            constraints_func=lambda t: (t.user_attrs["violation"],),
+            **({} if modern else {"constraints_func": lambda t: (t.user_attrs["violation"],)}),
         )
     else:
+        modern = False
         z0 = spec.to_unit(spec.start())
         sampler = optuna.samplers.CmaEsSampler(
             x0={f"z{j}": float(np.clip(z0[j], 0, 1)) for j in range(d)},
@@ -135,7 +196,11 @@ def _optuna(objective, spec, kind):
         Z = np.array([[t.suggest_float(f"z{j}", 0.0, 1.0) for j in range(d)] for t in trials])
         vals = objective(Z)
         for t, v in zip(trials, vals, strict=True):
-            t.set_user_attr("violation", float(v - 1000.0 + 1e-9) if v >= 1000.0 else 0.0)
+            violation = float(v - 1000.0 + 1e-9) if v >= 1000.0 else 0.0
+            if kind == "tpe" and hasattr(t, "set_constraint"):
+                t.set_constraint("budget", violation)
+            else:
+                t.set_user_attr("violation", violation)
             study.tell(t, float(v))
 
 
@@ -149,6 +214,7 @@ def _cmaes(objective, spec):
 
 OPTIMISERS = {
     "de": _de,
+    "de-nm": _de_nm,
     "nelder-mead": _nelder_mead,
     "sobol": _sobol,
     "grid": _grid,

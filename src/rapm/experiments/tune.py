@@ -113,12 +113,14 @@ def run_tuning(
     progress=None,
     on_trials=None,
     sensitivity: bool = True,
+    evaluate_heldout: bool = True,
 ) -> TuneResult:
     """Tune ``spec``; raises :class:`TuningError` when no candidate is feasible.
 
     ``study_path`` (a ``.jsonl`` file) makes the tuning resumable; ``runner`` replaces
     :func:`.batch.run_batch`; ``progress(n)`` is called per finished run,
-    ``on_trials(n)`` per batch of finished candidates."""
+    ``on_trials(n)`` per batch of finished candidates; ``sensitivity`` and
+    ``evaluate_heldout`` switch those evaluations off."""
     t0 = time.perf_counter()
     study = Study(spec, study_path)
     ev = Evaluator(spec, study, runner, progress)
@@ -150,7 +152,7 @@ def run_tuning(
         probes = sensitivity_points(spec, best.params)
         cands = ev.evaluate([o for _, _, o in probes], "sensitivity")
         res.sensitivity = [(p, f, c) for (p, f, _), c in zip(probes, cands, strict=True)]
-    if spec.heldout > 0:
+    if evaluate_heldout and spec.heldout > 0:
         res.heldout = ev.evaluate([best.params], "heldout")[0]
         res.heldout_reference = ev.reference("heldout")
         res.heldout_limit = ev.limit("heldout")
