@@ -11,7 +11,7 @@ OUT ?= results
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[test,mujoco]"
+	$(BIN)/python -m pip install --quiet -e ".[test,mujoco,tune]"
 	touch $@
 
 run: $(BIN)/.installed

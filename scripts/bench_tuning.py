@@ -18,7 +18,7 @@ from dataclasses import replace
 
 from rapm.experiments.run import load_experiment
 from rapm.experiments.tune import run_tuning
-from rapm.experiments.tuning import Budget, TuneSpec
+from rapm.experiments.tuning import Budget, TuneSpec, TuningError
 
 BOUNDS = ((0.1, 300.0), (10.0, 1000.0), (20.0, 2000.0))
 
@@ -40,7 +40,22 @@ def spec(base, seeds, trials, optimiser, seed=0):
 
 def one(base, seeds, trials, optimiser, seed):
     t = time.perf_counter()
-    res = run_tuning(spec(base, seeds, trials, optimiser, seed), sensitivity=False)
+    try:
+        res = run_tuning(spec(base, seeds, trials, optimiser, seed), sensitivity=False)
+    except TuningError as exc:
+        return {
+            "optimiser": optimiser,
+            "seed": seed,
+            "trials": trials,
+            "runs": None,
+            "wall_s": time.perf_counter() - t,
+            "best": math.nan,
+            "best_params": None,
+            "convergence_trial": None,
+            "best_at": {},
+            "n_feasible": 0,
+            "failure": str(exc),
+        }
     wall = time.perf_counter() - t
     best_at = {}
     run_best = math.inf

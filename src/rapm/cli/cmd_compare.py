@@ -106,7 +106,7 @@ def _ci(v, scale) -> str:
 
 
 def compare_md(res, cmd: str) -> str:
-    from ..experiments.compare import COMPARED, unit
+    from ..experiments.compare import COMPARED, paired_difference, unit
     from ..experiments.tune import TuneResult
 
     s = res.spec
@@ -133,9 +133,19 @@ def compare_md(res, cmd: str) -> str:
     ]
     for sc in s.scenarios:
         name = sc.name
+        n_train, n_held = s.draws(sc)
+        note = (
+            [
+                f"Scenario `{name}` draws nothing (every seed gives the same plant): one "
+                "training and one held-out draw, no confidence intervals; a 'fraction of draws' "
+                "is 0 or 100 %.",
+                "",
+            ]
+            if (n_train, n_held) == (1, 1)
+            else [f"{n_train} training draws, {n_held} held-out draws.", ""]
+        )
+        L += [f"## Scenario `{name}`", "", *note]
         L += [
-            f"## Scenario `{name}`",
-            "",
             "### Tuned gains",
             "",
             "| law | tuned gains | training objective | trials feasible |",
@@ -176,12 +186,31 @@ def compare_md(res, cmd: str) -> str:
                 )
                 + " |"
             )
+        tuned_rows = [r for r in tab if r.endswith("tuned")]
+        ref_row = "apd tuned" if "apd tuned" in tab else (tuned_rows[0] if tuned_rows else None)
+        if ref_row is not None:
+            L += [
+                "",
+                f"### Paired difference to `{ref_row}` on the same held-out draws "
+                "(row − it; mean [95 % CI]; negative: the row is lower)",
+                "",
+                "| row | draws | " + " | ".join(f"{m} ({unit(m)[1]})" for m in COMPARED) + " |",
+                "|" + "---|" * (len(COMPARED) + 2),
+            ]
+            for row in tab:
+                if row == ref_row:
+                    continue
+                cells = []
+                n = 0
+                for m in COMPARED:
+                    *v, n = paired_difference(res.heldout[name][row], res.heldout[name][ref_row], m)
+                    cells.append(_ci(tuple(v), unit(m)[0]))
+                L.append(f"| {row} | {n} | " + " | ".join(cells) + " |")
         L += [
             "",
             "### Fraction of held-out draws on which the row beats the column (tuned laws)",
             "",
         ]
-        tuned_rows = [r for r in tab if r.endswith("tuned")]
         for m in COMPARED:
             w = res.wins(name, m)
             if not tuned_rows:

@@ -108,7 +108,9 @@ def add_common(p, trials_default: str, seeds_default: str) -> None:
         help=f"candidates the optimiser may evaluate (default {trials_default})",
     )
     p.add_argument(
-        "--optimiser", default="de", help="de (default), nelder-mead, sobol, grid, tpe, cmaes"
+        "--optimiser",
+        default="de-nm",
+        help="de-nm (default), de, nelder-mead, sobol, grid, tpe, cmaes",
     )
     p.add_argument(
         "--margin",

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..simulation.scenario import Scenario, from_spec
+from .batch import run_batch
 from .run import Experiment
 from .tune import TuneResult, run_tuning
 from .tuning import (
@@ -66,6 +67,15 @@ LAWS = {
 COMPARED = ("rms_e_a", "rms_eps_a", "rms_task_error", "max_task_error", "peak_torque", "energy")
 
 
+def deterministic(scenario: Scenario) -> bool:
+    """Whether every seed gives the same plant (no parameter, friction or calibration
+    error is drawn)."""
+    return not any(
+        getattr(scenario, f)
+        for f in ("parameter_error", "friction_error", "base_error", "length_error")
+    )
+
+
 @dataclass(frozen=True)
 class CompareSpec:
     base: Experiment = field(default_factory=Experiment)
@@ -77,7 +87,7 @@ class CompareSpec:
     seeds: int = 10
     heldout: int = 30
     trials: int = 90
-    optimiser: str = "de"
+    optimiser: str = "de-nm"
     root_seed: int = 0
     after: float = 0.3
 
@@ -92,9 +102,15 @@ class CompareSpec:
         for law in self.laws:  # validates everything once, before any run
             self.tune_spec(law, scs[0])
 
+    def draws(self, scenario: Scenario) -> tuple[int, int]:
+        """``(training, held-out)`` draws on ``scenario``: one each where the scenario
+        draws nothing (every seed gives the same plant, e.g. ``ideal``)."""
+        return (1, 1) if deterministic(scenario) else (self.seeds, self.heldout)
+
     def tune_spec(self, law: str, scenario: Scenario) -> TuneSpec:
         kind, opts, params, bounds = LAWS[law]
         base = replace(self.base, controller=kind, controller_options=dict(opts), scenario=scenario)
+        seeds, heldout = self.draws(scenario)
         return TuneSpec(
             base,
             params,
@@ -102,8 +118,8 @@ class CompareSpec:
             objective=self.objective,
             statistic=self.statistic,
             budget=self.budget,
-            seeds=self.seeds,
-            heldout=self.heldout,
+            seeds=seeds,
+            heldout=heldout,
             root_seed=self.root_seed,
             after=self.after,
             trials=self.trials,
@@ -173,6 +189,17 @@ def beats(a: LawRows, b: LawRows, metric: str) -> float:
     return float(np.mean(x < y))
 
 
+def paired_difference(a: LawRows, b: LawRows, metric: str):
+    """``(mean, lo, hi, n)`` of ``a - b`` on ``metric`` over the draws where both are
+    acceptable: the paired comparison, free of the draw-to-draw spread both share."""
+    d = [
+        x - y
+        for x, y, ga, gb in zip(a.values[metric], b.values[metric], a.ok, b.ok, strict=True)
+        if ga and gb
+    ]
+    return (*mean_ci(d), len(d))
+
+
 @dataclass
 class CompareResult:
     spec: CompareSpec
@@ -218,6 +245,13 @@ def run_compare(
 ) -> CompareResult:
     """Tune every law on every scenario, then run all on the held-out draws."""
     res = CompareResult(spec)
+    base_runner = run_batch if runner is None else runner
+
+    def counting(exps, **kw):
+        rows = base_runner(exps, **kw)
+        res.runs += len(rows)
+        return rows
+
     for sc in spec.scenarios:
         res.tuned[sc.name] = {}
         res.heldout[sc.name] = {}
@@ -226,9 +260,8 @@ def run_compare(
             path = None if study_dir is None else Path(study_dir) / f"{sc.name}-{law}.jsonl"
             try:
                 tr = run_tuning(
-                    ts, path, runner, progress, sensitivity=False, evaluate_heldout=False
+                    ts, path, counting, progress, sensitivity=False, evaluate_heldout=False
                 )
-                res.runs += tr.runs
                 res.tuned[sc.name][law] = tr
             except TuningError as exc:
                 res.tuned[sc.name][law] = str(exc)
@@ -252,8 +285,7 @@ def run_compare(
                 )
             )
         exps = [replace(e, seed=s) for _, e in jobs for s in seeds]
-        rows = run_draws(exps, spec.after, runner, progress)
-        res.runs += len(rows)
+        rows = run_draws(exps, spec.after, counting, progress)
         n = len(seeds)
         for j, (name, _) in enumerate(jobs):
             res.heldout[sc.name][name] = _rows_of(rows[j * n : (j + 1) * n])
@@ -262,7 +294,7 @@ def run_compare(
             if isinstance(b.ref, float):
                 lim = b.ref
             else:
-                ref = _reference_rows(first, b, seeds, spec.after, runner, progress, res)
+                ref = _reference_rows(first, b, seeds, spec.after, counting, progress, res)
                 lim = statistic(ref.values[b.metric], parse_q(spec.statistic))
             res.limits[sc.name] = lim
     return res
@@ -279,7 +311,6 @@ def _reference_rows(ts: TuneSpec, b: Budget, seeds, after, runner, progress, res
             return res.heldout[ts.base.scenario.name][f"{law} paper"]
     base = replace(ts.base, controller=kind, controller_options=dict(opts))
     rows = run_draws([replace(base, seed=s) for s in seeds], after, runner, progress)
-    res.runs += len(rows)
     return _rows_of(rows)
 
 

@@ -99,6 +99,9 @@ REFERENCES = {
 }
 
 PENALTY = 1000.0
+#: Relative tolerance of the budget: the reference itself (whose gains come back from the
+#: log-scaled search space with rounding errors of ~1e-15) meets its own budget.
+BUDGET_RTOL = 1e-9
 DEFAULT_AFTER = 0.3
 
 
@@ -212,7 +215,7 @@ class TuneSpec:
     root_seed: int = 0
     after: float = DEFAULT_AFTER
     trials: int = 120
-    optimiser: str = "de"
+    optimiser: str = "de-nm"
     optimiser_seed: int = 0
     _seeds: tuple = field(default=(), init=False, repr=False, compare=False)
     _heldout: tuple = field(default=(), init=False, repr=False, compare=False)
@@ -368,7 +371,8 @@ class Candidate:
     def violation(self) -> float:
         v = (self.n - self.n_ok) / self.n
         if math.isfinite(self.limit) and math.isfinite(self.budget):
-            v += max(0.0, self.budget / self.limit - 1.0)
+            excess = self.budget / self.limit - 1.0
+            v += excess if excess > BUDGET_RTOL else 0.0
         return v
 
     @property
