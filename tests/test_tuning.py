@@ -18,7 +18,7 @@ from rapm.experiments.batch import run_batch, seeded
 from rapm.experiments.compare import CompareSpec, beats, mean_ci, run_compare
 from rapm.experiments.run import Experiment, load_experiment
 from rapm.experiments.tune import run_tuning
-from rapm.experiments.tuning import Budget, TuneSpec, TuningError, acceptable
+from rapm.experiments.tuning import Budget, StudyError, TuneSpec, TuningError, acceptable
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "paper_coordination_pinv.toml"
 BOUNDS = ((1.0, 100.0), (10.0, 1000.0), (20.0, 2000.0))
@@ -160,7 +160,7 @@ def test_an_interrupted_tuning_resumes_where_it_stopped(base, tmp_path):
     n_search = sum(e["phase"] == "search" for e in done)
     assert sum(counted) == res.runs < ref.runs
     assert n_search == len(done) and res.runs == ref.runs - 4 * n_search
-    with pytest.raises(TuningError, match="different tuning"):
+    with pytest.raises(StudyError, match="different tuning"):
         run_tuning(spec_of(base, "de-nm", 61), path, runner=synthetic)
 
 
@@ -256,7 +256,7 @@ def test_cli_tune_writes_a_tuned_file_and_resumes(short, tmp_path, capsys):
         "--params",
         "P,Kd",
         "--bounds",
-        "P=10:1000,Kd=20:2000",
+        "P=5:500,Kd=10:1000",
         "--budget",
         "peak_torque<=apd-paper",
         "--seeds",
@@ -264,7 +264,7 @@ def test_cli_tune_writes_a_tuned_file_and_resumes(short, tmp_path, capsys):
         "--heldout",
         "2",
         "--trials",
-        "12",
+        "20",
         "--after",
         "0.1",
         "--out",
@@ -289,7 +289,7 @@ def test_cli_tune_writes_a_tuned_file_and_resumes(short, tmp_path, capsys):
     assert tuned.controller == "coordination" and tuned.controller_options["map"] == "pinv"
     assert tuned.controller_options["P"] == d["tuned_options"]["P"]
     assert tuned.controller_options["R"] == 30.0  # untouched
-    assert d["n_trials"] == 12 and d["heldout_budget_holds"] in (True, False)
+    assert d["n_trials"] == 20 and d["heldout_budget_holds"] in (True, False)
     capsys.readouterr()
     assert main(argv) == 0
     d2 = json.loads((out / "tune.json").read_text())
@@ -336,7 +336,7 @@ def test_compare_tunes_every_law_on_the_same_draws(base):
 
     spec = CompareSpec(
         base=base,
-        scenarios=("ideal",),
+        scenarios=("realistic",),
         laws=("coordination_pinv", "coordination_transpose"),
         budget=Budget("peak_torque", 3.0),
         seeds=3,
@@ -344,15 +344,25 @@ def test_compare_tunes_every_law_on_the_same_draws(base):
         trials=30,
     )
     res = run_compare(spec, runner=spy)
-    tab = res.table("ideal")
+    tab = res.table("realistic")
     assert set(tab) == {
         f"coordination_{m} {w}" for m in ("pinv", "transpose") for w in ("tuned", "paper")
     }
-    w = res.wins("ideal", "rms_e_a")
+    w = res.wins("realistic", "rms_e_a")
     a, b = "coordination_pinv tuned", "coordination_transpose tuned"
     assert w[(a, b)] + w[(b, a)] <= 1.0
-    assert res.budget_holds("ideal", a) is True
+    assert res.budget_holds("realistic", a) is True
     held = {e.seed for e in runs[-20:]}
     assert held == set(spec.tune_spec("coordination_pinv", spec.scenarios[0]).heldout_values)
     assert np.all(np.isfinite([tab[a]["rms_e_a"][0], tab[b]["rms_e_a"][0]]))
     assert replace(base).controller == "coordination"
+
+
+@pytest.mark.parametrize("optimiser", ["tpe", "cmaes"])
+def test_optuna_samplers_respect_the_budget(base, optimiser):
+    pytest.importorskip("optuna")
+    res = run_tuning(spec_of(base, optimiser, 40), runner=synthetic, sensitivity=False)
+    assert len(res.history) == 40
+    assert res.best.feasible and res.best.budget <= 3.0 and res.best.params["R"] < 60
+    again = run_tuning(spec_of(base, optimiser, 40), runner=synthetic, sensitivity=False)
+    assert again.best.params == res.best.params  # seeded: a study replays exactly

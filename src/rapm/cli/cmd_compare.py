@@ -75,6 +75,7 @@ def run_cmd(args) -> int:
         optimiser=args.optimiser,
         root_seed=base.seed,
         after=_float("--after", args.after),
+        margin=_float("--margin", args.margin),
     )
     workers = None if args.workers is None else _int("--workers", args.workers, 1)
     out = Path(args.out)
@@ -124,11 +125,18 @@ def compare_md(res, cmd: str) -> str:
             else f"`{s.budget.text()}` (the same statistic of "
             "the whole-run figure, on the same draws)"
         )
+        + (
+            f", its limit tightened by {100 * s.margin:g} % on the training draws"
+            if s.margin
+            else ""
+        )
         + "; an unstable run makes a candidate infeasible",
         f"- compared on {s.heldout} held-out draws (disjoint from the training draws, the same "
         "for every law); per metric: mean over the acceptable held-out draws [95 % CI of the "
         "mean, Student t]",
-        f"- {res.runs} runs in all",
+        f"- {res.runs} runs in {res.wall_s:.0f} s by this invocation"
+        + (f" ({res.resumed} study entries resumed from DIR/studies/)" if res.resumed else "")
+        + " on this machine's cores",
         "",
     ]
     for sc in s.scenarios:
@@ -225,7 +233,7 @@ def compare_md(res, cmd: str) -> str:
                 cells = ["—" if a == b else f"{100 * w[(a, b)]:.0f} %" for b in tuned_rows]
                 L.append(f"| {a} | " + " | ".join(cells) + " |")
             L.append("")
-    L += ["![comparison](comparison.png)", "", "![wins](wins.png)"]
+    L += ["![comparison](comparison.png)", "", "![paired](paired.png)", "", "![wins](wins.png)"]
     return "\n".join(L) + "\n"
 
 
@@ -233,10 +241,10 @@ def write_compare(out: Path, res, cmd: str, workers) -> list[str]:
     from dataclasses import replace
 
     from .. import __version__
-    from ..experiments.compare import COMPARED, unit
+    from ..experiments.compare import COMPARED, paired_difference, unit
     from ..experiments.output import ResultDir, provenance, write_json
     from ..experiments.tune import TuneResult, experiment_toml
-    from ..plots.tuning import comparison_figure, wins_figure
+    from ..plots.tuning import comparison_figure, paired_figure, wins_figure
 
     s = res.spec
     table = {}
@@ -272,7 +280,25 @@ def write_compare(out: Path, res, cmd: str, workers) -> list[str]:
                 m: {f"{a} vs {b}": v for (a, b), v in res.wins(name, m).items()} for m in COMPARED
             },
         }
-    laws_tuned = [f"{law} tuned" for law in s.laws]
+    laws_tuned = [
+        f"{law} tuned"
+        for law in s.laws
+        if all(isinstance(res.tuned[sc.name][law], TuneResult) for sc in s.scenarios)
+    ]
+    diffs = {}
+    ref_row = "apd tuned"
+    for sc in s.scenarios:
+        rows = res.heldout[sc.name]
+        if ref_row not in rows:
+            continue
+        diffs[sc.name] = {}
+        for row in rows:
+            if row == ref_row:
+                continue
+            diffs[sc.name][row] = {}
+            for m in COMPARED:
+                mean, lo, hi, n = paired_difference(rows[row], rows[ref_row], m)
+                diffs[sc.name][row][m] = (mean, lo, hi, *unit(m)) if n else None
     with ResultDir(out) as rd:
         for sc in s.scenarios:
             for law, tr in res.tuned[sc.name].items():
@@ -287,6 +313,14 @@ def write_compare(out: Path, res, cmd: str, workers) -> list[str]:
             rd.path("comparison.png"),
             f"held-out draws, mean and 95 % CI; budget {s.budget.text() if s.budget else 'none'}",
         )
+        if diffs:
+            paired_figure(
+                diffs,
+                list(COMPARED),
+                rd.path("paired.png"),
+                ref_row,
+                "held-out draws: paired difference to tuned APD, mean and 95 % CI",
+            )
         wins_figure(
             wins, laws_tuned, rd.path("wins.png"), f"fraction of held-out draws, {s.objective}"
         )
@@ -299,6 +333,8 @@ def write_compare(out: Path, res, cmd: str, workers) -> list[str]:
                 "settings": {**s.settings(), "workers": workers},
                 "provenance": provenance(),
                 "runs": res.runs,
+                "resumed": res.resumed,
+                "wall_s": res.wall_s,
                 "scenarios": summary,
             },
         )

@@ -18,6 +18,7 @@ Pure: no printing; the studies go where ``study_dir`` says (``rapm compare``).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -90,6 +91,7 @@ class CompareSpec:
     optimiser: str = "de-nm"
     root_seed: int = 0
     after: float = 0.3
+    margin: float = 0.0
 
     def __post_init__(self):
         from ..errors import ParameterError
@@ -124,6 +126,7 @@ class CompareSpec:
             after=self.after,
             trials=self.trials,
             optimiser=self.optimiser,
+            margin=self.margin,
         )
 
     def settings(self) -> dict:
@@ -148,6 +151,7 @@ class CompareSpec:
             "optimiser": self.optimiser,
             "root_seed": self.root_seed,
             "after_s": self.after,
+            "margin": self.margin,
         }
 
 
@@ -206,7 +210,9 @@ class CompareResult:
     tuned: dict = field(default_factory=dict)  # scenario -> law -> TuneResult | str (failure)
     heldout: dict = field(default_factory=dict)  # scenario -> row name -> LawRows
     limits: dict = field(default_factory=dict)  # scenario -> held-out budget limit
-    runs: int = 0
+    runs: int = 0  # runs made by this invocation
+    resumed: int = 0  # study entries answered from existing studies
+    wall_s: float = 0.0
 
     def table(self, scenario: str) -> dict:
         """row -> metric -> (mean, lo, hi) over the acceptable held-out draws, and
@@ -244,6 +250,7 @@ def run_compare(
     spec: CompareSpec, study_dir=None, runner=None, progress=None, on_law=None
 ) -> CompareResult:
     """Tune every law on every scenario, then run all on the held-out draws."""
+    t0 = time.perf_counter()
     res = CompareResult(spec)
     base_runner = run_batch if runner is None else runner
 
@@ -263,6 +270,7 @@ def run_compare(
                     ts, path, counting, progress, sensitivity=False, evaluate_heldout=False
                 )
                 res.tuned[sc.name][law] = tr
+                res.resumed += tr.resumed
             except TuningError as exc:
                 res.tuned[sc.name][law] = str(exc)
             if on_law is not None:
@@ -297,6 +305,7 @@ def run_compare(
                 ref = _reference_rows(first, b, seeds, spec.after, counting, progress, res)
                 lim = statistic(ref.values[b.metric], parse_q(spec.statistic))
             res.limits[sc.name] = lim
+    res.wall_s = time.perf_counter() - t0
     return res
 
 

@@ -15,10 +15,13 @@ cores) and returns their penalised values (:attr:`~.tuning.Candidate.value`); it
   0.15 of the box, one candidate per batch;
 - ``sobol``: scrambled Sobol points (a quasi-random search), 32 per batch;
 - ``grid``: the full grid of ``floor(trials ** (1/d))`` points per parameter;
+- ``de-nm`` (the default): ``de`` for 60 % of the budget, then Nelder-Mead from its
+  best feasible point (simplex edge 0.05) for the rest;
 - ``tpe``, ``cmaes``: Optuna's TPE (multivariate, with the budget as a constraint) and
-  CMA-ES samplers, 4 candidates per batch (need the ``tune`` extra: optuna, cmaes).
+  CMA-ES (from the box centre, penalised values) samplers, 4 candidates per batch (need
+  the ``tune`` extra: optuna, cmaes).
 
-docs/tuning.md compares them on the paper's problem; ``de`` is the default.
+docs/tuning.md compares them on the paper's problem.
 """
 
 from __future__ import annotations
@@ -183,13 +186,7 @@ def _optuna(objective, spec, kind):
             **({} if modern else {"constraints_func": lambda t: (t.user_attrs["violation"],)}),
         )
     else:
-        modern = False
-        z0 = spec.to_unit(spec.start())
-        sampler = optuna.samplers.CmaEsSampler(
-            x0={f"z{j}": float(np.clip(z0[j], 0, 1)) for j in range(d)},
-            sigma0=0.25,
-            seed=spec.optimiser_seed,
-        )
+        sampler = optuna.samplers.CmaEsSampler(seed=spec.optimiser_seed)
     study = optuna.create_study(sampler=sampler, direction="minimize")
     while True:
         trials = [study.ask() for _ in range(4)]

@@ -59,6 +59,10 @@ class TuningError(RapmError):
     """A tuning cannot deliver what was asked (e.g. no candidate meets the budget)."""
 
 
+class StudyError(RapmError):
+    """A study file is not this tuning's (or not a study at all)."""
+
+
 def _mean(v):
     return float(np.mean(v)) if v is not None else math.nan
 
@@ -503,14 +507,14 @@ class Study:
         try:
             head = json.loads(lines[0])
         except (IndexError, json.JSONDecodeError):
-            raise TuningError(f"{self.path}: not a rapm tune study") from None
+            raise StudyError(f"{self.path}: not a rapm tune study") from None
         if head.get("settings") != self._header["settings"]:
             diff = sorted(
                 k
                 for k in set(head.get("settings", {})) | set(self._header["settings"])
                 if head.get("settings", {}).get(k) != self._header["settings"].get(k)
             )
-            raise TuningError(
+            raise StudyError(
                 f"{self.path}: the study belongs to a different tuning (settings differ: "
                 f"{', '.join(diff)}); use another --out or remove the study"
             )

@@ -93,38 +93,103 @@ def heldout_figure(res, path, scale: float, unit: str) -> None:
     plt.close(fig)
 
 
-def comparison_figure(table: dict, metrics: list, path, title: str = "") -> None:
-    """Per metric, each law's held-out mean with its 95 % CI, per scenario.
+SHORT = {
+    "apd": "APD",
+    "coordination_pinv": "S⁺",
+    "coordination_transpose": "Sᵀ",
+    "computed_torque": "CT",
+}
 
-    ``table[scenario][law][metric] = (mean, lo, hi, scale, unit)`` or None."""
+
+def short_label(row: str) -> str:
+    """``"coordination_pinv tuned"`` -> ``"S⁺ tuned"``."""
+    law, _, what = row.partition(" ")
+    return f"{SHORT.get(law, law)} {what}".strip()
+
+
+def comparison_figure(table: dict, metrics: list, path, title: str = "") -> None:
+    """Per metric, each row's held-out mean with its 95 % CI, per scenario; tuned rows
+    filled, paper-gain rows hollow; a row with no acceptable run is left out.
+
+    ``table[scenario][row][metric] = (mean, lo, hi, scale, unit)`` or None."""
     scenarios = list(table)
     fig, axes = plt.subplots(
         len(scenarios),
         len(metrics),
-        figsize=(2.6 * len(metrics), 2.6 * len(scenarios)),
+        figsize=(2.9 * len(metrics), 3.2 * len(scenarios)),
         squeeze=False,
     )
     for i, sc in enumerate(scenarios):
-        laws = list(table[sc])
+        rows = list(table[sc])
         for j, m in enumerate(metrics):
             ax = axes[i, j]
-            for k, law in enumerate(laws):
-                v = table[sc][law].get(m)
+            for k, row in enumerate(rows):
+                v = table[sc][row].get(m)
                 if v is None:
-                    ax.text(k, 0, "✕", ha="center", color="C3")
                     continue
                 mean, lo, hi, scale, unit = v
+                err = None
+                if math.isfinite(lo):
+                    err = [[(mean - lo) * scale], [(hi - mean) * scale]]
+                tuned = row.endswith("tuned")
                 ax.errorbar(
                     [k],
                     [mean * scale],
-                    yerr=[[(mean - lo) * scale], [(hi - mean) * scale]],
+                    yerr=err,
                     fmt="o",
-                    color=f"C{k}",
+                    color=f"C{k // 2}",
+                    mfc=f"C{k // 2}" if tuned else "none",
                     capsize=3,
                 )
                 ax.set_ylabel(unit, fontsize=7)
-            ax.set_xticks(range(len(laws)), laws, rotation=35, ha="right", fontsize=6)
+            ax.set_xticks(
+                range(len(rows)),
+                [short_label(r) for r in rows],
+                rotation=60,
+                ha="right",
+                fontsize=6,
+            )
+            ax.tick_params(axis="y", labelsize=6)
             ax.set_title(f"{sc}: {m}", fontsize=8)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def paired_figure(diffs: dict, metrics: list, path, ref: str, title: str = "") -> None:
+    """Per scenario and metric, each row's paired difference to ``ref`` (mean, 95 % CI).
+
+    ``diffs[scenario][row][metric] = (mean, lo, hi, scale, unit)`` or None."""
+    scenarios = list(diffs)
+    fig, axes = plt.subplots(
+        len(scenarios),
+        len(metrics),
+        figsize=(2.9 * len(metrics), 3.0 * len(scenarios)),
+        squeeze=False,
+    )
+    for i, sc in enumerate(scenarios):
+        rows = list(diffs[sc])
+        for j, m in enumerate(metrics):
+            ax = axes[i, j]
+            ax.axhline(0.0, color="k", lw=0.8)
+            for k, row in enumerate(rows):
+                v = diffs[sc][row].get(m)
+                if v is None:
+                    continue
+                mean, lo, hi, scale, unit = v
+                err = [[(mean - lo) * scale], [(hi - mean) * scale]] if math.isfinite(lo) else None
+                ax.errorbar([k], [mean * scale], yerr=err, fmt="o", color=f"C{k}", capsize=3)
+                ax.set_ylabel(f"Δ {unit}", fontsize=7)
+            ax.set_xticks(
+                range(len(rows)),
+                [short_label(r) for r in rows],
+                rotation=60,
+                ha="right",
+                fontsize=6,
+            )
+            ax.tick_params(axis="y", labelsize=6)
+            ax.set_title(f"{sc}: {m} − {short_label(ref)}", fontsize=7)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -147,8 +212,10 @@ def wins_figure(wins: dict, laws: list, path, title: str = "") -> None:
             for b in range(len(laws)):
                 if np.isfinite(M[a, b]):
                     ax.text(b, a, f"{100 * M[a, b]:.0f}%", ha="center", va="center", fontsize=7)
-        ax.set_xticks(range(len(laws)), laws, rotation=35, ha="right", fontsize=7)
-        ax.set_yticks(range(len(laws)), laws, fontsize=7)
+        ax.set_xticks(
+            range(len(laws)), [short_label(x) for x in laws], rotation=35, ha="right", fontsize=7
+        )
+        ax.set_yticks(range(len(laws)), [short_label(x) for x in laws], fontsize=7)
         ax.set_title(f"{sc}: row beats column", fontsize=8)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
