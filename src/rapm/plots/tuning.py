@@ -95,8 +95,8 @@ def heldout_figure(res, path, scale: float, unit: str) -> None:
 
 SHORT = {
     "apd": "APD",
-    "coordination_pinv": "S⁺",
-    "coordination_transpose": "Sᵀ",
+    "coordination_pinv": "coord S+",
+    "coordination_transpose": "coord S^T",
     "computed_torque": "CT",
 }
 
