@@ -243,7 +243,8 @@ def test_budget_holds_on_heldout_draws_of_a_real_run(short):
     assert res.best.feasible
     assert res.reference.budget > 0 and res.best.budget <= 0.95 * res.reference.budget
     assert res.heldout.n_ok == res.heldout.n == 6
-    assert res.heldout.budget <= res.heldout_limit / 0.95  # APD's own on the held-out draws
+    assert res.heldout_limit == res.heldout_reference.budget  # APD's own, no margin
+    assert res.heldout.budget <= res.heldout_limit
     # the paper's gains break this budget: the tuning had to move
     assert res.start.budget > res.limit
 

@@ -603,13 +603,15 @@ class Evaluator:
 
     def limit(self, phase: str = "search") -> float:
         """The budget limit on the draws of ``phase``: the number, or the reference's
-        statistic on the same draws, times ``1 - margin``."""
+        statistic on the same draws; on the training draws (``"search"``) times
+        ``1 - margin``, on the held-out draws the budget itself."""
         b = self.spec.budget
         if b is None:
             return math.nan
         if phase not in self.limits:
             ref = b.ref if isinstance(b.ref, float) else self.reference(phase).budget
-            self.limits[phase] = ref * (1.0 - self.spec.margin)
+            factor = (1.0 - self.spec.margin) if phase == "search" else 1.0
+            self.limits[phase] = ref * factor
         return self.limits[phase]
 
     def evaluate(self, points: Sequence[dict], phase: str = "search") -> list[Candidate]:
