@@ -41,18 +41,12 @@ def parse_bounds(items: list[str]) -> dict:
 
 def default_bounds(kind: str, options: dict, name: str):
     """A decade either side of the file's value (or the law's default) of ``name``."""
-    import inspect
-
-    from ..control.factory import CONTROLLER_KINDS
     from ..errors import ParameterError
+    from ..experiments.tuning import law_default
 
     v = options.get(name)
-    if v is None and kind in CONTROLLER_KINDS:
-        cls = CONTROLLER_KINDS[kind]
-        p = inspect.signature(cls.__init__).parameters.get(name)
-        v = None if p is None else p.default
-        if v is None:
-            v = getattr(cls, f"DEFAULT_{name.upper()}", None)
+    if v is None:
+        v = law_default(kind, name)
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
         raise ParameterError(
             "--bounds", name, f"give --bounds {name}=LO:HI (no positive value to centre on)"
@@ -178,7 +172,7 @@ def make_spec(args, exp):
     if args.scenario is not None:
         exp = replace(exp, scenario=from_spec(args.scenario))
     # the law must know every name before bounds are derived from its defaults
-    from ..control.factory import make_controller
+    from ..experiments.tuning import make_controller
     from ..mechanism import load_mechanism
 
     model = load_mechanism(exp.model or exp.mechanism)

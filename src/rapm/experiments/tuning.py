@@ -47,12 +47,40 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.factory import make_controller
 from ..errors import ParameterError, RapmError
 from ..mechanism import load_mechanism
 from ..simulation.result import metrics
 from .batch import run_batch, seeded
 from .run import Experiment
+
+
+def make_controller(kind, model, trajectory, sample_time, **options):
+    """Build a controller by kind through the project's factory (the registry of the
+    law interface where present, else the original factory); an unknown option raises
+    its :class:`ParameterError`."""
+    try:
+        from ..control.registry import make_controller as make
+    except ImportError:  # the tree before the law-interface rewrite (issue 9)
+        from ..control.factory import make_controller as make
+    return make(kind, model, trajectory, sample_time, **options)
+
+
+def law_default(kind: str, name: str):
+    """The default value of option ``name`` of law ``kind`` (None if unknown)."""
+    try:
+        from ..control.registry import parameters, resolve
+    except ImportError:  # the tree before the law-interface rewrite (issue 9)
+        import inspect
+
+        from ..control.factory import CONTROLLER_KINDS
+
+        cls = CONTROLLER_KINDS.get(kind)
+        if cls is None:
+            return None
+        p = inspect.signature(cls.__init__).parameters.get(name)
+        v = None if p is None else p.default
+        return getattr(cls, f"DEFAULT_{name.upper()}", None) if v is None else v
+    return (parameters(resolve(kind)) or {}).get(name)
 
 
 class TuningError(RapmError):
