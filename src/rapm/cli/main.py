@@ -22,6 +22,8 @@ COMMANDS = (
     "simulate",
     "stability",
     "sweep",
+    "tune",
+    "compare",
     "export_mjcf",
     "identify",
     "bench",
