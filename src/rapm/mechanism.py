@@ -107,7 +107,7 @@ class Mechanism:
         return qa, phi
 
     def _check_singular(self, qe, qa, phi, min_transmission: float) -> None:
-        t = _chain.transmission(qa, phi)
+        t = _chain.transmission(self.P, qa, phi)
         i = int(np.argmin(t))
         if t[i] < min_transmission:
             raise SingularityError(
@@ -183,7 +183,7 @@ class Mechanism:
     def transmission(self, qe) -> np.ndarray:
         """Per chain ``|sin(phi_i - qa_i)|`` (n,): 1 best, 0 at the chain's singularity."""
         qa, phi = self._ik(qe)
-        return _chain.transmission(qa, phi)
+        return _chain.transmission(self.P, qa, phi)
 
     def reach_margin(self, qe) -> np.ndarray:
         """Per chain, the distance [m] of ``qe`` to the boundary of the chain's reach."""
@@ -203,7 +203,7 @@ class Mechanism:
         qa, phi, bad = _chain.inverse_kinematics(self.P, qe)
         if bad >= 0:
             return False
-        if np.min(_chain.transmission(qa, phi)) < min_transmission:
+        if np.min(_chain.transmission(self.P, qa, phi)) < min_transmission:
             return False
         sv = _par.singular_values(_par.jacobian_from_angles(self.P, qa, phi)[0])
         return bool(sv[1] > 0 and sv[0] / sv[1] <= max_condition)
@@ -379,7 +379,7 @@ def _load_mechanism(name_or_path: str | Path) -> Mechanism:
             f"[mechanism].home = {list(m.params.home)}: chain {bad + 1} cannot reach it; "
             "the mechanism cannot be assembled there (set home to a point every chain reaches)",
         )
-    t = _chain.transmission(qa, phi)
+    t = _chain.transmission(m.P, qa, phi)
     if np.min(t) < 1e-3:
         raise MechanismFileError(
             where,

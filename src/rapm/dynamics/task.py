@@ -26,7 +26,9 @@ from ..kinematics.chain import (
     SINGULAR_SIN,
     chain_directions,
     chain_directions_k,
+    encoder_reading,
     inverse_kinematics,
+    link_angle,
 )
 from ..model.derived import KDFS, KFC, KFV, KH, KIVS, KJ1, KJ2, KL1, KL2, chain_constants
 from ..model.layout import L1, L2
@@ -229,7 +231,7 @@ def _task_model(P, me, qe, dqe, angles):
             dqa[:] = np.nan
             return Me, Ce, S, Sd, qa, phi, dqa, i, -1
         if angles:
-            qa[i] = math.atan2(sa, ca)
+            qa[i] = encoder_reading(P, i, math.atan2(sa, ca))
             phi[i] = math.atan2(sp, cp)
         if abs(sd) < SINGULAR_SIN and singular < 0:
             singular = i
@@ -260,7 +262,7 @@ def task_model(P, me, qe, dqe):
 
     Returns ``(Me, Ce, S, Sd_dqe, qa, phi, dqa, bad, singular)``: ``Me`` (2, 2) [kg],
     ``Ce`` (2, 2) [kg/s], ``S`` (n, 2) [rad/m], ``Sd_dqe`` = ``S' dqe`` (n,)
-    [rad/s^2], the active and passive angles ``qa, phi`` (n,) [rad], the active rates
+    [rad/s^2], the encoder readings ``qa`` and passive angles ``phi`` (n,) [rad], the active rates
     ``dqa`` (n,) [rad/s], ``bad`` = first chain that cannot reach ``qe`` and
     ``singular`` = first chain with ``|sin(phi - qa)| < SINGULAR_SIN`` (each -1 if none).
     When ``bad >= 0``, ``qa, phi`` are NaN from chain ``bad`` on (as
@@ -297,11 +299,12 @@ def task_dynamics_relative(P, me, qe, dqe):
     for i in range(P.shape[0]):
         l1 = P[i, L1]
         l2 = P[i, L2]
-        qb = phi[i] - qa[i]
-        ca = math.cos(qa[i])
-        sa = math.sin(qa[i])
-        cp = math.cos(qa[i] + qb)
-        sp = math.sin(qa[i] + qb)
+        th = link_angle(P, i, qa[i])
+        qb = phi[i] - th
+        ca = math.cos(th)
+        sa = math.sin(th)
+        cp = math.cos(th + qb)
+        sp = math.sin(th + qb)
         J[0, 0] = -l1 * sa - l2 * sp
         J[0, 1] = -l2 * sp
         J[1, 0] = l1 * ca + l2 * cp
@@ -314,7 +317,7 @@ def task_dynamics_relative(P, me, qe, dqe):
         Jd[0, 1] = -l2 * cp * w_p
         Jd[1, 0] = -l1 * sa * w_a - l2 * sp * w_p
         Jd[1, 1] = -l2 * sp * w_p
-        M, C = open_chain_relative(P, i, qa[i], qb, w_a, w_b)
+        M, C = open_chain_relative(P, i, th, qb, w_a, w_b)
         _accumulate(Me, Ce, M, C, G, Jd)
     return Me, Ce
 

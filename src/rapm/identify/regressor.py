@@ -28,6 +28,7 @@ import numpy as np
 
 from .._jit import kernel
 from ..dynamics.task import task_model
+from ..kinematics.chain import link_angle
 from ..kinematics.parallel import chain_inverse_jacobian
 from ..model.layout import L1, L2
 
@@ -78,13 +79,14 @@ def regressor_rows(P, me, qe, dqe, ddqe, tau):
             wp = G[1, 0] * dqe[k, 0] + G[1, 1] * dqe[k, 1]
             l1 = P[i, L1]
             l2 = P[i, L2]
+            th = link_angle(P, i, qa[i])  # qa is the encoder reading
             # ddqe - J' theta'
-            ax = ddqe[k, 0] + l1 * math.cos(qa[i]) * wa * wa + l2 * math.cos(phi[i]) * wp * wp
-            ay = ddqe[k, 1] + l1 * math.sin(qa[i]) * wa * wa + l2 * math.sin(phi[i]) * wp * wp
+            ax = ddqe[k, 0] + l1 * math.cos(th) * wa * wa + l2 * math.cos(phi[i]) * wp * wp
+            ay = ddqe[k, 1] + l1 * math.sin(th) * wa * wa + l2 * math.sin(phi[i]) * wp * wp
             dda = G[0, 0] * ax + G[0, 1] * ay
             ddp = G[1, 0] * ax + G[1, 1] * ay
-            cd = math.cos(phi[i] - qa[i])
-            sd = math.sin(phi[i] - qa[i])
+            cd = math.cos(phi[i] - th)
+            sd = math.sin(phi[i] - th)
             h0 = cd * ddp - sd * wp * wp
             h1 = cd * dda + sd * wa * wa
             for r in range(2):

@@ -15,7 +15,13 @@ and ``phi_i`` is the direction ``B_i -> O``. The kernels compute the cosines and
 of these angles algebraically (:func:`chain_directions`: rotate ``(O - A_i) / d_i`` by
 the triangle's angle), so the dynamics need no transcendental call; the angles
 themselves are one ``atan2`` each. The chain is singular where its links
-are aligned, ``sin(phi_i - qa_i) = 0`` (the boundary of its reach).
+are aligned, ``sin(phi_i - theta_i) = 0`` (the boundary of its reach).
+
+Encoder offsets: every ``qa`` a kernel takes or returns is the encoder reading
+``qa_i = theta_i + o_i`` (``o_i = P[i, OFF]``, :mod:`rapm.model.layout`), wrapped to
+(-pi, pi]; ``theta_i`` is the link's absolute angle, the one the geometry above
+uses (:func:`link_angle`, :func:`encoder_reading`). ``phi_i`` is always the passive
+link's absolute angle (no encoder).
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ import numpy as np
 
 from .._jit import inline_kernel, kernel
 from ..model.derived import KAX, KAY, KDIFF, KH1, KIL2, KL1, KL2, KMODE, KSUM
-from ..model.layout import AX, AY, L1, L2, MODE
+from ..model.layout import AX, AY, L1, L2, MODE, OFF
 
 #: |sin(phi - qa)| below which a chain is treated as exactly singular.
 SINGULAR_SIN = 1e-9
@@ -35,6 +41,24 @@ SINGULAR_SIN = 1e-9
 @kernel
 def wrap_angle(a):
     """Wrap an angle [rad] to (-pi, pi]."""
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+@inline_kernel
+def link_angle(P, i, qa_i):
+    """The active link's absolute angle ``theta_i = qa_i - o_i`` [rad] of the encoder
+    reading ``qa_i`` (not wrapped)."""
+    return qa_i - P[i, OFF]
+
+
+@inline_kernel
+def encoder_reading(P, i, theta_i):
+    """The encoder reading ``wrap(theta_i + o_i)`` [rad] of the link angle ``theta_i``
+    in (-pi, pi] (``theta_i`` itself when the offset is 0)."""
+    o = P[i, OFF]
+    if o == 0.0:
+        return theta_i
+    a = theta_i + o
     return math.atan2(math.sin(a), math.cos(a))
 
 
@@ -104,8 +128,8 @@ def inverse_kinematics(P, qe):
     """Active and passive angles of every chain at the task point ``qe``.
 
     Parameters: ``P`` (n, NCOL) packed parameters; ``qe`` (2,) [m].
-    Returns ``(qa, phi, bad)``: ``qa`` (n,) and ``phi`` (n,) absolute angles [rad] in
-    (-pi, pi] and ``bad`` = index of the first chain that cannot reach ``qe`` (``-1``
+    Returns ``(qa, phi, bad)``: ``qa`` (n,) the encoder readings and ``phi`` (n,) the
+    passive links' absolute angles [rad], both in (-pi, pi], and ``bad`` = index of the first chain that cannot reach ``qe`` (``-1``
     when all can; then ``qa, phi`` of the bad and later chains are NaN). The angles are
     ``atan2`` of :func:`chain_directions` (the dynamics use the directions only).
     """
@@ -118,7 +142,7 @@ def inverse_kinematics(P, qe):
         if not ok:
             bad = i
             break
-        qa[i] = math.atan2(sa, ca)
+        qa[i] = encoder_reading(P, i, math.atan2(sa, ca))
         phi[i] = math.atan2(sp, cp)
     return qa, phi, bad
 
@@ -139,30 +163,34 @@ def reach_margin(P, qe):
 
 @kernel
 def chain_tip(P, i, qa_i, phi_i):
-    """Tip position O (2,) [m] of open chain ``i`` at absolute angles ``(qa_i, phi_i)``."""
+    """Tip position O (2,) [m] of open chain ``i`` at the encoder reading ``qa_i`` and
+    the passive link's absolute angle ``phi_i``."""
+    th = link_angle(P, i, qa_i)
     out = np.empty(2)
-    out[0] = P[i, AX] + P[i, L1] * math.cos(qa_i) + P[i, L2] * math.cos(phi_i)
-    out[1] = P[i, AY] + P[i, L1] * math.sin(qa_i) + P[i, L2] * math.sin(phi_i)
+    out[0] = P[i, AX] + P[i, L1] * math.cos(th) + P[i, L2] * math.cos(phi_i)
+    out[1] = P[i, AY] + P[i, L1] * math.sin(th) + P[i, L2] * math.sin(phi_i)
     return out
 
 
 @kernel
 def elbow_points(P, qa):
-    """Elbow points B_i (n, 2) [m] for the active angles ``qa`` (n,)."""
+    """Elbow points B_i (n, 2) [m] for the encoder readings ``qa`` (n,)."""
     n = P.shape[0]
     out = np.empty((n, 2))
     for i in range(n):
-        out[i, 0] = P[i, AX] + P[i, L1] * math.cos(qa[i])
-        out[i, 1] = P[i, AY] + P[i, L1] * math.sin(qa[i])
+        th = link_angle(P, i, qa[i])
+        out[i, 0] = P[i, AX] + P[i, L1] * math.cos(th)
+        out[i, 1] = P[i, AY] + P[i, L1] * math.sin(th)
     return out
 
 
 @kernel
-def transmission(qa, phi):
-    """Per chain ``|sin(phi_i - qa_i)|`` in [0, 1]: 1 with the links at right angles,
-    0 at the chain's singularity (links aligned)."""
+def transmission(P, qa, phi):
+    """Per chain ``|sin(phi_i - theta_i)|`` in [0, 1] (``theta_i`` the link angle of
+    the encoder reading ``qa_i``): 1 with the links at right angles, 0 at the chain's
+    singularity (links aligned)."""
     n = qa.shape[0]
     out = np.empty(n)
     for i in range(n):
-        out[i] = abs(math.sin(phi[i] - qa[i]))
+        out[i] = abs(math.sin(phi[i] - link_angle(P, i, qa[i])))
     return out

@@ -9,6 +9,10 @@ mechanism at O gives open chains with ``dO = J_i dtheta_i``, ``theta_i = (qa_i, 
 
 and ``G_i = J_i^{-1}`` gives ``dtheta_i = G_i dqe``; row ``i`` of ``S`` is the first row
 of ``G_i``: ``S_i = [cos phi_i, sin phi_i] / (l1 sin(phi_i - qa_i))``.
+
+Here ``qa_i`` is the link angle; the kernels take encoder readings and subtract the
+constant offset (:func:`rapm.kinematics.chain.link_angle`), which changes no rate:
+``S`` and ``S' dqe`` are the same for any offset.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from .chain import (
     chain_directions,
     elbow_points,
     inverse_kinematics,
+    link_angle,
     transmission,
     wrap_angle,
 )
@@ -31,9 +36,11 @@ from .chain import (
 
 @kernel
 def chain_inverse_jacobian(P, i, qa_i, phi_i):
-    """``G_i = J_i^{-1}`` (2, 2) of open chain ``i`` in absolute angles, and ``sin(phi - qa)``."""
+    """``G_i = J_i^{-1}`` (2, 2) of open chain ``i`` at the encoder reading ``qa_i`` and
+    the passive angle ``phi_i``, and ``sin(phi - theta)``."""
     l1 = P[i, L1]
     l2 = P[i, L2]
+    qa_i = link_angle(P, i, qa_i)
     s = math.sin(phi_i - qa_i)
     det = l1 * l2 * s
     G = np.empty((2, 2))
@@ -46,13 +53,13 @@ def chain_inverse_jacobian(P, i, qa_i, phi_i):
 
 @kernel
 def jacobian_from_angles(P, qa, phi):
-    """``S`` (n, 2) from the active and passive angles; ``worst`` = index of a chain with
-    ``|sin(phi - qa)| < SINGULAR_SIN`` (-1 when none)."""
+    """``S`` (n, 2) from the encoder readings and the passive angles; ``worst`` = index of
+    a chain with ``|sin(phi - theta)| < SINGULAR_SIN`` (-1 when none)."""
     n = P.shape[0]
     S = np.empty((n, 2))
     worst = -1
     for i in range(n):
-        s = math.sin(phi[i] - qa[i])
+        s = math.sin(phi[i] - link_angle(P, i, qa[i]))
         if abs(s) < SINGULAR_SIN:
             worst = i
             s = SINGULAR_SIN if s >= 0.0 else -SINGULAR_SIN
@@ -91,8 +98,9 @@ def jacobian_rate_from_angles(P, qa, phi, dqe):
         dph = G[1, 0] * dqe[0] + G[1, 1] * dqe[1]
         l1 = P[i, L1]
         l2 = P[i, L2]
-        vx = l1 * dqa * dqa * math.cos(qa[i]) + l2 * dph * dph * math.cos(phi[i])
-        vy = l1 * dqa * dqa * math.sin(qa[i]) + l2 * dph * dph * math.sin(phi[i])
+        th = link_angle(P, i, qa[i])
+        vx = l1 * dqa * dqa * math.cos(th) + l2 * dph * dph * math.cos(phi[i])
+        vy = l1 * dqa * dqa * math.sin(th) + l2 * dph * dph * math.sin(phi[i])
         out[i] = G[0, 0] * vx + G[0, 1] * vy
     return out
 
@@ -250,8 +258,9 @@ def forward_kinematics(P, qa, guess, use_guess, tol, max_iter):
     cq = np.empty(n)
     sq = np.empty(n)
     for i in range(n):
-        cq[i] = math.cos(qa[i])
-        sq[i] = math.sin(qa[i])
+        th = link_angle(P, i, qa[i])
+        cq[i] = math.cos(th)
+        sq[i] = math.sin(th)
     x = qe[0]
     y = qe[1]
     final = False  # the step test passed: one more residual at the final point
@@ -308,7 +317,7 @@ def check_path(P, qe, min_transmission, max_condition):
         qa, phi, bad = inverse_kinematics(P, qe[k])
         if bad >= 0:
             return k, 0, bad, 0.0, 0.0
-        tr = transmission(qa, phi)
+        tr = transmission(P, qa, phi)
         i = 0
         for j in range(1, tr.shape[0]):
             if tr[j] < tr[i]:

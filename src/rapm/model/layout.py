@@ -3,6 +3,10 @@
 ``P`` has one row per chain (shape ``(n, NCOL)``, float64); the end-effector mass
 travels beside it as a scalar ``me``. Kernels index ``P`` with these constants,
 which numba folds in at compile time.
+
+The active angle ``qa`` the kernels take and return is always what the encoder
+reads: ``qa_i = theta_i + P[i, OFF]`` with ``theta_i`` the active link's absolute
+angle (:func:`rapm.kinematics.chain.link_angle`); with every offset 0 the two agree.
 """
 
 AX = 0  # x of the base joint A_i [m]
@@ -21,4 +25,5 @@ FV = 12  # viscous friction of the active joint [N m s/rad]
 MODE = 13  # working mode, +1 or -1
 FS = 14  # static (breakaway) friction of the active joint [N m]
 VS = 15  # Stribeck velocity [rad/s]; 0 = no Stribeck effect (pure Coulomb)
-NCOL = 16
+OFF = 16  # encoder zero offset: encoder reading qa_i = link angle theta_i + OFF [rad]
+NCOL = 17

@@ -31,7 +31,7 @@ CHAIN_KEYS = (
     "viscous_friction",
     "working_mode",
 )
-CHAIN_OPTIONAL = ("static_friction", "stribeck_velocity")
+CHAIN_OPTIONAL = ("static_friction", "stribeck_velocity", "encoder_offset")
 MECHANISM_REQUIRED = ("name", "end_effector_mass")
 MECHANISM_OPTIONAL = ("source", "home", "description")
 
@@ -182,4 +182,6 @@ def dumps(params: MechanismParameters, header: str = "") -> str:
         if c.stribeck_velocity > 0 or c.static_friction != c.coulomb_friction:
             lines.append(f"static_friction = {_fmt(c.static_friction)}")
             lines.append(f"stribeck_velocity = {_fmt(c.stribeck_velocity)}")
+        if c.encoder_offset != 0.0:
+            lines.append(f"encoder_offset = {_fmt(c.encoder_offset)}")
     return "\n".join(lines) + "\n"

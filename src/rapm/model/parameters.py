@@ -65,6 +65,11 @@ class ChainParameters:
     ``working_mode = +1`` puts the active link counter-clockwise from the
     direction ``A_i -> O`` (the elbow ``B_i`` on the left of ``A_i O``), ``-1``
     clockwise.
+
+    ``encoder_offset`` [rad] (default 0) is the encoder's zero error: the encoder of
+    the active joint reads ``qa = theta + encoder_offset`` where ``theta`` is the
+    active link's absolute angle. Every ``qa`` in rapm is an encoder reading, so a
+    calibrated offset is honoured by every kernel; ``|encoder_offset| <= pi``.
     """
 
     base: tuple[float, float]
@@ -82,6 +87,7 @@ class ChainParameters:
     working_mode: int
     static_friction: float | None = None
     stribeck_velocity: float = 0.0
+    encoder_offset: float = 0.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -110,6 +116,12 @@ class ChainParameters:
                     f"{length} = {getattr(self, length)}",
                 )
             set_(self, com, v)
+        off = _finite("encoder_offset", self.encoder_offset)
+        if abs(off) > math.pi:
+            raise ParameterError(
+                "encoder_offset", self.encoder_offset, "must be a finite angle in [-pi, pi] [rad]"
+            )
+        set_(self, "encoder_offset", off)
         mode = self.working_mode
         if isinstance(mode, bool) or mode not in (1, -1):
             raise ParameterError("working_mode", mode, "must be +1 or -1")
@@ -190,6 +202,7 @@ class MechanismParameters:
                 c.working_mode,
                 c.static_friction,
                 c.stribeck_velocity,
+                c.encoder_offset,
             ]
         packed.setflags(write=False)
         set_(self, "_packed", packed)

@@ -34,7 +34,7 @@ from ..dynamics.friction import friction as _friction
 from ..dynamics.open_chain import chain_inertia_constants
 from ..errors import ParameterError
 from ..mechanism import Mechanism
-from ..model.layout import FC, FS, FV, L1, L2, VS
+from ..model.layout import FC, FS, FV, L1, L2, OFF, VS
 from ..simulation.base import PlantFailure
 from .mjcf import MjcfOptions, compile_mechanism, require_mujoco, tip_separation
 
@@ -169,8 +169,9 @@ class MujocoPlant:
         qe = np.asarray(qe, dtype=float)
         dqe = np.asarray(dqe, dtype=float)
         qa, phi = self.mechanism._ik(qe)
-        mj.mj_resetData(m, d)
         P = self.mechanism.P
+        qa = qa - P[:, OFF]  # the hinges hold link angles; the encoders add the offset
+        mj.mj_resetData(m, d)
         for i in range(self.n):
             l1, l2 = P[i, L1], P[i, L2]
             # O' = l1 qa' n(qa) + l2 phi' n(phi), n(a) = (-sin a, cos a)
@@ -223,8 +224,8 @@ class MujocoPlant:
             )
 
     def measure(self) -> np.ndarray:
-        """Active-hinge angles ``qa`` (n,) [rad], wrapped to (-pi, pi] like the rigid
-        plant's."""
+        """Encoder readings ``qa`` (n,) [rad]: the active-hinge angles plus the chains'
+        ``encoder_offset``, wrapped to (-pi, pi] like the rigid plant's."""
         return self._encoders()
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -260,7 +261,7 @@ class MujocoPlant:
         d.qfrc_applied[va] = q
 
     def _encoders(self) -> np.ndarray:
-        q = self.data.qpos[self._qa_adr]
+        q = self.data.qpos[self._qa_adr] + self.mechanism.P[:, OFF]
         return np.arctan2(np.sin(q), np.cos(q))
 
     def task_acceleration(self, tau) -> np.ndarray:
