@@ -129,9 +129,10 @@ def inverse_kinematics(P, qe):
 
     Parameters: ``P`` (n, NCOL) packed parameters; ``qe`` (2,) [m].
     Returns ``(qa, phi, bad)``: ``qa`` (n,) the encoder readings and ``phi`` (n,) the
-    passive links' absolute angles [rad], both in (-pi, pi], and ``bad`` = index of the first chain that cannot reach ``qe`` (``-1``
-    when all can; then ``qa, phi`` of the bad and later chains are NaN). The angles are
-    ``atan2`` of :func:`chain_directions` (the dynamics use the directions only).
+    passive links' absolute angles [rad], both in (-pi, pi], and ``bad`` = index of
+    the first chain that cannot reach ``qe`` (``-1`` when all can; then ``qa, phi``
+    of the bad and later chains are NaN). The angles are ``atan2`` of
+    :func:`chain_directions` (the dynamics use the directions only).
     """
     n = P.shape[0]
     qa = np.full(n, np.nan)
