@@ -18,8 +18,13 @@ part                   what                                       realistic (est
 ``quantization``       encoder resolution                          2 pi / 2^17 rad
 ``delay``              computation delay                           1 sample
 ``saturation``         torque limit per actuator                   60 N m
-``calibration``        base positions, link lengths + N(0, s)      0.3 mm, 0.2 mm
+``calibration``        base positions, link lengths, encoder       0.3 mm, 0.2 mm,
+                       zero offsets + N(0, s)                      0.5 mrad
 =====================  =========================================  ====================
+
+The encoder-offset error (0.5 mrad, about ten counts of a 17-bit encoder: the
+repeatability of homing to a reference mark) is an estimate, like the rest; it has
+its own random stream, so it leaves every other draw unchanged.
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ _PART_FIELDS = {
     "quantization": ("encoder_resolution",),
     "delay": ("delay_samples",),
     "saturation": ("torque_limit",),
-    "calibration": ("base_error", "length_error"),
+    "calibration": ("base_error", "length_error", "offset_error"),
 }
 
 
@@ -60,6 +65,7 @@ class Scenario:
     torque_limit: float = math.inf  # [N m]
     base_error: float = 0.0  # std of each base coordinate error [m]
     length_error: float = 0.0  # std of each link length error [m]
+    offset_error: float = 0.0  # std of each encoder zero offset [rad]
 
     def __post_init__(self):
         for f in (
@@ -69,6 +75,7 @@ class Scenario:
             "encoder_resolution",
             "base_error",
             "length_error",
+            "offset_error",
         ):
             v = getattr(self, f)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -97,8 +104,10 @@ class Scenario:
     def true_parameters(self, nominal: MechanismParameters, seed: int) -> MechanismParameters:
         """The plant's true mechanism: the nominal one with this scenario's errors drawn
         from ``seed``."""
-        s_par, s_fric, s_cal = (
-            np.random.default_rng(c) for c in np.random.SeedSequence(seed).spawn(3)
+        # spawn(4)'s first three children are spawn(3)'s: adding the offset stream
+        # changed no earlier draw
+        s_par, s_fric, s_cal, s_off = (
+            np.random.default_rng(c) for c in np.random.SeedSequence(seed).spawn(4)
         )
         chains = []
         clip = lambda x: min(max(float(x), 0.5), 1.5)  # noqa: E731  (np.clip, on floats)
@@ -106,6 +115,7 @@ class Scenario:
             zp = s_par.standard_normal(7)
             zf = s_fric.standard_normal(2)
             zc = s_cal.standard_normal(4)
+            zo = s_off.standard_normal()
             p = self.parameter_error
             l1 = c.active_length + self.length_error * zc[2]
             l2 = c.passive_length + self.length_error * zc[3]
@@ -169,6 +179,7 @@ REALISTIC = Scenario(
     torque_limit=60.0,
     base_error=0.3e-3,
     length_error=0.2e-3,
+    offset_error=0.5e-3,
 )
 
 
