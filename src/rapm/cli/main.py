@@ -24,6 +24,7 @@ COMMANDS = (
     "sweep",
     "export_mjcf",
     "identify",
+    "calibrate",
     "bench",
 )
 

@@ -136,6 +136,7 @@ class Scenario:
                     viscous_friction=c.viscous_friction * clip(1 + self.friction_error * zf[1]),
                     static_friction=fc * self.stribeck_ratio,
                     stribeck_velocity=self.stribeck_velocity,
+                    encoder_offset=c.encoder_offset + self.offset_error * zo,
                 )
             )
         me = nominal.end_effector_mass * clip(1 + self.parameter_error * s_par.standard_normal())

@@ -1,0 +1,299 @@
+"""``rapm calibrate``: kinematic calibration from the encoders' inconsistency (and
+external points), from a log or on simulated machines against their truth."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "calibrate",
+        help="kinematic calibration (bases, link lengths, encoder offsets) from encoder logs",
+        description="With --log: read a CSV/NPZ log (t,qa1..qan[,tau..]; only t and qa are "
+        "used), fit the geometry that makes the n encoders consistent (and, with --points "
+        "t,x,y,sigma, matches the measured end-effector positions), and write "
+        "calibrated.toml, calibration.json (parameters, standard errors, the unidentifiable "
+        "combinations, residuals before/after) and inconsistency.png into DIR. With "
+        "--plant: do the same on simulated machines of --scenario (seeds --seed.. "
+        "--seed+N-1) against their known truth; --close-loop then reruns the paper's "
+        "experiment with the calibrated models. See docs/calibration.md.",
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--log", metavar="LOG", help="CSV or NPZ encoder log")
+    src.add_argument("--plant", choices=("rigid", "mujoco"), help="simulate the machine")
+    p.add_argument("--points", metavar="CSV", help="--log: external points t,x,y,sigma")
+    p.add_argument(
+        "--mechanism",
+        default=None,
+        help="the nominal model: a preset name or TOML (required with --log; shang2009)",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "--min-step",
+        type=float,
+        default=None,
+        help="keep a log sample as a pose when some encoder moved this far [rad] (2e-3)",
+    )
+    p.add_argument(
+        "--encoder-sigma",
+        type=float,
+        default=None,
+        help="encoder noise std [rad] (default: estimated from the residual)",
+    )
+    p.add_argument("--scenario", default="realistic", help="--plant: plant mismatch (realistic)")
+    p.add_argument("--seed", type=int, default=0, help="--plant: first seed (0)")
+    p.add_argument("--seeds", type=int, default=1, help="--plant: number of machines (1)")
+    p.add_argument(
+        "--point-count",
+        type=int,
+        default=10,
+        help="--plant: simulated external points per machine (10; 0: none)",
+    )
+    p.add_argument(
+        "--point-sigma",
+        type=float,
+        default=20e-6,
+        help="--plant: their standard uncertainty per coordinate [m] (20e-6, an estimate)",
+    )
+    p.add_argument(
+        "--close-loop",
+        action="store_true",
+        help="--plant: rerun the paper's experiment (APD, S^+ coordination) on each machine "
+        "with the nominal, self-calibrated and point-calibrated models",
+    )
+    p.add_argument("--workers", type=int, default=None, help="--close-loop: batch workers")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ..errors import ParameterError
+
+    if args.min_step is not None and not args.min_step > 0:
+        raise ParameterError("--min-step", args.min_step, "must be > 0 [rad]")
+    if args.encoder_sigma is not None and not args.encoder_sigma > 0:
+        raise ParameterError("--encoder-sigma", args.encoder_sigma, "must be > 0 [rad]")
+    out = Path(args.out)
+    if args.log is not None:
+        if args.mechanism is None:
+            raise ParameterError("--mechanism", None, "is required with --log")
+        for opt in ("close_loop",):
+            if getattr(args, opt):
+                raise ParameterError("--close-loop", True, "applies to --plant only")
+        return _run_log(args, out)
+    if args.points is not None:
+        raise ParameterError("--points", args.points, "applies to --log only")
+    if args.seeds < 1 or args.seed < 0:
+        raise ParameterError("--seeds/--seed", (args.seeds, args.seed), "must be >= 1 / >= 0")
+    if args.point_count < 0 or not args.point_sigma > 0:
+        raise ParameterError(
+            "--point-count/--point-sigma",
+            (args.point_count, args.point_sigma),
+            "must be >= 0 / > 0 [m]",
+        )
+    return _run_plant(args, out)
+
+
+def _min_step(args):
+    from ..calibration.data import DEFAULT_MIN_STEP
+
+    return DEFAULT_MIN_STEP if args.min_step is None else args.min_step
+
+
+def _write_calibration(res, lc, name: str, title: str, header: str, extra: dict) -> None:
+    from ..experiments.output import atomic_write_text, provenance, write_json
+    from ..model.loading import dumps
+    from ..plots.calibration import fig_inconsistency
+
+    atomic_write_text(res.path(f"{name}.toml"), dumps(lc.calibration.calibrated, header=header))
+    write_json(res.path(f"{name}.json"), {**lc.to_dict(), **extra, "provenance": provenance()})
+    fig_inconsistency(
+        lc.log.t,
+        lc.inconsistency_before,
+        lc.inconsistency_after,
+        res.path(f"{name}_inconsistency.png"),
+        title=title,
+    )
+
+
+def _summary_line(lc) -> str:
+    c = lc.calibration
+    d = lc.to_dict()["rms_inconsistency_along_log_rad"]
+    s = (
+        f"{c.poses} poses, rank {c.identifiable.shape[1]} of {c.theta.size} "
+        f"(cond {c.condition_number:.3g}); RMS inconsistency {d['before']:.3e} -> "
+        f"{d['after']:.3e} rad"
+    )
+    if c.points:
+        s += (
+            f"; {c.points} points: RMS error {c.rms_point_error_before:.3e} -> "
+            f"{c.rms_point_error_after:.3e} m"
+        )
+    return s
+
+
+def _run_log(args, out) -> int:
+    from ..calibration.data import read_encoder_log, read_points
+    from ..calibration.pipeline import calibrate_log
+    from ..experiments.output import ResultDir
+    from ..mechanism import load_mechanism
+
+    mech = load_mechanism(args.mechanism)
+    log = read_encoder_log(args.log, mech.n)
+    pts = read_points(args.points, log) if args.points else None
+    lc = calibrate_log(mech, log, pts, _min_step(args), args.encoder_sigma)
+    header = (
+        f"Mechanism '{mech.name}' with its geometry calibrated by rapm calibrate from "
+        f"{args.log}" + (f" and {args.points}" if args.points else "")
+    )
+    with ResultDir(out) as res:
+        settings = {
+            "mechanism": args.mechanism,
+            "log": args.log,
+            "points": args.points,
+            "min_step_rad": _min_step(args),
+            "encoder_sigma": args.encoder_sigma,
+        }
+        _write_calibration(res, lc, "calibrated", str(args.log), header, {"settings": settings})
+        res.commit()
+    for a, b in (("calibrated.json", "calibration.json"),):
+        (out / a).replace(out / b)
+    (out / "calibrated_inconsistency.png").replace(out / "inconsistency.png")
+    print(_summary_line(lc))
+    print(
+        f"wrote {out / 'calibrated.toml'}, {out / 'calibration.json'}, {out / 'inconsistency.png'}"
+    )
+    return 0
+
+
+def _run_plant(args, out) -> int:
+    import numpy as np
+
+    from ..calibration import geometry as geo
+    from ..calibration.study import calibrate_machine, closed_loop, coverage_summary
+    from ..experiments.output import ResultDir, provenance, write_json
+    from ..identify.logs import write_log
+    from ..mechanism import load_mechanism
+    from ..plots.calibration import fig_parameter_errors
+    from ..simulation.scenario import from_spec
+
+    name = args.mechanism or "shang2009"
+    nominal = load_mechanism(name)
+    scenario = from_spec(args.scenario)
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    settings = {
+        "mechanism": name,
+        "plant": args.plant,
+        "scenario": scenario.settings(),
+        "seeds": seeds,
+        "point_count": args.point_count,
+        "point_sigma_m": args.point_sigma,
+        "min_step_rad": _min_step(args),
+    }
+    reports, files = [], {}
+    with ResultDir(out) as res:
+        for j, seed in enumerate(seeds):
+            r = calibrate_machine(
+                name, scenario, seed, args.plant, args.point_count, args.point_sigma
+            )
+            rep = r["report"]
+            reports.append(rep)
+            tag = f"seed{seed}"
+            hdr = f"{name}: {args.plant} plant, scenario {scenario.name}, seed {seed}"
+            models = {"nominal": None}
+            for key in ("self", "points"):
+                if key not in r:
+                    continue
+                lc = r[key]
+                fname = f"{tag}_{key}"
+                _write_calibration(
+                    res,
+                    lc,
+                    fname,
+                    f"{hdr} ({key})",
+                    f"{hdr}: calibrated ({key}) by rapm calibrate",
+                    {"truth": rep[key]["truth"], "settings": settings},
+                )
+                models[key] = str((out / f"{fname}.toml").resolve())
+                tr = rep[key]["truth"]
+                t0 = np.asarray(lc.calibration.theta0)
+                t_true = np.asarray(tr["true_parameters"])
+                fig_parameter_errors(
+                    geo.names(nominal.n),
+                    t0 - t_true,
+                    np.asarray(tr["parameter_errors_after_gauge"]),
+                    lc.calibration.stderr,
+                    res.path(f"{fname}_parameter_errors.png"),
+                    title=f"{hdr} ({key}; the truth moved along the gauge)"
+                    if key == "self"
+                    else f"{hdr} ({key})",
+                )
+                print(f"seed {seed} {key:6s}: {_summary_line(lc)}")
+            files[seed] = models
+            if j == 0:
+                sim = r["sim"]
+                write_log(res.path("excitation_log.csv"), sim.log.t, sim.log.qa, sim.tau)
+                if "point_data" in r:
+                    pts = r["point_data"]
+                    block = np.column_stack([sim.log.t[pts.index], pts.xy, pts.sigma])
+                    np.savetxt(
+                        res.path("points.csv"),
+                        block,
+                        delimiter=",",
+                        header="t,x,y,sigma",
+                        comments="",
+                        fmt="%.17g",
+                    )
+        summary = {
+            "settings": settings,
+            "self": coverage_summary(reports, "self"),
+            "points": coverage_summary(reports, "points"),
+            "per_seed": reports,
+            "provenance": provenance(),
+        }
+        res.commit()
+    # the calibrated files must be in place before the closed loop reads them
+    if args.close_loop:
+        from ..experiments.output import write_json as _wj
+
+        cl = closed_loop(name, scenario, args.plant, files, workers=args.workers)
+        summary["closed_loop"] = cl
+        _wj(out / "closed_loop.json", {"settings": settings, **cl})
+        _print_closed_loop(cl)
+    write_json(out / "calibration.json", summary)
+    for key in ("self", "points"):
+        s = summary[key]
+        if s:
+            print(
+                f"{key}: {s['seeds']} seed(s), coverage {100 * s['coverage_95']:.1f} % of "
+                f"{s['combinations_pooled']} combinations within 1.96 se; chi2 pass "
+                f"{100 * s['chi2_95_pass_fraction']:.0f} %; inconsistency ratio median "
+                f"{s['inconsistency_ratio_median']:.1f}x "
+                f"(min {s['inconsistency_ratio_min']:.1f}x); "
+                f"static task error {1e3 * s['static_task_error_rms_m']['nominal']['mean']:.3f} -> "
+                f"{1e3 * s['static_task_error_rms_m']['calibrated']['mean']:.4f} mm"
+            )
+    print(f"wrote {out / 'calibration.json'}" + (", closed_loop.json" if args.close_loop else ""))
+    return 0
+
+
+def _print_closed_loop(cl: dict) -> None:
+    print(f"closed loop (paper's circle, t >= {cl['window_start_s']} s; mean ± std over seeds):")
+    print(
+        f"  {'model':8s} {'controller':18s} {'e_a [1e-3 rad]':>16s} {'eps_a [1e-3 rad]':>17s} "
+        f"{'task [mm]':>14s} {'inconsistency [1e-3 rad]':>25s}"
+    )
+    for model in ("nominal", "self", "points"):
+        for ctl, cell in cl.get(model, {}).items():
+            s = cell["summary"]
+
+            def f(k, scale, s=s):
+                return f"{s[k]['mean'] * scale:7.4f} ± {s[k]['std'] * scale:6.4f}"
+
+            print(
+                f"  {model:8s} {ctl:18s} {f('rms_joint_error_rad', 1e3):>16s} "
+                f"{f('rms_coordination_error_rad', 1e3):>17s} {f('rms_task_error_m', 1e3):>14s} "
+                f"{f('rms_encoder_inconsistency_rad', 1e3):>25s}"
+            )
