@@ -183,7 +183,7 @@ def good_log(shang, poses, tmp_path):
 
 
 def test_cli_log_mode_writes_a_calibrated_model(good_log, tmp_path, poses, capsys):
-    path, true, t = good_log
+    path, _, t = good_log
     pts = tmp_path / "points.csv"
     idx = [3, 70, 140]
     np.savetxt(

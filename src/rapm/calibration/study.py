@@ -59,7 +59,8 @@ def calibrate_machine(
     report["self"] = {**lc.to_dict(), "truth": truth_report(lc, sim.truth, val)}
     if points > 0:
         pts = simulated_points(sim, points, point_sigma, seed)
-        lp = calibrate_log(nominal, sim.log, pts)
+        # the encoder noise estimated by the self-calibration weighs the encoder rows
+        lp = calibrate_log(nominal, sim.log, pts, encoder_sigma=lc.calibration.encoder_sigma)
         out["points"] = lp
         out["point_data"] = pts
         report["points"] = {

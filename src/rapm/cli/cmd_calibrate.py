@@ -192,11 +192,15 @@ def _run_plant(args, out) -> int:
         "point_sigma_m": args.point_sigma,
         "min_step_rad": _min_step(args),
     }
+    from ..calibration.design import calibration_excitation
+
+    excitation = calibration_excitation(nominal)
+    settings["excitation"] = excitation.settings()
     reports, files = [], {}
     with ResultDir(out) as res:
         for j, seed in enumerate(seeds):
             r = calibrate_machine(
-                name, scenario, seed, args.plant, args.point_count, args.point_sigma
+                name, scenario, seed, args.plant, args.point_count, args.point_sigma, excitation
             )
             rep = r["report"]
             reports.append(rep)
