@@ -38,6 +38,22 @@ def validation_poses(mechanism: Mechanism, count: int = 200, seed: int = 99) -> 
     return sample_configurations(mechanism, count, np.random.default_rng(seed), 0.2, 20.0)
 
 
+def plant_refusal(plant: str, nominal_name: str, scenario, seed: int) -> str | None:
+    """Why the plant ``plant`` cannot simulate the scenario's machine of ``seed`` with
+    its default options (``None`` if it can): MuJoCo's explicit RK4 refuses a friction
+    slope too stiff for its step, which some realistic friction draws give."""
+    if plant != "mujoco":
+        return None
+    from ..errors import RapmError
+    from ..experiments.run import make_plant
+
+    try:
+        make_plant(plant, scenario.true_mechanism(load_mechanism(nominal_name), int(seed)))
+    except RapmError as exc:
+        return str(exc)
+    return None
+
+
 def calibrate_machine(
     nominal_name: str,
     scenario,

@@ -172,7 +172,12 @@ def _run_plant(args, out) -> int:
     import numpy as np
 
     from ..calibration import geometry as geo
-    from ..calibration.study import calibrate_machine, closed_loop, coverage_summary
+    from ..calibration.study import (
+        calibrate_machine,
+        closed_loop,
+        coverage_summary,
+        plant_refusal,
+    )
     from ..experiments.output import ResultDir, provenance, write_json
     from ..identify.logs import write_log
     from ..mechanism import load_mechanism
@@ -196,7 +201,22 @@ def _run_plant(args, out) -> int:
 
     excitation = calibration_excitation(nominal)
     settings["excitation"] = excitation.settings()
-    reports, files = [], {}
+    reports, files, skipped = [], {}, {}
+    # --seeds counts machines the plant can simulate: with MuJoCo, some friction draws
+    # are too stiff for its explicit RK4 at the default step (recorded, not hidden)
+    usable, seed = [], args.seed
+    while len(usable) < args.seeds and seed < args.seed + 10 * args.seeds:
+        why = plant_refusal(args.plant, name, scenario, seed)
+        if why is None:
+            usable.append(seed)
+        else:
+            skipped[seed] = why
+        seed += 1
+    seeds = usable
+    settings["seeds"] = seeds
+    settings["skipped_seeds"] = skipped
+    for s_, why in skipped.items():
+        print(f"seed {s_} skipped: the {args.plant} plant refuses it: {why}")
     with ResultDir(out) as res:
         for j, seed in enumerate(seeds):
             r = calibrate_machine(
