@@ -61,9 +61,15 @@ def calibration_quality(mechanism, traj, samples: int = 400) -> dict:
 
 
 def calibration_excitation(
-    mechanism, candidates: int = 12, seed: int = 0, sample_time: float = 0.002
+    mechanism,
+    candidates: int = 12,
+    seed: int = 0,
+    sample_time: float = 0.002,
+    periods: int = PERIODS,
 ) -> SumOfSines:
-    """The best of ``candidates`` seeded shapes (see the module docstring)."""
+    """The best of ``candidates`` seeded shapes (see the module docstring), run for
+    ``periods`` periods after the ramp (the choice does not depend on ``periods``: the
+    quality is of one period)."""
     rng = np.random.default_rng(seed)
     c = tuple(float(v) for v in mechanism.home)
     l = float(np.min(mechanism.P[:, 2]))
@@ -81,7 +87,7 @@ def calibration_excitation(
             phase_y=tuple(float(p) for p in ph[1]),
             f0=F0,
             ramp=RAMP,
-            duration=RAMP + PERIODS / F0,
+            duration=RAMP + int(periods) / F0,
         )
         s = MARGIN * _largest_scale(mechanism, shape, sample_time)
         if s <= 0:

@@ -62,6 +62,17 @@ def register(sub) -> None:
         help="--plant: rerun the paper's experiment (APD, S^+ coordination) on each machine "
         "with the nominal, self-calibrated and point-calibrated models",
     )
+    p.add_argument(
+        "--periods",
+        type=int,
+        default=2,
+        help="--plant: periods of the 5 s calibration excitation after its 1 s ramp (2)",
+    )
+    p.add_argument(
+        "--loop-models",
+        default="nominal,self,points",
+        help="--close-loop: which controllers' models to run (nominal,self,points)",
+    )
     p.add_argument("--workers", type=int, default=None, help="--close-loop: batch workers")
     p.set_defaults(func=run)
 
@@ -87,6 +98,14 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("--points", args.points, "applies to --log only")
     if args.seeds < 1 or args.seed < 0:
         raise ParameterError("--seeds/--seed", (args.seeds, args.seed), "must be >= 1 / >= 0")
+    models = [m.strip() for m in args.loop_models.split(",") if m.strip()]
+    if not models or any(m not in ("nominal", "self", "points") for m in models):
+        raise ParameterError(
+            "--loop-models", args.loop_models, "a comma list of nominal,self,points"
+        )
+    args.loop_models = models
+    if args.periods < 1:
+        raise ParameterError("--periods", args.periods, "must be an integer >= 1")
     if args.point_count < 0 or not args.point_sigma > 0:
         raise ParameterError(
             "--point-count/--point-sigma",
@@ -102,13 +121,17 @@ def _min_step(args):
     return DEFAULT_MIN_STEP if args.min_step is None else args.min_step
 
 
-def _write_calibration(res, lc, name: str, title: str, header: str, extra: dict) -> None:
+def _write_calibration(
+    res, lc, name: str, title: str, header: str, extra: dict, figure: bool = True
+) -> None:
     from ..experiments.output import atomic_write_text, provenance, write_json
     from ..model.loading import dumps
     from ..plots.calibration import fig_inconsistency
 
     atomic_write_text(res.path(f"{name}.toml"), dumps(lc.calibration.calibrated, header=header))
     write_json(res.path(f"{name}.json"), {**lc.to_dict(), **extra, "provenance": provenance()})
+    if not figure:
+        return
     fig_inconsistency(
         lc.log.t,
         lc.inconsistency_before,
@@ -196,10 +219,11 @@ def _run_plant(args, out) -> int:
         "point_count": args.point_count,
         "point_sigma_m": args.point_sigma,
         "min_step_rad": _min_step(args),
+        "loop_models": args.loop_models,
     }
     from ..calibration.design import calibration_excitation
 
-    excitation = calibration_excitation(nominal)
+    excitation = calibration_excitation(nominal, periods=args.periods)
     settings["excitation"] = excitation.settings()
     reports, files, skipped = [], {}, {}
     # --seeds counts machines the plant can simulate: with MuJoCo, some friction draws
@@ -239,8 +263,12 @@ def _run_plant(args, out) -> int:
                     f"{hdr} ({key})",
                     f"{hdr}: calibrated ({key}) by rapm calibrate",
                     {"truth": rep[key]["truth"], "settings": settings},
+                    figure=j == 0,
                 )
                 models[key] = str((out / f"{fname}.toml").resolve())
+                print(f"seed {seed} {key:6s}: {_summary_line(lc)}")
+                if j > 0:  # figures of the first machine only (the rest: JSON)
+                    continue
                 tr = rep[key]["truth"]
                 t0 = np.asarray(lc.calibration.theta0)
                 t_true = np.asarray(tr["true_parameters"])
@@ -254,8 +282,7 @@ def _run_plant(args, out) -> int:
                     if key == "self"
                     else f"{hdr} ({key})",
                 )
-                print(f"seed {seed} {key:6s}: {_summary_line(lc)}")
-            files[seed] = models
+            files[seed] = {k: v for k, v in models.items() if k in args.loop_models}
             if j == 0:
                 sim = r["sim"]
                 write_log(res.path("excitation_log.csv"), sim.log.t, sim.log.qa, sim.tau)
