@@ -173,6 +173,11 @@ def closed_loop(
             "rms_task_error_m": m["rms_task_error_m"],
             "rms_encoder_inconsistency_rad": m["rms_encoder_inconsistency_rad"],
         }
+    return summarise_closed_loop(out)
+
+
+def summarise_closed_loop(out: dict) -> dict:
+    """Add ``summary`` (mean/std/max over seeds) to every model x controller cell."""
     for model in MODELS:
         for ctl in CLOSED_LOOP_CONTROLLERS:
             cell = out.get(model, {}).get(ctl)
@@ -189,6 +194,26 @@ def closed_loop(
                 )
             }
             cell["summary"]["stable_fraction"] = float(np.mean([p["stable"] for p in ps]))
+    return out
+
+
+def merge(calibrations: list[dict], closed_loops: list[dict] | None = None) -> dict:
+    """Pool the ``calibration.json`` (and ``closed_loop.json``) documents of several
+    ``rapm calibrate --plant`` runs over disjoint seeds into one summary."""
+    reports = [r for doc in calibrations for r in doc["per_seed"]]
+    out = {
+        "seeds": [r["seed"] for r in reports],
+        "self": coverage_summary(reports, "self"),
+        "points": coverage_summary(reports, "points"),
+    }
+    if closed_loops:
+        cl: dict = {"window_start_s": closed_loops[0]["window_start_s"]}
+        for doc in closed_loops:
+            for model in MODELS:
+                for ctl, cell in doc.get(model, {}).items():
+                    dst = cl.setdefault(model, {}).setdefault(ctl, {"per_seed": {}})
+                    dst["per_seed"].update(cell["per_seed"])
+        out["closed_loop"] = summarise_closed_loop(cl)
     return out
 
 
