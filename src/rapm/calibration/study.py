@@ -194,6 +194,19 @@ def summarise_closed_loop(out: dict) -> dict:
                 )
             }
             cell["summary"]["stable_fraction"] = float(np.mean([p["stable"] for p in ps]))
+            ref = out.get("nominal", {}).get(ctl)
+            if model != "nominal" and ref is not None:
+                for k in ("rms_joint_error_rad", "rms_task_error_m"):
+                    q = [
+                        ref["per_seed"][sd][k] / p[k]
+                        for sd, p in cell["per_seed"].items()
+                        if sd in ref["per_seed"] and p[k] and ref["per_seed"][sd][k]
+                    ]
+                    if q:
+                        cell["summary"][f"{k}_ratio_nominal_over_this"] = {
+                            "median": float(np.median(q)),
+                            "min": float(np.min(q)),
+                        }
     return out
 
 
