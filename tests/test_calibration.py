@@ -314,3 +314,13 @@ def test_npz_logs_and_unknown_columns(shang, poses, tmp_path):
         read_encoder_log(p, 3)
     with pytest.raises(CalibrationDataError, match="file not found"):
         read_points(tmp_path / "nope.csv", log)
+
+
+def test_coincident_points_count_as_one(shang, poses):
+    """Two measurements of the same pose fix no rotation or scale: still rank 13."""
+    true = _perturbed(shang, seed=3)
+    qa = _readings(true, poses, quantize=False)
+    qa = np.vstack([qa, qa[7]])
+    pts = Points(np.array([7, len(poses)]), np.vstack([poses[7], poses[7]]), np.full(2, 1e-6))
+    cal = calibrate(shang.params, qa, pts, encoder_sigma=1e-6)
+    assert cal.identifiable.shape[1] == 13

@@ -35,8 +35,11 @@ from .residuals import (
     solve_poses,
 )
 
-#: Singular values below this fraction of the largest count as zero (unidentifiable).
-RANK_TOL = 1e-8
+#: Singular values below this fraction of the largest count as zero (unidentifiable):
+#: the gauge's are ~1e-16 of the largest; a direction a million times weaker than the
+#: best is fixed at its nominal value too (explicit regularisation by truncation)
+#: rather than fitted to noise.
+RANK_TOL = 1e-6
 
 
 class CalibrationError(RapmError, ValueError):

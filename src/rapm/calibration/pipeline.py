@@ -20,7 +20,7 @@ from ..mechanism import Mechanism
 from . import geometry as geo
 from .data import DEFAULT_MIN_STEP, CalibrationDataError, EncoderLog, check_poses, select_poses
 from .estimate import Calibration, Points, calibrate, combination_errors
-from .residuals import solve_poses
+from .residuals import block_diagonal, derivatives, point_jacobian, solve_poses
 
 #: Standard uncertainty of the simulated external instrument per coordinate [m]
 #: (an estimate: a laser tracker at 1-2 m, or a good camera system).
@@ -148,11 +148,17 @@ def simulated_points(
     sim: SimulatedLog, count: int = DEFAULT_POINTS, sigma: float = DEFAULT_POINT_SIGMA, seed=0
 ) -> Points:
     """``count`` measurements of the true end-effector position, evenly spread in time
-    after the excitation's ramp, with N(0, sigma) noise per coordinate."""
+    over the excitation's first period after its ramp (a periodic motion repeats its
+    poses: points a period apart would coincide), with N(0, sigma) noise per
+    coordinate."""
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 15]))
     t = sim.log.t
-    start = int(np.searchsorted(t, getattr(sim.excitation, "ramp", 0.0)))
-    idx = np.unique(np.linspace(start, t.size - 1, int(count)).round().astype(int))
+    t0 = getattr(sim.excitation, "ramp", 0.0)
+    span = getattr(sim.excitation, "period", t[-1] - t0)
+    start = int(np.searchsorted(t, t0))
+    stop = min(int(np.searchsorted(t, t0 + span)), t.size)
+    grid = np.linspace(start, stop, int(count), endpoint=False)
+    idx = np.unique(grid.round().astype(int).clip(0, t.size - 1))
     xy = sim.qe_true[idx] + rng.normal(0.0, sigma, (idx.size, 2))
     return Points(idx, xy, np.full(idx.size, float(sigma)))
 
@@ -177,6 +183,10 @@ def truth_report(lc: LogCalibration, truth: Mechanism, validation_qe: np.ndarray
     calibrated = Mechanism(cal.calibrated)
     e0 = static_task_error(nominal, truth, validation_qe)
     e1 = static_task_error(calibrated, truth, validation_qe)
+    # what the standard errors predict for it (the gauge part excluded: it has none)
+    S, d = derivatives(np.asarray(calibrated.P), validation_qe)
+    G = point_jacobian(S, block_diagonal(d))
+    pred = float(np.sqrt(np.mean(np.einsum("kap,pq,kaq->k", G, cal.cov, G))))
     nm = geo.names(cal.nominal.n)
     return {
         **ce,
@@ -188,5 +198,6 @@ def truth_report(lc: LogCalibration, truth: Mechanism, validation_qe: np.ndarray
             "calibrated_rms": float(np.sqrt(np.nanmean(e1**2))),
             "nominal_max": float(np.nanmax(e0)),
             "calibrated_max": float(np.nanmax(e1)),
+            "calibrated_rms_predicted_by_stderr": pred,
         },
     }

@@ -105,6 +105,7 @@ def coverage_summary(reports: list[dict], key: str) -> dict:
     inc1 = np.array([r["rms_inconsistency_along_log_rad"]["after"] for r in rs])
     st0 = np.array([r["truth"]["static_task_error_m"]["nominal_rms"] for r in rs])
     st1 = np.array([r["truth"]["static_task_error_m"]["calibrated_rms"] for r in rs])
+    stp = [r["truth"]["static_task_error_m"].get("calibrated_rms_predicted_by_stderr") for r in rs]
     return {
         "seeds": len(rs),
         "rank": int(k),
@@ -120,7 +121,11 @@ def coverage_summary(reports: list[dict], key: str) -> dict:
         "inconsistency_rms_rad": {"before": _ms(inc0), "after": _ms(inc1)},
         "inconsistency_ratio_median": float(np.median(inc0 / inc1)),
         "inconsistency_ratio_min": float(np.min(inc0 / inc1)),
-        "static_task_error_rms_m": {"nominal": _ms(st0), "calibrated": _ms(st1)},
+        "static_task_error_rms_m": {
+            "nominal": _ms(st0),
+            "calibrated": _ms(st1),
+            **({"predicted_by_stderr": _ms(stp)} if None not in stp else {}),
+        },
     }
 
 
