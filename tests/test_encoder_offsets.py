@@ -153,3 +153,27 @@ def test_mujoco_plant_and_export_honour_the_offset(pair, points):
         _wrap(plant.measure() - m.inverse_kinematics(points[2])), 0, atol=1e-9
     )
     np.testing.assert_allclose(plant.state()[0], points[2], atol=1e-9)
+
+
+@pytest.mark.parametrize("engine", ["fast", "python"])
+def test_a_model_with_the_true_offsets_tracks_the_offset_machine(tmp_path, engine):
+    """Through Experiment(model=...) and both loop engines: with the true geometry and
+    offsets as the controllers' model the encoders are consistent and the joint error is
+    the ideal plant's; with the nominal model it is the offsets' size."""
+    from rapm.experiments.run import Experiment, run
+    from rapm.simulation.result import metrics
+    from rapm.simulation.scenario import only
+
+    sc = only("calibration")
+    nominal = rapm.load_mechanism("shang2009")
+    true = sc.true_parameters(nominal.params, 4)
+    assert all(abs(c.encoder_offset) > 0 for c in true.chains)
+    path = tmp_path / "true.toml"
+    path.write_text(dumps(true))
+    base = Experiment(scenario=sc, seed=4, duration=0.6, engine=engine)
+    m_nom = metrics(run(base), after=0.3)
+    m_cal = metrics(run(Experiment(**{**base.__dict__, "model": str(path)})), after=0.3)
+    e_nom = np.max(m_nom["rms_tracking_error_rad"])
+    e_cal = np.max(m_cal["rms_tracking_error_rad"])
+    assert m_cal["rms_encoder_inconsistency_rad"] < 1e-9 < m_nom["rms_encoder_inconsistency_rad"]
+    assert e_cal < e_nom / 20, (e_cal, e_nom)
