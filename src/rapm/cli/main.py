@@ -26,6 +26,7 @@ COMMANDS = (
     "compare",
     "export_mjcf",
     "identify",
+    "calibrate",
     "bench",
     "plot",
     "animate",

@@ -151,8 +151,9 @@ def make_plant(mechanism, timestep: float, integrator: str):
 
 
 def _angles(plant) -> np.ndarray:
-    q = plant.data.qpos[plant._qa_adr]
-    return np.arctan2(np.sin(q), np.cos(q))
+    """The encoder readings (hinge angles plus the chains' encoder offsets), as
+    :meth:`MujocoPlant.measure` reads them."""
+    return plant.measure()
 
 
 def closed_loop(exp, timestep: float, integrator: str, plant=None) -> dict:
