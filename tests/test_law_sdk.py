@@ -95,3 +95,19 @@ def test_interface_check_says_what_is_missing():
 
     with pytest.raises(ControllerError, match="missing signals"):
         check_interface(NoSignals, "m:NoSignals")
+
+
+def test_a_registered_law_is_drawn_in_its_own_colour_and_label(tmp_path):
+    from rapm.experiments.load import load_runs
+    from rapm.plots.paper import _style
+
+    r = run(Experiment(controller="sliding_mode", duration=0.05))
+    assert (r.label, r.color) == ("sliding mode", "#8c564b")
+    kw = _style(r.controller, r)
+    assert kw["color"] == "#8c564b" and kw["label"] == "sliding mode"
+    out = tmp_path / "s"
+    assert main(["simulate", str(EXAMPLES / "sliding_mode_law" / "experiment.toml"),
+                 "--out", str(out)]) == 0  # fmt: skip
+    runs, _ = load_runs(out)
+    (back,) = runs.values()
+    assert back.color == "#8c564b" and back.signals["s"].shape[1] == 2

@@ -5,7 +5,9 @@
 ``apd``, ``coordination_pinv``), the arrays ``NAME/FIELD`` for every ``FIELD`` of
 :data:`rapm.simulation.result.SERIES` (one row per sample; documented in
 docs/results.md), ``NAME/stable`` (a 0-d bool), and ``settings_json`` (a 0-d string:
-the JSON of the command's settings: mechanism, trajectory, sample time, title...).
+the JSON of the command's settings: mechanism, trajectory, sample time, title...);
+and, since the law interface, ``NAME/signal/SIGNAL`` (the controller's signals, one row
+per sample), ``NAME/signal_units_json`` and ``NAME/style_json`` (its label and colour).
 """
 
 from __future__ import annotations
@@ -21,6 +23,10 @@ from ..simulation.result import SERIES, RunResult
 
 class ResultsFolderError(RapmError, ValueError):
     """A results folder that lacks, or has a broken, file asked for."""
+
+
+def _json(data, key) -> dict:
+    return json.loads(str(data[key])) if key in data.files else {}
 
 
 def load_runs(path) -> tuple[dict[str, RunResult], dict]:
@@ -43,10 +49,20 @@ def load_runs(path) -> tuple[dict[str, RunResult], dict]:
         for name in names:
             arrays = {k: np.asarray(data[f"{name}/{k}"]) for k in SERIES}
             t = arrays["t"]
+            prefix = f"{name}/signal/"
+            signals = {
+                k[len(prefix) :]: np.asarray(data[k]) for k in data.files if k.startswith(prefix)
+            }
+            units = _json(data, f"{name}/signal_units_json")
+            style = _json(data, f"{name}/style_json")
             runs[name] = RunResult(
                 controller=name,
                 stable=bool(data[f"{name}/stable"]),
                 sample_time=float(settings.get("sample_time") or (t[1] - t[0])),
+                signals=signals,
+                signal_units=units,
+                label=style.get("label", ""),
+                color=style.get("color", ""),
                 **{k: v for k, v in arrays.items() if k not in ("e_a", "eps_a", "e_task")},
             )
     except (KeyError, ValueError, OSError) as exc:

@@ -83,6 +83,8 @@ def write_npz(path: str | Path, runs: dict, settings: dict) -> None:
             arrays[f"{name}/signal/{k}"] = np.asarray(v)
         arrays[f"{name}/stable"] = np.array(r.stable)
         arrays[f"{name}/signal_units_json"] = np.array(json.dumps(getattr(r, "signal_units", {})))
+        style = {"label": getattr(r, "label", ""), "color": getattr(r, "color", "")}
+        arrays[f"{name}/style_json"] = np.array(json.dumps(style))
     arrays["settings_json"] = np.array(json.dumps(_clean(settings)))
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)

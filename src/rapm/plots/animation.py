@@ -126,7 +126,9 @@ def _figure(runs, mechanism, title):
     artists = []
     for j, name in enumerate(names):
         r = runs[name]
-        color, label = controller_style(name)
+        color, label = controller_style(
+            name, getattr(r, "color", "") or None, getattr(r, "label", "") or None
+        )
         ax = fig.add_subplot(gs[0, j])
         ax.set_aspect("equal")
         ax.set_xlim(lo[0] - pad, hi[0] + pad)

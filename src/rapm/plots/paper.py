@@ -19,7 +19,10 @@ from .style import legend_below, line_kwargs, wrap_title
 
 
 def _style(name, r):
-    return line_kwargs(name, r.stable, float(r.t[-1]) if not r.stable and len(r.t) else None)
+    stopped = float(r.t[-1]) if not r.stable and len(r.t) else None
+    return line_kwargs(
+        name, r.stable, stopped, getattr(r, "color", "") or None, getattr(r, "label", "") or None
+    )
 
 
 def _limits(runs, key, scale):

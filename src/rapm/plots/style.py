@@ -70,17 +70,23 @@ def _derived_color(name: str) -> str:
     return "#{:02x}{:02x}{:02x}".format(*(round(255 * x) for x in (r, g, b)))
 
 
-def controller_style(name: str) -> tuple[str, str]:
-    """``(color, label)`` of the controller ``name`` (see the module docstring)."""
-    color, label, _ = BUILTIN.get(name, (None, None, "-"))
+def controller_style(name: str, color=None, label=None) -> tuple[str, str]:
+    """``(color, label)`` of the controller ``name`` (see the module docstring); a run's
+    own ``color``/``label`` (a law's class attributes, recorded by the loop) come first
+    for a name that is not built in."""
+    bcolor, blabel, _ = BUILTIN.get(name, (None, None, "-"))
     rc, rl = _registered.get(name, (None, None))
-    color = rc or color or _derived_color(name)
-    return color, rl or label or name.replace("_", " ")
+    if name in BUILTIN:
+        color, label = None, None
+    color = rc or color or bcolor or _derived_color(name)
+    return color, rl or label or blabel or name.replace("_", " ")
 
 
-def line_kwargs(name: str, stable: bool = True, stopped_at: float | None = None) -> dict:
+def line_kwargs(
+    name: str, stable: bool = True, stopped_at: float | None = None, color=None, label=None
+) -> dict:
     """Keyword arguments of ``Axes.plot`` for the controller ``name``'s curve."""
-    color, label = controller_style(name)
+    color, label = controller_style(name, color, label)
     ls = BUILTIN.get(name, (None, None, "-"))[2]
     kw = {"color": color, "ls": ls, "label": label}
     if not stable:

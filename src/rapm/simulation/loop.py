@@ -444,6 +444,8 @@ def simulate(
         settings=settings_fn() if callable(settings_fn) else {},
         signals=signals,
         signal_units=units,
+        label=str(_identity(controller, "label") or ""),
+        color=str(_identity(controller, "color") or ""),
     )
 
 

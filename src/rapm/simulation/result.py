@@ -58,6 +58,9 @@ class RunResult:
     #: The controller's signals as series (len(t), size), by name, and their units.
     signals: dict = field(default_factory=dict)
     signal_units: dict = field(default_factory=dict)
+    #: The controller's own figure style (its ``label``/``color``; "" for the default).
+    label: str = ""
+    color: str = ""
 
     @property
     def e_a(self) -> np.ndarray:
