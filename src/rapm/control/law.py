@@ -109,24 +109,25 @@ def controller_step(ctl, k, qa, tau, sig):
     write the torques into ``tau`` (n,) and the packed signals (observer's first) into
     ``sig``. ``ctl`` is a :class:`LawData`. Returns 0, or 1 when the readings do not
     assemble (``tau`` is then NaN and nothing is updated)."""
+    model, obs, est, table, params, state = ctl  # locals: no refcounting per access
     n = qa.shape[0]
-    m = ctl.est.qe.shape[0]
-    if observe_into(ctl.model.P, ctl.obs, qa, ctl.est) == 1:
+    e_qe, e_dqe, _, e_dqa, e_inc = est
+    m = e_qe.shape[0]
+    if observe_into(model.P, obs, qa, est) == 1:
         for i in range(n):
             tau[i] = np.nan
         return 1
-    row = ctl.ref[k]
+    row = table[k]
     ref = RefRow(
         row[0:m], row[m : 2 * m], row[2 * m : 3 * m], row[3 * m : 3 * m + n], row[3 * m + n :]
     )
-    LAW(ctl.model, ctl.params, ctl.state, ctl.est, ref, tau, sig[2 * m + 2 * n :])  # noqa: F821
-    est = ctl.est
+    LAW(model, params, state, est, ref, tau, sig[2 * m + 2 * n :])  # noqa: F821
     for j in range(m):
-        sig[j] = est.qe[j]
-        sig[m + j] = est.dqe[j]
+        sig[j] = e_qe[j]
+        sig[m + j] = e_dqe[j]
     for i in range(n):
-        sig[2 * m + i] = est.dqa[i]
-        sig[2 * m + n + i] = est.inconsistency[i]
+        sig[2 * m + i] = e_dqa[i]
+        sig[2 * m + n + i] = e_inc[i]
     return 0
 
 

@@ -70,20 +70,22 @@ def observe_into(P, obs, qa, est):
     """:func:`observe` with the memory in ``obs`` (:class:`ObserverData`) and the result
     written into ``est`` (:class:`Estimate`); both updated in place. Returns the status
     (1: the readings do not assemble; then nothing is updated)."""
-    qe, r, dqa, dqe, st = observe(P, qa, obs.qa_prev, obs.qe_prev, obs.dqa_prev, obs.dt, obs.alpha)
+    alpha, dt, qa_prev, dqa_prev, qe_prev = obs  # locals: no refcounting per element
+    e_qe, e_dqe, e_qa, e_dqa, e_inc = est
+    qe, r, dqa, dqe, st = observe(P, qa, qa_prev, qe_prev, dqa_prev, dt, alpha)
     if st == 1:
         return st
     n = qa.shape[0]
     for i in range(n):
-        est.qa[i] = qa[i]
-        est.dqa[i] = dqa[i]
-        est.inconsistency[i] = r[i]
-        obs.qa_prev[i] = qa[i]
-        obs.dqa_prev[i] = dqa[i]
+        e_qa[i] = qa[i]
+        e_dqa[i] = dqa[i]
+        e_inc[i] = r[i]
+        qa_prev[i] = qa[i]
+        dqa_prev[i] = dqa[i]
     for j in range(qe.shape[0]):
-        est.qe[j] = qe[j]
-        est.dqe[j] = dqe[j]
-        obs.qe_prev[j] = qe[j]
+        e_qe[j] = qe[j]
+        e_dqe[j] = dqe[j]
+        qe_prev[j] = qe[j]
     return st
 
 

@@ -82,8 +82,10 @@ def closed_loop(plant, ctl, drv, rec, qe_d, max_err, dt):
     code, the failing status, and the task error at the divergence test.
     """
     N1 = qe_d.shape[0]
-    n = rec.qa.shape[1]
-    m = rec.qe.shape[1]
+    rec_qa, rec_qe, rec_dqe, rec_tau, rec_sig, rec_closure = rec  # locals: no refcounting
+    resolution, pending, limit = drv  # of the record's fields in the loop
+    n = rec_qa.shape[1]
+    m = rec_qe.shape[1]
     qa = np.empty(n)
     u = np.empty(n)
     qe = np.empty(m)
@@ -97,20 +99,20 @@ def closed_loop(plant, ctl, drv, rec, qe_d, max_err, dt):
         if st != -1:
             code, info = MEASURE_FAILED, st
             break
-        quantize(qa, drv.resolution)
+        quantize(qa, resolution)
         PLANT_TRUTH(plant, qe, dqe)  # noqa: F821
         for i in range(n):
-            rec.qa[k, i] = qa[i]
+            rec_qa[k, i] = qa[i]
         for j in range(m):
-            rec.qe[k, j] = qe[j]
-            rec.dqe[k, j] = dqe[j]
-        rec.closure[k] = PLANT_CLOSURE(plant)  # noqa: F821
-        st = CTL_STEP(ctl, k, qa, u, rec.sig[k])  # noqa: F821
+            rec_qe[k, j] = qe[j]
+            rec_dqe[k, j] = dqe[j]
+        rec_closure[k] = PLANT_CLOSURE(plant)  # noqa: F821
+        st = CTL_STEP(ctl, k, qa, u, rec_sig[k])  # noqa: F821
         if st != 0:
             code, info = CONTROLLER_FAILED, st
             break
-        delay_push(drv.pending, u)
-        saturate(u, drv.limit)
+        delay_push(pending, u)
+        saturate(u, limit)
         finite = True
         for i in range(n):
             finite = finite and np.isfinite(u[i])
@@ -118,7 +120,7 @@ def closed_loop(plant, ctl, drv, rec, qe_d, max_err, dt):
             code = NONFINITE_TORQUE
             break
         for i in range(n):
-            rec.tau[k, i] = u[i]
+            rec_tau[k, i] = u[i]
         last = k
         if m == 2:
             err = math.hypot(qe_d[k, 0] - qe[0], qe_d[k, 1] - qe[1])

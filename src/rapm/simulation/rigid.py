@@ -53,7 +53,7 @@ class RigidData(NamedTuple):
 @kernel
 def rigid_measure(plant, qa):
     """Encoder readings into ``qa`` (n,); returns -1, or the chain out of reach."""
-    q, _, bad = inverse_kinematics(plant.P, plant.x[0:2])
+    q, _, bad = inverse_kinematics(plant.P, plant.x[0:2])  # once per sample
     if bad >= 0:
         return bad
     for i in range(qa.shape[0]):
@@ -65,26 +65,26 @@ def rigid_advance(plant, tau, dt):
     """Template: advance by ``dt`` under ``tau`` with the integrator ``INTEGRATE``.
     Returns -1, the chain that left its reach, or -2 (non-finite state; the state is
     then left as it was)."""
-    xn, st = INTEGRATE(  # noqa: F821  (bound by rapm._jit.specialize)
-        plant.P, plant.me, plant.x, tau, dt, plant.substeps, plant.friction, plant.smoothing
-    )
+    P, me, x, substeps, friction, smoothing = plant
+    xn, st = INTEGRATE(P, me, x, tau, dt, substeps, friction, smoothing)  # noqa: F821
     if st >= 0:
         return st
     for j in range(xn.shape[0]):
         if not np.isfinite(xn[j]):
             return -2
     for j in range(xn.shape[0]):
-        plant.x[j] = xn[j]
+        x[j] = xn[j]
     return -1
 
 
 @kernel
 def rigid_truth(plant, qe, dqe):
     """The true task position and velocity into ``qe``, ``dqe`` (m,)."""
+    x = plant.x
     m = qe.shape[0]
     for j in range(m):
-        qe[j] = plant.x[j]
-        dqe[j] = plant.x[m + j]
+        qe[j] = x[j]
+        dqe[j] = x[m + j]
 
 
 @kernel
