@@ -234,5 +234,7 @@ def test_another_integrator_runs_compiled_and_equals_interpreted():
     a, b = _both(exp)
     _assert_same(a, b)
     assert a.stable and a.settings["experiment"]["integrator"] == "bs3"
-    ref = run(replace(exp, integrator="rk4", substeps=200, engine="fast"))
-    assert np.max(np.abs(a.qe - ref.qe)) < 1e-5  # the same physics, to the encoder level
+    # the same physics: on the ideal plant (exact encoders, no count flips feeding back)
+    ideal = replace(exp, scenario=IDEAL)
+    bs3, ref = run(ideal), run(replace(ideal, integrator="rk4", substeps=200))
+    assert np.max(np.abs(bs3.qe - ref.qe)) < 1e-6
