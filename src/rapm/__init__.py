@@ -1,5 +1,10 @@
 """rapm: model, simulate, identify and control redundantly actuated parallel manipulators."""
 
+from . import _interrupts
+
+if _interrupts.is_cli_process():  # the `rapm` command: a signal while importing exits cleanly
+    _interrupts.install_early()
+
 from .errors import (
     MechanismCheckError,
     MechanismFileError,

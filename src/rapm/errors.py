@@ -12,6 +12,17 @@ class RapmError(Exception):
     """Base class of every error rapm raises on purpose."""
 
 
+def short_repr(value: object, limit: int = 120) -> str:
+    """A one-line ``repr`` of ``value`` (arrays as lists), cut to about ``limit`` characters."""
+    tolist = getattr(value, "tolist", None)
+    try:
+        text = repr(tolist() if callable(tolist) else value)
+    except Exception:  # pragma: no cover - a repr that fails
+        text = f"<{type(value).__name__}>"
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 class ParameterError(RapmError, ValueError):
     """A parameter is missing, has the wrong type or lies outside its range.
 
@@ -22,7 +33,7 @@ class ParameterError(RapmError, ValueError):
         self.field = field
         self.value = value
         self.allowed = allowed
-        super().__init__(f"{field} = {value!r}: {allowed}")
+        super().__init__(f"{field} = {short_repr(value)}: {allowed}")
 
 
 class MechanismFileError(RapmError, ValueError):
@@ -64,3 +75,55 @@ class TrajectoryError(RapmError, ValueError):
         self.time = time
         self.chain = chain
         super().__init__(message)
+
+
+class InputFileError(RapmError, ValueError):
+    """An input file is missing, is not a regular file, or is not readable text.
+
+    The message is one line: ``"<path>: <what is wrong>"``.
+    """
+
+    def __init__(self, path: str, message: str):
+        self.path = str(path)
+        super().__init__(f"{path}: {message}")
+
+
+class OutputPathError(RapmError, ValueError):
+    """An output path (``--out``, ``-o``, ``--json``) cannot receive the results.
+
+    Raised before any computation, naming the option, the path and the reason.
+    """
+
+    def __init__(self, field: str, path: object, message: str):
+        self.field = field
+        self.path = path
+        super().__init__(f"{field} = {short_repr(path)}: {message}")
+
+
+class OutputBusyError(OutputPathError):
+    """Another live rapm process is writing the same result folder (``pid`` is its id)."""
+
+    def __init__(self, field: str, path: object, pid: int | None):
+        self.pid = pid
+        who = f"process {pid}" if pid else "another process"
+        super().__init__(
+            field, path, f"is being written by {who}; wait for it or choose another folder"
+        )
+
+
+class WorkLimitError(RapmError, ValueError):
+    """The work a command would do (estimated from its arguments) exceeds a stated limit.
+
+    ``estimate`` and ``limit`` are in the unit of ``quantity`` (seconds or bytes).
+    """
+
+    def __init__(self, field: str, value: object, quantity: str, estimate, limit, how: str):
+        self.field = field
+        self.value = value
+        self.quantity = quantity
+        self.estimate = estimate
+        self.limit = limit
+        super().__init__(
+            f"{field} = {short_repr(value)}: the estimated {quantity} {estimate} exceeds the limit "
+            f"{limit}; {how}"
+        )

@@ -48,12 +48,42 @@ class ForwardKinematicsSolution(NamedTuple):
 
 
 def _vec(name: str, value, size: int) -> np.ndarray:
-    a = np.asarray(value, dtype=float)
-    if a.shape != (size,):
-        raise ParameterError(name, value, f"must be an array of shape ({size},), got {a.shape}")
+    """``value`` as a float array of shape ``(size,)``, or a :class:`ParameterError` for
+    strings, mappings, ragged or nested sequences, complex, boolean or non-finite
+    entries."""
+    return _array(name, value, (size,))
+
+
+def _array(name: str, value, shape: tuple) -> np.ndarray:
+    want = f"must be {len(shape)}-D real numbers of shape {shape}"
+    if isinstance(value, (str, bytes, dict, set)) or value is None:
+        raise ParameterError(name, value, want)
+    try:
+        a = np.asarray(value)
+    except (ValueError, TypeError):
+        raise ParameterError(name, value, want + " (a ragged sequence?)") from None
+    if a.dtype.kind in "c":
+        raise ParameterError(name, value, want + ", not complex")
+    if a.dtype.kind not in "iuf":
+        raise ParameterError(name, value, want + f", not {a.dtype.kind!r}-type values")
+    if a.shape != shape:
+        raise ParameterError(name, value, f"{want}, got shape {a.shape}")
+    a = a.astype(float)
     if not np.all(np.isfinite(a)):
         raise ParameterError(name, value, "must be finite")
     return a
+
+
+def _transmission_floor(value) -> float:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not (0.0 <= float(value) <= 1.0)
+    ):
+        raise ParameterError(
+            "min_transmission", value, "must be a number in [0, 1] (a floor on |sin(phi - qa)|)"
+        )
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -160,6 +190,7 @@ class Mechanism:
 
         Raises :class:`SingularityError` naming a chain whose links are aligned.
         """
+        min_transmission = _transmission_floor(min_transmission)
         qe = _vec("qe", qe, 2)
         qa, phi = self._ik(qe)
         self._check_singular(qe, qa, phi, min_transmission)
@@ -199,6 +230,13 @@ class Mechanism:
     ) -> bool:
         """Whether every chain reaches ``qe`` with ``|sin(phi - qa)| >= min_transmission``
         and ``cond(S) <= max_condition``."""
+        min_transmission = _transmission_floor(min_transmission)
+        if (
+            isinstance(max_condition, bool)
+            or not isinstance(max_condition, (int, float, np.integer, np.floating))
+            or not max_condition >= 1
+        ):
+            raise ParameterError("max_condition", max_condition, "must be a number >= 1")
         qe = _vec("qe", qe, 2)
         qa, phi, bad = _chain.inverse_kinematics(self.P, qe)
         if bad >= 0:
@@ -234,7 +272,7 @@ class Mechanism:
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(M_i, C_i)`` (2, 2) of open chain ``i`` (0-based) at ``theta = (qa_i, phi_i)``
         (``coordinates="absolute"``) or ``(qa_i, qb_i = phi_i - qa_i)`` (``"relative"``)."""
-        if not 0 <= i < self.n:
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.n:
             raise ParameterError("i", i, f"chain index must be in 0..{self.n - 1}")
         t = _vec("theta", theta, 2)
         dt = _vec("dtheta", dtheta, 2)
@@ -249,7 +287,12 @@ class Mechanism:
 
         ``smoothing`` [rad/s] > 0 replaces ``sgn(v)`` by ``tanh(v / smoothing)``.
         """
-        if not np.isfinite(smoothing) or smoothing < 0:
+        if (
+            isinstance(smoothing, bool)
+            or not isinstance(smoothing, (int, float, np.integer, np.floating))
+            or not np.isfinite(smoothing)
+            or smoothing < 0
+        ):
             raise ParameterError("smoothing", smoothing, "must be a finite number >= 0")
         return _fric.friction(self.P, _vec("dqa", dqa, self.n), float(smoothing))
 
@@ -296,7 +339,11 @@ class Mechanism:
         """Actuator torques (n,) [N m] with ``S^T tau = tau_e`` (2,) [N]: minimum norm, or
         minimum weighted norm with ``weights`` (n,) > 0, plus the null-space part of
         ``preload`` (n,)."""
-        S = np.asarray(S, dtype=float)
+        S = _array("S", S, (self.n, 2))
+        if np.linalg.matrix_rank(S) < 2:
+            raise ParameterError(
+                "S", S.tolist(), "must have rank 2 (the mechanism is singular there)"
+            )
         tau_e = _vec("tau_e", tau_e, 2)
         if weights is None:
             tau = _dist.distribute_min_norm(S, tau_e)
@@ -343,7 +390,7 @@ _PRESETS: dict[str, Mechanism] = {}
 def _preset_name(name_or_path) -> str | None:
     """``name_or_path`` if it names a shipped preset (as :func:`~.model.loading.resolve`
     decides), else None."""
-    if not isinstance(name_or_path, str):
+    if not isinstance(name_or_path, str) or "\x00" in name_or_path or not name_or_path.strip():
         return None
     p = Path(name_or_path)
     if p.suffix == ".toml" or "/" in name_or_path or p.exists():
@@ -357,6 +404,16 @@ def load_mechanism(name_or_path: str | Path) -> Mechanism:
 
     A preset is read once per process (later calls return the same immutable object);
     a file given by path is read on every call."""
+    if (
+        name_or_path is None
+        or isinstance(name_or_path, bool)
+        or not isinstance(name_or_path, (str, Path))
+    ):
+        from .model.loading import preset_names
+
+        raise ParameterError(
+            "name_or_path", name_or_path, f"must be a preset name ({preset_names()}) or a path"
+        )
     preset = _preset_name(name_or_path)
     if preset is not None and preset in _PRESETS:
         return _PRESETS[preset]

@@ -17,24 +17,58 @@ from .errors import ParameterError, TrajectoryError
 from .kinematics import parallel as _par
 from .mechanism import Mechanism
 
+#: Largest desired end-effector speed [m/s] and acceleration [m/s^2] accepted: sanity
+#: bounds far above any planar manipulator of this size, not physics.
+MAX_SPEED = 10.0
+MAX_ACCELERATION = 1000.0
+#: Longest trajectory accepted [s] (about 11.6 days): the memory of a run grows with it.
+MAX_DURATION = 1e6
+
 
 def _pos(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+    if not _is_number(v) or not math.isfinite(v) or v <= 0:
         raise ParameterError(name, v, "must be a finite number > 0")
     return float(v)
 
 
 def _nonneg(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+    if not _is_number(v) or not math.isfinite(v) or v < 0:
         raise ParameterError(name, v, "must be a finite number >= 0")
     return float(v)
 
 
 def _pt(name, v):
-    a = np.asarray(v, dtype=float)
-    if a.shape != (2,) or not np.all(np.isfinite(a)):
+    ok = (
+        not isinstance(v, (str, bytes, dict))
+        and hasattr(v, "__len__")
+        and len(v) == 2
+        and all(_is_number(x) and math.isfinite(x) for x in v)
+    )
+    if not ok:
         raise ParameterError(name, v, "must be a point [x, y] of 2 finite numbers [m]")
-    return (float(a[0]), float(a[1]))
+    return (float(v[0]), float(v[1]))
+
+
+def _is_number(x) -> bool:
+    return not isinstance(x, (bool, np.bool_)) and isinstance(
+        x, (int, float, np.integer, np.floating)
+    )
+
+
+def _speed(name, v):
+    v = _pos(name, v)
+    if v > MAX_SPEED:
+        raise ParameterError(
+            name, v, f"must be at most {MAX_SPEED:g} m/s (a planar manipulator's end effector)"
+        )
+    return v
+
+
+def _duration(v):
+    v = _pos("duration", v)
+    if v > MAX_DURATION:
+        raise ParameterError("duration", v, f"must be at most {MAX_DURATION:g} s")
+    return v
 
 
 def _smooth_ramp(tau):
@@ -93,13 +127,19 @@ class Circle(Trajectory):
 
     def __post_init__(self):
         object.__setattr__(self, "center", _pt("center", self.center))
-        for f in ("radius", "speed", "duration"):
+        for f in ("radius", "duration"):
             object.__setattr__(self, f, _pos(f, getattr(self, f)))
+        object.__setattr__(self, "speed", _speed("speed", self.speed))
+        object.__setattr__(self, "duration", _duration(self.duration))
         object.__setattr__(self, "ramp", _nonneg("ramp", self.ramp))
-        if not math.isfinite(float(self.start_angle)):
-            raise ParameterError("start_angle", self.start_angle, "must be finite [rad]")
+        if not _is_number(self.start_angle) or not math.isfinite(self.start_angle):
+            raise ParameterError("start_angle", self.start_angle, "must be a finite number [rad]")
         object.__setattr__(self, "start_angle", float(self.start_angle))
-        if self.direction not in (1, -1) or isinstance(self.direction, bool):
+        if (
+            isinstance(self.direction, bool)
+            or not isinstance(self.direction, (int, np.integer))
+            or self.direction not in (1, -1)
+        ):
             raise ParameterError("direction", self.direction, "must be +1 (CCW) or -1 (CW)")
 
     def _evaluate(self, t):
@@ -142,8 +182,8 @@ class Line(Trajectory):
         object.__setattr__(self, "end", _pt("end", self.end))
         if math.dist(self.start, self.end) == 0:
             raise ParameterError("end", list(self.end), "must differ from start")
-        for f in ("speed", "duration"):
-            object.__setattr__(self, f, _pos(f, getattr(self, f)))
+        object.__setattr__(self, "speed", _speed("speed", self.speed))
+        object.__setattr__(self, "duration", _duration(self.duration))
         object.__setattr__(self, "ramp", _nonneg("ramp", self.ramp))
 
     def _evaluate(self, t):
@@ -184,8 +224,8 @@ class PointToPoint(Trajectory):
     def __post_init__(self):
         object.__setattr__(self, "start", _pt("start", self.start))
         object.__setattr__(self, "end", _pt("end", self.end))
-        for f in ("move_time", "duration"):
-            object.__setattr__(self, f, _pos(f, getattr(self, f)))
+        object.__setattr__(self, "move_time", _pos("move_time", self.move_time))
+        object.__setattr__(self, "duration", _duration(self.duration))
 
     def _evaluate(self, t):
         a = np.array(self.start)
@@ -211,8 +251,9 @@ class FigureEight(Trajectory):
 
     def __post_init__(self):
         object.__setattr__(self, "center", _pt("center", self.center))
-        for f in ("amplitude", "period", "duration"):
+        for f in ("amplitude", "period"):
             object.__setattr__(self, f, _pos(f, getattr(self, f)))
+        object.__setattr__(self, "duration", _duration(self.duration))
 
     def _evaluate(self, t):
         w = 2 * math.pi / self.period
@@ -236,9 +277,11 @@ KINDS = {"circle": Circle, "line": Line, "quintic": PointToPoint, "figure_eight"
 
 def from_dict(d: dict) -> Trajectory:
     """Build a trajectory from a ``[trajectory]`` table (``kind`` plus its parameters)."""
+    if not isinstance(d, dict):
+        raise ParameterError("trajectory", d, "must be a table (kind = ... and its parameters)")
     d = dict(d)
     kind = d.pop("kind", None)
-    if kind not in KINDS:
+    if not isinstance(kind, str) or kind not in KINDS:
         raise ParameterError("trajectory.kind", kind, f"must be one of {sorted(KINDS)}")
     cls = KINDS[kind]
     allowed = set(cls.__dataclass_fields__)
@@ -251,8 +294,28 @@ def from_dict(d: dict) -> Trajectory:
         )
     try:
         return cls(**d)
+    except ParameterError as exc:
+        if exc.field.startswith("trajectory"):
+            raise
+        raise ParameterError(f"trajectory.{exc.field}", exc.value, exc.allowed) from None
     except TypeError as exc:
         raise ParameterError("trajectory", d, f"bad parameters for kind '{kind}': {exc}") from None
+
+
+def _check_rates(t, dqe, ddqe) -> None:
+    for what, x, lim, unit in (
+        ("speed", dqe, MAX_SPEED, "m/s"),
+        ("acceleration", ddqe, MAX_ACCELERATION, "m/s^2"),
+    ):
+        mag = np.hypot(x[:, 0], x[:, 1])
+        bad = np.flatnonzero(~(mag <= lim))
+        if bad.size:
+            j = int(bad[0])
+            raise TrajectoryError(
+                f"at t = {t[j]:.4f} s the desired {what} is {mag[j]:.4g} {unit}, more than "
+                f"the {lim:g} {unit} accepted (trajectory.{what})",
+                time=float(t[j]),
+            )
 
 
 def check_trajectory(
@@ -267,12 +330,23 @@ def check_trajectory(
     Checks every sample ``t_k = k sample_time`` in ``[0, duration]``; raises
     :class:`TrajectoryError` naming the first bad instant, the point and the chain.
     """
-    t = np.arange(0.0, traj.duration + 0.5 * sample_time, sample_time)
-    qe, _, _ = traj.evaluate(t)
-    k, kind, i, a, b = _par.check_path(
-        m.P, np.ascontiguousarray(qe, dtype=float), float(min_transmission), float(max_condition)
-    )
-    if k < 0:
+    if not _is_number(sample_time) or not (math.isfinite(sample_time) and sample_time > 0):
+        raise ParameterError("sample_time", sample_time, "must be a finite number > 0 [s]")
+    n_samples = math.floor(traj.duration / sample_time + 0.5) + 1
+    chunk = 100_000  # bounded memory, whatever the duration
+    for k0 in range(0, n_samples, chunk):
+        t = np.arange(k0, min(n_samples, k0 + chunk)) * float(sample_time)
+        qe, dqe, ddqe = traj.evaluate(t)
+        _check_rates(t, dqe, ddqe)
+        k, kind, i, a, b = _par.check_path(
+            m.P,
+            np.ascontiguousarray(qe, dtype=float),
+            float(min_transmission),
+            float(max_condition),
+        )
+        if k >= 0:
+            break
+    else:
         return
     p = qe[k]
     where = f"at t = {t[k]:.4f} s the desired point ({p[0]:.5f}, {p[1]:.5f}) m"

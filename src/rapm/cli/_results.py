@@ -1,23 +1,40 @@
-"""Writing one result set (figures, series, metrics) the same way for every command."""
+"""What every writing command does first and last: claim its output, write one result set.
+
+:func:`claim_output` is called before any computation: it checks the output folder
+and locks it (:class:`rapm.experiments.output.ResultDir`), so a bad ``--out`` or a
+second writer is refused before the work starts. :func:`write_result_set` writes the
+paper-style set (figures, series, metrics) into the claimed folder and commits it.
+"""
 
 from __future__ import annotations
 
-from pathlib import Path
 
-from ..experiments.output import ResultDir, provenance, write_json, write_npz
-from ..plots.paper import paper_figures
+def claim_output(out, field: str = "--out"):
+    """A :class:`~rapm.experiments.output.ResultDir` for ``out`` (checked and locked)."""
+    from ..experiments.output import ResultDir
+
+    return ResultDir(out, field=field)
 
 
-def write_result_set(out, runs: dict, experiment: dict, body: dict, markdown: str) -> list[str]:
-    """Write fig3-5.png, results.npz, metrics.md and metrics.json (last) into ``out``
-    atomically; ``body`` is merged into metrics.json beside ``experiment`` and the
-    provenance."""
+def claim_output_file(path, field: str):
+    """The checked absolute path of a single output file (written atomically later)."""
+    from ..experiments.outpaths import check_output_file
+
+    return check_output_file(path, field)
+
+
+def write_result_set(rd, runs: dict, experiment: dict, body: dict, markdown: str) -> list[str]:
+    """Write fig3-5.png, results.npz, metrics.md and metrics.json into the claimed
+    folder ``rd`` and commit it; ``body`` is merged into metrics.json beside
+    ``experiment`` and the provenance."""
+    from ..experiments.output import provenance, write_json, write_npz
+    from ..plots.paper import paper_figures
+
     title = experiment.get("title", "")
-    with ResultDir(Path(out)) as rd:
-        paper_figures(runs, rd.tmp, title)
-        write_npz(rd.path("results.npz"), runs, experiment)
-        rd.path("metrics.md").write_text(markdown)
-        write_json(
-            rd.path("metrics.json"), {"experiment": experiment, "provenance": provenance(), **body}
-        )
-        return rd.commit()
+    paper_figures(runs, rd.tmp, title)
+    write_npz(rd.path("results.npz"), runs, experiment)
+    rd.path("metrics.md").write_text(markdown)
+    write_json(
+        rd.path("metrics.json"), {"experiment": experiment, "provenance": provenance(), **body}
+    )
+    return rd.commit()

@@ -23,6 +23,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from ._results import claim_output_file
+
+    out = None if args.json is None else claim_output_file(args.json, "--json")
     from ..experiments.bench import bench, table
     from ..experiments.output import atomic_write_text
 
@@ -39,7 +42,7 @@ def run(args) -> int:
         f"single core: matmul {res['matmul_gflops_1core']} GFLOP/s, scalar "
         f"{res['scalar_dependent_gflops_1core']:.2f} GFLOP/s"
     )
-    if args.json:
-        atomic_write_text(args.json, json.dumps(res, indent=2, default=str) + "\n")
+    if out is not None:
+        atomic_write_text(out, json.dumps(res, indent=2, default=str) + "\n")
         print(f"wrote {args.json}")
     return 0

@@ -7,8 +7,6 @@ its keyframe, so it opens closed in MuJoCo's own viewer
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from ..mechanism import load_mechanism
 from ..model.loading import preset_names
 
@@ -66,6 +64,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from ..experiments.output import atomic_write_text
+    from ._results import claim_output_file
+
+    out = claim_output_file(args.output, "--output")
     from ..mujoco import MjcfOptions, compile_mechanism
 
     m = load_mechanism(args.mechanism)
@@ -79,15 +81,14 @@ def run(args) -> int:
         opts["closure_solimp"] = tuple(args.closure_solimp)
     options = MjcfOptions(**opts)
     model, xml = compile_mechanism(m, options, qe=args.at, joint_friction=args.friction)
-    out = Path(args.output)
     try:
-        out.write_text(xml, encoding="utf-8")
+        atomic_write_text(out, xml)
     except OSError as exc:
-        from ..errors import RapmError
+        from ..errors import OutputPathError
 
-        raise RapmError(f"cannot write {out}: {exc.strerror or exc}") from None
+        raise OutputPathError("--output", args.output, exc.strerror or str(exc)) from None
     print(
-        f"wrote {out}: {m.name}, {m.n} chains, {model.nq} hinges, {model.neq} loop closures, "
-        f"{model.nu} motors; keyframe 'assembled'"
+        f"wrote {args.output}: {m.name}, {m.n} chains, {model.nq} hinges, {model.neq} loop "
+        f"closures, {model.nu} motors; keyframe 'assembled'"
     )
     return 0

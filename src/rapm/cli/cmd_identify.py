@@ -3,12 +3,13 @@ an excitation run on a simulated plant with known friction."""
 
 from __future__ import annotations
 
-import json
+import math
 from pathlib import Path
 
 from ..errors import ParameterError
 from ..mechanism import Mechanism, load_mechanism
 from ..model.loading import dumps, preset_names
+from ._results import claim_output
 
 
 def register(sub) -> None:
@@ -91,6 +92,12 @@ def register(sub) -> None:
         "--no-compare", action="store_true", help="--plant: skip the tracking comparison"
     )
     p.add_argument(
+        "--no-plausibility-check",
+        action="store_true",
+        help="do not compare the logged torques with the model's inverse dynamics on the "
+        "logged motion (units, time shift) before fitting; only for a log you trust",
+    )
+    p.add_argument(
         "--excitation",
         default="default",
         choices=("default", "rich"),
@@ -107,11 +114,12 @@ def _differentiator(args):
     return Differentiator(method=args.filter, cutoff_hz=args.cutoff, window_s=args.window)
 
 
-def _write_outputs(out: Path, mech: Mechanism, result, source: str) -> Mechanism:
+def _write_outputs(rd, mech: Mechanism, result, source: str) -> Mechanism:
+    """identified.json, identified.toml and torques.png into the staged result set."""
+    from ..experiments.output import write_json
     from ..identify import IdentificationError, apply_friction
     from ..plots.identification import fig_torques
 
-    out.mkdir(parents=True, exist_ok=True)
     doc = result.to_dict()
     doc["mechanism"] = mech.name
     doc["source"] = source
@@ -127,7 +135,7 @@ def _write_outputs(out: Path, mech: Mechanism, result, source: str) -> Mechanism
         doc["inertial_base"]["written_to_toml"] = False
         doc["inertial_base"]["why_not"] = str(exc)
         print(f"note: identified.toml keeps the nominal inertia: {exc}")
-    (out / "identified.json").write_text(json.dumps(doc, indent=2) + "\n")
+    write_json(rd.path("identified.json"), doc)
     params = params.replace(
         name=f"{mech.name}-identified",
         source=f"{mech.params.source}; friction identified by rapm identify from {source}",
@@ -138,8 +146,8 @@ def _write_outputs(out: Path, mech: Mechanism, result, source: str) -> Mechanism
         f"condition number {result.condition_number:.4g}, residual RMS "
         f"{result.residual_rms:.4g} N m"
     )
-    (out / "identified.toml").write_text(dumps(params, header=header))
-    fig_torques(result, out / "torques.png", title=f"{mech.name}: {source}")
+    rd.path("identified.toml").write_text(dumps(params, header=header))
+    fig_torques(result, rd.path("torques.png"), title=f"{mech.name}: {source}")
     return Mechanism(params)
 
 
@@ -157,7 +165,21 @@ def _print_table(result, truth=None) -> None:
     )
 
 
+def _finite(name: str, value, lo: float, lo_open: bool, hi: float = math.inf) -> None:
+    ok = value is not None and math.isfinite(value) and value <= hi
+    ok = ok and (value > lo if lo_open else value >= lo)
+    if not ok:
+        lo_txt = f"> {lo:g}" if lo_open else f">= {lo:g}"
+        hi_txt = "" if hi == math.inf else f" and <= {hi:g}"
+        raise ParameterError(name, value, f"must be a finite number {lo_txt}{hi_txt}")
+
+
 def run(args) -> int:
+    with claim_output(args.out) as rd:
+        return _run(args, rd)
+
+
+def _run(args, rd) -> int:
     from ..identify import identify_log, read_log
     from ..identify.excitation import identification_settings
 
@@ -168,18 +190,24 @@ def run(args) -> int:
         args.cutoff = settings["cutoff_hz"]
     if args.deadband is None:
         args.deadband = settings["deadband"]
-    if args.cutoff <= 0 or args.window <= 0 or args.deadband < 0:
-        raise ParameterError(
-            "--cutoff/--window/--deadband",
-            (args.cutoff, args.window, args.deadband),
-            "must be > 0 (deadband >= 0)",
-        )
+    _finite("--cutoff", args.cutoff, 0.0, True)
+    _finite("--window", args.window, 0.0, True)
+    _finite("--deadband", args.deadband, 0.0, False)
+    _finite("--dt-tolerance", args.dt_tolerance, 0.0, True, 1.0)
+    _finite("--torque-noise", args.torque_noise, 0.0, False)
+    if args.seed < 0:
+        raise ParameterError("--seed", args.seed, "must be an integer >= 0")
     out = Path(args.out)
     d = _differentiator(args)
     if args.log is not None:
         if args.mechanism is None:
             raise ParameterError("--mechanism", None, "is required with --log")
+        if args.no_compare or args.torque_noise:
+            raise ParameterError(
+                "--no-compare/--torque-noise", args.torque_noise, "apply to --plant only"
+            )
         mech = load_mechanism(args.mechanism)
+        _check_log_work(args.log)
         log = read_log(args.log, n=mech.n, dt_tolerance=args.dt_tolerance)
         result = identify_log(
             mech,
@@ -189,12 +217,15 @@ def run(args) -> int:
             deadband=args.deadband,
             parallel=not args.no_parallel_filter,
             torque_timing=args.torque_timing or "sampled",
+            plausibility=not args.no_plausibility_check,
         )
-        _write_outputs(out, mech, result, str(args.log))
+        _write_outputs(rd, mech, result, str(args.log))
+        files = rd.commit()
         _print_table(result)
-        print(f"wrote {out / 'identified.json'}, {out / 'identified.toml'}, {out / 'torques.png'}")
+        print(f"wrote {', '.join(files)} to {out}/")
         return 0
 
+    from ..experiments.output import write_json
     from ..identify.closed_loop import run_plant_experiment
     from ..identify.logs import write_log
     from ..simulation.scenario import from_spec
@@ -215,8 +246,8 @@ def run(args) -> int:
         torque_timing=args.torque_timing or "zoh",
     )
     src = f"{args.plant} plant, scenario {scenario.name}, seed {args.seed}"
-    _write_outputs(out, mech, exp.result, src)
-    write_log(out / "excitation_log.csv", exp.log.t, exp.log.qa, exp.log.tau)
+    _write_outputs(rd, mech, exp.result, src)
+    write_log(rd.path("excitation_log.csv"), exp.log.t, exp.log.qa, exp.log.tau)
     report = {
         "plant": args.plant,
         "excitation_name": args.excitation,
@@ -227,7 +258,8 @@ def run(args) -> int:
         "estimates_vs_truth": exp.comparison(),
         "tracking_paper_circle_coordination_pinv": exp.tracking,
     }
-    (out / "report.json").write_text(json.dumps(report, indent=2, default=float) + "\n")
+    write_json(rd.path("report.json"), report)
+    files = rd.commit()
     n = mech.n
     truth = {f"coulomb{i + 1}": exp.truth_coulomb[i] for i in range(n)}
     truth |= {f"viscous{i + 1}": exp.truth_viscous[i] for i in range(n)}
@@ -249,8 +281,16 @@ def run(args) -> int:
                 + ", ".join(f"{e * 1e3:.4f}" for e in v["rms_tracking_error_rad"])
                 + " mrad"
             )
-    print(
-        f"wrote {out}/identified.json, identified.toml, torques.png, excitation_log.csv, "
-        "report.json"
-    )
+    print(f"wrote {', '.join(files)} to {out}/")
     return 0
+
+
+def _check_log_work(path) -> None:
+    """A log's parsing memory and time grow with its size: refuse the absurd first."""
+    import os
+
+    from ..experiments.budget import Estimate, check
+    from ..files import check_input_path
+
+    size = os.stat(check_input_path(path, "--log")).st_size
+    check("--log", str(path), Estimate(seconds=size / 2e6, bytes=40.0 * size))

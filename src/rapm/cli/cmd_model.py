@@ -32,7 +32,19 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    import math
+
+    from ..errors import ParameterError
+    from ..experiments.budget import Estimate, check
+
     m = load_mechanism(args.mechanism)
+    if not (isinstance(args.points, int) and args.points >= 1):
+        raise ParameterError("--points", args.points, "must be an integer >= 1")
+    check("--points", args.points, Estimate(seconds=args.points * 1e-4, bytes=0.0))
+    if not (math.isfinite(args.radius) and args.radius > 0):
+        raise ParameterError("--radius", args.radius, "must be a finite number > 0 [m]")
+    if args.center is not None and not all(math.isfinite(v) for v in args.center):
+        raise ParameterError("--center", args.center, "must be 2 finite numbers [m]")
     if args.dump:
         print(dumps(m.params), end="")
         return 0

@@ -11,7 +11,7 @@ from ..errors import ParameterError
 from ..experiments.report import ablation_table, fairness_notes, metrics_table
 from ..experiments.reproduce import PAPER_CONTROLLERS, reproduce, seed_study, seed_table
 from ..simulation.scenario import PARTS, from_spec
-from ._results import write_result_set
+from ._results import claim_output, write_result_set
 
 
 def register(sub) -> None:
@@ -60,7 +60,30 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def check_work(args):
+    """The estimated time and memory of ``rapm reproduce`` with ``args``, refused if it
+    exceeds the limits (:mod:`rapm.experiments.budget`)."""
+    from ..experiments.budget import check, runs_estimate, samples
+
+    n_runs = len(PAPER_CONTROLLERS) * (1 + (0 if args.no_ablation else len(PARTS) + 1))
+    n_runs += 14 if args.fair else 0  # the fairness bisection
+    steps = samples(1.4, args.sample_time)
+    engine = "mujoco" if args.plant == "mujoco" else "fast"
+    main = runs_estimate(n_runs, steps, engine=engine, kept=n_runs)
+    check("--sample-time", args.sample_time, main)
+    study = runs_estimate(
+        args.seeds * len(PAPER_CONTROLLERS), steps, engine=engine, records=args.seeds * 3
+    )
+    check("--seeds", args.seeds, main + study)
+    return n_runs, steps
+
+
 def run(args) -> int:
+    with claim_output(args.out) as rd:
+        return _run(args, rd)
+
+
+def _run(args, rd) -> int:
     scenario = from_spec(args.scenario)
     if not (args.ramp >= 0 and args.ramp < 1.4):
         raise ParameterError("--ramp", args.ramp, "must be in [0, 1.4) s")
@@ -68,6 +91,12 @@ def run(args) -> int:
         raise ParameterError("--seeds", args.seeds, "must be an integer >= 0")
     if not (0 < args.sample_time <= 0.1):
         raise ParameterError("--sample-time", args.sample_time, "must be in (0, 0.1] s")
+    if args.seed < 0:
+        raise ParameterError("--seed", args.seed, "must be an integer >= 0")
+    from ..mechanism import load_mechanism
+
+    load_mechanism(args.mechanism)
+    check_work(args)
     n_runs = len(PAPER_CONTROLLERS) * (1 + (0 if args.no_ablation else len(PARTS) + 1))
     steps = round(1.4 / args.sample_time) + 1
     with tqdm(
@@ -146,7 +175,7 @@ def run(args) -> int:
     text = "\n".join(md) + "\n"
     out = Path(args.out)
     files = write_result_set(
-        out,
+        rd,
         rep.runs,
         {**rep.experiment, "title": title},
         {

@@ -11,7 +11,7 @@ from ..experiments.report import metrics_table
 from ..experiments.run import load_experiment, run
 from ..mechanism import load_mechanism
 from ..simulation.result import metrics
-from ._results import write_result_set
+from ._results import claim_output, write_result_set
 
 STEADY_AFTER = 0.3
 
@@ -31,7 +31,12 @@ def register(sub) -> None:
 
 
 def run_cmd(args) -> int:
-    exp = load_experiment(args.experiment)
+    with claim_output(args.out) as rd:
+        return _run(args, rd)
+
+
+def _run(args, rd) -> int:
+    exp = load_experiment(args.experiment)  # checks the work too
     model = load_mechanism(exp.model or exp.mechanism)
     T = exp.duration or exp.trajectory.duration
     with tqdm(
@@ -68,7 +73,7 @@ def run_cmd(args) -> int:
         + "\n"
     )
     files = write_result_set(
-        args.out,
+        rd,
         {name: r},
         {
             **r.settings["experiment"],

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from tqdm import tqdm
 
 from ..errors import ParameterError
-from ..experiments.output import ResultDir, provenance, write_json
+from ..experiments.output import provenance, write_json
 from ..experiments.stability import DEFAULT_R, DEFAULT_TS, stability_map, stability_table
 from ..plots.stability import stability_figure
 from ..simulation.scenario import from_spec
+from ._results import claim_output
 
 
 def _floats(name, text):
@@ -19,8 +19,8 @@ def _floats(name, text):
         vals = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
         raise ParameterError(name, text, "must be a comma-separated list of numbers") from None
-    if not vals or any(v < 0 or v != v for v in vals):
-        raise ParameterError(name, text, "must be a non-empty list of numbers >= 0")
+    if not vals or any(not (0 <= v < float("inf")) for v in vals):
+        raise ParameterError(name, text, "must be a non-empty list of finite numbers >= 0")
     return vals
 
 
@@ -48,12 +48,25 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    with claim_output(args.out) as rd:
+        return _run(args, rd)
+
+
+def _run(args, rd) -> int:
+    from ..experiments.budget import Estimate, check, runs_estimate, samples
+
     R = _floats("--R", args.R)
     Ts = [v * 1e-3 for v in _floats("--Ts", args.Ts)]
-    if any(t <= 0 for t in Ts):
-        raise ParameterError("--Ts", args.Ts, "sample times must be > 0")
+    if any(not (0 < t <= 0.1) for t in Ts):
+        raise ParameterError("--Ts", args.Ts, "sample times must be in (0, 100] ms")
+    if args.seed < 0:
+        raise ParameterError("--seed", args.seed, "must be an integer >= 0")
     maps = ("transpose", "pinv") if args.map == "both" else (args.map,)
     sc = from_spec(args.scenario)
+    est = Estimate(0.0, 0.0)
+    for ts in Ts:
+        est = est + runs_estimate(len(R) * len(maps), samples(1.4, ts))
+    check("--R x --Ts", f"{len(R)} x {len(Ts)} values", est)
     with tqdm(
         total=len(R) * len(Ts) * len(maps),
         unit="run",
@@ -68,27 +81,26 @@ def run(args) -> int:
         f"seed {args.seed}"
     )
     text = f"# Stability map: {title}\n\n" + stability_table(sm)
-    with ResultDir(Path(args.out)) as rd:
-        stability_figure(sm, rd.path("stability.png"), title)
-        rd.path("stability.md").write_text(text)
-        write_json(
-            rd.path("stability.json"),
-            {
-                "experiment": sm.settings,
-                "provenance": provenance(),
-                "R": sm.R,
-                "Ts": sm.Ts,
-                "maps": {
-                    m: {
-                        "stable": sm.stable[m],
-                        "rms_tracking_error_rad": sm.rms_error[m],
-                        "failure": sm.failure[m],
-                    }
-                    for m in sm.maps
-                },
+    stability_figure(sm, rd.path("stability.png"), title)
+    rd.path("stability.md").write_text(text)
+    write_json(
+        rd.path("stability.json"),
+        {
+            "experiment": sm.settings,
+            "provenance": provenance(),
+            "R": sm.R,
+            "Ts": sm.Ts,
+            "maps": {
+                m: {
+                    "stable": sm.stable[m],
+                    "rms_tracking_error_rad": sm.rms_error[m],
+                    "failure": sm.failure[m],
+                }
+                for m in sm.maps
             },
-        )
-        files = rd.commit()
+        },
+    )
+    files = rd.commit()
     print(text)
     print(f"wrote {', '.join(files)} to {args.out}/")
     return 0

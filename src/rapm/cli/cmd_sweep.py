@@ -12,9 +12,10 @@ from tqdm import tqdm
 
 from .. import __version__
 from ..errors import ParameterError
-from ..experiments.output import ResultDir, provenance, write_json
+from ..experiments.output import provenance, write_json
 from ..experiments.run import load_experiment
 from ..experiments.sweep import DEFAULT_AFTER, Sweep, SweepResult, run_sweep
+from ._results import claim_output
 
 
 def parse_grid(items: list[str]) -> dict:
@@ -60,6 +61,8 @@ def _float(name: str, text: str) -> float:
         v = float(text)
     except ValueError:
         raise ParameterError(name, text, "must be a number [s]") from None
+    if not math.isfinite(v) or v < 0:
+        raise ParameterError(name, text, "must be a finite number >= 0 [s]")
     return v
 
 
@@ -173,11 +176,24 @@ def sweep_table(res: SweepResult) -> str:
 
 
 def run_cmd(args) -> int:
+    with claim_output(args.out) as rd:
+        return _run(args, rd)
+
+
+def _run(args, rd) -> int:
+    from ..experiments.budget import check_experiment_work
+
     grid = parse_grid(args.grid)
     seeds = _int("--seeds", args.seeds, 1)
     after = _float("--after", args.after)
     workers = None if args.workers is None else _int("--workers", args.workers, 1)
+    if workers is not None and workers > 256:
+        raise ParameterError("--workers", workers, "must be an integer in [1, 256]")
     exp = load_experiment(args.experiment)
+    cells = math.prod(len(v) for v in grid.values()) * max(1, len(args.scenario))
+    check_experiment_work(
+        exp, cells * seeds, "--seeds x --grid x --scenario", f"{seeds} x {cells} cells"
+    )
     sweep = Sweep(exp, grid, tuple(args.scenario), seeds=seeds, root_seed=exp.seed, after=after)
     with tqdm(
         total=sweep.n_runs,
@@ -202,24 +218,23 @@ def run_cmd(args) -> int:
         + "\n\nmean ± sample std over the stable runs of each cell; — : no stable run "
         "(or one, for the std).\n"
     )
-    with ResultDir(Path(args.out)) as rd:
-        rd.path("sweep.csv").write_text(_csv(res.columns, res.cells))
-        if res.runs is not None:
-            rd.path("runs.csv").write_text(_csv(res.run_columns, res.runs))
-        rd.path("sweep.md").write_text(text)
-        write_json(
-            rd.path("sweep.json"),
-            {
-                "command": "rapm sweep",
-                "experiment_file": str(args.experiment),
-                "rapm_version": __version__,
-                "settings": {**sweep.settings(), "workers": workers},
-                "provenance": provenance(),
-                "columns": res.columns,
-                "cells": res.cells,
-            },
-        )
-        files = rd.commit()
+    rd.path("sweep.csv").write_text(_csv(res.columns, res.cells))
+    if res.runs is not None:
+        rd.path("runs.csv").write_text(_csv(res.run_columns, res.runs))
+    rd.path("sweep.md").write_text(text)
+    write_json(
+        rd.path("sweep.json"),
+        {
+            "command": "rapm sweep",
+            "experiment_file": str(args.experiment),
+            "rapm_version": __version__,
+            "settings": {**sweep.settings(), "workers": workers},
+            "provenance": provenance(),
+            "columns": res.columns,
+            "cells": res.cells,
+        },
+    )
+    files = rd.commit()
     print(text)
     print(f"wrote {', '.join(files)} to {args.out}/")
     return 0

@@ -2,17 +2,22 @@
 
 Every subcommand lives in its own module of this package exposing
 ``register(subparsers)``, which adds its parser and sets ``func(args) -> int``.
-Errors a user can cause (:class:`rapm.RapmError`) end with one line on stderr and
-exit status 2, never a traceback.
+Exit statuses (docs/guarantees.md): 0 success, 1 a run that diverged, 2 an error the
+user can cause (:class:`rapm.RapmError`: one line on stderr naming the field, the
+value and what is allowed, never a traceback; argparse's own errors too), 130 SIGINT,
+143 SIGTERM (one line, nothing half-written: see :mod:`rapm._interrupts`).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
+import os
 import sys
+import threading
 
-from .. import __version__
+from .. import __version__, _interrupts
 from ..errors import RapmError
 
 #: Subcommand modules, in the order ``rapm --help`` lists them.
@@ -28,31 +33,103 @@ COMMANDS = (
 )
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its usage errors as one line (and exit status 2)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {_one_line(message)} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="rapm",
         description="Model, simulate, identify and control redundantly actuated "
         "planar parallel manipulators.",
     )
     parser.add_argument("--version", action="version", version=f"rapm {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    parser.add_argument(
+        "--max-seconds",
+        type=float,
+        default=None,
+        metavar="S",
+        help="refuse a command whose estimated time exceeds S seconds (default 3600, "
+        "or $RAPM_MAX_SECONDS)",
+    )
+    parser.add_argument(
+        "--max-memory",
+        type=float,
+        default=None,
+        metavar="GB",
+        help="refuse a command whose estimated memory exceeds GB GiB (default 4, "
+        "or $RAPM_MAX_MEMORY_GB)",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in COMMANDS:
         importlib.import_module(f"{__package__}.cmd_{name}").register(sub)
     return parser
 
 
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _limits_env(args) -> dict:
+    """The environment changes that ``--max-seconds``/``--max-memory`` ask for."""
+    env = {}
+    for opt, name, value in (
+        ("--max-seconds", "RAPM_MAX_SECONDS", args.max_seconds),
+        ("--max-memory", "RAPM_MAX_MEMORY_GB", args.max_memory),
+    ):
+        if value is None:
+            continue
+        if not (math.isfinite(value) and value > 0):
+            from ..errors import ParameterError
+
+            raise ParameterError(opt, value, "must be a finite number > 0")
+        env[name] = repr(value)
+    return env
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except RapmError as exc:
-        print(f"rapm {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"rapm {args.command}: interrupted", file=sys.stderr)
-        return 130
+    with _interrupts.handling() as h:
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)  # --help, --version, usage errors: SystemExit
+            h.label = f"rapm {args.command}"
+            saved = {k: os.environ.get(k) for k in ("RAPM_MAX_SECONDS", "RAPM_MAX_MEMORY_GB")}
+            try:
+                os.environ.update(_limits_env(args))
+                return int(args.func(args) or 0)
+            finally:
+                for k, v in saved.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
+        except RapmError as exc:
+            if _interrupts.received is not None:
+                return _interrupted(h.label)
+            print(f"{h.label}: error: {_one_line(exc)}", file=sys.stderr)
+            return 2
+        except BaseException:
+            if _interrupts.received is not None:
+                return _interrupted(h.label)
+            raise
+
+
+def _interrupted(label: str) -> int:
+    """One line for the signal received; with worker threads still finishing their
+    runs, end the process now (everything staged has been discarded)."""
+    signum = _interrupts.received
+    print(f"{label}: interrupted ({_interrupts._name(signum)})", file=sys.stderr)
+    code = _interrupts.exit_status(signum)
+    others = [t for t in threading.enumerate() if t is not threading.main_thread() and not t.daemon]
+    if others and _interrupts.is_cli_process():  # pragma: no cover - subprocess tests
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,8 +1,12 @@
 """Writing results: atomically, with the settings, version and seed that made them.
 
-Each file is written to a temporary name in the same folder and renamed into place,
-so an interrupted run never leaves a half-written file under the final name;
-``metrics.json`` is written last and marks a complete result set.
+A single file is written to a temporary name in its folder and renamed into place
+(:func:`atomic_write_bytes`). A result set (a folder of files) is written through
+:class:`ResultDir` (:mod:`rapm.experiments.resultset`): staged in a hidden sibling
+folder, marked complete by ``MANIFEST.json`` written last, and switched into place in
+one step, under a lock that refuses a second writer. JSON never holds NaN or
+Infinity: :func:`write_json` writes non-finite floats as ``null`` and refuses complex
+numbers and unknown objects.
 """
 
 from __future__ import annotations
@@ -17,6 +21,19 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
+from ..errors import ParameterError
+from .resultset import ResultDir, verify_result_set
+
+__all__ = [
+    "ResultDir",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "json_text",
+    "provenance",
+    "verify_result_set",
+    "write_json",
+    "write_npz",
+]
 
 
 def provenance() -> dict:
@@ -56,22 +73,38 @@ def atomic_write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
-def _clean(x):
+def _clean(x, where: str = "$"):
+    """``x`` with numpy scalars and arrays as Python values and non-finite floats as
+    None; a :class:`ParameterError` naming the key path for complex numbers and for
+    objects JSON cannot hold."""
     if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
+        return {str(k): _clean(v, f"{where}.{k}") for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
+        return [_clean(v, f"{where}[{i}]") for i, v in enumerate(x)]
     if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
+        return _clean(x.tolist(), where)
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
     if isinstance(x, (np.floating, float)):
         return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
+    if isinstance(x, (np.integer, int)):
         return int(x)
-    return x
+    if isinstance(x, (complex, np.complexfloating)):
+        raise ParameterError(where, x, "is complex; results must be real numbers")
+    if x is None or isinstance(x, str):
+        return x
+    if isinstance(x, Path):
+        return str(x)
+    raise ParameterError(where, x, f"cannot be written as JSON ({type(x).__name__})")
+
+
+def json_text(obj) -> str:
+    """The JSON text :func:`write_json` writes (never NaN or Infinity)."""
+    return json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n"
 
 
 def write_json(path: Path, obj) -> None:
-    atomic_write_text(path, json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")
+    atomic_write_text(path, json_text(obj))
 
 
 def write_npz(path: Path, runs: dict, settings: dict) -> None:
@@ -84,35 +117,3 @@ def write_npz(path: Path, runs: dict, settings: dict) -> None:
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
-
-
-class ResultDir:
-    """Collects a result set in a hidden temporary folder inside ``out`` and moves every
-    file into ``out`` on :meth:`commit`, ``metrics.json`` last; on an exception the
-    temporary folder is removed and ``out`` keeps no partial file."""
-
-    def __init__(self, out):
-        self.out = Path(out)
-        self.out.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(prefix=".partial-", dir=self.out))
-
-    def path(self, name: str) -> Path:
-        return self.tmp / name
-
-    def commit(self) -> list[str]:
-        names = sorted(p.name for p in self.tmp.iterdir())
-        names.sort(key=lambda n: n == "metrics.json")
-        for name in names:
-            os.replace(self.tmp / name, self.out / name)
-        self.tmp.rmdir()
-        return names
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, exc_type, exc, tb):
-        if exc_type is not None:
-            for p in self.tmp.iterdir():
-                p.unlink()
-            self.tmp.rmdir()
-        return False

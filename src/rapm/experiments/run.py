@@ -8,7 +8,6 @@ controller, checks the trajectory, and runs the sampled-data loop.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -73,11 +72,34 @@ class Experiment:
         ):
             raise ParameterError("experiment.sample_time", st, "must be a number in (0, 0.1] [s]")
         if self.duration is not None and not (
-            isinstance(self.duration, (int, float))
+            not isinstance(self.duration, bool)
+            and isinstance(self.duration, (int, float))
             and math.isfinite(self.duration)
             and self.duration > 0
         ):
             raise ParameterError("experiment.duration", self.duration, "must be > 0 [s]")
+        T = self.duration if self.duration is not None else self.trajectory.duration
+        if st > T:
+            raise ParameterError(
+                "experiment.sample_time",
+                st,
+                f"must not exceed the duration {T:g} s (a run needs at least one sample period)",
+            )
+        mte = self.max_task_error
+        if (
+            isinstance(mte, bool)
+            or not isinstance(mte, (int, float))
+            or not (math.isfinite(mte) and mte > 0)
+        ):
+            raise ParameterError(
+                "experiment.max_task_error", mte, "must be a finite number > 0 [m]"
+            )
+        for name in ("mechanism", "model"):
+            v = getattr(self, name)
+            if not (v is None and name == "model") and not (isinstance(v, str) and v.strip()):
+                raise ParameterError(
+                    f"experiment.{name}", v, "must be a preset name or a path (a string)"
+                )
         if (
             isinstance(self.substeps, bool)
             or not isinstance(self.substeps, int)
@@ -160,27 +182,14 @@ EXPERIMENT_KEYS = (
 
 def load_experiment(path: str | Path) -> Experiment:
     """Read an experiment file: ``[experiment]``, ``[trajectory]``, ``[controller]``."""
+    from .budget import check_experiment_work
+    from .schema import read_experiment_file
+
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise MechanismFileError(str(path), "file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise MechanismFileError(str(path), f"not valid TOML: {exc}") from None
-    unknown = set(data) - {"experiment", "trajectory", "controller"}
-    if unknown:
-        raise MechanismFileError(
-            str(path),
-            f"unknown table(s) {sorted(unknown)}; allowed: "
-            "[experiment], [trajectory], [controller]",
-        )
-    e = dict(data.get("experiment", {}))
-    bad = sorted(set(e) - set(EXPERIMENT_KEYS))
-    if bad:
-        raise MechanismFileError(
-            str(path),
-            f"[experiment]: unknown key '{bad[0]}'; allowed: {', '.join(EXPERIMENT_KEYS)}",
-        )
+    e, traj_table, c_table = read_experiment_file(path)
+    data = {"controller": c_table} if c_table is not None else {}
+    if traj_table is not None:
+        data["trajectory"] = traj_table
     try:
         traj = from_dict(data["trajectory"]) if "trajectory" in data else paper_circle()
         c = dict(data.get("controller", {"kind": "apd"}))
@@ -190,6 +199,7 @@ def load_experiment(path: str | Path) -> Experiment:
         if "scenario" in e:
             e["scenario"] = from_spec(e["scenario"])
         exp = Experiment(trajectory=traj, controller=kind, controller_options=c, **e)
+        check_experiment_work(exp)  # before the trajectory check, which evaluates it
         # the trajectory first: its error names the first bad instant
         check_trajectory(load_mechanism(exp.model or exp.mechanism), traj, exp.sample_time)
         make_controller(

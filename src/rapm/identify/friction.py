@@ -82,6 +82,7 @@ class Identification:
     tau_predicted: np.ndarray = field(repr=False)
     base: object = None
     inertial_nominal: np.ndarray | None = None
+    plausibility: dict | None = None
 
     def _part(self, prefix: str, arr: np.ndarray) -> np.ndarray:
         idx = [self.names.index(f"{prefix}{i + 1}") for i in range(self.n)]
@@ -139,6 +140,8 @@ class Identification:
             "differentiator": self.differentiator,
             "units": {"coulomb": "N m", "viscous": "N m s/rad", "residual_rms": "N m"},
         }
+        if self.plausibility is not None:
+            d["plausibility"] = dict(self.plausibility)
         if self.base is not None:
             d["inertial_base"] = {
                 "names": list(self.base.base_names),
@@ -352,6 +355,7 @@ def identify_log(
     hac_lags: int | None = None,
     parallel: bool = True,
     torque_timing: str = "sampled",
+    plausibility: bool = True,
 ) -> Identification:
     """Identify friction (and optionally base inertia) from an encoder/torque log.
 
@@ -364,7 +368,9 @@ def identify_log(
     ``t[k]`` is then ``(tau[k-1] + tau[k]) / 2``, which removes a half-sample
     skew between torques and motion (it matters in closed loop, where the feedback
     torques change quickly). ``hac_lags`` defaults to the filter's correlation length
-    (:meth:`Differentiator.correlation_samples`).
+    (:meth:`Differentiator.correlation_samples`). With ``plausibility`` (default) the
+    torques are first checked against the model's inverse dynamics on the logged motion
+    (units, time shift: :func:`rapm.identify.plausibility.check_plausibility`).
     """
     if log.n != mechanism.n:
         raise LogError(
@@ -386,8 +392,13 @@ def identify_log(
         tau[1:] = 0.5 * (log.tau[1:] + log.tau[:-1])
     keep, qe, dqe, ddqe = task_motion(mechanism, log, d)
     keep[0] = False
+    check = None
+    if plausibility:
+        from .plausibility import check_plausibility
+
+        check = check_plausibility(mechanism, log.source, qe, dqe, ddqe, tau, keep, dt).to_dict()
     lags = d.correlation_samples(dt) if hac_lags is None else int(hac_lags)
-    return estimate(
+    result = estimate(
         mechanism,
         qe,
         dqe,
@@ -402,3 +413,8 @@ def identify_log(
         prefilter=(lambda x: d.lowpass(x, dt)) if parallel else None,
         usable=keep,
     )
+    if check is not None:
+        from dataclasses import replace
+
+        result = replace(result, plausibility=check)
+    return result

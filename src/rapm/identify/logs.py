@@ -9,13 +9,15 @@ rows are numbered from 1 for the first data row (file line = row + 1 in a CSV).
 from __future__ import annotations
 
 import csv
+import io
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import RapmError
+from ..errors import InputFileError, RapmError
+from ..files import read_bytes
 
 #: Relative deviation of a sample interval from the median one that is refused.
 DEFAULT_DT_TOLERANCE = 0.01
@@ -82,18 +84,41 @@ def _check_columns(names: list[str], n: int | None, where: str) -> int:
     return n
 
 
+def _looks_complex(s: str) -> bool:
+    try:
+        complex(s)
+    except ValueError:
+        return False
+    return True
+
+
+def _real(name: str, x, source: str) -> np.ndarray:
+    try:
+        a = np.asarray(x)
+    except (ValueError, TypeError):
+        raise LogError(f"{source}: {name} is not an array of numbers (ragged?)") from None
+    if a.dtype.kind == "c":
+        raise LogError(f"{source}: {name} is complex; a log holds real numbers")
+    if a.dtype.kind not in "iuf":
+        raise LogError(f"{source}: {name} is not numeric (dtype {a.dtype})")
+    return a.astype(float)
+
+
 def read_log(path: str | Path, n: int | None = None, **validate_kw) -> Log:
     """Read and validate a CSV or NPZ log; ``n`` = the mechanism's number of joints."""
+    try:
+        raw = read_bytes(path, "--log")
+    except InputFileError as exc:
+        raise LogError(str(exc)) from None
     path = Path(path)
     where = str(path)
-    if not path.is_file():
-        raise LogError(f"{where}: file not found")
     if path.suffix.lower() == ".npz":
         try:
-            with np.load(path, allow_pickle=False) as z:
+            with np.load(io.BytesIO(raw), allow_pickle=False) as z:
                 data = {k: np.asarray(z[k]) for k in z.files}
         except Exception as exc:
-            raise LogError(f"{where}: not a readable NPZ archive ({exc})") from None
+            msg = " ".join(str(exc).split())[:120]
+            raise LogError(f"{where}: not a readable NPZ archive ({msg})") from None
         names = list(data)
         n = _check_columns(names, n, where)
         cols = {}
@@ -101,6 +126,10 @@ def read_log(path: str | Path, n: int | None = None, **validate_kw) -> Log:
             a = data[c]
             if a.ndim != 1:
                 raise LogError(f"{where}: array '{c}' must be 1-D, has shape {a.shape}")
+            if a.dtype.kind == "c":
+                raise LogError(f"{where}: array '{c}' is complex; a log holds real numbers")
+            if a.dtype.kind not in "iuf":
+                raise LogError(f"{where}: array '{c}' is not numeric (dtype {a.dtype})")
             try:
                 cols[c] = a.astype(float)
             except (TypeError, ValueError):
@@ -109,11 +138,15 @@ def read_log(path: str | Path, n: int | None = None, **validate_kw) -> Log:
         if len(set(lengths.values())) > 1:
             raise LogError(f"{where}: arrays differ in length: {lengths}")
     else:
+        if b"\x00" in raw:
+            raise LogError(f"{where}: binary file (NUL bytes), expected a CSV text log")
         try:
-            fh = open(path, newline="")
-        except OSError as exc:
-            raise LogError(f"{where}: cannot be read: {exc.strerror}") from None
-        with fh:
+            text = raw.decode("utf-8").removeprefix("\ufeff")
+        except UnicodeDecodeError as exc:
+            raise LogError(
+                f"{where}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})"
+            ) from None
+        with io.StringIO(text, newline="") as fh:
             reader = csv.reader(fh)
             try:
                 header = next(reader)
@@ -137,9 +170,10 @@ def read_log(path: str | Path, n: int | None = None, **validate_kw) -> Log:
                     try:
                         vals.append(float(s))
                     except ValueError:
+                        kind = "a complex number" if _looks_complex(s) else "not a number"
                         raise LogError(
                             f"{where}: row {r} (line {r + 1}), column '{names[j]}': "
-                            f"{s!r} is not a number"
+                            f"{s[:40]!r} is {kind}"
                         ) from None
                 rows.append(vals)
         arr = np.array(rows, dtype=float).reshape(len(rows), 2 * n + 1)
@@ -165,9 +199,9 @@ def validate_log(
     deviating from the median by more than ``dt_tolerance`` (relative): the filters
     need uniform sampling, so resample an irregular log first.
     """
-    t = np.asarray(t, dtype=float).reshape(-1)
-    qa = np.asarray(qa, dtype=float)
-    tau = np.asarray(tau, dtype=float)
+    t = _real("t", t, source).reshape(-1)
+    qa = _real("qa", qa, source)
+    tau = _real("tau", tau, source)
     N = t.shape[0]
     if qa.ndim != 2 or tau.shape != qa.shape or qa.shape[0] != N:
         raise LogError(

@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 import tomllib
 from importlib import resources
 from pathlib import Path
 
 from ..errors import MechanismFileError, ParameterError
+from ..files import check_input_path, read_text
 from .parameters import ChainParameters, MechanismParameters
 
 CHAIN_KEYS = (
@@ -54,12 +56,23 @@ def preset_path(name: str) -> Path:
 
 def resolve(name_or_path: str | Path) -> Path:
     """A preset name or a path to a mechanism file -> the file's path."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists() or "/" in str(name_or_path):
-        if not p.is_file():
-            raise MechanismFileError(str(p), "file not found")
-        return p
-    return preset_path(str(name_or_path))
+    if (
+        name_or_path is None
+        or isinstance(name_or_path, bool)
+        or not isinstance(name_or_path, (str, os.PathLike))
+    ):
+        raise ParameterError(
+            "mechanism", name_or_path, f"must be a preset name ({preset_names()}) or a path"
+        )
+    text = os.fspath(name_or_path)
+    if isinstance(text, bytes) or not text.strip():
+        raise ParameterError(
+            "mechanism", name_or_path, f"must be a preset name ({preset_names()}) or a path"
+        )
+    p = Path(text)
+    if p.suffix == ".toml" or os.path.lexists(p) or "/" in text:
+        return check_input_path(p, "mechanism")
+    return preset_path(text)
 
 
 def parameters_from_dict(data: dict, where: str = "<dict>") -> MechanismParameters:
@@ -138,13 +151,11 @@ def parameters_from_dict(data: dict, where: str = "<dict>") -> MechanismParamete
 def load_parameters(name_or_path: str | Path) -> MechanismParameters:
     """Read and validate a mechanism file (or a shipped preset, by name)."""
     path = resolve(name_or_path)
+    text = read_text(path, "mechanism")
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise MechanismFileError(str(path), f"not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise MechanismFileError(str(path), f"cannot be read: {exc.strerror}") from None
     return parameters_from_dict(data, where=str(path))
 
 

@@ -1,0 +1,99 @@
+"""The structure and types of an experiment file, checked before anything is built.
+
+An experiment file has up to three tables, ``[experiment]``, ``[trajectory]`` and
+``[controller]``. :func:`read_experiment_file` reads it through
+:func:`rapm.files.read_text` (so a binary, non-UTF-8, missing or non-regular file is
+refused naming the file), parses the TOML, and checks that each section is a table
+and that every ``[experiment]`` key has the right type and a finite value. The
+values' ranges are checked by :class:`rapm.experiments.run.Experiment`, the
+trajectory's parameters by :mod:`rapm.trajectories`, the controller's options by the
+controller factory. Every refusal is a :class:`rapm.errors.MechanismFileError` whose
+one-line message names the file and the field (``experiment.duration = True: ...``).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+from ..errors import MechanismFileError, ParameterError
+from ..files import read_text
+
+SECTIONS = ("experiment", "trajectory", "controller")
+
+#: The keys of ``[experiment]`` and the type each must have.
+EXPERIMENT_TYPES = {
+    "mechanism": "string",
+    "model": "string",
+    "duration": "number",
+    "sample_time": "number",
+    "scenario": "string",
+    "seed": "integer",
+    "plant": "string",
+    "substeps": "integer",
+    "max_task_error": "number",
+    "engine": "string",
+}
+
+
+def _check_type(field: str, value, kind: str) -> None:
+    if kind == "string":
+        if not isinstance(value, str) or not value.strip():
+            raise ParameterError(field, value, "must be a non-empty string")
+    elif kind == "integer":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParameterError(field, value, "must be an integer")
+    elif kind == "number":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(field, value, "must be a number")
+        if not math.isfinite(value):
+            raise ParameterError(field, value, "must be a finite number (not nan or inf)")
+
+
+def check_tables(data: dict) -> tuple[dict, dict | None, dict | None]:
+    """``(experiment, trajectory, controller)`` tables of a parsed experiment document
+    (``None`` for an absent trajectory or controller), or a :class:`ParameterError`."""
+    unknown = sorted(set(data) - set(SECTIONS))
+    if unknown:
+        raise ParameterError(
+            unknown[0],
+            data[unknown[0]],
+            "unknown table; allowed: [experiment], [trajectory], [controller]",
+        )
+    for name in SECTIONS:
+        if name in data and not isinstance(data[name], dict):
+            raise ParameterError(name, data[name], f"must be a table [{name}]")
+    e = dict(data.get("experiment", {}))
+    for key, value in e.items():
+        if key not in EXPERIMENT_TYPES:
+            raise ParameterError(
+                f"experiment.{key}", value, f"unknown key; allowed: {', '.join(EXPERIMENT_TYPES)}"
+            )
+        _check_type(f"experiment.{key}", value, EXPERIMENT_TYPES[key])
+    traj = data.get("trajectory")
+    if traj is not None:
+        kind = traj.get("kind")
+        if not isinstance(kind, str):
+            raise ParameterError("trajectory.kind", kind, "must be a string (the kind of path)")
+        for key, value in traj.items():
+            if isinstance(value, (dict, bool)) or (
+                isinstance(value, float) and not math.isfinite(value)
+            ):
+                raise ParameterError(
+                    f"trajectory.{key}", value, "must be a finite number, a point or a string"
+                )
+    return e, traj, data.get("controller")
+
+
+def read_experiment_file(path) -> tuple[dict, dict | None, dict | None]:
+    """Read and structurally check an experiment file (see the module docstring)."""
+    text = read_text(path, "experiment")
+    where = str(path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise MechanismFileError(where, f"not valid TOML: {exc}") from None
+    try:
+        return check_tables(data)
+    except ParameterError as exc:
+        raise MechanismFileError(where, str(exc)) from None
