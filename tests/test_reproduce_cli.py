@@ -20,7 +20,15 @@ PER_JOINT = (
     "peak_torque_Nm",
 )
 SCALAR = ("rms_task_error_m", "max_task_error_m", "control_energy")
-FILES = ("fig3.png", "fig4.png", "fig5.png", "results.npz", "metrics.json", "metrics.md")
+FILES = (
+    "fig3.png",
+    "fig4.png",
+    "fig5.png",
+    "results.npz",
+    "metrics.json",
+    "metrics.md",
+    "MANIFEST.json",
+)
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,15 @@ import pytest
 from rapm.cli.main import main
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-FILES = {"fig3.png", "fig4.png", "fig5.png", "results.npz", "metrics.json", "metrics.md"}
+FILES = {
+    "fig3.png",
+    "fig4.png",
+    "fig5.png",
+    "results.npz",
+    "metrics.json",
+    "metrics.md",
+    "MANIFEST.json",
+}
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in EXAMPLES.glob("*.toml")))
@@ -59,8 +67,9 @@ def test_bad_experiment_file_is_one_line_naming_the_field(tmp_path, capsys, old,
 
 def test_an_unstable_run_exits_1_and_says_so(tmp_path, capsys):
     p = _edited(tmp_path, 'map = "pinv"', 'map = "transpose"')
-    assert main(["simulate", str(p), "--out", str(tmp_path)]) == 1
+    # a result folder is replaced whole, so not the folder holding the experiment file
+    assert main(["simulate", str(p), "--out", str(tmp_path / "o")]) == 1
     assert "UNSTABLE" in capsys.readouterr().out
-    data = json.loads((tmp_path / "metrics.json").read_text())
+    data = json.loads((tmp_path / "o" / "metrics.json").read_text())
     (m,) = data["controllers"].values()
     assert m["stable"] is False and m["failure"].startswith("diverged")

@@ -146,6 +146,7 @@ def test_cli_writes_the_files(tmp_path, capsys):
     rc = main([*argv, "--runs", "--workers", "2", "--out", str(out)])
     assert rc == 0
     assert sorted(p.name for p in out.iterdir()) == [
+        "MANIFEST.json",
         "runs.csv",
         "sweep.csv",
         "sweep.json",

@@ -48,21 +48,23 @@ def run(args) -> int:
     if args.dump:
         print(dumps(m.params), end="")
         return 0
-    print(m.summary())
-    print(check_mechanism(m))
     c = m.home if args.center is None else np.array(args.center)
-    print(f"\nalong the circle centre ({c[0]:.4g}, {c[1]:.4g}) m, radius {args.radius} m:")
-    head = "  angle   x [m]    y [m]    qa [deg]" + " " * (9 * m.n - 8)
-    print(head + "cond(S)  min|sin|  eig(Me) [kg]")
+    rows = []  # computed first: a circle the machine cannot follow is refused before the checks
     for th in np.linspace(0.0, 2 * np.pi, args.points, endpoint=False):
         qe = c + args.radius * np.array([np.cos(th), np.sin(th)])
         qa = m.inverse_kinematics(qe)
         Me, _ = m.task_dynamics(qe, np.zeros(2))
         ev = np.linalg.eigvalsh(Me)
-        print(
+        rows.append(
             f"  {np.degrees(th):5.0f}  {qe[0]:.4f}  {qe[1]:.4f}  "
             + " ".join(f"{v:8.2f}" for v in np.degrees(qa))
             + f"  {m.condition_number(qe):6.3f}  {np.min(m.transmission(qe)):7.3f}"
             + f"   {ev[0]:.3f} {ev[1]:.3f}"
         )
+    print(m.summary())
+    print(check_mechanism(m))
+    print(f"\nalong the circle centre ({c[0]:.4g}, {c[1]:.4g}) m, radius {args.radius} m:")
+    head = "  angle   x [m]    y [m]    qa [deg]" + " " * (9 * m.n - 8)
+    print(head + "cond(S)  min|sin|  eig(Me) [kg]")
+    print("\n".join(rows))
     return 0

@@ -32,6 +32,9 @@ ENV_MEMORY = "RAPM_MAX_MEMORY_GB"
 #: One core's time per closed-loop sample [s], by engine/plant (estimates, see above).
 SECONDS_PER_SAMPLE = {"fast": 10e-6, "python": 50e-6, "mujoco": 700e-6}
 SECONDS_PER_RUN = 2e-3
+#: One core's time per sample of the trajectory check (workspace and singularities),
+#: done when the experiment is loaded and again when it is built.
+CHECK_SECONDS_PER_SAMPLE = 2e-6
 #: Memory of a run's series: per sample, (12 + 4 n) floats of 8 bytes, doubled for
 #: the loop's working arrays.
 BYTES_PER_SAMPLE_PER_JOINT = 64
@@ -148,6 +151,8 @@ def check_experiment_work(exp, n_runs: int = 1, field: str | None = None, value=
     n = samples(T, exp.sample_time)
     engine = "mujoco" if exp.plant == "mujoco" else exp.engine
     est = runs_estimate(n_runs, n, engine=engine, substeps=exp.substeps, records=n_runs)
+    n_check = samples(exp.trajectory.duration, exp.sample_time)
+    est = Estimate(est.seconds + 2 * n_check * CHECK_SECONDS_PER_SAMPLE, est.bytes)
     if field is None:
         field, value = (
             "experiment.duration / experiment.sample_time",

@@ -206,7 +206,7 @@ def load_experiment(path: str | Path) -> Experiment:
             kind, load_mechanism(exp.model or exp.mechanism), traj, exp.sample_time, **c
         )
     except RapmError as exc:
-        if isinstance(exc, MechanismFileError):
+        if isinstance(exc, MechanismFileError) and exc.path == str(path):
             raise
         raise MechanismFileError(str(path), str(exc)) from None
     return exp
