@@ -15,7 +15,6 @@ import importlib
 import math
 import os
 import sys
-import threading
 
 from .. import __version__, _interrupts
 from ..errors import RapmError
@@ -119,13 +118,13 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _interrupted(label: str) -> int:
-    """One line for the signal received; with worker threads still finishing their
-    runs, end the process now (everything staged has been discarded)."""
+    """One line for the signal received; in the ``rapm`` process, end it now."""
     signum = _interrupts.received
     print(f"{label}: interrupted ({_interrupts._name(signum)})", file=sys.stderr)
     code = _interrupts.exit_status(signum)
-    others = [t for t in threading.enumerate() if t is not threading.main_thread() and not t.daemon]
-    if others and _interrupts.is_cli_process():  # pragma: no cover - subprocess tests
+    if _interrupts.is_cli_process():  # pragma: no cover - subprocess tests
+        # everything staged is already discarded: end now, without waiting for worker
+        # threads to finish their runs or for the interpreter's shutdown to run
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
