@@ -389,6 +389,11 @@ def _out_case(folder: Path, kind: str) -> str:
         d.mkdir()
         (d / "thesis.tex").write_text("precious")
         return str(d)
+    if kind == "hidden":
+        d = folder / "repo"
+        (d / ".git").mkdir(parents=True)
+        (d / "fig3.png").write_bytes(b"an older figure")
+        return str(d)
     if kind == "too_long":
         return str(folder / ("r" * 300))
     if kind == "empty":
@@ -417,6 +422,7 @@ OUT_KINDS = [
     ("file", "is a file"),
     ("devnull", "device"),
     ("foreign", "other files"),
+    ("hidden", "other files"),
     ("too_long", "too long"),
     ("empty", "empty"),
     ("blank", "empty"),

@@ -124,6 +124,12 @@ def _absolute(text: str, field: str, shown) -> Path:
     return p
 
 
+def _rapm_leftover(name: str) -> bool:
+    """Hidden files an interrupted older rapm left in a result folder (its staging
+    folders ``.partial-*`` and temporary files ``.NAME.*.partial``)."""
+    return name.startswith(".partial-") or (name.startswith(".") and name.endswith(".partial"))
+
+
 def check_output_dir(path, field: str = "--out") -> tuple[Path, list[Path]]:
     """``(folder, missing parents)`` for the result folder ``path``, or an
     :class:`OutputPathError` naming ``field`` and what is wrong."""
@@ -157,7 +163,7 @@ def check_output_dir(path, field: str = "--out") -> tuple[Path, list[Path]]:
         foreign = sorted(
             n
             for n in names
-            if not n.startswith(".") and (n not in RESULT_FILES or (p / n).is_dir())
+            if not _rapm_leftover(n) and (n not in RESULT_FILES or (p / n).is_dir())
         )
         if foreign:
             raise OutputPathError(
