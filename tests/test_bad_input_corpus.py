@@ -713,6 +713,9 @@ def _log_case(folder: Path, arrays, kind: str) -> Path:
     elif kind == "shift":
         k = round(0.1 / (t[1] - t[0]))  # torques 100 ms late
         tau = np.concatenate([np.repeat(tau[:1], k, axis=0), tau[:-k]])
+    elif kind == "shift_10ms":
+        k = round(0.01 / (t[1] - t[0]))
+        tau = np.concatenate([np.repeat(tau[:1], k, axis=0), tau[:-k]])
     elif kind == "shift_early":
         k = round(0.05 / (t[1] - t[0]))
         tau = np.concatenate([tau[k:], np.repeat(tau[-1:], k, axis=0)])
@@ -770,6 +773,7 @@ LOG_CASES = [
     ("zero_tau", "tau"),
     ("shift", "'t'"),
     ("shift_early", "'t'"),
+    ("shift_10ms", "10 ms"),
     ("degrees", "row"),
     ("npz_complex", "complex"),
     ("npz_strings", "'t'"),

@@ -11,9 +11,11 @@ friction), and refuses, in one line (:class:`~rapm.identify.logs.LogError`):
   (default 10: a model whose friction or inertia is off by a few times passes, a unit
   error of 100 or 1000 does not), or a non-finite one;
 * a time shift: the normalised cross-correlation of the two, summed over both task
-  components, peaks at a lag of more than ``max_shift_samples`` (default 1: the
-  half-sample skew of a zero-order hold is allowed) and is clearly higher there than
-  at zero lag.
+  components, peaks at a lag of more than ``max_shift_samples`` (default 2: the
+  skew of a zero-order hold and a one-sample actuator delay are allowed) and is
+  higher there than at zero lag by more than :data:`SHIFT_MARGIN`. Measured on a
+  synthetic log (2 ms sampling, 0.05 N m torque noise, 17-bit encoders): shifts of
+  2 and 4 ms pass, 10 ms and 100 ms are refused.
 
 The ratio and the lag are reported in :class:`Plausibility` (written beside the
 identification). Turn the check off only for a log you know to be right
@@ -32,9 +34,9 @@ from .logs import LogError
 from .regressor import regressor_rows
 
 DEFAULT_MAX_RATIO = 10.0
-DEFAULT_MAX_SHIFT_SAMPLES = 1
+DEFAULT_MAX_SHIFT_SAMPLES = 2
 #: The correlation at the best lag must beat zero lag by this much to call it a shift.
-SHIFT_MARGIN = 0.05
+SHIFT_MARGIN = 0.005
 
 
 @dataclass(frozen=True)
