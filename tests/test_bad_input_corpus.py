@@ -45,6 +45,12 @@ def _tree(folder: Path) -> dict:
     return out
 
 
+def _lines(err: str) -> list[str]:
+    """stderr's lines, without the informational first-run compile notice (printed
+    before any command runs while the kernel cache is empty)."""
+    return [ln for ln in err.strip().splitlines() if not ln.startswith("rapm: compiling")]
+
+
 def refused(capsys, argv, field, tmp_path, code=2):
     """Run the CLI; assert the one-line refusal naming ``field`` and that nothing was
     written under ``tmp_path``."""
@@ -54,7 +60,7 @@ def refused(capsys, argv, field, tmp_path, code=2):
     except SystemExit as exc:  # argparse's usage errors
         rc = exc.code
     cap = capsys.readouterr()
-    lines = cap.err.strip().splitlines()
+    lines = _lines(cap.err)
     assert rc == code, (rc, cap.err, cap.out)
     assert len(lines) == 1, cap.err
     assert re.match(r"^rapm [a-z-]+: error: ", lines[0]), lines[0]

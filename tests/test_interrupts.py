@@ -60,7 +60,8 @@ def _importing_numpy(proc) -> bool:
 
 def _finish(proc, signum, timeout=60):
     _, err = proc.communicate(timeout=timeout)
-    lines = err.strip().splitlines()
+    # without the informational first-run compile notice (an empty kernel cache)
+    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("rapm: compiling")]
     assert proc.returncode == 128 + signum, (proc.returncode, err)
     assert len(lines) == 1 and "interrupted" in lines[0], err
     assert signal.Signals(signum).name in lines[0]

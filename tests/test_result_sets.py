@@ -77,6 +77,7 @@ def test_a_second_writer_is_refused_naming_the_first_ones_pid(tmp_path, capsys):
             ResultDir(out)
         rc = main([*QUICK, "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
+    err = [ln for ln in err if not ln.startswith("rapm: compiling")]  # first-run notice
     assert rc == 2 and len(err) == 1 and f"process {os.getpid()}" in err[0]
     assert not out.exists()
 
