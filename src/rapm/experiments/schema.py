@@ -33,7 +33,15 @@ EXPERIMENT_TYPES = {
     "substeps": "integer",
     "max_task_error": "number",
     "engine": "string",
+    "integrator": "string",
 }
+
+
+def _allowed_keys() -> tuple[str, ...]:
+    """The ``[experiment]`` keys the Experiment record takes (its own list)."""
+    from .run import EXPERIMENT_KEYS
+
+    return tuple(EXPERIMENT_KEYS)
 
 
 def _check_type(field: str, value, kind: str) -> None:
@@ -64,12 +72,22 @@ def check_tables(data: dict) -> tuple[dict, dict | None, dict | None]:
         if name in data and not isinstance(data[name], dict):
             raise ParameterError(name, data[name], f"must be a table [{name}]")
     e = dict(data.get("experiment", {}))
+    allowed = _allowed_keys()
     for key, value in e.items():
-        if key not in EXPERIMENT_TYPES:
+        if key not in allowed:
             raise ParameterError(
-                f"experiment.{key}", value, f"unknown key; allowed: {', '.join(EXPERIMENT_TYPES)}"
+                f"experiment.{key}", value, f"unknown key; allowed: {', '.join(allowed)}"
             )
-        _check_type(f"experiment.{key}", value, EXPERIMENT_TYPES[key])
+        kind = EXPERIMENT_TYPES.get(key)
+        if kind is None:  # a key this module does not know yet: no NaN, inf or tables
+            if isinstance(value, (dict, list)) or (
+                isinstance(value, float) and not math.isfinite(value)
+            ):
+                raise ParameterError(
+                    f"experiment.{key}", value, "must be a finite number or a string"
+                )
+        else:
+            _check_type(f"experiment.{key}", value, kind)
     traj = data.get("trajectory")
     if traj is not None:
         kind = traj.get("kind")
