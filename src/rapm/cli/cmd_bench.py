@@ -27,7 +27,7 @@ def run(args) -> int:
 
     out = None if args.json is None else claim_output_file(args.json, "--json")
     from ..experiments.bench import bench, table
-    from ..experiments.output import atomic_write_text
+    from ..experiments.output import atomic_write_text, json_text
 
     res = bench(quick=args.quick, log=lambda s: print(f"bench: {s}", file=sys.stderr))
     m = res["machine"]
@@ -43,6 +43,7 @@ def run(args) -> int:
         f"{res['scalar_dependent_gflops_1core']:.2f} GFLOP/s"
     )
     if out is not None:
-        atomic_write_text(out, json.dumps(res, indent=2, default=str) + "\n")
+        # objects as strings, then NaN/inf as null (never NaN or Infinity in JSON)
+        atomic_write_text(out, json_text(json.loads(json.dumps(res, default=str))))
         print(f"wrote {args.json}")
     return 0

@@ -13,7 +13,8 @@ friction), and refuses, in one line (:class:`~rapm.identify.logs.LogError`):
 * a time shift: the normalised cross-correlation of the two, summed over both task
   components, peaks at a lag of more than ``max_shift_samples`` (default 2: the
   skew of a zero-order hold and a one-sample actuator delay are allowed) and is
-  higher there than at zero lag by more than :data:`SHIFT_MARGIN`. Measured on a
+  higher there than at zero lag by more than :data:`SHIFT_MARGIN`, removing most of
+  the mismatch (:data:`SHIFT_EXPLAINS`). Measured on a
   synthetic log (2 ms sampling, 0.05 N m torque noise, 17-bit encoders): shifts of
   2 and 4 ms pass, 10 ms and 100 ms are refused.
 
@@ -35,8 +36,12 @@ from .regressor import regressor_rows
 
 DEFAULT_MAX_RATIO = 10.0
 DEFAULT_MAX_SHIFT_SAMPLES = 2
-#: The correlation at the best lag must beat zero lag by this much to call it a shift.
+#: To call it a shift, the correlation at the best lag must beat zero lag by this much,
+#: and shifting must remove more than 1 - 1/SHIFT_EXPLAINS of the mismatch ``1 - c``:
+#: the disagreement is then mostly a time shift, not a model difference (a closed-loop
+#: MuJoCo log peaks 3 samples late at 0.977 against 0.970: a model difference, kept).
 SHIFT_MARGIN = 0.005
+SHIFT_EXPLAINS = 2.0
 
 
 @dataclass(frozen=True)
@@ -112,7 +117,8 @@ def check_plausibility(
     j = int(np.argmax(c))
     c0 = float(c[lags == 0][0])
     lag, best = int(lags[j]), float(c[j])
-    if abs(lag) > max_shift_samples and best > c0 + SHIFT_MARGIN:
+    shift_explains = (1.0 - c0) > SHIFT_EXPLAINS * (1.0 - best)
+    if abs(lag) > max_shift_samples and best > c0 + SHIFT_MARGIN and shift_explains:
         direction = "later" if lag > 0 else "earlier"
         raise LogError(
             f"{source}: column 't': the torques come {abs(lag) * dt * 1e3:.4g} ms "
