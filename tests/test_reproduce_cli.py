@@ -28,6 +28,7 @@ FILES = (
     "runs.parquet",
     "metrics.json",
     "metrics.md",
+    "MANIFEST.json",
 )
 
 

@@ -16,6 +16,7 @@ FILES = {
     "runs.parquet",
     "metrics.json",
     "metrics.md",
+    "MANIFEST.json",
 }
 
 
@@ -67,8 +68,9 @@ def test_bad_experiment_file_is_one_line_naming_the_field(tmp_path, capsys, old,
 
 def test_an_unstable_run_exits_1_and_says_so(tmp_path, capsys):
     p = _edited(tmp_path, 'map = "pinv"', 'map = "transpose"')
-    assert main(["simulate", str(p), "--out", str(tmp_path)]) == 1
+    # a result folder is replaced whole, so not the folder holding the experiment file
+    assert main(["simulate", str(p), "--out", str(tmp_path / "o")]) == 1
     assert "UNSTABLE" in capsys.readouterr().out
-    data = json.loads((tmp_path / "metrics.json").read_text())
+    data = json.loads((tmp_path / "o" / "metrics.json").read_text())
     (m,) = data["controllers"].values()
     assert m["stable"] is False and m["failure"].startswith("diverged")

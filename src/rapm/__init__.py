@@ -5,6 +5,11 @@ first access (PEP 562), so that ``import rapm`` -- and ``rapm --help`` -- loads 
 NumPy nor numba nor a compiled kernel.
 """
 
+from . import _interrupts
+
+if _interrupts.is_cli_process():  # the `rapm` command: a signal while importing exits cleanly
+    _interrupts.install_early()
+
 from .errors import (
     MechanismCheckError,
     MechanismFileError,

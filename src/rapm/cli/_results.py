@@ -1,38 +1,55 @@
-"""Writing one result set (figures, series, metrics) the same way for every command."""
+"""What every writing command does first and last: claim its output, write one result set.
+
+:func:`claim_output` is called before any computation: it checks the output folder
+and locks it (:class:`rapm.experiments.output.ResultDir`), so a bad ``--out`` or a
+second writer is refused before the work starts. :func:`write_result_set` writes the
+paper-style set (figures, series, metrics) into the claimed folder and commits it.
+"""
 
 from __future__ import annotations
 
-from pathlib import Path
 
-from ..experiments.output import ResultDir, provenance, write_json, write_npz
-from ..experiments.tables import TABLE, write_runs
-from ..plots.paper import paper_figures
-from ..plots.save import DEFAULT_DPI
+def claim_output(out, field: str = "--out"):
+    """A :class:`~rapm.experiments.output.ResultDir` for ``out`` (checked and locked)."""
+    from ..experiments.output import ResultDir
+
+    return ResultDir(out, field=field)
+
+
+def claim_output_file(path, field: str):
+    """The checked absolute path of a single output file (written atomically later)."""
+    from ..experiments.outpaths import check_output_file
+
+    return check_output_file(path, field)
 
 
 def write_result_set(
-    out, runs: dict, experiment: dict, body: dict, markdown: str, formats=("png",), dpi=DEFAULT_DPI
+    rd, runs: dict, experiment: dict, body: dict, markdown: str, formats=("png",), dpi=None
 ) -> list[str]:
     """Write fig3-5 (in each of ``formats``), results.npz, runs.parquet (one row per
-    run, the whole-run metrics), metrics.md and metrics.json (last) into ``out``
-    atomically; ``body`` is merged into metrics.json beside ``experiment`` and the
-    provenance."""
+    run, the whole-run metrics), metrics.md and metrics.json into the claimed folder
+    ``rd`` and commit it; ``body`` is merged into metrics.json beside ``experiment`` and
+    the provenance."""
+    from ..experiments.output import provenance, write_json, write_npz
+    from ..experiments.tables import TABLE, write_runs
+    from ..plots.paper import paper_figures
+    from ..plots.save import DEFAULT_DPI
+
     title = experiment.get("title", "")
-    with ResultDir(Path(out)) as rd:
-        paper_figures(runs, rd.tmp, title, formats, dpi)
-        write_npz(rd.path("results.npz"), runs, experiment)
-        whole = body.get("controllers") or {}
-        names = [n for n in runs if n in whole and "experiment" in runs[n].settings]
-        if names:
-            write_runs(
-                rd.path(TABLE),
-                [runs[n].settings["experiment"] for n in names],
-                [{"index": i, **whole[n]} for i, n in enumerate(names)],
-                {"experiment": experiment, "provenance": provenance()},
-                extra=[{"run": n, "controller_name": runs[n].controller} for n in names],
-            )
-        rd.path("metrics.md").write_text(markdown)
-        write_json(
-            rd.path("metrics.json"), {"experiment": experiment, "provenance": provenance(), **body}
+    paper_figures(runs, rd.tmp, title, formats, DEFAULT_DPI if dpi is None else dpi)
+    write_npz(rd.path("results.npz"), runs, experiment)
+    whole = body.get("controllers") or {}
+    names = [n for n in runs if n in whole and "experiment" in runs[n].settings]
+    if names:
+        write_runs(
+            rd.path(TABLE),
+            [runs[n].settings["experiment"] for n in names],
+            [{"index": i, **whole[n]} for i, n in enumerate(names)],
+            {"experiment": experiment, "provenance": provenance()},
+            extra=[{"run": n, "controller_name": runs[n].controller} for n in names],
         )
-        return rd.commit()
+    rd.path("metrics.md").write_text(markdown)
+    write_json(
+        rd.path("metrics.json"), {"experiment": experiment, "provenance": provenance(), **body}
+    )
+    return rd.commit()

@@ -23,8 +23,11 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from ._results import claim_output_file
+
+    out = None if args.json is None else claim_output_file(args.json, "--json")
     from ..experiments.bench import bench, table
-    from ..experiments.output import atomic_write_text
+    from ..experiments.output import atomic_write_text, json_text
 
     res = bench(quick=args.quick, log=lambda s: print(f"bench: {s}", file=sys.stderr))
     m = res["machine"]
@@ -39,7 +42,8 @@ def run(args) -> int:
         f"single core: matmul {res['matmul_gflops_1core']} GFLOP/s, scalar "
         f"{res['scalar_dependent_gflops_1core']:.2f} GFLOP/s"
     )
-    if args.json:
-        atomic_write_text(args.json, json.dumps(res, indent=2, default=str) + "\n")
+    if out is not None:
+        # objects as strings, then NaN/inf as null (never NaN or Infinity in JSON)
+        atomic_write_text(out, json_text(json.loads(json.dumps(res, default=str))))
         print(f"wrote {args.json}")
     return 0

@@ -73,6 +73,13 @@ def _fair(args, exp, model):
 
 
 def run_cmd(args) -> int:
+    from ._results import claim_output
+
+    with claim_output(args.out) as rd:
+        return _run(args, rd)
+
+
+def _run(args, rd) -> int:
     from ..experiments.report import metrics_table
     from ..experiments.run import load_experiment, run
     from ..mechanism import load_mechanism
@@ -81,7 +88,7 @@ def run_cmd(args) -> int:
     from ._results import write_result_set
 
     formats, dpi = figure_options(args)
-    exp = load_experiment(args.experiment)
+    exp = load_experiment(args.experiment)  # checks the work too
     model = load_mechanism(exp.model or exp.mechanism)
     fair = None
     if args.fair:
@@ -123,7 +130,7 @@ def run_cmd(args) -> int:
         + "\n"
     )
     files = write_result_set(
-        args.out,
+        rd,
         {name: r},
         {
             **r.settings["experiment"],

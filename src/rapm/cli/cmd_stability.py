@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from ..errors import ParameterError
 from ._figargs import add_figure_args, figure_options
 from ._light import STABILITY_R as DEFAULT_R
@@ -16,8 +14,8 @@ def _floats(name, text):
         vals = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
         raise ParameterError(name, text, "must be a comma-separated list of numbers") from None
-    if not vals or any(v < 0 or v != v for v in vals):
-        raise ParameterError(name, text, "must be a non-empty list of numbers >= 0")
+    if not vals or any(not (0 <= v < float("inf")) for v in vals):
+        raise ParameterError(name, text, "must be a non-empty list of finite numbers >= 0")
     return vals
 
 
@@ -48,7 +46,15 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..experiments.output import ResultDir, provenance, write_json
+    from ._results import claim_output
+
+    with claim_output(args.out) as rd:
+        return _run(args, rd)
+
+
+def _run(args, rd) -> int:
+    from ..experiments.budget import Estimate, check, runs_estimate, samples
+    from ..experiments.output import provenance, write_json
     from ..experiments.stability import stability_map, stability_table
     from ..mechanism import load_mechanism
     from ..plots.stability import stability_figure
@@ -59,10 +65,16 @@ def run(args) -> int:
     mech = load_mechanism(args.mechanism)  # a bad file fails here, in one line
     R = _floats("--R", args.R)
     Ts = [v * 1e-3 for v in _floats("--Ts", args.Ts)]
-    if any(t <= 0 for t in Ts):
-        raise ParameterError("--Ts", args.Ts, "sample times must be > 0")
+    if any(not (0 < t <= 0.1) for t in Ts):
+        raise ParameterError("--Ts", args.Ts, "sample times must be in (0, 100] ms")
+    if args.seed < 0:
+        raise ParameterError("--seed", args.seed, "must be an integer >= 0")
     maps = ("transpose", "pinv") if args.map == "both" else (args.map,)
     sc = from_spec(args.scenario)
+    est = Estimate(0.0, 0.0)
+    for ts in Ts:
+        est = est + runs_estimate(len(R) * len(maps), samples(1.4, ts))
+    check("--R x --Ts", f"{len(R)} x {len(Ts)} values", est)
     compile_notice()
     with progress(len(R) * len(Ts) * len(maps), "stability", "run") as update:
         sm = stability_map(
@@ -85,28 +97,27 @@ def run(args) -> int:
         f"scenario {sc.name}, seed {args.seed}"
     )
     text = f"# Stability map: {title}\n\n" + stability_table(sm)
-    with ResultDir(Path(args.out)) as rd:
-        stability_figure(sm, rd.path("stability"), title, formats, dpi)
-        rd.path("stability.md").write_text(text)
-        write_json(
-            rd.path("stability.json"),
-            {
-                "title": title,
-                "experiment": sm.settings,
-                "provenance": provenance(),
-                "R": sm.R,
-                "Ts": sm.Ts,
-                "maps": {
-                    m: {
-                        "stable": sm.stable[m],
-                        "rms_tracking_error_rad": sm.rms_error[m],
-                        "failure": sm.failure[m],
-                    }
-                    for m in sm.maps
-                },
+    stability_figure(sm, rd.path("stability"), title, formats, dpi)
+    rd.path("stability.md").write_text(text)
+    write_json(
+        rd.path("stability.json"),
+        {
+            "title": title,
+            "experiment": sm.settings,
+            "provenance": provenance(),
+            "R": sm.R,
+            "Ts": sm.Ts,
+            "maps": {
+                m: {
+                    "stable": sm.stable[m],
+                    "rms_tracking_error_rad": sm.rms_error[m],
+                    "failure": sm.failure[m],
+                }
+                for m in sm.maps
             },
-        )
-        files = rd.commit()
+        },
+    )
+    files = rd.commit()
     print(text)
     print(f"wrote {', '.join(files)} to {args.out}/")
     return 0

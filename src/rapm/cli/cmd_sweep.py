@@ -15,6 +15,7 @@ from ._light import SWEEP_AFTER as DEFAULT_AFTER
 
 if TYPE_CHECKING:
     pass
+
 from ._figargs import add_figure_args, figure_options
 
 EXECUTORS = ("local", "dask", "ray")
@@ -63,6 +64,8 @@ def _float(name: str, text: str) -> float:
         v = float(text)
     except ValueError:
         raise ParameterError(name, text, "must be a number [s]") from None
+    if not math.isfinite(v) or v < 0:
+        raise ParameterError(name, text, "must be a finite number >= 0 [s]")
     return v
 
 
@@ -202,8 +205,16 @@ def sweep_table(res) -> str:
 
 
 def run_cmd(args) -> int:
+    from ._results import claim_output
+
+    with claim_output(args.out) as rd:
+        return _run(args, rd)
+
+
+def _run(args, rd) -> int:
+    from ..experiments.budget import check_experiment_work
     from ..experiments.executors import map_runs
-    from ..experiments.output import ResultDir, provenance, write_json
+    from ..experiments.output import provenance, write_json
     from ..experiments.run import load_experiment
     from ..experiments.sweep import Sweep, aggregate, run_scalars
     from ..experiments.tables import TABLE, runs_frame, write_table
@@ -218,7 +229,13 @@ def run_cmd(args) -> int:
     formats, dpi = figure_options(args)
     if args.address is not None and args.executor == "local":
         raise ParameterError("--address", args.address, "needs --executor dask or ray")
+    if workers is not None and workers > 256:
+        raise ParameterError("--workers", workers, "must be an integer in [1, 256]")
     exp = load_experiment(args.experiment)
+    cells = math.prod(len(v) for v in grid.values()) * max(1, len(args.scenario))
+    check_experiment_work(
+        exp, cells * seeds, "--seeds x --grid x --scenario", f"{seeds} x {cells} cells"
+    )
     sweep = Sweep(exp, grid, tuple(args.scenario), seeds=seeds, root_seed=exp.seed, after=after)
     notes = [
         f"scenario {name} is deterministic (it draws nothing from the seed): one run per "
@@ -275,32 +292,31 @@ def run_cmd(args) -> int:
         rows,
         [{"cell": c, **run_scalars(m)} for (c, _), m in zip(runs, rows, strict=True)],
     )
-    with ResultDir(Path(args.out)) as rd:
-        rd.path("sweep.csv").write_text(_csv(res.columns, res.cells))
-        if res.runs is not None:
-            rd.path("runs.csv").write_text(_csv(res.run_columns, res.runs))
-        rd.path("sweep.md").write_text(text)
-        write_table(
-            rd.path(TABLE),
-            df,
-            {"command": "rapm sweep", "settings": settings, "provenance": provenance()},
-        )
-        sweep_figures(df, sweep.parameters, rd.tmp, title, formats, dpi)
-        write_json(
-            rd.path("sweep.json"),
-            {
-                "command": "rapm sweep",
-                "experiment_file": str(args.experiment),
-                "rapm_version": __version__,
-                "title": title,
-                "settings": settings,
-                "provenance": provenance(),
-                "notes": notes,
-                "columns": res.columns,
-                "cells": res.cells,
-            },
-        )
-        files = rd.commit()
+    rd.path("sweep.csv").write_text(_csv(res.columns, res.cells))
+    if res.runs is not None:
+        rd.path("runs.csv").write_text(_csv(res.run_columns, res.runs))
+    rd.path("sweep.md").write_text(text)
+    write_table(
+        rd.path(TABLE),
+        df,
+        {"command": "rapm sweep", "settings": settings, "provenance": provenance()},
+    )
+    sweep_figures(df, sweep.parameters, rd.tmp, title, formats, dpi)
+    write_json(
+        rd.path("sweep.json"),
+        {
+            "command": "rapm sweep",
+            "experiment_file": str(args.experiment),
+            "rapm_version": __version__,
+            "title": title,
+            "settings": settings,
+            "provenance": provenance(),
+            "notes": notes,
+            "columns": res.columns,
+            "cells": res.cells,
+        },
+    )
+    files = rd.commit()
     print(text)
     print(f"wrote {', '.join(files)} to {args.out}/")
     return 0
