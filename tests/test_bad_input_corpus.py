@@ -75,18 +75,33 @@ def _no_work(*args, **kwargs):
 
 
 #: The entry points of every command's work: a refusal must come before any of them.
-WORK = [
-    ("rapm.cli.cmd_reproduce", "reproduce"),
-    ("rapm.cli.cmd_reproduce", "seed_study"),
-    ("rapm.cli.cmd_simulate", "run"),
-    ("rapm.cli.cmd_stability", "stability_map"),
-    ("rapm.cli.cmd_sweep", "run_sweep"),
+WORK = [  # the work itself, where it is defined (the commands import it when they run)
+    ("rapm.experiments.reproduce", "reproduce"),
+    ("rapm.experiments.reproduce", "seed_study"),
+    ("rapm.experiments.run", "run"),
+    ("rapm.experiments.stability", "stability_map"),
+    ("rapm.experiments.sweep", "run_sweep"),
+    ("rapm.experiments.executors", "map_runs"),
     ("rapm.identify.closed_loop", "run_plant_experiment"),
     ("rapm.identify.friction", "estimate"),
     ("rapm.experiments.bench", "bench"),
-    ("rapm.simulation.fast_loop", "run_closed_loop"),
     ("rapm.simulation.loop", "simulate"),
 ]
+
+#: Modules that bind the work's names at import: imported before the patches, so that no
+#: module is first imported (binding a patched name for good) inside a case.
+CONSUMERS = (
+    "rapm.experiments.run",
+    "rapm.experiments.batch",
+    "rapm.experiments.fair",
+    "rapm.experiments.reproduce",
+    "rapm.experiments.stability",
+    "rapm.experiments.sweep",
+    "rapm.experiments.executors",
+    "rapm.experiments.tuning",
+    "rapm.identify.closed_loop",
+    "rapm.mujoco.crossval",
+)
 
 
 @pytest.fixture
@@ -95,6 +110,8 @@ def scratch(tmp_path, monkeypatch):
     command's work replaced by a failure, so a refusal provably comes first."""
     import importlib
 
+    for module in CONSUMERS:
+        importlib.import_module(module)
     for module, name in WORK:
         monkeypatch.setattr(importlib.import_module(module), name, _no_work)
     inputs = tmp_path / "in"

@@ -18,7 +18,7 @@ except SystemExit as exc:
     code = exc.code
 heavy = [m for m in {heavy!r} if m in sys.modules]
 kernels = [m for m in sys.modules if m.startswith("rapm.") and not m.startswith("rapm.cli")
-           and m != "rapm.errors"]
+           and m not in ("rapm.errors", "rapm._interrupts", "rapm._cache")]
 print(json.dumps({{"code": code, "heavy": heavy, "rapm": kernels}}), file=sys.stderr)
 """
 

@@ -160,7 +160,7 @@ def test_cluster_doc_local_python_variants_run(tmp_path, monkeypatch):
     assert len(blocks) == 2  # Dask (dask-jobqueue's local twin) and Ray
     import numba
 
-    kernel_cache_status()
+    kernel_cache_status(run=True)  # this process compiles (and caches) what workers load
     results = []
     for code in blocks:
         ns = {"__name__": "__main__"}

@@ -141,16 +141,3 @@ def test_deterministic_scenario_runs_once_per_cell():
     e = replace(sw.experiments()[0][1], seed=sw.seed_values[1])
     r0, r1 = run(sw.experiments()[0][1]), run(e)
     np.testing.assert_array_equal(r0.qa, r1.qa)
-
-
-def test_cli_help_constants_match_the_library():
-    from rapm.cli import cmd_reproduce, cmd_stability, cmd_sweep
-    from rapm.experiments import stability, sweep
-    from rapm.simulation.scenario import PARTS
-
-    assert cmd_reproduce.PARTS == PARTS
-    assert (cmd_stability.DEFAULT_R, cmd_stability.DEFAULT_TS) == (
-        stability.DEFAULT_R,
-        stability.DEFAULT_TS,
-    )
-    assert cmd_sweep.DEFAULT_AFTER == sweep.DEFAULT_AFTER

@@ -154,7 +154,7 @@ def test_identify_writes_through_a_result_set(tmp_path):
     argv = ["identify", "--log", str(log), "--mechanism", "shang2009", "--out", str(out)]
     assert main(argv) == 0
     man = verify_result_set(out)
-    assert set(man["files"]) == {"identified.json", "identified.toml", "torques.png"}
+    assert set(man["files"]) == {"identified.json", "identified.toml", "torques.png", "torques.npz"}
     doc = json.loads((out / "identified.json").read_text())
     assert doc["plausibility"]["ratio"] > 0
 

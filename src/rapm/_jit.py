@@ -87,6 +87,11 @@ def _identity(obj) -> str:
 _SPECIALIZED: dict = {}
 
 
+def specializations(template) -> list:
+    """The compiled specialisations of ``template`` made in this process so far."""
+    return [fn for (t, _), (fn, _) in _SPECIALIZED.items() if t is template]
+
+
 def specialize(template, compile: bool = True, **bindings):
     """``template`` with its global names ``bindings`` rebound, compiled as a kernel.
 

@@ -227,26 +227,33 @@ def run_cmd(args) -> int:
     from ..experiments.run import load_experiment
     from ..experiments.tune import run_tuning
     from ..experiments.tuning import TuningError
+    from ._results import claim_output
 
     exp = load_experiment(args.experiment)
     spec = make_spec(args, exp)
     workers = None if args.workers is None else _int("--workers", args.workers, 1)
     out = Path(args.out)
     existed = out.exists()
-    study = out / STUDY
-    fresh = not study.exists()
-    try:
-        with tqdm(
-            total=spec.trials, unit="trial", desc="tune", disable=None, file=sys.stderr, leave=False
-        ) as bar:
-            res = run_tuning(spec, study, runner_for(workers), on_trials=bar.update)
-    except TuningError:
-        if fresh and study.exists():  # nothing of a failed fresh tuning stays behind
-            study.unlink()
-            if not existed and not any(out.iterdir()):
-                out.rmdir()
-        raise
-    files = write_tuning(out, res, args)
+    with claim_output(args.out) as rd:  # checked and locked before any run
+        study = out / STUDY  # the journal: appended trial by trial, resumable
+        fresh = not study.exists()
+        try:
+            with tqdm(
+                total=spec.trials,
+                unit="trial",
+                desc="tune",
+                disable=None,
+                file=sys.stderr,
+                leave=False,
+            ) as bar:
+                res = run_tuning(spec, study, runner_for(workers), on_trials=bar.update)
+        except TuningError:
+            if fresh and study.exists():  # nothing of a failed fresh tuning stays behind
+                study.unlink()
+                if not existed and out.is_dir() and not any(out.iterdir()):
+                    out.rmdir()
+            raise
+        files = write_tuning(rd, study, res, args)
     print(short_summary(res))
     print(f"wrote {', '.join(files)} to {out}/ (study: {STUDY})")
     return 0
@@ -272,11 +279,11 @@ def short_summary(res) -> str:
     return line
 
 
-def write_tuning(out: Path, res, args) -> list[str]:
+def write_tuning(rd, study: Path, res, args) -> list[str]:
     from dataclasses import replace
 
     from .. import __version__
-    from ..experiments.output import ResultDir, provenance, write_json
+    from ..experiments.output import provenance, write_json
     from ..experiments.tune import experiment_toml
     from ..experiments.tune_report import history_csv, report_md, sensitivity_csv
     from ..experiments.tuning import SCALARS
@@ -291,25 +298,27 @@ def write_tuning(out: Path, res, args) -> list[str]:
         f"{s.statistic} {s.objective} over {s.seeds} draws of scenario {s.base.scenario.name}"
         + (f", budget {s.budget.text()}" if s.budget else "")
     )
-    with ResultDir(out) as rd:
-        rd.path("tuned.toml").write_text(experiment_toml(tuned, header))
-        rd.path("history.csv").write_text(history_csv(res))
-        rd.path("sensitivity.csv").write_text(sensitivity_csv(res))
-        history_figure(res, rd.path("history.png"), scale, unit)
-        if res.sensitivity:
-            sensitivity_figure(res, rd.path("sensitivity.png"), scale, unit)
-        if res.heldout is not None:
-            heldout_figure(res, rd.path("heldout.png"), scale, unit)
-        rd.path("report.md").write_text(report_md(res, cmd))
-        write_json(
-            rd.path("tune.json"),
-            {
-                "command": cmd,
-                "experiment_file": str(args.experiment),
-                "rapm_version": __version__,
-                "settings": {**s.settings(), "workers": args.workers},
-                "provenance": provenance(),
-                **res.summary(),
-            },
-        )
-        return rd.commit()
+    import shutil
+
+    shutil.copyfile(study, rd.path(STUDY))  # the study goes in with the results
+    rd.path("tuned.toml").write_text(experiment_toml(tuned, header))
+    rd.path("history.csv").write_text(history_csv(res))
+    rd.path("sensitivity.csv").write_text(sensitivity_csv(res))
+    history_figure(res, rd.path("history.png"), scale, unit)
+    if res.sensitivity:
+        sensitivity_figure(res, rd.path("sensitivity.png"), scale, unit)
+    if res.heldout is not None:
+        heldout_figure(res, rd.path("heldout.png"), scale, unit)
+    rd.path("report.md").write_text(report_md(res, cmd))
+    write_json(
+        rd.path("tune.json"),
+        {
+            "command": cmd,
+            "experiment_file": str(args.experiment),
+            "rapm_version": __version__,
+            "settings": {**s.settings(), "workers": args.workers},
+            "provenance": provenance(),
+            **res.summary(),
+        },
+    )
+    return rd.commit()

@@ -113,24 +113,23 @@ def kernel_cache_status(run: bool = False) -> dict:
     loads (or compiles) the kernels before it answers."""
     import numba
 
-    from .._jit import JIT_ENABLED, cache_dir
-    from ..simulation.loop import compiled_loop
-    from .run import build
+    from .._jit import JIT_ENABLED, cache_dir, specializations
+    from ..simulation.loop import closed_loop
 
     if run:
         from ..trajectories import paper_circle
 
         run_one(Experiment(trajectory=paper_circle(duration=0.01)))
 
-    _, plant, ctl = build(Experiment())
-    stats = getattr(compiled_loop(plant, ctl), "stats", None)
+    loops = [getattr(fn, "stats", None) for fn in specializations(closed_loop)]
+    loops = [s for s in loops if s is not None]
     return {
         "pid": os.getpid(),
         "jit": JIT_ENABLED,
         "cache_dir": str(numba.config.CACHE_DIR),
         "source_digest_dir": cache_dir(),
-        "closed_loop_cache_hits": sum(stats.cache_hits.values()) if stats else 0,
-        "closed_loop_cache_misses": sum(stats.cache_misses.values()) if stats else 0,
+        "closed_loop_cache_hits": sum(sum(s.cache_hits.values()) for s in loops),
+        "closed_loop_cache_misses": sum(sum(s.cache_misses.values()) for s in loops),
     }
 
 

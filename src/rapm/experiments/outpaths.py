@@ -37,6 +37,7 @@ RESULT_FILES = frozenset(
         "stability.md",
         "stability.json",
         "sweep.csv",
+        "study.jsonl",  # rapm tune's journal (an interrupted tuning resumes from it)
         "sweep.json",
         "sweep.md",
         "runs.csv",
