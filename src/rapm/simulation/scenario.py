@@ -60,6 +60,10 @@ class Scenario:
     torque_limit: float = math.inf  # [N m]
     base_error: float = 0.0  # std of each base coordinate error [m]
     length_error: float = 0.0  # std of each link length error [m]
+    #: :class:`rapm.faults.Fault` records injected into the plant (docs/faults.md).
+    faults: tuple = ()
+    #: ``"off"`` or a :data:`rapm.faults.MODES` mode of the fault-tolerant wrapper.
+    fault_tolerance: str = "off"
 
     def __post_init__(self):
         for f in (
@@ -81,17 +85,29 @@ class Scenario:
             raise ParameterError("scenario.delay_samples", self.delay_samples, "must be 0 or 1")
         if not self.torque_limit > 0:
             raise ParameterError("scenario.torque_limit", self.torque_limit, "must be > 0 [N m]")
+        from ..faults import MODES, Fault
+
+        if not isinstance(self.faults, tuple) or not all(isinstance(f, Fault) for f in self.faults):
+            raise ParameterError("scenario.faults", self.faults, "must be a tuple of Fault records")
+        if self.fault_tolerance not in ("off", *MODES):
+            raise ParameterError(
+                "scenario.fault_tolerance",
+                self.fault_tolerance,
+                f"must be one of {('off', *MODES)}",
+            )
 
     def settings(self) -> dict:
         d = asdict(self)
         d["torque_limit"] = None if math.isinf(self.torque_limit) else self.torque_limit
+        d["faults"] = [f.settings() for f in self.faults]
         return d
 
     def active_parts(self) -> list[str]:
         ideal = Scenario()
-        return [
+        parts = [
             p for p in PARTS if any(getattr(self, f) != getattr(ideal, f) for f in _PART_FIELDS[p])
         ]
+        return parts + (["faults"] if self.faults else [])
 
     # ----------------------------------------------------------------- draws
     def true_parameters(self, nominal: MechanismParameters, seed: int) -> MechanismParameters:
@@ -139,17 +155,30 @@ class Scenario:
         return Mechanism(self.true_parameters(nominal.params, seed))
 
     def wrap_plant(self, plant):
-        """The plant as the controller sees it (encoder quantization)."""
+        """The plant as the controller sees it: actuator faults on the machine, encoder
+        quantization, then encoder faults (:mod:`rapm.faults.plant`)."""
+        from ..faults.plant import apply_actuator_faults, apply_encoder_faults
         from .wrappers import QuantizedEncoders
 
+        plant = apply_actuator_faults(plant, self.faults)
         if self.encoder_resolution > 0:
             plant = QuantizedEncoders(plant, self.encoder_resolution)
-        return plant
+        return apply_encoder_faults(plant, self.faults)
 
     def wrap_controller(self, controller):
-        """The controller as the drives see it (delay, then saturation)."""
+        """The controller as the drives see it: the fault-tolerant wrapper (if
+        ``fault_tolerance`` is not ``"off"``), delay, then saturation."""
         from ..control.wrappers import OneSampleDelay, TorqueSaturation
 
+        if self.fault_tolerance != "off":
+            from ..faults.tolerant import FaultTolerant
+
+            controller = FaultTolerant(
+                controller,
+                mode=self.fault_tolerance,
+                delay_samples=self.delay_samples,
+                torque_limit=self.torque_limit,
+            )
         if self.delay_samples == 1:
             controller = OneSampleDelay(controller)
         if math.isfinite(self.torque_limit):
