@@ -135,6 +135,19 @@ def _ms(cell: dict, name: str, scale: float, fmt: str) -> str:
     return _f(m, scale, fmt) + ("" if not math.isfinite(s) else " ± " + _f(s, scale, fmt))
 
 
+def _verdict_counts(c: dict) -> str:
+    """``"ok 3/5, saturated 2, chattering 2"``: the cell's verdict counts."""
+    n = c["n_runs"]
+    words = [f"ok {c.get('n_ok', 0)}/{n}"]
+    for k in ("diverged", "stopped_safely", "saturated", "chattering", "poor_tracking"):
+        if c.get(f"n_{k}"):
+            words.append(f"{k.replace('_', ' ')} {c[f'n_{k}']}")
+    for k in ("fault_detected", "reconfigured"):
+        if c.get(f"n_{k}"):
+            words.append(f"{k.replace('_', ' ')} {c[f'n_{k}']}")
+    return ", ".join(words)
+
+
 def sweep_table(res: SweepResult) -> str:
     """The per-cell markdown table (mean ± std over the stable runs)."""
     params = res.sweep.parameters
@@ -142,6 +155,7 @@ def sweep_table(res: SweepResult) -> str:
         *params,
         "scenario",
         "stable",
+        "verdicts",
         "RMS e_a (10⁻³ rad)",
         "RMS ε_a (10⁻³ rad)",
         "RMS task err (mm)",
@@ -159,6 +173,7 @@ def sweep_table(res: SweepResult) -> str:
                     *vals,
                     c["scenario"],
                     f"{c['n_stable']}/{c['n_runs']}",
+                    _verdict_counts(c),
                     _ms(c, "mean_rms_tracking_error_rad", 1e3, "{:.3f}"),
                     _ms(c, "mean_rms_coordination_error_rad", 1e3, "{:.3f}"),
                     _ms(c, "rms_task_error_m", 1e3, "{:.3f}"),

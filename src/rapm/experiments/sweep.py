@@ -12,7 +12,8 @@ seed noise.
 
 :func:`run_sweep` runs every run of every cell in one :func:`.batch.run_batch` (all
 cores, threads) and :func:`aggregate` turns the per-run metrics into per-cell figures:
-the fraction of stable runs and, over the **stable** runs only, mean / std (sample,
+the fraction of stable runs, the count of each verdict (``n_ok``, ``n_saturated``,
+``n_chattering``...: :data:`VERDICT_COUNTS`) and, over the **stable** runs only, mean / std (sample,
 ``ddof=1``; NaN with fewer than 2 stable runs) / min / max of each of
 :data:`RUN_METRICS`, computed over ``t >= after``. A cell with no stable run has NaN
 aggregates. Cells are ordered combination-major (the grid's first parameter varying
@@ -55,6 +56,29 @@ RUN_METRICS = (
     "max_peak_torque_Nm",
     "control_energy",
 )
+
+#: Verdicts counted per cell (:mod:`rapm.simulation.verdicts`): ``n_ok``, ``n_diverged``...
+VERDICT_COUNTS = (
+    "ok",
+    "diverged",
+    "stopped_safely",
+    "saturated",
+    "chattering",
+    "poor_tracking",
+    "fault_detected",
+    "reconfigured",
+)
+
+
+def verdict_flags(m: dict) -> dict:
+    """``{name: bool}`` of :data:`VERDICT_COUNTS` for one run's metrics dict."""
+    v = m.get("verdicts") or {}
+    out = {k: bool(v.get(k, False)) for k in VERDICT_COUNTS if k in v}
+    out["ok"] = bool(m.get("ok", v.get("ok", False)))
+    out["fault_detected"] = v.get("fault_detected_at_s") is not None
+    out["reconfigured"] = v.get("reconfigured_at_s") is not None
+    return {k: out.get(k, False) for k in VERDICT_COUNTS}
+
 
 #: The statistics of each of :data:`RUN_METRICS` over a cell's stable runs.
 STATS = ("mean", "std", "min", "max")
@@ -267,12 +291,13 @@ class SweepResult:
 
 def cell_columns(sweep: Sweep) -> list[str]:
     head = [*sweep.parameters, "scenario", "n_runs", "n_stable", "stable_fraction"]
+    head += [f"n_{v}" for v in VERDICT_COUNTS]
     return head + [f"{m}_{s}" for m in RUN_METRICS for s in STATS] + ["first_failure"]
 
 
 def run_columns(sweep: Sweep) -> list[str]:
     head = ["cell", *sweep.parameters, "scenario", "index", "seed", "stable", "failure"]
-    return head + list(RUN_METRICS)
+    return [*head, "ok", "verdict", *RUN_METRICS]
 
 
 def aggregate(sweep: Sweep, rows: Sequence[dict], keep_runs: bool = False) -> SweepResult:
@@ -300,6 +325,8 @@ def aggregate(sweep: Sweep, rows: Sequence[dict], keep_runs: bool = False) -> Sw
                     "seed": exp.seed,
                     "stable": bool(m["stable"]),
                     "failure": m.get("failure", ""),
+                    "ok": bool(m.get("ok", False)),
+                    "verdict": m.get("verdict", ""),
                     **s,
                 }
             )
@@ -314,6 +341,8 @@ def aggregate(sweep: Sweep, rows: Sequence[dict], keep_runs: bool = False) -> Sw
             "n_stable": len(stable),
             "stable_fraction": len(stable) / len(members),
         }
+        flags = [verdict_flags(m) for m, _ in members]
+        cell.update({f"n_{k}": sum(f[k] for f in flags) for k in VERDICT_COUNTS})
         for name in RUN_METRICS:
             st = _stats([s[name] for s in stable])
             cell.update({f"{name}_{k}": st[k] for k in STATS})

@@ -109,7 +109,8 @@ def internal_torque(model_P, qe, tau) -> np.ndarray:
 
 
 def metrics(r: RunResult, model_P=None, after: float = 0.0) -> dict:
-    """The run's figures of merit over ``t >= after`` [s].
+    """The run's figures of merit over ``t >= after`` [s], with its verdicts
+    (``"verdicts"``, ``"verdict"``, ``"ok"``: :mod:`.verdicts`).
 
     Lists are per joint. ``control_energy = int tau^T tau dt`` [N^2 m^2 s] (rectangle
     rule on the held torques).
@@ -123,6 +124,8 @@ def metrics(r: RunResult, model_P=None, after: float = 0.0) -> dict:
             "window_start_s": float(after),
             "note": f"no samples at t >= {after} s (the run ended before)",
             **dict.fromkeys(METRIC_KEYS),
+            "verdict": "no samples",
+            "ok": False,
         }
     e = r.e_a[sel]
     eps = r.eps_a[sel]
@@ -150,4 +153,16 @@ def metrics(r: RunResult, model_P=None, after: float = 0.0) -> dict:
         m["rms_internal_torque_Nm"] = float(_rms(it))
     if not r.stable:
         m["note"] = "unstable run: metrics cover the partial data before it diverged"
+    _add_verdicts(m, r, after)
     return m
+
+
+def _add_verdicts(m: dict, r: RunResult, after: float) -> None:
+    """``verdicts`` (:func:`.verdicts.verdicts`), ``verdict`` (its one-line summary) and
+    ``ok`` into the metrics dict ``m``."""
+    from .verdicts import summary, verdicts
+
+    v = verdicts(r, after)
+    m["verdicts"] = v
+    m["verdict"] = summary(v)
+    m["ok"] = v["ok"]
