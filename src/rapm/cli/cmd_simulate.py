@@ -62,6 +62,8 @@ def run_cmd(args) -> int:
                 "",
                 metrics_table({name: ms}),
                 "",
+                f"Verdict: {m['verdict']} (whole run); {ms['verdict']} (t ≥ {STEADY_AFTER} s).",
+                "",
                 *([f"UNSTABLE: {r.failure}"] if not r.stable else []),
             ]
         )

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..control.factory import make_controller
 from ..errors import MechanismFileError, ParameterError, RapmError
+from ..faults.records import check_chains, fault_from_dict
 from ..mechanism import Mechanism, load_mechanism
 from ..simulation.loop import DEFAULT_MAX_TASK_ERROR, simulate
 from ..simulation.result import RunResult
@@ -155,11 +156,14 @@ EXPERIMENT_KEYS = (
     "substeps",
     "max_task_error",
     "engine",
+    "fault_tolerance",
 )
 
 
 def load_experiment(path: str | Path) -> Experiment:
-    """Read an experiment file: ``[experiment]``, ``[trajectory]``, ``[controller]``."""
+    """Read an experiment file: ``[experiment]``, ``[trajectory]``, ``[controller]`` and
+    any ``[[fault]]`` tables (:func:`rapm.faults.fault_from_dict`; they and
+    ``[experiment] fault_tolerance`` go into the scenario)."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -167,12 +171,12 @@ def load_experiment(path: str | Path) -> Experiment:
         raise MechanismFileError(str(path), "file not found") from None
     except tomllib.TOMLDecodeError as exc:
         raise MechanismFileError(str(path), f"not valid TOML: {exc}") from None
-    unknown = set(data) - {"experiment", "trajectory", "controller"}
+    unknown = set(data) - {"experiment", "trajectory", "controller", "fault"}
     if unknown:
         raise MechanismFileError(
             str(path),
             f"unknown table(s) {sorted(unknown)}; allowed: "
-            "[experiment], [trajectory], [controller]",
+            "[experiment], [trajectory], [controller], [[fault]]",
         )
     e = dict(data.get("experiment", {}))
     bad = sorted(set(e) - set(EXPERIMENT_KEYS))
@@ -189,6 +193,16 @@ def load_experiment(path: str | Path) -> Experiment:
             raise ParameterError("controller.kind", None, "is required")
         if "scenario" in e:
             e["scenario"] = from_spec(e["scenario"])
+        faults = data.get("fault", [])
+        if not isinstance(faults, list):
+            raise ParameterError("fault", faults, "must be an array of tables [[fault]]")
+        faults = tuple(fault_from_dict(f, f"fault[{j}]") for j, f in enumerate(faults))
+        check_chains(faults, load_mechanism(e.get("mechanism", "shang2009")).n)
+        tolerance = e.pop("fault_tolerance", "off")
+        if faults or tolerance != "off":
+            e["scenario"] = replace(
+                e.get("scenario", Scenario()), faults=faults, fault_tolerance=tolerance
+            )
         exp = Experiment(trajectory=traj, controller=kind, controller_options=c, **e)
         # the trajectory first: its error names the first bad instant
         check_trajectory(load_mechanism(exp.model or exp.mechanism), traj, exp.sample_time)

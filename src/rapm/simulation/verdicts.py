@@ -59,13 +59,14 @@ class VerdictThresholds:
 DEFAULT_THRESHOLDS = VerdictThresholds()
 
 
-def _find(d, key):
-    """The first value of ``key`` in nested dicts ``d`` (depth first), or None."""
+def _find(d, key, kind=object):
+    """The first value of ``key`` of type ``kind`` in nested dicts ``d`` (depth first),
+    or None."""
     if isinstance(d, dict):
-        if key in d:
+        if key in d and isinstance(d[key], kind):
             return d[key]
         for v in d.values():
-            out = _find(v, key)
+            out = _find(v, key, kind)
             if out is not None:
                 return out
     return None
@@ -73,10 +74,10 @@ def _find(d, key):
 
 def torque_limit(r) -> np.ndarray | None:
     """The actuators' torque limits [N m] recorded with the run (the scenario's), or None."""
-    sc = _find(r.settings, "scenario")
+    sc = _find(r.settings, "scenario", dict)
     lim = sc.get("torque_limit") if isinstance(sc, dict) else None
     if lim is None:
-        lim = _find(_find(r.settings, "fault_tolerance") or {}, "torque_limit")
+        lim = _find(_find(r.settings, "fault_tolerance", dict) or {}, "torque_limit")
     return None if lim is None else np.broadcast_to(float(lim), (r.tau.shape[1],))
 
 
@@ -122,9 +123,9 @@ def verdicts(r, after: float = 0.0, th: VerdictThresholds = DEFAULT_THRESHOLDS) 
     sat = saturation_fraction(tau, torque_limit(r))
     hf, rev = chatter(tau, r.sample_time, th)
     stopped = r.failure.startswith("stopped safely")
-    ft = _find(r.settings, "fault_tolerance") or {}
-    events = ft.get("events", []) if isinstance(ft, dict) else []
-    faults = _find(_find(r.settings, "scenario") or {}, "faults") or []
+    ft = _find(r.settings, "fault_tolerance", dict) or {}
+    events = ft.get("events", [])
+    faults = _find(_find(r.settings, "scenario", dict) or {}, "faults", list) or []
     t_inj = min((f["start"] for f in faults), default=None)
     det = [e["t"] for e in events if e["event"] == "detected"]
     rec = [e["t"] for e in events if e["event"] == "reconfigured"]
