@@ -52,14 +52,16 @@ class Thresholds:
     samples above threshold before an alarm; ``arm_time`` [s]: no alarm before (the
     start-up transient); ``momentum_gain`` ``K`` [1/s] of the momentum observer.
 
-    The defaults are those measured by ``rapm faults --mechanism shang2009`` (1.5 x the
-    largest fault-free peak over 20 realistic seeds; docs/faults.md). ``rapm faults``
+    The defaults of ``encoder``, ``encoder_rate`` and ``momentum`` are those measured by
+    ``rapm faults --mechanism shang2009`` for the coordination controller (map "pinv"):
+    1.5 x the largest fault-free peak over 20 realistic seeds (docs/faults.md); the
+    other fields are stated choices. ``rapm faults``
     recomputes them for the mechanism it runs.
     """
 
-    encoder: float = 1.0e-3
-    encoder_rate: float = 0.1
-    momentum: float = 3.0
+    encoder: float = 7.3e-4
+    encoder_rate: float = 0.053
+    momentum: float = 2.86
     persistence: int = 3
     arm_time: float = 0.2
     momentum_gain: float = 50.0
