@@ -22,6 +22,7 @@ COMMANDS = (
     "simulate",
     "stability",
     "sweep",
+    "faults",
     "export_mjcf",
     "identify",
     "bench",

@@ -242,6 +242,7 @@ def case_row(case: Case, study: FaultStudy) -> dict:
         "detected_at_s": det[0]["t"] if det else None,
         "detection_delay_s": (det[0]["t"] - f.start) if (det and f) else None,
         "isolated_chain": det[0]["chain"] if det else None,
+        "share": det[0].get("share") if det else None,
         "reconfigured_at_s": rec[0]["t"] if rec else None,
         "peak_torque_after_Nm": float(np.abs(r.tau[after]).max()) if np.any(after) else math.nan,
         "run_end_s": float(r.t[-1]) if len(r.t) else 0.0,
@@ -283,7 +284,7 @@ def delay_study(
     study: FaultStudy,
     thresholds: Thresholds,
     model: Mechanism | None = None,
-    kinds: tuple = ("actuator_lost", "encoder_frozen"),
+    kinds: tuple = ("actuator_lost", "encoder_frozen", "actuator_seized"),
     progress: Callable | None = None,
 ) -> dict:
     """Per fault kind and chain, over the held-out seeds with reconfiguration:
@@ -319,6 +320,8 @@ def delay_study(
                     "max": float(np.nanmax([r["rms_after_m"] for r in rows])),
                 },
                 "ok": sum(1 for r in rows if r["ok"]),
+                "stopped_safely": sum(1 for r in rows if r["failure"].startswith("stopped")),
+                "share": [r["share"] for r in rows if r["share"] is not None],
                 "verdicts": sorted({r["verdict"].split(",")[0] for r in rows}),
             }
     return out

@@ -188,8 +188,11 @@ class Sweep:
         for s in specs or (self.base.scenario,):
             if isinstance(s, Scenario):
                 scs.append(s)
-            else:
-                scs.append(from_spec(s))  # raises naming a bad spec
+            else:  # a spec keeps the experiment's faults (an experiment file's [[fault]])
+                bs = self.base.scenario
+                scs.append(
+                    replace(from_spec(s), faults=bs.faults, fault_tolerance=bs.fault_tolerance)
+                )  # from_spec raises naming a bad spec
         names = [s.name for s in scs]
         dup = next((n for n in names if names.count(n) > 1), None)
         if dup is not None:

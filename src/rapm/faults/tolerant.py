@@ -55,8 +55,11 @@ MODES = ("monitor", "stop", "reconfigure")
 #: Largest ``cond(S_H)`` of the reduced machine it still drives (torques grow with it).
 DEFAULT_MAX_CONDITION = 10.0
 #: An actuator residual counts as "a drive delivered less" if ``0 < a <= A_MAX`` and the
-#: fit's misfit is below ``MAX_MISFIT`` (see :func:`.detect.isolate_actuator`).
-A_MAX = 1.5
+#: fit's misfit is below ``MAX_MISFIT`` (see :func:`.detect.isolate_actuator`); a seized
+#: joint's reaction torque gives larger shares (``rapm faults`` reports both ranges; on
+#: shang2009 lost drives gave 0.8-1.5 and seized joints 2.6-6.4 in our runs). A seizure
+#: taken for a lost drive is caught at the next alarm (no redundancy left: stop).
+A_MAX = 2.0
 MAX_MISFIT = 0.5
 #: Samples after a reconfiguration before the momentum residual may alarm again.
 HOLD_OFF = 25
