@@ -305,3 +305,17 @@ def test_batch_and_sweep_carry_fault_verdicts():
     (cell,) = aggregate(sweep, rows).cells
     assert cell["n_ok"] == 1 and cell["n_fault_detected"] == 1 and cell["n_reconfigured"] == 1
     assert rapm.load_mechanism("shang2009").n == 3
+
+
+def test_an_ambiguous_actuator_isolation_is_revised_on_fourchain():
+    # fourchain's opposite chains have nearly parallel rows of S, so the first isolation
+    # can name the wrong drive; the clean residual after that reconfiguration names the
+    # right one and the wrongly dropped drive is given back (thresholds: rapm faults
+    # --mechanism fourchain, docs/faults.md)
+    study = FaultStudy(mechanism="fourchain")
+    th = Thresholds(encoder=4.72e-4, encoder_rate=0.0559, momentum=2.64)
+    seed = study.seed_values()[1][0]
+    c = run_case(study, (Fault("actuator_lost", 1, 0.5),), "reconfigure", seed, th)
+    rec = [e for e in c.tolerant.events if e["event"] == "reconfigured"]
+    assert [e["chain"] for e in rec] == [3, 1] and "revised" in rec[-1]["action"]
+    assert c.tolerant.lost == [0] and c.result.stable and _rms_after(c) < 1.5e-3

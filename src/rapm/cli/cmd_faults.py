@@ -106,14 +106,16 @@ def run(args) -> int:
         f"## Detection over the {seeds} held-out seeds (fault at {study.fault_time} s, "
         "reconfiguration on)",
         "",
-        "| fault | chain | detected | right chain isolated | delay median / max (ms) | "
+        "| fault | chain | detected | right chain isolated (first / after revision) | "
+        "delay median / max (ms) | "
         "RMS task err after, median / max (mm) | ok | stopped safely | share a, min–max |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for d in delays.values():
         lines.append(
             f"| {d['kind']} | {d['chain']} | {d['detected']}/{d['runs']} | "
-            f"{d['isolated_right']}/{d['runs']} | {_fmt(d['delay_s']['median'], 1e3, '{:.0f}')}"
+            f"{d['isolated_right']} / {d['final_right'] if d['kind'] != 'actuator_seized' else '—'}"
+            f" | {_fmt(d['delay_s']['median'], 1e3, '{:.0f}')}"
             f" / {_fmt(d['delay_s']['max'], 1e3, '{:.0f}')} | "
             f"{_fmt(d['rms_after_m']['median'], 1e3)} / {_fmt(d['rms_after_m']['max'], 1e3)} | "
             f"{d['ok']}/{d['runs']} | {d['stopped_safely']}/{d['runs']} | "

@@ -242,6 +242,7 @@ def case_row(case: Case, study: FaultStudy) -> dict:
         "detected_at_s": det[0]["t"] if det else None,
         "detection_delay_s": (det[0]["t"] - f.start) if (det and f) else None,
         "isolated_chain": det[0]["chain"] if det else None,
+        "final_chain": rec[-1]["chain"] if rec else None,
         "share": det[0].get("share") if det else None,
         "reconfigured_at_s": rec[0]["t"] if rec else None,
         "peak_torque_after_Nm": float(np.abs(r.tau[after]).max()) if np.any(after) else math.nan,
@@ -310,6 +311,7 @@ def delay_study(
                 "runs": len(rows),
                 "detected": len(d),
                 "isolated_right": sum(1 for r in rows if r["isolated_chain"] == i),
+                "final_right": sum(1 for r in rows if r["final_chain"] == i),
                 "delay_s": {
                     "median": float(np.median(d)) if d else None,
                     "max": float(np.max(d)) if d else None,

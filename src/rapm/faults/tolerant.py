@@ -63,6 +63,10 @@ A_MAX = 2.0
 MAX_MISFIT = 0.5
 #: Samples after a reconfiguration before the momentum residual may alarm again.
 HOLD_OFF = 25
+#: An actuator alarm this soon [s] after an actuator reconfiguration revises it (see
+#: ``step``): the residual restarted at the reconfiguration, so the second isolation is
+#: the cleaner one.
+VERIFY_TIME = 0.2
 
 
 def _wrap(a):
@@ -136,6 +140,7 @@ class FaultTolerant:
         self._d_acc = np.zeros(self.n)
         self._latched_e = self._latched_m = False
         self._hold = 0
+        self._t_reconf = -math.inf
         self._r_base = None
         self.momentum.reset()
         self._sig: dict = {}
@@ -257,11 +262,20 @@ class FaultTolerant:
                         f"actuator fault at t = {t:.4f} s not explained by a lost or weakened "
                         f"drive (best: chain {i + 1}, share {a:.3g}, misfit {mis:.3g}): seized?"
                     )
+                action = "torque redistributed"
+                if self.lost and t - self._t_reconf <= VERIFY_TIME:
+                    # a clean alarm right after a reconfiguration names another drive: the
+                    # first isolation was wrong (two drives' rows nearly parallel), so the
+                    # drive dropped then is given back (if it is lost too, it alarms again)
+                    back = self.lost.pop()
+                    healthy.append(back)
+                    action = f"isolation revised: drive {back + 1} given back"
                 self.lost.append(i)
                 healthy.remove(i)
                 if len(healthy) < 2:
                     raise SafeStop(f"only {len(healthy)} actuator(s) left at t = {t:.4f} s")
-                self._event(t, "reconfigured", "actuator", i, action="torque redistributed")
+                self._event(t, "reconfigured", "actuator", i, action=action)
+                self._t_reconf = t
                 self.momentum.reset()
                 self._hold = HOLD_OFF
                 self._cnt_m = 0
