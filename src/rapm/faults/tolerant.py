@@ -62,7 +62,7 @@ DEFAULT_MAX_CONDITION = 10.0
 A_MAX = 2.0
 MAX_MISFIT = 0.5
 #: Samples after a reconfiguration before the momentum residual may alarm again.
-HOLD_OFF = 25
+HOLD_OFF = 5
 #: An actuator alarm this soon [s] after an actuator reconfiguration revises it (see
 #: ``step``): the residual restarted at the reconfiguration, so the second isolation is
 #: the cleaner one.
