@@ -287,6 +287,10 @@ def test_experiment_file_faults_and_bad_ones(tmp_path, capsys):
     assert main(["simulate", str(bad), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "fault.chain" in err[0]
+    assert exp.scenario.fault_thresholds == Thresholds(encoder=7.3e-4, encoder_rate=0.053)
+    bad.write_text(ex.read_text().replace("momentum = 2.86", "momentun = 2.86"))
+    assert main(["simulate", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "fault_thresholds.momentun" in capsys.readouterr().err
     assert main(["faults", "--seeds", "x", "--out", str(tmp_path / "f")]) == 2
 
 

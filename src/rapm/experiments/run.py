@@ -14,6 +14,7 @@ from pathlib import Path
 
 from ..control.factory import make_controller
 from ..errors import MechanismFileError, ParameterError, RapmError
+from ..faults.detect import thresholds_from_dict
 from ..faults.records import check_chains, fault_from_dict
 from ..mechanism import Mechanism, load_mechanism
 from ..simulation.loop import DEFAULT_MAX_TASK_ERROR, simulate
@@ -157,6 +158,7 @@ EXPERIMENT_KEYS = (
     "max_task_error",
     "engine",
     "fault_tolerance",
+    "fault_thresholds",
 )
 
 
@@ -199,9 +201,15 @@ def load_experiment(path: str | Path) -> Experiment:
         faults = tuple(fault_from_dict(f, f"fault[{j}]") for j, f in enumerate(faults))
         check_chains(faults, load_mechanism(e.get("mechanism", "shang2009")).n)
         tolerance = e.pop("fault_tolerance", "off")
-        if faults or tolerance != "off":
+        th = e.pop("fault_thresholds", None)
+        if th is not None:
+            th = thresholds_from_dict(th)
+        if faults or tolerance != "off" or th is not None:
             e["scenario"] = replace(
-                e.get("scenario", Scenario()), faults=faults, fault_tolerance=tolerance
+                e.get("scenario", Scenario()),
+                faults=faults,
+                fault_tolerance=tolerance,
+                fault_thresholds=th,
             )
         exp = Experiment(trajectory=traj, controller=kind, controller_options=c, **e)
         # the trajectory first: its error names the first bad instant

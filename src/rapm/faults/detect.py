@@ -81,6 +81,18 @@ class Thresholds:
         return asdict(self)
 
 
+def thresholds_from_dict(d) -> Thresholds:
+    """:class:`Thresholds` from a table (an experiment file's ``fault_thresholds``): the
+    measured defaults with the given fields replaced; unknown keys are refused."""
+    fields = tuple(Thresholds.__dataclass_fields__)
+    if not isinstance(d, dict):
+        raise ParameterError("experiment.fault_thresholds", d, f"must be a table of {fields}")
+    bad = sorted(set(d) - set(fields))
+    if bad:
+        raise ParameterError(f"experiment.fault_thresholds.{bad[0]}", d[bad[0]], f"one of {fields}")
+    return Thresholds(**d)
+
+
 def encoder_residual(P, qa, guess):
     """``(qe_hat (2,), r (n,))``: least-squares FK of all encoders ``qa`` [rad] and its
     inconsistency [rad]; raises nothing, returns NaNs if the readings do not assemble."""

@@ -64,6 +64,8 @@ class Scenario:
     faults: tuple = ()
     #: ``"off"`` or a :data:`rapm.faults.MODES` mode of the fault-tolerant wrapper.
     fault_tolerance: str = "off"
+    #: :class:`rapm.faults.Thresholds` of the detectors (None: the measured defaults).
+    fault_thresholds: object = None
 
     def __post_init__(self):
         for f in (
@@ -85,7 +87,12 @@ class Scenario:
             raise ParameterError("scenario.delay_samples", self.delay_samples, "must be 0 or 1")
         if not self.torque_limit > 0:
             raise ParameterError("scenario.torque_limit", self.torque_limit, "must be > 0 [N m]")
-        from ..faults import MODES, Fault
+        from ..faults import MODES, Fault, Thresholds
+
+        if self.fault_thresholds is not None and not isinstance(self.fault_thresholds, Thresholds):
+            raise ParameterError(
+                "scenario.fault_thresholds", self.fault_thresholds, "must be a Thresholds or None"
+            )
 
         if not isinstance(self.faults, tuple) or not all(isinstance(f, Fault) for f in self.faults):
             raise ParameterError("scenario.faults", self.faults, "must be a tuple of Fault records")
@@ -100,6 +107,8 @@ class Scenario:
         d = asdict(self)
         d["torque_limit"] = None if math.isinf(self.torque_limit) else self.torque_limit
         d["faults"] = [f.settings() for f in self.faults]
+        th = self.fault_thresholds
+        d["fault_thresholds"] = None if th is None else th.settings()
         return d
 
     def active_parts(self) -> list[str]:
@@ -176,6 +185,7 @@ class Scenario:
             controller = FaultTolerant(
                 controller,
                 mode=self.fault_tolerance,
+                thresholds=self.fault_thresholds,
                 delay_samples=self.delay_samples,
                 torque_limit=self.torque_limit,
             )
