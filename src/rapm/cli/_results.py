@@ -34,8 +34,12 @@ def write_result_set(
     from ..experiments.tables import TABLE, write_runs
     from ..plots.paper import paper_figures
     from ..plots.save import DEFAULT_DPI
+    from ..simulation.verdicts import summary
+    from ..simulation.verdicts import verdicts as verdicts_of
 
     title = experiment.get("title", "")
+    verdicts = "; ".join(f"{name}: {summary(verdicts_of(r))}" for name, r in runs.items())
+    title = f"{title}\nverdicts: {verdicts}" if title else verdicts
     paper_figures(runs, rd.tmp, title, formats, DEFAULT_DPI if dpi is None else dpi)
     write_npz(rd.path("results.npz"), runs, experiment)
     whole = body.get("controllers") or {}

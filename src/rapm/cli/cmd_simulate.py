@@ -116,6 +116,8 @@ def _run(args, rd) -> int:
                 "",
                 metrics_table({name: ms}),
                 "",
+                f"Verdict: {m['verdict']} (whole run); {ms['verdict']} (t ≥ {STEADY_AFTER} s).",
+                "",
                 *([f"UNSTABLE: {r.failure}"] if not r.stable else []),
                 *(
                     [

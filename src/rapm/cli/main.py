@@ -28,6 +28,7 @@ COMMANDS = (
     "sweep",
     "tune",
     "compare",
+    "faults",
     "export_mjcf",
     "identify",
     "calibrate",

@@ -8,11 +8,13 @@ controller, checks the trajectory, and runs the sampled-data loop.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..control.registry import make_controller
 from ..errors import MechanismFileError, ParameterError, RapmError
+from ..faults.detect import thresholds_from_dict
+from ..faults.records import check_chains, fault_from_dict
 from ..mechanism import Mechanism, load_mechanism
 from ..simulation.integrators import INTEGRATORS
 from ..simulation.loop import DEFAULT_MAX_TASK_ERROR, simulate
@@ -192,19 +194,24 @@ EXPERIMENT_KEYS = (
     "max_task_error",
     "engine",
     "integrator",
+    "fault_tolerance",
+    "fault_thresholds",
 )
 
 
 def load_experiment(path: str | Path) -> Experiment:
-    """Read an experiment file: ``[experiment]``, ``[trajectory]``, ``[controller]``."""
+    """Read an experiment file: ``[experiment]``, ``[trajectory]``, ``[controller]`` and
+    any ``[[fault]]`` tables (:func:`rapm.faults.fault_from_dict`; they and
+    ``[experiment] fault_tolerance`` go into the scenario)."""
     from .budget import check_experiment_work
     from .schema import read_experiment_file
 
     path = Path(path)
-    e, traj_table, c_table = read_experiment_file(path)
+    e, traj_table, c_table, fault_tables = read_experiment_file(path)
     data = {"controller": c_table} if c_table is not None else {}
     if traj_table is not None:
         data["trajectory"] = traj_table
+    data["fault"] = fault_tables
     try:
         traj = from_dict(data["trajectory"]) if "trajectory" in data else paper_circle()
         c = data.get("controller", {"kind": "apd"})
@@ -220,6 +227,22 @@ def load_experiment(path: str | Path) -> Experiment:
             )
         if "scenario" in e:
             e["scenario"] = from_spec(e["scenario"])
+        faults = data.get("fault", [])
+        if not isinstance(faults, list):
+            raise ParameterError("fault", faults, "must be an array of tables [[fault]]")
+        faults = tuple(fault_from_dict(f, f"fault[{j}]") for j, f in enumerate(faults))
+        check_chains(faults, load_mechanism(e.get("mechanism", "shang2009")).n)
+        tolerance = e.pop("fault_tolerance", "off")
+        th = e.pop("fault_thresholds", None)
+        if th is not None:
+            th = thresholds_from_dict(th)
+        if faults or tolerance != "off" or th is not None:
+            e["scenario"] = replace(
+                e.get("scenario", Scenario()),
+                faults=faults,
+                fault_tolerance=tolerance,
+                fault_thresholds=th,
+            )
         exp = Experiment(trajectory=traj, controller=kind, controller_options=c, **e)
         if exp.duration is not None and exp.duration > traj.duration + 1e-12:
             # the trajectory is checked (and defined) only over its own duration

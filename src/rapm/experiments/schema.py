@@ -34,6 +34,8 @@ EXPERIMENT_TYPES = {
     "max_task_error": "number",
     "engine": "string",
     "integrator": "string",
+    "fault_tolerance": "string",
+    "fault_thresholds": "table",
 }
 
 
@@ -51,6 +53,9 @@ def _check_type(field: str, value, kind: str) -> None:
     elif kind == "integer":
         if isinstance(value, bool) or not isinstance(value, int):
             raise ParameterError(field, value, "must be an integer")
+    elif kind == "table":
+        if not isinstance(value, dict):
+            raise ParameterError(field, value, "must be a table (key = value pairs)")
     elif kind == "number":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(field, value, "must be a number")
@@ -58,16 +63,20 @@ def _check_type(field: str, value, kind: str) -> None:
             raise ParameterError(field, value, "must be a finite number (not nan or inf)")
 
 
-def check_tables(data: dict) -> tuple[dict, dict | None, dict | None]:
-    """``(experiment, trajectory, controller)`` tables of a parsed experiment document
-    (``None`` for an absent trajectory or controller), or a :class:`ParameterError`."""
-    unknown = sorted(set(data) - set(SECTIONS))
+def check_tables(data: dict) -> tuple[dict, dict | None, dict | None, list]:
+    """``(experiment, trajectory, controller, faults)`` tables of a parsed experiment
+    document (``None`` for an absent trajectory or controller, ``[]`` without
+    ``[[fault]]`` tables), or a :class:`ParameterError`."""
+    unknown = sorted(set(data) - {*SECTIONS, "fault"})
     if unknown:
         raise ParameterError(
             unknown[0],
             data[unknown[0]],
-            "unknown table; allowed: [experiment], [trajectory], [controller]",
+            "unknown table; allowed: [experiment], [trajectory], [controller], [[fault]]",
         )
+    faults = data.get("fault", [])
+    if not isinstance(faults, list) or not all(isinstance(f, dict) for f in faults):
+        raise ParameterError("fault", faults, "must be an array of tables [[fault]]")
     for name in SECTIONS:
         if name in data and not isinstance(data[name], dict):
             raise ParameterError(name, data[name], f"must be a table [{name}]")
@@ -100,10 +109,10 @@ def check_tables(data: dict) -> tuple[dict, dict | None, dict | None]:
                 raise ParameterError(
                     f"trajectory.{key}", value, "must be a finite number, a point or a string"
                 )
-    return e, traj, data.get("controller")
+    return e, traj, data.get("controller"), faults
 
 
-def read_experiment_file(path) -> tuple[dict, dict | None, dict | None]:
+def read_experiment_file(path) -> tuple[dict, dict | None, dict | None, list]:
     """Read and structurally check an experiment file (see the module docstring)."""
     text = read_text(path, "experiment")
     where = str(path)
