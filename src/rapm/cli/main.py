@@ -25,6 +25,8 @@ COMMANDS = (
     "export_mjcf",
     "identify",
     "bench",
+    "run",
+    "virtual_robot",
 )
 
 

@@ -2,7 +2,9 @@
 
 A log is a CSV file whose header is exactly ``t,qa1,...,qan,tau1,...,taun`` (in any
 order; seconds, radians, N m), one sample per row, or an NPZ archive with 1-D arrays
-of those names. Every problem is reported with the column, row or joint it concerns:
+of those names. Columns whose names start with ``rt_`` are annotations and ignored
+(``rapm run`` logs its timing there, see docs/hardware.md). Every problem is reported
+with the column, row or joint it concerns:
 rows are numbered from 1 for the first data row (file line = row + 1 in a CSV).
 """
 
@@ -50,12 +52,18 @@ def column_names(n: int) -> list[str]:
     return ["t"] + [f"qa{i + 1}" for i in range(n)] + [f"tau{i + 1}" for i in range(n)]
 
 
+#: Columns with this prefix are annotations (e.g. a real-time runner's timing), ignored.
+ANNOTATION_PREFIX = "rt_"
+
+
 def _check_columns(names: list[str], n: int | None, where: str) -> int:
     seen = set()
     for c in names:
         if c in seen:
             raise LogError(f"{where}: column '{c}' appears twice")
         seen.add(c)
+    names = [c for c in names if not c.startswith(ANNOTATION_PREFIX)]
+    seen = set(names)
     pat = re.compile(r"^(t|qa[1-9][0-9]*|tau[1-9][0-9]*)$")
     unknown = [c for c in names if not pat.match(c)]
     if n is None:

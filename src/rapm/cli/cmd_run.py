@@ -1,0 +1,164 @@
+"""``rapm run EXPERIMENT.toml --robot udp://HOST:PORT``: an experiment on a robot, in
+real time, through the safety layer."""
+
+from __future__ import annotations
+
+#: Exit statuses besides 0 (completed) and 2 (refused before enabling / bad input).
+EXIT_TRIPPED = 3
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
+STEADY_AFTER = 0.3
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "run",
+        help="run an experiment on a robot (or `rapm virtual-robot`) in real time",
+        description="Builds the experiment's controller, checks the robot's readings against "
+        "the mechanism file, enables the drives and runs the law every T_s through the safety "
+        "layer. Every sample is logged (--log: the CSV `rapm identify --log` reads, plus rt_ "
+        "timing columns). Writes the simulation's figures and metrics plus timing.json and "
+        "timing.png into DIR. Exit: 0 completed, 2 refused (nothing enabled), 3 safety trip or "
+        "robot fault, 130/143 on SIGINT/SIGTERM (torques zero, drives disabled, log complete).",
+    )
+    p.add_argument("experiment", help="experiment TOML file (see examples/)")
+    p.add_argument("--robot", required=True, metavar="URL", help="udp://127.0.0.1:PORT")
+    p.add_argument("--log", metavar="LOG.csv", help="per-sample log, flushed as it goes")
+    p.add_argument("--out", default="results/run", help="output folder (results/run)")
+    p.add_argument("--duration", type=float, help="override the experiment's duration [s]")
+    p.add_argument("--safety", metavar="FILE", help="TOML with a [safety] table of limits")
+    p.add_argument("--torque-limit", type=float, help="override safety.torque_limit [N m]")
+    p.add_argument("--cpu", type=int, help="pin the runner to this CPU")
+    p.add_argument("--no-fifo", action="store_true", help="do not try SCHED_FIFO")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures (faster exit)")
+    p.set_defaults(func=run_cmd)
+
+
+def run_cmd(args) -> int:
+    import signal
+    import sys
+
+    from ..control.factory import make_controller
+    from ..experiments.run import load_experiment
+    from ..hardware.log import SampleLog
+    from ..hardware.runner import COMPLETED, INTERRUPTED, RunnerOptions, run_on_robot
+    from ..hardware.safety import load_limits
+    from ..hardware.udp import UdpRobot
+    from ..mechanism import load_mechanism
+    from ..trajectories import check_trajectory
+
+    exp = load_experiment(args.experiment)
+    model = load_mechanism(exp.model or exp.mechanism)
+    check_trajectory(model, exp.trajectory, exp.sample_time)
+    ctl = make_controller(
+        exp.controller, model, exp.trajectory, exp.sample_time, **exp.controller_options
+    )
+    limits = load_limits(args.safety, torque_limit=args.torque_limit)
+    robot = UdpRobot(args.robot, exp.sample_time)
+    got = {"sig": None}
+    names = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
+
+    def on_signal(signum, frame):
+        got["sig"] = names.get(signum, str(signum))
+
+    old = {s: signal.signal(s, on_signal) for s in names}
+    log = SampleLog(args.log, model.n) if args.log else None
+    try:
+        hr = run_on_robot(
+            robot,
+            ctl,
+            model,
+            exp.trajectory,
+            exp.sample_time,
+            args.duration or exp.duration,
+            limits,
+            log=log,
+            stop=lambda: got["sig"],
+            options=RunnerOptions(cpu=args.cpu, fifo=not args.no_fifo),
+        )
+    finally:
+        if log is not None:
+            log.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+    print(
+        f"rapm run: {hr.status}{': ' + hr.reason if hr.reason else ''}; "
+        f"{len(hr.result.t)} samples" + (f", log {args.log}" if args.log else ""),
+        file=sys.stderr,
+        flush=True,
+    )
+    _write(args, exp, model, hr)
+    if hr.status == COMPLETED:
+        return 0
+    if hr.status == INTERRUPTED:
+        return EXIT_SIGNAL.get(got["sig"], 130)
+    return EXIT_TRIPPED
+
+
+def _write(args, exp, model, hr) -> None:
+    import os
+    from pathlib import Path
+
+    from ..experiments.output import write_json
+    from ..experiments.report import metrics_table
+    from ..hardware.runner import RunnerOptions
+    from ..hardware.timing import timing_report
+    from ..simulation.result import metrics
+    from ._results import write_result_set
+
+    r = hr.result
+    name = r.controller
+    rep = timing_report(hr.timing, exp.sample_time, RunnerOptions().miss_budget)
+    m = metrics(r, model.P)
+    ms = metrics(r, model.P, after=STEADY_AFTER)
+    src = "the virtual robot's true plant state" if hr.truth else "least-squares FK of the encoders"
+    title = (
+        f"{Path(args.experiment).name} on {args.robot}: {name}, T_s = "
+        f"{exp.sample_time * 1e3:g} ms, {hr.status}"
+    )
+    L = rep["latency_us"]
+    text = "\n".join(
+        [
+            f"# {title}",
+            "",
+            f"Status: {hr.status}{' — ' + hr.reason if hr.reason else ''}. Task error from {src}.",
+            "",
+            metrics_table({name: m}),
+            "",
+            f"After t ≥ {STEADY_AFTER} s:",
+            "",
+            metrics_table({name: ms}),
+            "",
+            f"Timing: {rep['samples']} samples, missed deadlines {rep['missed_deadlines']} "
+            f"({100 * rep['missed_fraction']:.3f} %), stale {rep['stale_samples']}; latency "
+            f"p50 {L.get('p50', float('nan')):.0f} us, p99 {L.get('p99', float('nan')):.0f} us, "
+            f"max {L.get('max', float('nan')):.0f} us (budget {rep['miss_budget_us']:.0f} us). "
+            f"Real-time setup: {hr.realtime}.",
+            "",
+        ]
+    )
+    body = {
+        "controllers": {name: m},
+        "controllers_steady_state": {name: ms},
+        "run": {"status": hr.status, "reason": hr.reason, "task_error_from": src},
+        "timing": rep,
+        "precheck": hr.precheck,
+        "robot": hr.robot,
+        "realtime": hr.realtime,
+        "link": hr.link,
+    }
+    experiment = {**exp.settings(), "title": title, "robot": args.robot,
+                  "controller_settings": r.settings}  # fmt: skip
+    out = Path(args.out)
+    if args.no_figures or len(r.t) < 2:
+        write_json(out / "metrics.json", {"experiment": experiment, **body})
+        (out / "metrics.md").write_text(text)
+    else:
+        write_result_set(out, {name: r}, experiment, body, text)
+        from ..plots.timing import timing_figure
+
+        tmp = out / ".timing.png.partial.png"
+        timing_figure(hr.timing, rep, tmp, title)
+        os.replace(tmp, out / "timing.png")
+    write_json(out / "timing.json", {"experiment": experiment, "timing": rep,
+                                     "realtime": hr.realtime})  # fmt: skip
+    print(text)

@@ -1,0 +1,143 @@
+"""``rapm virtual-robot MECHANISM``: a simulated machine served over UDP in real time."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _pair(kind):
+    def parse(s):
+        sep = "@" if kind == "freeze" else "="
+        try:
+            j, v = s.split(sep)
+            return int(j), float(v)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{s!r}: expected JOINT{sep}{'TIME' if kind == 'freeze' else 'RAD'}"
+            ) from None
+
+    return parse
+
+
+def _xy(s):
+    try:
+        x, y = (float(v) for v in s.split(","))
+        return x, y
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{s!r}: expected X,Y in metres") from None
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "virtual-robot",
+        help="serve a simulated robot over UDP in real time (for `rapm run`)",
+        description="Runs the true machine of a scenario (rigid or MuJoCo plant) on its own "
+        "clock and serves it with the rapm UDP protocol (docs/hardware.md) on 127.0.0.1. "
+        "Fault options impair the link (both directions) or the machine.",
+    )
+    p.add_argument("mechanism", help="preset name or mechanism TOML (the true machine's base)")
+    p.add_argument("--plant", choices=("rigid", "mujoco"), default="rigid")
+    p.add_argument(
+        "--scenario", default="ideal", help="ideal | realistic | ... (docs/scenarios.md)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="draw of the true machine (0)")
+    p.add_argument("--port", type=int, default=9870, help="UDP port (9870; 0 = any free one)")
+    p.add_argument("--period", type=float, default=0.002, help="sample period T_s [s] (0.002)")
+    p.add_argument("--at", type=_xy, help="start position X,Y [m] (default: the mechanism's home)")
+    p.add_argument("--substeps", type=int, default=10, help="RK4 steps per sample (rigid)")
+    p.add_argument("--command-window", type=float, default=0.6,
+                   help="fraction of T_s a command may take to arrive and still act in its "
+                   "sample (0.6)")  # fmt: skip
+    p.add_argument("--command-timeout", type=int, default=5,
+                   help="samples without a command before the drive faults (5)")  # fmt: skip
+    f = p.add_argument_group("faults")
+    f.add_argument("--drop", type=float, default=0.0, help="probability a datagram is lost")
+    f.add_argument("--duplicate", type=float, default=0.0, help="probability it is sent twice")
+    f.add_argument("--reorder", type=float, default=0.0,
+                   help="probability it is swapped with the next one")  # fmt: skip
+    f.add_argument("--delay", type=float, default=0.0, help="added delay per datagram [ms]")
+    f.add_argument("--jitter", type=float, default=0.0, help="random extra delay, uniform [ms]")
+    f.add_argument("--freeze", type=_pair("freeze"), metavar="J@T",
+                   help="encoder J repeats its reading from T s after enabling")  # fmt: skip
+    f.add_argument("--offset", type=_pair("offset"), metavar="J=RAD",
+                   help="encoder J reads RAD too much (a wrong encoder offset)")  # fmt: skip
+    f.add_argument("--die-after", type=float, metavar="T",
+                   help="exit abruptly T s after enabling (a power cut)")  # fmt: skip
+    f.add_argument("--fault-seed", type=int, default=0, help="seed of the link faults (0)")
+    p.add_argument("--once", action="store_true", help="exit after the first session ends")
+    p.add_argument("--max-idle", type=float, metavar="S", help="exit after S s without a runner")
+    p.add_argument("--cpu", type=int, help="pin the robot process to this CPU")
+    p.add_argument("--no-truth", action="store_true",
+                   help="do not send the true task state (behave like hardware)")  # fmt: skip
+    p.set_defaults(func=run_cmd)
+
+
+def run_cmd(args) -> int:
+    import json
+    import signal
+    import sys
+
+    from ..errors import ParameterError
+    from ..experiments.run import make_plant
+    from ..hardware.faults import LinkFaults, RobotFaults
+    from ..hardware.realtime import realtime
+    from ..hardware.virtual import VirtualRobot
+    from ..mechanism import load_mechanism
+    from ..simulation.scenario import from_spec
+
+    nominal = load_mechanism(args.mechanism)
+    sc = from_spec(args.scenario)
+    if not (0 < args.period <= 0.1):
+        raise ParameterError("--period", args.period, "must be in (0, 0.1] [s]")
+    if not (0 < args.command_window < 1):
+        raise ParameterError("--command-window", args.command_window, "must be in (0, 1)")
+    for name, v in (("--freeze", args.freeze), ("--offset", args.offset)):
+        if v is not None and not (1 <= v[0] <= nominal.n):
+            raise ParameterError(name, v[0], f"joint must be in 1..{nominal.n}")
+    true = sc.true_mechanism(nominal, args.seed)
+    opts = {"substeps": args.substeps} if args.plant == "rigid" else {}
+    plant = sc.wrap_plant(make_plant(args.plant, true, **opts))
+    at = nominal.home if args.at is None else args.at
+    nominal.inverse_kinematics(at)  # raises naming the chain that cannot reach it
+    link = LinkFaults(
+        drop=args.drop,
+        duplicate=args.duplicate,
+        reorder=args.reorder,
+        delay=args.delay * 1e-3,
+        jitter=args.jitter * 1e-3,
+    )
+    robot = VirtualRobot(
+        plant,
+        at,
+        period=args.period,
+        port=args.port,
+        delay_samples=sc.delay_samples,
+        torque_limit=sc.torque_limit,
+        command_window=args.command_window,
+        command_timeout=args.command_timeout,
+        truth=not args.no_truth,
+        faults_in=link,
+        faults_out=link,
+        robot_faults=RobotFaults(freeze=args.freeze, offset=args.offset, die_after=args.die_after),
+        fault_seed=args.fault_seed,
+        name=f"virtual {nominal.name} ({args.plant}, {sc.name}, seed {args.seed})",
+        once=args.once,
+        max_idle=args.max_idle,
+    )
+    stop = {"sig": None}
+
+    def on_signal(signum, frame):
+        stop["sig"] = signum
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    print(
+        f"virtual robot {robot.name} on udp://127.0.0.1:{robot.port} "
+        f"(T_s = {args.period * 1e3:g} ms, at {list(map(float, at))} m)",
+        flush=True,
+    )
+    with realtime(cpu=args.cpu) as setup:
+        stats = robot.serve(lambda: stop["sig"] is not None)
+    print(json.dumps({"virtual_robot": stats, "realtime": setup.as_dict()}), flush=True)
+    sys.stdout.flush()
+    return 0

@@ -1,0 +1,229 @@
+"""The rapm robot wire protocol (UDP, one datagram per message), version 1.
+
+Specified for implementers in ``docs/hardware.md``; this module is the reference
+encoder/decoder. Every message is a 16-byte header followed by a payload, all fields
+**little-endian**, floats IEEE 754 binary64, no padding beyond what is listed:
+
+====== ==== =========================================================
+offset type field
+====== ==== =========================================================
+0      u32  magic = 0x4D504152 (the bytes ``R A P M``)
+4      u8   version = 1
+5      u8   type (:data:`HELLO` ... :data:`PING`)
+6      u8   n, the number of joints (0 in HELLO)
+7      u8   flags (STATE: bit 0 = a truth block follows; others 0)
+8      u32  session (0 until granted by WELCOME)
+12     u32  seq (STATE: robot tick; COMMAND: runner sample; else 0)
+====== ==== =========================================================
+
+Sequence numbers are compared with serial arithmetic (``int32(a - b) > 0`` means
+``a`` is newer), so they may wrap.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+MAGIC = 0x4D504152
+VERSION = 1
+HEADER = struct.Struct("<IBBBBII")  # 16 bytes
+
+# message types
+HELLO, WELCOME, STATE, ENABLE, DISABLE, COMMAND, BYE, PING = 1, 2, 3, 4, 5, 6, 7, 8
+TYPE_NAMES = {
+    HELLO: "HELLO",
+    WELCOME: "WELCOME",
+    STATE: "STATE",
+    ENABLE: "ENABLE",
+    DISABLE: "DISABLE",
+    COMMAND: "COMMAND",
+    BYE: "BYE",
+    PING: "PING",
+}
+
+# WELCOME status
+OK, BUSY, BAD_VERSION, BAD_PERIOD = 0, 1, 2, 3
+STATUS_NAMES = {
+    OK: "ok",
+    BUSY: "the robot is owned by another runner",
+    BAD_VERSION: "protocol version not supported",
+    BAD_PERIOD: "the robot does not run at the requested period",
+}
+
+# STATE mode
+DISABLED, ENABLED, FAULT = 0, 1, 2
+MODE_NAMES = {DISABLED: "disabled", ENABLED: "enabled", FAULT: "fault"}
+
+# STATE fault codes
+NO_FAULT, COMMAND_TIMEOUT, BAD_COMMAND, PLANT_FAILURE, LEASE_EXPIRED = 0, 1, 2, 3, 4
+FAULT_NAMES = {
+    NO_FAULT: "none",
+    COMMAND_TIMEOUT: "no command within the command timeout (drive watchdog)",
+    BAD_COMMAND: "a command with non-finite torques",
+    PLANT_FAILURE: "the machine left its workspace",
+    LEASE_EXPIRED: "the owner went silent",
+}
+
+FLAG_TRUTH = 0x01
+
+HELLO_BODY = struct.Struct("<I")  # requested period [ns], 0 = any
+WELCOME_BODY = struct.Struct("<BxxxII32s")  # status, period_ns, command_timeout_ns, name
+STATE_BODY = struct.Struct("<QBBxxIi")  # t_ns, mode, fault, applied_cmd_seq, cmd_latency_ns
+COMMAND_BODY = struct.Struct("<II")  # state_seq, reserved
+
+
+class ProtocolError(ValueError):
+    """A datagram that is not a valid message of this protocol version."""
+
+
+@dataclass(frozen=True)
+class Header:
+    type: int
+    n: int
+    flags: int
+    session: int
+    seq: int
+
+
+def newer(a: int, b: int) -> bool:
+    """Whether sequence number ``a`` is newer than ``b`` (serial arithmetic, 32 bit)."""
+    d = (a - b) & 0xFFFFFFFF
+    return 0 < d < 0x80000000
+
+
+def _header(kind: int, n: int, session: int, seq: int, flags: int = 0) -> bytes:
+    return HEADER.pack(MAGIC, VERSION, kind, n, flags, session & 0xFFFFFFFF, seq & 0xFFFFFFFF)
+
+
+def parse_header(data: bytes) -> Header:
+    if len(data) < HEADER.size:
+        raise ProtocolError(f"datagram of {len(data)} bytes is shorter than the header")
+    magic, version, kind, n, flags, session, seq = HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise ProtocolError(f"bad magic 0x{magic:08x}")
+    if version != VERSION:
+        raise ProtocolError(f"protocol version {version}, expected {VERSION}")
+    if kind not in TYPE_NAMES:
+        raise ProtocolError(f"unknown message type {kind}")
+    return Header(kind, n, flags, session, seq)
+
+
+def _floats(data: bytes, offset: int, count: int) -> np.ndarray:
+    if len(data) < offset + 8 * count:
+        raise ProtocolError(f"datagram of {len(data)} bytes too short for {count} floats")
+    return np.frombuffer(data, dtype="<f8", count=count, offset=offset).astype(float)
+
+
+# ------------------------------------------------------------------ messages
+def hello(period_ns: int) -> bytes:
+    return _header(HELLO, 0, 0, 0) + HELLO_BODY.pack(period_ns)
+
+
+def parse_hello(data: bytes) -> int:
+    if len(data) < HEADER.size + HELLO_BODY.size:
+        raise ProtocolError("HELLO too short")
+    return HELLO_BODY.unpack_from(data, HEADER.size)[0]
+
+
+@dataclass(frozen=True)
+class Welcome:
+    status: int
+    session: int
+    n: int
+    period_ns: int
+    command_timeout_ns: int
+    name: str
+    torque_limit: tuple  # (n,) [N m]; inf = none
+
+
+def welcome(w: Welcome) -> bytes:
+    lim = np.asarray(w.torque_limit, dtype="<f8").reshape(w.n)
+    body = WELCOME_BODY.pack(
+        w.status, w.period_ns, w.command_timeout_ns, w.name.encode()[:32].ljust(32, b"\0")
+    )
+    return _header(WELCOME, w.n, w.session, 0) + body + lim.tobytes()
+
+
+def parse_welcome(data: bytes) -> Welcome:
+    h = parse_header(data)
+    if h.type != WELCOME or len(data) < HEADER.size + WELCOME_BODY.size:
+        raise ProtocolError("not a WELCOME")
+    status, period, timeout, name = WELCOME_BODY.unpack_from(data, HEADER.size)
+    lim = _floats(data, HEADER.size + WELCOME_BODY.size, h.n)
+    return Welcome(
+        status, h.session, h.n, period, timeout, name.rstrip(b"\0").decode(errors="replace"),
+        tuple(lim.tolist()),
+    )  # fmt: skip
+
+
+@dataclass
+class State:
+    """One STATE message: the robot's tick ``seq``, its clock ``t_ns``, ``mode``,
+    ``fault``, the seq of the command it applies, that command's latency [ns] (arrival
+    minus the tick of the state it answered; -1 unknown), ``qa`` (n,) [rad] and, from a
+    simulated robot, the true ``qe, dqe`` (2,) each."""
+
+    seq: int
+    t_ns: int
+    mode: int
+    fault: int
+    applied_seq: int
+    cmd_latency_ns: int
+    qa: np.ndarray
+    qe: np.ndarray | None = None
+    dqe: np.ndarray | None = None
+
+
+def state(session: int, s: State) -> bytes:
+    flags = FLAG_TRUTH if s.qe is not None else 0
+    n = len(s.qa)
+    out = (
+        _header(STATE, n, session, s.seq, flags)
+        + STATE_BODY.pack(s.t_ns, s.mode, s.fault, s.applied_seq & 0xFFFFFFFF, s.cmd_latency_ns)
+        + np.asarray(s.qa, dtype="<f8").tobytes()
+    )
+    if flags & FLAG_TRUTH:
+        out += np.concatenate([s.qe, s.dqe]).astype("<f8").tobytes()
+    return out
+
+
+def parse_state(data: bytes, h: Header) -> State:
+    off = HEADER.size + STATE_BODY.size
+    if len(data) < off + 8 * h.n:
+        raise ProtocolError("STATE too short")
+    t_ns, mode, fault, applied, lat = STATE_BODY.unpack_from(data, HEADER.size)
+    qa = _floats(data, off, h.n)
+    qe = dqe = None
+    if h.flags & FLAG_TRUTH:
+        x = _floats(data, off + 8 * h.n, 4)
+        qe, dqe = x[:2], x[2:]
+    return State(h.seq, t_ns, mode, fault, applied, lat, qa, qe, dqe)
+
+
+def command(session: int, seq: int, state_seq: int, tau) -> bytes:
+    tau = np.asarray(tau, dtype="<f8")
+    return (
+        _header(COMMAND, tau.shape[0], session, seq)
+        + COMMAND_BODY.pack(state_seq & 0xFFFFFFFF, 0)
+        + tau.tobytes()
+    )
+
+
+def parse_command(data: bytes, h: Header) -> tuple[int, np.ndarray]:
+    off = HEADER.size + COMMAND_BODY.size
+    if len(data) < off + 8 * h.n:
+        raise ProtocolError("COMMAND too short")
+    (state_seq, _) = COMMAND_BODY.unpack_from(data, HEADER.size)
+    return state_seq, _floats(data, off, h.n)
+
+
+def simple(kind: int, session: int, seq: int = 0) -> bytes:
+    """ENABLE, DISABLE, BYE or PING: a bare header."""
+    return _header(kind, 0, session, seq)
+
+
+def period_ns(period: float) -> int:
+    return round(period * 1e9)

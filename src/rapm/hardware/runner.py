@@ -1,0 +1,332 @@
+"""The real-time runner: any controller against any robot at ``T_s``, on absolute
+deadlines, through the safety layer.
+
+Sample ``k`` has the deadline ``D_k = t0 + k T_s`` (``perf_counter_ns``): ``t0`` is
+the robot's tick of the first reading after ENABLE, moved into the runner's clock by
+the smallest arrival-minus-time-stamp seen (the clock offset plus the fastest transit),
+so the runner wakes as the reading of its tick arrives. The phase is locked once and
+never drifts on one host; docs/hardware.md discusses separate clocks. At ``D_k`` the runner
+
+1. takes the newest reading, waiting up to ``state_wait * T_s`` past ``D_k`` for one;
+   if none came, or it is older than the tick this sample expects (``seq = s0 + k``),
+   the law gets the last two readings extrapolated at constant rate to that tick (a
+   repeated reading would look like a sudden stop to a law's velocity estimate), and
+   the sample counts as stale; the safety layer's watchdog trips after
+   ``stale_samples`` stale samples in a row;
+2. runs :class:`~rapm.hardware.safety.SafetyLayer` (which runs the law) and sends the
+   torques;
+3. logs the sample (after sending, off the critical path).
+
+**Miss policy.** A sample whose command leaves later than ``miss_budget * T_s`` after
+its deadline is a *missed deadline*: the robot holds the previous torque until the
+late one arrives (zero-order hold); ``max_missed`` misses in a row trip the safety
+layer. A deadline that has passed entirely before the runner wakes (it overslept by
+more than a period) is skipped: logged with the reading and torque held, ``rt_missed
+= 1``, and counted.
+
+On a trip, a robot fault, a signal or the end: torques zero, drives disabled, the
+robot released, the log closed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..control.base import check_sample_time
+from ..errors import ParameterError
+from ..mechanism import Mechanism
+from ..simulation.result import RunResult
+from ..trajectories import Trajectory
+from . import protocol as P
+from .realtime import DEFAULT_SPIN_NS, now_ns, realtime, wait_until
+from .robot import RobotError
+from .safety import SafetyLayer, SafetyLimits, SafetyTrip
+
+
+def _wrap(d):
+    return (d + np.pi) % (2 * np.pi) - np.pi
+
+
+#: Runner statuses.
+COMPLETED, TRIPPED, INTERRUPTED = "completed", "tripped", "interrupted"
+
+
+@dataclass
+class HardwareRun:
+    """A finished hardware run: the series as a :class:`RunResult` (``qe`` is the
+    robot's truth if it is simulated, else the least-squares FK estimate), the
+    per-sample timing arrays [ns], the status and why the run stopped."""
+
+    result: RunResult
+    status: str
+    reason: str
+    timing: dict
+    precheck: dict
+    robot: dict
+    realtime: dict
+    truth: bool
+    link: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RunnerOptions:
+    """``state_wait``, ``miss_budget``: fractions of ``T_s``; ``precheck_samples``
+    readings are checked before enabling; ``cpu``: pin the runner to this CPU;
+    ``fifo``: try SCHED_FIFO; ``spin`` [s] before each deadline."""
+
+    state_wait: float = 0.4
+    miss_budget: float = 0.5
+    precheck_samples: int = 20
+    cpu: int | None = None
+    fifo: bool = True
+    spin: float = DEFAULT_SPIN_NS * 1e-9
+
+    def __post_init__(self):
+        for f in ("state_wait", "miss_budget"):
+            v = getattr(self, f)
+            if not (0 < v <= 1):
+                raise ParameterError(f"runner.{f}", v, "must be in (0, 1] (a fraction of T_s)")
+
+
+def run_on_robot(
+    robot,
+    controller,
+    model: Mechanism,
+    trajectory: Trajectory,
+    sample_time: float,
+    duration: float | None = None,
+    limits: SafetyLimits | None = None,
+    log=None,
+    stop=lambda: None,
+    options: RunnerOptions | None = None,
+    progress=None,
+) -> HardwareRun:
+    """Drive ``robot`` with ``controller`` (any law of the controller protocol) along
+    ``trajectory`` for ``duration`` [s] (default: the trajectory's).
+
+    ``stop()`` returning a string (e.g. ``"SIGINT"``) ends the run safely, status
+    ``interrupted``. ``log``: a :class:`~rapm.hardware.log.SampleLog` or None. Raises
+    :class:`RobotError` (and its :class:`RefusedToEnable`) if the robot refuses, does
+    not match the model, or fails the pre-enable checks -- torques were then never
+    enabled.
+    """
+    options = options or RunnerOptions()
+    Ts = check_sample_time(sample_time)
+    T = trajectory.duration if duration is None else float(duration)
+    if not (math.isfinite(T) and T > 0):
+        raise ParameterError("duration", duration, "must be a finite number > 0 [s]")
+    N = round(T / Ts)
+    Ts_ns = round(Ts * 1e9)
+    n = model.n
+    limits = limits or SafetyLimits()
+
+    # everything compiled and allocated before the robot is touched: build the safety
+    # layer and call the law once on the nominal start (reset again before the run)
+    safety = SafetyLayer(controller, model, trajectory, Ts, limits, N + 1)
+    safety.reset(safety.qa_d[0])
+    safety.step(0, 0.0, safety.qa_d[0])
+
+    info = robot.connect()
+    try:
+        if info.n != n:
+            raise RobotError(f"the robot has {info.n} joints, the model {model.name!r} has {n}")
+        if abs(info.period - Ts) > 1e-9:
+            raise RobotError(
+                f"the robot runs at T_s = {info.period * 1e3:g} ms, the experiment at "
+                f"{Ts * 1e3:g} ms"
+            )
+        safety.limit_torque(np.asarray(info.torque_limit, float))  # the drives' own, if lower
+
+        # ---- before enabling: the readings must match the mechanism file
+        got = []
+        deadline = now_ns() + int(max(0.2, 4 * options.precheck_samples * Ts) * 1e9)
+        while len(got) < options.precheck_samples and now_ns() < deadline:
+            r = robot.read(min(deadline, now_ns() + int(10 * Ts * 1e9)))
+            if r is not None:
+                got.append(r)
+            robot.ping()  # keep the ownership lease
+        if len(got) < options.precheck_samples:
+            raise RobotError(
+                f"the robot sent {len(got)} readings in 0.2 s, expected "
+                f"{options.precheck_samples} (one every {Ts * 1e3:g} ms)"
+            )
+        if got[-1].mode == P.FAULT:
+            raise RobotError(f"robot in fault: {P.FAULT_NAMES.get(got[-1].fault)}")
+        pre = safety.precheck([r.qa for r in got])
+        truth = got[-1].qe is not None
+    except BaseException:
+        robot.close()
+        raise
+
+    # ---- buffers (allocated once)
+    qa = np.full((N + 1, n), np.nan)
+    tau = np.full((N + 1, n), np.nan)
+    qe = np.full((N + 1, 2), np.nan)
+    dqe = np.full((N + 1, 2), np.nan)
+    qe_hat = np.full((N + 1, 2), np.nan)
+    inc = np.full((N + 1, n), np.nan)
+    tm = {
+        k: np.full(N + 1, np.nan)
+        for k in ("wake", "arrival", "latency", "robot_latency", "fresh", "missed", "seq")
+    }
+    t_grid = np.arange(N + 1) * Ts
+    zeros = np.zeros(n)
+    status, reason = COMPLETED, ""
+    last_k = -1
+    spin_ns = int(options.spin * 1e9)
+    wait_ns = int(options.state_wait * Ts_ns)
+    budget_ns = int(options.miss_budget * Ts_ns)
+
+    last = None
+    rt = realtime(cpu=options.cpu, fifo=options.fifo)
+    with rt as setup:
+        try:
+            robot.enable(timeout=0.2)
+            anchor = None
+            until = now_ns() + int(0.1 * 1e9)
+            while anchor is None or anchor.mode != P.ENABLED:
+                anchor = robot.read(until)
+                if now_ns() > until:
+                    raise RobotError("the robot sent no reading after ENABLE")
+            # phase: the robot's tick of the anchor, in this clock (offset = the least
+            # arrival-minus-stamp seen, i.e. clock offset plus the fastest transit)
+            offset = min(r.received_ns - r.t_ns for r in [*got, anchor])
+            t0 = anchor.t_ns + offset
+            s0 = anchor.seq
+            safety.reset(anchor.qa)
+            last, prev = anchor, None
+            misses = 0
+            prev_tau = zeros
+            for k in range(N + 1):
+                D = t0 + k * Ts_ns
+                t = t_grid[k]
+                why = stop()
+                if why:
+                    status, reason = INTERRUPTED, f"interrupted by {why}"
+                    break
+                if k == 0:
+                    wake, r = now_ns(), anchor
+                else:
+                    wake = wait_until(D, spin_ns)
+                    if wake > D + Ts_ns:  # overslept a whole period: skip this sample
+                        misses += 1
+                        tm["missed"][k] = 1
+                        tm["fresh"][k] = 0
+                        tm["wake"][k] = wake - D
+                        qa[k], tau[k] = last.qa, prev_tau
+                        qe_hat[k], inc[k] = safety.qe_hat, safety.last_inconsistency
+                        if last.qe is not None:
+                            qe[k], dqe[k] = last.qe, last.dqe
+                        last_k = k
+                        if log is not None:
+                            log.row(t, last.qa, prev_tau, k, last.seq, False, True,
+                                    (wake - D) / 1e3, math.nan, math.nan, math.nan)  # fmt: skip
+                        if misses >= limits.max_missed:
+                            raise SafetyTrip(f"missed {misses} deadlines in a row", k, t)
+                        continue
+                    r = robot.read(D + wait_ns)
+                fresh = r is not None
+                if fresh:
+                    prev, last = last, r
+                    if r.mode != P.ENABLED:
+                        raise RobotError(
+                            f"the robot is {P.MODE_NAMES.get(r.mode)}"
+                            + (f": {P.FAULT_NAMES.get(r.fault)}" if r.mode == P.FAULT else "")
+                            + f" (sample {k}, t = {t:.4f} s)"
+                        )
+                safety.watch(fresh, k, t)
+                # the reading for this sample's tick; if it is missing or older,
+                # extrapolate the last two at constant rate (a law's velocity
+                # estimate must not see a repeated reading as a stop)
+                behind = (s0 + k - last.seq) & 0xFFFFFFFF
+                if 0 < behind < 0x80000000 and prev is not None and last.seq != prev.seq:
+                    step = ((last.seq - prev.seq) & 0xFFFFFFFF) or 1
+                    q_use = last.qa + (behind / step) * _wrap(last.qa - prev.qa)
+                else:
+                    q_use = last.qa
+                u = safety.step(k, t, q_use)
+                robot.write(u, last.seq)
+                sent = now_ns()
+                prev_tau = u
+                missed = sent - D > budget_ns
+                misses = misses + 1 if missed else 0
+                # bookkeeping, after the command left
+                qa[k], tau[k] = q_use, u
+                qe_hat[k] = safety.qe_hat
+                inc[k] = safety.last_inconsistency
+                if last.qe is not None:
+                    qe[k], dqe[k] = last.qe, last.dqe
+                tm["wake"][k] = wake - D
+                tm["arrival"][k] = last.received_ns - D
+                tm["latency"][k] = sent - D
+                tm["robot_latency"][k] = last.cmd_latency * 1e9
+                tm["fresh"][k] = fresh
+                tm["missed"][k] = missed
+                tm["seq"][k] = last.seq
+                last_k = k
+                if log is not None:
+                    log.row(t, q_use, u, k, last.seq, fresh, missed, (wake - D) / 1e3,
+                            (last.received_ns - D) / 1e3, (sent - D) / 1e3,
+                            last.cmd_latency * 1e6)  # fmt: skip
+                if misses >= limits.max_missed:
+                    raise SafetyTrip(f"missed {misses} deadlines in a row", k, t)
+                if progress is not None:
+                    progress(1)
+        except SafetyTrip as trip:
+            robot.write(zeros, last.seq if last is not None else 0)
+            status, reason = TRIPPED, f"safety trip: {trip}"
+        except RobotError as exc:
+            robot.write(zeros, 0)
+            status, reason = TRIPPED, f"robot: {exc}"
+        except BaseException:
+            robot.write(zeros, 0)
+            robot.disable(timeout=0.05)
+            robot.close()
+            raise
+        robot.write(zeros, 0)
+        final = robot.disable(timeout=0.05)
+    link = dict(getattr(robot, "counts", {}))
+    robot.close()
+    keep = slice(0, last_k + 1)
+    if not truth:
+        qe[keep] = qe_hat[keep]
+    qe_d, dqe_d, _ = trajectory.evaluate(t_grid)
+    res = RunResult(
+        controller=getattr(controller, "name", type(controller).__name__),
+        t=t_grid[keep],
+        qa=qa[keep],
+        qa_d=safety.qa_d[keep],
+        qe=qe[keep],
+        dqe=dqe[keep],
+        qe_d=qe_d[keep],
+        dqe_d=dqe_d[keep],
+        tau=tau[keep],
+        inconsistency=inc[keep],
+        qe_hat=qe_hat[keep],
+        closure_residual=np.full(last_k + 1, np.nan),  # not measured
+        stable=status == COMPLETED,
+        failure=reason,
+        sample_time=Ts,
+        settings=safety.settings(),
+    )
+    return HardwareRun(
+        result=res,
+        status=status,
+        reason=reason,
+        timing={k: v[keep] for k, v in tm.items()},
+        precheck=pre,
+        robot={
+            "name": info.name,
+            "n": info.n,
+            "period_s": info.period,
+            "torque_limit_Nm": list(info.torque_limit),
+            "command_timeout_s": info.command_timeout,
+            "disabled_at_end": final is not None,
+        },
+        realtime=setup.as_dict(),
+        truth=truth,
+        link=link,
+    )

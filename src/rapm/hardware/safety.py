@@ -1,0 +1,351 @@
+"""The safety layer: a controller wrapper every hardware run passes through.
+
+:class:`SafetyLayer` implements the controller protocol around any law, so the runner
+puts it between the law and the robot unconditionally (there is no option to leave it
+out). Each sample it checks, in this order, and *trips* (raises :class:`SafetyTrip`)
+on the first violation:
+
+1. the encoder watchdog: no fresh reading for ``stale_samples`` samples (link or robot
+   dead); a joint whose reading has not changed while its reference moved by more than
+   ``frozen_motion`` (a frozen encoder);
+2. the readings: finite; the least-squares forward kinematics over all ``n`` encoders
+   converges and its inconsistency ``|qa - IK(qe_hat)|`` stays below
+   ``max_inconsistency`` (the redundant encoders disagree: an encoder slipped, froze or
+   lost counts); joint angles within ``max_tracking_error`` of the reference and within
+   ``joint_min, joint_max`` if given; joint rates below ``max_joint_velocity``;
+3. the workspace: every chain's reach margin above ``min_reach_margin``, transmission
+   ``|sin(phi - qa)|`` above ``min_transmission``, ``cond(S)`` below ``max_condition``;
+4. the law's torques: finite, within ``torque_limit``, and (after the start ramp
+   scaling) changing by no more than ``torque_rate_limit * T_s`` per sample.
+
+The torques it passes on are the law's, scaled during the first ``ramp_time`` by
+``t / ramp_time`` (motion starts with a ramp from rest). :meth:`SafetyLayer.precheck`
+is the check before enabling: the robot's readings must match the mechanism file and
+its working mode, the robot must be at rest at the trajectory's start.
+
+The defaults are **estimates**: twice what the paper's experiment needs on the
+realistic scenario (peak 19 N m, 8400 N m/s at the velocity step, inconsistency
+2.5e-3 rad from calibration error); put your machine's values in a safety file.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from ..errors import ParameterError, RapmError
+from ..mechanism import Mechanism
+from ..trajectories import Trajectory
+from . import checks as C
+from .robot import RefusedToEnable
+
+
+class SafetyTrip(Exception):
+    """A safety limit was violated during a run: ``reason`` says which, at sample
+    ``k`` (time ``t`` [s])."""
+
+    def __init__(self, reason: str, k: int = -1, t: float = math.nan):
+        self.reason = reason
+        self.k = k
+        self.t = t
+        super().__init__(f"{reason} (sample {k}, t = {t:.4f} s)")
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Every limit of :class:`SafetyLayer` (SI units, radians)."""
+
+    torque_limit: float = 40.0  # [N m] per joint
+    torque_rate_limit: float = 20000.0  # [N m / s]
+    max_inconsistency: float = 0.01  # [rad], largest |qa - IK(FK_lsq(qa))|
+    max_tracking_error: float = 0.1  # [rad], |qa - qa_d| per joint
+    joint_min: tuple | None = None  # [rad] per joint, or None
+    joint_max: tuple | None = None
+    max_joint_velocity: float = 5.0  # [rad / s]
+    min_reach_margin: float = 0.002  # [m]
+    min_transmission: float = 0.1  # |sin(phi - qa)|
+    max_condition: float = 20.0  # cond(S)
+    stale_samples: int = 3  # consecutive samples without a fresh reading
+    frozen_motion: float = 0.005  # [rad] of reference motion with an unchanged reading
+    ramp_time: float = 0.02  # [s]
+    start_tolerance: float = 0.002  # [m], robot vs trajectory start before enabling
+    rest_tolerance: float = 2e-4  # [rad], reading spread before enabling
+    max_missed: int = 3  # consecutive missed deadlines
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in ("joint_min", "joint_max"):
+                if v is not None and not all(isinstance(x, (int, float)) for x in v):
+                    raise ParameterError(f"safety.{f.name}", v, "must be a list of angles [rad]")
+                continue
+            if f.name in ("stale_samples", "max_missed"):
+                if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                    raise ParameterError(f"safety.{f.name}", v, "must be an integer >= 1")
+                continue
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0
+            if not ok or math.isnan(v) or (f.name != "max_condition" and math.isinf(v)):
+                raise ParameterError(f"safety.{f.name}", v, "must be a finite number >= 0")
+
+    def settings(self) -> dict:
+        return asdict(self)
+
+
+def load_limits(path, **overrides) -> SafetyLimits:
+    """A ``[safety]`` table from a TOML file (unknown keys refused), with overrides."""
+    import tomllib
+    from pathlib import Path
+
+    from ..errors import MechanismFileError
+
+    data = {}
+    if path is not None:
+        try:
+            doc = tomllib.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise MechanismFileError(str(path), "file not found") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise MechanismFileError(str(path), f"not valid TOML: {exc}") from None
+        data = dict(doc.get("safety", {}))
+        known = {f.name for f in fields(SafetyLimits)}
+        bad = sorted(set(data) - known)
+        if bad:
+            raise MechanismFileError(
+                str(path), f"[safety]: unknown key '{bad[0]}'; allowed: {', '.join(sorted(known))}"
+            )
+        for k in ("joint_min", "joint_max"):
+            if k in data:
+                data[k] = tuple(data[k])
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    return SafetyLimits(**data)
+
+
+def _wrap(d):
+    return (d + np.pi) % (2 * np.pi) - np.pi
+
+
+class SafetyLayer:
+    """``SafetyLayer(controller, model, trajectory, sample_time, limits)``: the law
+    ``controller`` behind every check of :class:`SafetyLimits`, for samples
+    ``0 .. n_samples - 1`` of ``trajectory`` (``qa_d = IK(qe_d)`` of the nominal
+    ``model``)."""
+
+    def __init__(
+        self,
+        controller,
+        model: Mechanism,
+        trajectory: Trajectory,
+        sample_time: float,
+        limits: SafetyLimits | None = None,
+        n_samples: int | None = None,
+    ):
+        self.inner = controller
+        self.n = controller.n
+        self.name = controller.name
+        self.model = model
+        self.limits = limits or SafetyLimits()
+        self.Ts = float(sample_time)
+        N = n_samples if n_samples is not None else round(trajectory.duration / self.Ts) + 1
+        t = np.arange(N) * self.Ts
+        qe_d, _, _ = trajectory.evaluate(t)
+        self.qe_d = qe_d
+        self.qa_d = np.array([model.inverse_kinematics(p) for p in qe_d])
+        L = self.limits
+        self._tau_lim = np.broadcast_to(np.asarray(L.torque_limit, float), (self.n,)).copy()
+        self._jmin = None if L.joint_min is None else np.asarray(L.joint_min, float)
+        self._jmax = None if L.joint_max is None else np.asarray(L.joint_max, float)
+        self.last_check: dict = {}
+
+    def limit_torque(self, limit) -> None:
+        """Lower the per-joint torque limit to ``limit`` (n,) [N m] where it is lower
+        (e.g. the drives' declared limit)."""
+        self._tau_lim = np.minimum(self._tau_lim, np.asarray(limit, float))
+
+    # ---------------------------------------------------------------- before enable
+    def precheck(self, readings) -> dict:
+        """Refuse (:class:`RefusedToEnable`) unless the readings (a list of ``qa``
+        (n,) taken with the drives disabled) are finite, explained by the mechanism
+        file in its working mode, at rest, and at the trajectory's start."""
+        L = self.limits
+        qa = np.asarray(readings, dtype=float)
+        if qa.ndim != 2 or qa.shape[1] != self.n:
+            raise RefusedToEnable(
+                f"the robot sends {qa.shape[-1]} encoders, the model has {self.n}"
+            )
+        if not np.all(np.isfinite(qa)):
+            raise RefusedToEnable("the robot sends non-finite encoder readings")
+        spread = float(np.max(np.abs(_wrap(qa - qa[0]))))
+        if spread > L.rest_tolerance:
+            raise RefusedToEnable(
+                f"the robot is not at rest: its readings moved by {spread:.3g} rad "
+                f"(> rest_tolerance {L.rest_tolerance:g} rad) while disabled"
+            )
+        q = qa[-1]
+        try:
+            sol = self.model.forward_kinematics_lsq(q, self.qe_d[0])
+        except RapmError as exc:
+            raise RefusedToEnable(
+                f"the readings qa = {np.round(q, 4).tolist()} rad do not match the mechanism "
+                f"file {self.model.name!r}: {exc}"
+            ) from None
+        inc = np.abs(_wrap(sol.inconsistency))
+        if np.max(inc) > L.max_inconsistency:
+            j = int(np.argmax(inc))
+            raise RefusedToEnable(
+                f"the readings do not match the mechanism file {self.model.name!r} in its working "
+                f"mode: encoder {j + 1} is {inc[j]:.4g} rad from what the others imply "
+                f"(max_inconsistency {L.max_inconsistency:g} rad); check encoder offsets, signs, "
+                "units and the working mode"
+            )
+        d = float(np.hypot(*(sol.qe - self.qe_d[0])))
+        if d > L.start_tolerance:
+            raise RefusedToEnable(
+                f"the robot is at qe = {np.round(sol.qe, 4).tolist()} m, the trajectory starts at "
+                f"{np.round(self.qe_d[0], 4).tolist()} m ({d * 1e3:.1f} mm > start_tolerance "
+                f"{L.start_tolerance * 1e3:g} mm): bring it to the start first"
+            )
+        self._check_workspace(sol.qe, 0, 0.0, RefusedToEnable)
+        return {
+            "qa": q.tolist(),
+            "qe_hat": sol.qe.tolist(),
+            "inconsistency_rad": float(np.max(inc)),
+            "start_error_m": d,
+            "rest_spread_rad": spread,
+        }
+
+    # ---------------------------------------------------------------- the protocol
+    def reset(self, qa) -> None:
+        qa = np.asarray(qa, dtype=float)
+        self.inner.reset(qa)
+        L = self.limits
+        n = self.n
+        self._prev_qa = qa.copy()
+        self._prev_k = 0
+        self._prev_tau = np.zeros(n)
+        self._tau = np.zeros(n)
+        self._qe = self.qe_d[0].copy()
+        self._guess = self.qe_d[0].copy()
+        self.last_inconsistency = np.zeros(n)
+        self._since = np.zeros(n, dtype=np.int64)  # sample at which each reading last changed
+        self._stale = 0
+        self._lim = np.array(
+            [L.max_inconsistency, L.max_tracking_error, L.max_joint_velocity,
+             L.min_reach_margin, L.min_transmission, L.max_condition, L.frozen_motion]
+        )  # fmt: skip
+        self._jmin_a = np.full(n, -np.inf) if self._jmin is None else self._jmin
+        self._jmax_a = np.full(n, np.inf) if self._jmax is None else self._jmax
+
+    def watch(self, fresh: bool, k: int, t: float) -> None:
+        """The encoder watchdog: call once per sample before :meth:`step`."""
+        self._stale = 0 if fresh else self._stale + 1
+        if self._stale >= self.limits.stale_samples:
+            raise SafetyTrip(
+                f"stale encoders: no fresh reading for {self._stale} samples (robot or link dead)",
+                k,
+                t,
+            )
+
+    def _check_workspace(self, qe, k, t, exc=SafetyTrip):
+        L = self.limits
+        m = self.model
+        try:
+            rm = m.reach_margin(qe)
+            tr = m.transmission(qe)
+            cond = m.condition_number(qe)
+        except RapmError as e:
+            raise _make(exc, f"workspace: {e}", k, t) from None
+        if np.min(rm) < L.min_reach_margin:
+            j = int(np.argmin(rm))
+            raise _make(exc, f"workspace: chain {j + 1} reach margin {rm[j] * 1e3:.2f} mm < "
+                        f"{L.min_reach_margin * 1e3:g} mm", k, t)  # fmt: skip
+        if np.min(tr) < L.min_transmission:
+            j = int(np.argmin(tr))
+            raise _make(exc, f"workspace: chain {j + 1} transmission {tr[j]:.3f} < "
+                        f"{L.min_transmission:g}", k, t)  # fmt: skip
+        if not cond <= L.max_condition:
+            raise _make(exc, f"workspace: cond(S) = {cond:.3g} > {L.max_condition:g}", k, t)
+        return rm, tr, cond
+
+    def step(self, k, t, qa) -> np.ndarray:
+        qa = np.asarray(qa, dtype=float)
+        dt = max(k - self._prev_k, 1) * self.Ts
+        code, j, v = C.check_reading(
+            self.model.P, qa, self._prev_qa, self.qa_d, k, self._since, self._qe, dt,
+            self._lim, self._jmin_a, self._jmax_a, self._guess, self.last_inconsistency,
+        )  # fmt: skip
+        if code:
+            raise SafetyTrip(self._reading_message(code, j, v, k, qa), k, t)
+        self._qe, self._guess = self._guess, self._qe
+        self._prev_qa[:] = qa
+        self._prev_k = k
+        raw = np.asarray(self.inner.step(k, t, qa), dtype=float)
+        if raw.shape != (self.n,):
+            raise SafetyTrip(f"the controller returned torques of shape {raw.shape}", k, t)
+        L = self.limits
+        scale = 1.0 if L.ramp_time <= 0 else min(1.0, t / L.ramp_time)
+        tau = self._tau
+        code, j, v = C.check_torque(
+            raw, self._tau_lim, scale, self._prev_tau, dt, L.torque_rate_limit, tau
+        )
+        if code:
+            raise SafetyTrip(self._torque_message(code, j, v, raw), k, t)
+        self._tau, self._prev_tau = self._prev_tau, tau
+        return tau.copy()
+
+    def _reading_message(self, code, j, v, k, qa) -> str:
+        L = self.limits
+        j1 = j + 1
+        return {
+            C.NONFINITE: f"non-finite encoder reading {qa.tolist()}",
+            C.FROZEN: f"frozen encoder {j1}: reading unchanged for {k - self._since[j]} "
+            f"samples while its reference moved {v:.4f} rad (> frozen_motion "
+            f"{L.frozen_motion:g} rad)",
+            C.FK_FAILED: f"encoder readings {np.round(qa, 5).tolist()} rad do not assemble "
+            "(least-squares FK failed)",
+            C.INCONSISTENT: f"encoder inconsistency: encoder {j1} is {v:.4g} rad from what the "
+            f"others imply (> max_inconsistency {L.max_inconsistency:g} rad)",
+            C.TRACKING: f"joint {j1} is {v:.4f} rad from its reference (> max_tracking_error "
+            f"{L.max_tracking_error:g} rad)",
+            C.BELOW_MIN: f"joint {j1} angle {v:.4f} rad below joint_min",
+            C.ABOVE_MAX: f"joint {j1} angle {v:.4f} rad above joint_max",
+            C.VELOCITY: f"joint {j1} rate {v:.3g} rad/s > max_joint_velocity "
+            f"{L.max_joint_velocity:g} rad/s",
+            C.REACH: f"workspace: chain {j1} reach margin {v * 1e3:.2f} mm < min_reach_margin "
+            f"{L.min_reach_margin * 1e3:g} mm",
+            C.TRANSMISSION: f"workspace: chain {j1} transmission {v:.3f} < min_transmission "
+            f"{L.min_transmission:g}",
+            C.CONDITION: f"workspace: cond(S) = {v:.3g} > max_condition {L.max_condition:g}",
+        }[code]
+
+    def _torque_message(self, code, j, v, raw) -> str:
+        j1 = j + 1
+        if code == C.TORQUE_NONFINITE:
+            return f"the controller returned non-finite torques {raw.tolist()}"
+        if code == C.TORQUE_LIMIT:
+            return (
+                f"torque limit: the controller asked {v:.4g} N m on joint {j1} "
+                f"(limit {self._tau_lim[j]:g} N m)"
+            )
+        return (
+            f"torque-rate limit: joint {j1} changes at {v:.4g} N m/s "
+            f"(limit {self.limits.torque_rate_limit:g} N m/s)"
+        )
+
+    def signals(self) -> dict:
+        return self.inner.signals()
+
+    def settings(self) -> dict:
+        inner = getattr(self.inner, "settings", dict)()
+        lim = self.limits.settings()
+        lim["torque_limit"] = self._tau_lim.tolist()
+        return {**inner, "safety": lim}
+
+    @property
+    def qe_hat(self) -> np.ndarray:
+        return self._qe
+
+
+def _make(exc, msg, k, t):
+    return exc(msg, k, t) if exc is SafetyTrip else exc(msg)

@@ -1,0 +1,357 @@
+"""A virtual robot: a simulated plant served over UDP in real time.
+
+:class:`VirtualRobot` owns a plant (``RigidPlant`` or ``MujocoPlant`` of the *true*
+mechanism a scenario draws, wrapped by the scenario's encoder quantisation) and runs
+it on its own clock, in its own process, like a drive: every ``T_s`` it publishes a
+STATE and advances the plant by ``T_s`` under the torque it holds (zero-order hold).
+
+When a command takes effect (the scenario's latency):
+
+* ``delay_samples = 0``: the command answering STATE ``j`` takes effect **when it
+  arrives**, if it arrives within ``command_window * T_s`` of tick ``j``: the plant is
+  integrated under the old torque up to the arrival instant and under the new one from
+  there (the measured runner latency is part of the physics). A command arriving later
+  takes effect at the next tick.
+* ``delay_samples = 1``: every command takes effect at the next tick (a one-sample
+  computation delay, as the scenario's ``OneSampleDelay`` in simulation).
+
+No command in time: the last torque is held; after ``command_timeout`` samples
+without one the robot faults (torques zero, drives disabled), as a drive's watchdog.
+Torques are clipped to the scenario's ``torque_limit`` (the drive's saturation).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import secrets
+import select
+import socket
+
+import numpy as np
+
+from ..simulation.base import PlantFailure
+from . import protocol as P
+from .faults import Link, LinkFaults, RobotFaults
+from .realtime import now_ns, wait_until
+
+NO_LINK_FAULTS = LinkFaults()
+NO_ROBOT_FAULTS = RobotFaults()
+
+
+class VirtualRobot:
+    """``VirtualRobot(plant, at, period, port)`` serving on ``127.0.0.1:port`` (0: any
+    free port, see :attr:`port`)."""
+
+    def __init__(
+        self,
+        plant,
+        at,
+        period: float = 0.002,
+        port: int = 0,
+        host: str = "127.0.0.1",
+        delay_samples: int = 0,
+        torque_limit: float = math.inf,
+        command_window: float = 0.6,
+        command_timeout: int = 5,
+        lease: float = 1.0,
+        truth: bool = True,
+        faults_in: LinkFaults = NO_LINK_FAULTS,
+        faults_out: LinkFaults = NO_LINK_FAULTS,
+        robot_faults: RobotFaults = NO_ROBOT_FAULTS,
+        fault_seed: int = 0,
+        name: str = "virtual",
+        once: bool = False,
+        max_idle: float | None = None,
+        reset_on_session: bool = True,
+    ):
+        self.plant = plant
+        self.n = plant.n
+        self.at = np.asarray(at, dtype=float)
+        self.Ts = float(period)
+        self.Ts_ns = P.period_ns(period)
+        self.delay_samples = int(delay_samples)
+        self.torque_limit = np.broadcast_to(np.asarray(torque_limit, float), (self.n,)).copy()
+        self.window_ns = int(command_window * self.Ts_ns)
+        self.command_timeout = int(command_timeout)
+        self.lease_ns = int(lease * 1e9)
+        self.truth = truth
+        s_in, s_out = np.random.SeedSequence(fault_seed).spawn(2)
+        self.link_in = Link(faults_in, s_in)
+        self.link_out = Link(faults_out, s_out)
+        self.faults = robot_faults
+        self.name = name
+        self.once = once
+        self.max_idle_ns = None if max_idle is None else int(max_idle * 1e9)
+        self.reset_on_session = reset_on_session
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((host, port))
+        self.sock.setblocking(False)
+        self.port = self.sock.getsockname()[1]
+        self.owner = None
+        self.session = 0
+        self.mode = P.DISABLED
+        self.fault = P.NO_FAULT
+        self.tau = np.zeros(self.n)
+        self.applied_seq = 0
+        self.cmd_latency_ns = -1
+        self._newest_seq = None  # newest accepted command seq
+        self._pending = None  # (seq, state_seq, tau, arrival_ns) not yet applied
+        self._frozen = None
+        self._done = False
+        self.stats = dict.fromkeys(
+            (
+                "sessions",
+                "refused",
+                "enabled",
+                "commands",
+                "commands_ignored",
+                "late_commands",
+                "timeouts",
+                "overruns",
+                "ticks",
+            ),
+            0,
+        )
+        self.plant.reset(self.at, np.zeros(2))
+
+    # ------------------------------------------------------------- messages
+    def _sendto(self, data: bytes, addr) -> None:
+        try:
+            self.sock.sendto(data, addr)
+        except OSError:
+            pass
+
+    def _send_out(self, data: bytes, now: int) -> None:
+        self.link_out.put(data, now)
+        for d in self.link_out.due(now):
+            self._sendto(d, self.owner)
+
+    def _receive(self, now: int) -> None:
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(2048)
+            except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                break
+            self.link_in.put((data, addr), now)
+        for data, addr in self.link_in.due(now):
+            self._handle(data, addr, now)
+        if self.owner is not None:
+            for d in self.link_out.due(now):
+                self._sendto(d, self.owner)
+
+    def _release(self) -> None:
+        self.owner = None
+        self.session = 0
+        self.mode = P.DISABLED
+        self.tau = np.zeros(self.n)
+        self._pending = None
+        if self.once:
+            self._done = True
+
+    def _handle(self, data: bytes, addr, now: int) -> None:
+        try:
+            h = P.parse_header(data)
+        except P.ProtocolError:
+            return
+        if h.type == P.HELLO:
+            self._hello(data, addr, now)
+            return
+        if addr != self.owner or h.session != self.session or self.session == 0:
+            return
+        self._heard = now
+        if h.type == P.ENABLE:
+            if self.mode == P.DISABLED:
+                self.mode = P.ENABLED
+                self.tau = np.zeros(self.n)
+                self._last_cmd_tick = self._tick
+                self._enabled_tick = self._tick
+                self._frozen = None
+                self.stats["enabled"] += 1
+        elif h.type == P.DISABLE:
+            if self.mode == P.ENABLED:
+                self.mode = P.DISABLED
+            self.tau = np.zeros(self.n)
+            self._pending = None
+        elif h.type == P.BYE:
+            self._release()
+        elif h.type == P.COMMAND:
+            try:
+                state_seq, tau = P.parse_command(data, h)
+            except P.ProtocolError:
+                return
+            if self.mode != P.ENABLED or h.n != self.n:
+                self.stats["commands_ignored"] += 1
+                return
+            if self._newest_seq is not None and not P.newer(h.seq, self._newest_seq):
+                self.stats["commands_ignored"] += 1  # duplicate or reordered: older
+                return
+            if not np.all(np.isfinite(tau)):
+                self._fault(P.BAD_COMMAND)
+                return
+            self._newest_seq = h.seq
+            self._pending = (
+                h.seq,
+                state_seq,
+                np.clip(tau, -self.torque_limit, self.torque_limit),
+                now,
+            )
+            self.stats["commands"] += 1
+
+    def _hello(self, data, addr, now) -> None:
+        try:
+            want = P.parse_hello(data)
+        except P.ProtocolError:
+            return
+        status, session = P.OK, 0
+        if self.owner is not None and addr != self.owner:
+            status = P.BUSY
+        elif want not in (0, self.Ts_ns):
+            status = P.BAD_PERIOD
+        elif self.owner is None:
+            self.owner = addr
+            self.session = secrets.randbits(31) + 1
+            self.mode, self.fault = P.DISABLED, P.NO_FAULT
+            self.tau = np.zeros(self.n)
+            self._newest_seq = None
+            self._pending = None
+            self.applied_seq, self.cmd_latency_ns = 0, -1
+            self.stats["sessions"] += 1
+            if self.reset_on_session:
+                self.plant.reset(self.at, np.zeros(2))
+        if status == P.OK:
+            session = self.session
+            self._heard = now
+        else:
+            self.stats["refused"] += 1
+        w = P.Welcome(
+            status, session, self.n, self.Ts_ns, self.command_timeout * self.Ts_ns,
+            self.name, tuple(self.torque_limit.tolist()),
+        )  # fmt: skip
+        self._sendto(P.welcome(w), addr)
+
+    def _fault(self, code: int) -> None:
+        self.mode = P.FAULT
+        self.fault = code
+        self.tau = np.zeros(self.n)
+        self._pending = None
+
+    # ------------------------------------------------------------- the clock
+    def _service(self, until: int, stop_on_pending: bool = False) -> None:
+        """Serve the socket and the links until ``until`` (``perf_counter_ns``); with
+        ``stop_on_pending``, return as soon as a command is waiting."""
+        spin = 200_000
+        while True:
+            self._receive(now_ns())
+            if stop_on_pending and self._pending is not None:
+                return
+            t = now_ns()
+            if t >= until:
+                return
+            nxt = until if stop_on_pending else until - spin
+            for q in (self.link_in.next_release_ns(), self.link_out.next_release_ns()):
+                if q is not None:
+                    nxt = min(nxt, q)
+            if nxt > t:
+                select.select([self.sock], [], [], (nxt - t) * 1e-9)
+            elif not stop_on_pending:
+                wait_until(until, spin)
+
+    def _measure(self) -> np.ndarray:
+        qa = np.array(self.plant.measure(), dtype=float)
+        f = self.faults
+        if f.offset is not None:
+            qa[f.offset[0] - 1] += f.offset[1]
+        if f.freeze is not None and self.mode == P.ENABLED:
+            j, t_f = f.freeze
+            if (self._tick - self._enabled_tick) * self.Ts >= t_f:
+                if self._frozen is None:
+                    self._frozen = qa[j - 1]
+                qa[j - 1] = self._frozen
+        return qa
+
+    def _advance(self, tau, duration_ns: int) -> None:
+        if duration_ns <= 1000:
+            return
+        try:
+            self.plant.advance(tau if self.mode == P.ENABLED else np.zeros(self.n),
+                               duration_ns * 1e-9)  # fmt: skip
+        except PlantFailure:
+            self._fault(P.PLANT_FAILURE)
+            self.plant.reset(self.at, np.zeros(2))
+
+    def _apply_pending(self, tick_ns: int, effective_ns: int) -> None:
+        seq, state_seq, tau, arrival = self._pending
+        self._pending = None
+        self.tau = tau
+        self.applied_seq = seq
+        sent = self._r0 + state_seq * self.Ts_ns  # when the state it answers went out
+        self.cmd_latency_ns = arrival - sent if 0 <= arrival - sent < 2**31 else -1
+        self._last_cmd_tick = self._tick
+
+    def tick(self, j: int, R: int) -> None:
+        """Tick ``j`` at ``R``: publish the state, then advance the plant one sample."""
+        self._tick = j
+        self.stats["ticks"] += 1
+        self._receive(R)
+        if self._pending is not None:  # arrived since the last window: from this tick
+            if self.delay_samples == 0:
+                self.stats["late_commands"] += 1
+            self._apply_pending(R, R)
+        if self.mode == P.ENABLED:
+            if self.faults.die_after is not None and (
+                (j - self._enabled_tick) * self.Ts >= self.faults.die_after
+            ):
+                os._exit(3)  # a power cut: no last word
+            if j - self._last_cmd_tick > self.command_timeout:
+                self.stats["timeouts"] += 1
+                self._fault(P.COMMAND_TIMEOUT)
+        if self.owner is not None and R - self._heard > self.lease_ns:
+            self._release()
+        if self.owner is not None:
+            qa = self._measure()
+            qe = dqe = None
+            if self.truth:
+                qe, dqe = self.plant.state()
+            s = P.State(j, R, self.mode, self.fault, self.applied_seq, int(self.cmd_latency_ns),
+                        qa, qe, dqe)  # fmt: skip
+            self._send_out(P.state(self.session, s), now_ns())
+        if self.delay_samples == 1 or self.mode != P.ENABLED:
+            self._advance(self.tau, self.Ts_ns)
+            return
+        self._service(R + self.window_ns, stop_on_pending=True)
+        if self._pending is not None:
+            a = min(max(self._pending[3], R), R + self.Ts_ns)
+            old = self.tau
+            self._advance(old, a - R)
+            self._apply_pending(R, a)
+            self._advance(self.tau, R + self.Ts_ns - a)
+        else:
+            self._advance(self.tau, self.Ts_ns)
+
+    def serve(self, stop=lambda: False) -> dict:
+        """Run until ``stop()`` is true, or after one session if ``once``, or after
+        ``max_idle`` [s] without an owner; returns :attr:`stats`."""
+        self._tick = 0
+        self._heard = now_ns()
+        self._last_cmd_tick = self._enabled_tick = 0
+        r0 = self._r0 = now_ns()
+        idle_since = r0
+        j = 0
+        while not (stop() or self._done):
+            R = r0 + j * self.Ts_ns
+            self._service(R)
+            self.tick(j, R)
+            j += 1
+            late = now_ns() - (r0 + j * self.Ts_ns)
+            if late > self.Ts_ns:  # fell behind by whole samples: keep the plant in real time
+                skip = late // self.Ts_ns
+                self.stats["overruns"] += 1
+                self._advance(self.tau, skip * self.Ts_ns)
+                j += skip
+            if self.owner is not None:
+                idle_since = now_ns()
+            elif self.max_idle_ns is not None and now_ns() - idle_since > self.max_idle_ns:
+                break
+        self.sock.close()
+        return dict(self.stats, link_in=self.link_in.counts, link_out=self.link_out.counts)
