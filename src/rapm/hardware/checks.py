@@ -24,14 +24,17 @@ BELOW_MIN, ABOVE_MAX, VELOCITY, REACH, TRANSMISSION, CONDITION = 6, 7, 8, 9, 10,
 TORQUE_NONFINITE, TORQUE_LIMIT, TORQUE_RATE = 20, 21, 22
 
 # indices into the ``lim`` array of check_reading
-MAX_INC, MAX_TRACK, MAX_VEL, MIN_REACH, MIN_TRANS, MAX_COND, FROZEN_MOTION = range(7)
+MAX_INC, MAX_TRACK, MAX_VEL, MIN_REACH, MIN_TRANS, MAX_COND, FROZEN_MOTION, FROZEN_SAMPLES = range(
+    8
+)
 
 
 @kernel
 def check_reading(P, qa, prev_qa, qa_ref, k, since, guess, dt, lim, jmin, jmax, qe_out, inc_out):
     """Checks of one reading ``qa`` (n,) [rad] at sample ``k`` (``prev_qa`` the last
-    checked one, ``dt`` [s] before): frozen encoders against the reference table
-    ``qa_ref`` (N, n) (``since`` (n,) int64, updated: the sample each reading last
+    checked one, ``dt`` [s] before): frozen encoders (unchanged for ``FROZEN_SAMPLES``
+    samples while the reference table ``qa_ref`` (N, n) moved more than
+    ``FROZEN_MOTION``; ``since`` (n,) int64, updated: the sample each reading last
     changed), least-squares FK from ``guess`` (result in ``qe_out`` (2,) [m], absolute
     inconsistency in ``inc_out`` (n,) [rad]), tracking, joint range ``jmin, jmax``,
     joint rate, reach margin, transmission and ``cond(S)`` at the estimate."""
@@ -44,7 +47,7 @@ def check_reading(P, qa, prev_qa, qa_ref, k, since, guess, dt, lim, jmin, jmax, 
         if qa[j] != prev_qa[j]:
             since[j] = k
         moved = abs(wrap_angle(qa_ref[kk, j] - qa_ref[min(since[j], kk), j]))
-        if moved > lim[FROZEN_MOTION]:
+        if moved > lim[FROZEN_MOTION] and k - since[j] >= lim[FROZEN_SAMPLES]:
             return FROZEN, j, moved
     qe, r, _it, status = forward_kinematics(P, qa, guess, True, 1e-14, 50)
     if status != 0:

@@ -126,8 +126,7 @@ def run_on_robot(
     # everything compiled and allocated before the robot is touched: build the safety
     # layer and call the law once on the nominal start (reset again before the run)
     safety = SafetyLayer(controller, model, trajectory, Ts, limits, N + 1)
-    safety.reset(safety.qa_d[0])
-    safety.step(0, 0.0, safety.qa_d[0])
+    safety.warm_up()
 
     info = robot.connect()
     try:

@@ -6,8 +6,8 @@ out). Each sample it checks, in this order, and *trips* (raises :class:`SafetyTr
 on the first violation:
 
 1. the encoder watchdog: no fresh reading for ``stale_samples`` samples (link or robot
-   dead); a joint whose reading has not changed while its reference moved by more than
-   ``frozen_motion`` (a frozen encoder);
+   dead); a joint whose reading has not changed for ``frozen_samples`` samples while
+   its reference moved by more than ``frozen_motion`` (a frozen encoder);
 2. the readings: finite; the least-squares forward kinematics over all ``n`` encoders
    converges and its inconsistency ``|qa - IK(qe_hat)|`` stays below
    ``max_inconsistency`` (the redundant encoders disagree: an encoder slipped, froze or
@@ -42,9 +42,10 @@ from . import checks as C
 from .robot import RefusedToEnable
 
 
-class SafetyTrip(Exception):
+class SafetyTrip(RapmError):
     """A safety limit was violated during a run: ``reason`` says which, at sample
-    ``k`` (time ``t`` [s])."""
+    ``k`` (time ``t`` [s]). (A :class:`RapmError`, so that a simulation loop with the
+    layer in it stops the run as failed; the runner handles it itself.)"""
 
     def __init__(self, reason: str, k: int = -1, t: float = math.nan):
         self.reason = reason
@@ -69,6 +70,7 @@ class SafetyLimits:
     max_condition: float = 20.0  # cond(S)
     stale_samples: int = 3  # consecutive samples without a fresh reading
     frozen_motion: float = 0.005  # [rad] of reference motion with an unchanged reading
+    frozen_samples: int = 10  # ... for at least this many samples
     ramp_time: float = 0.02  # [s]
     start_tolerance: float = 0.002  # [m], robot vs trajectory start before enabling
     rest_tolerance: float = 2e-4  # [rad], reading spread before enabling
@@ -81,7 +83,7 @@ class SafetyLimits:
                 if v is not None and not all(isinstance(x, (int, float)) for x in v):
                     raise ParameterError(f"safety.{f.name}", v, "must be a list of angles [rad]")
                 continue
-            if f.name in ("stale_samples", "max_missed"):
+            if f.name in ("stale_samples", "max_missed", "frozen_samples"):
                 if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                     raise ParameterError(f"safety.{f.name}", v, "must be an integer >= 1")
                 continue
@@ -195,7 +197,7 @@ class SafetyLayer:
             j = int(np.argmax(inc))
             raise RefusedToEnable(
                 f"the readings do not match the mechanism file {self.model.name!r} in its working "
-                f"mode: encoder {j + 1} is {inc[j]:.4g} rad from what the others imply "
+                f"mode: least-squares residual {inc[j]:.4g} rad on encoder {j + 1} "
                 f"(max_inconsistency {L.max_inconsistency:g} rad); check encoder offsets, signs, "
                 "units and the working mode"
             )
@@ -232,10 +234,27 @@ class SafetyLayer:
         self._stale = 0
         self._lim = np.array(
             [L.max_inconsistency, L.max_tracking_error, L.max_joint_velocity,
-             L.min_reach_margin, L.min_transmission, L.max_condition, L.frozen_motion]
+             L.min_reach_margin, L.min_transmission, L.max_condition, L.frozen_motion,
+             L.frozen_samples]
         )  # fmt: skip
         self._jmin_a = np.full(n, -np.inf) if self._jmin is None else self._jmin
         self._jmax_a = np.full(n, np.inf) if self._jmax is None else self._jmax
+
+    def warm_up(self) -> None:
+        """Run the law and the compiled checks once on the nominal start, checking
+        nothing (compilation and first-call costs before the robot is touched); call
+        :meth:`reset` afterwards."""
+        q = self.qa_d[0]
+        self.reset(q)
+        self.inner.step(0, 0.0, q)
+        C.check_reading(
+            self.model.P, q, self._prev_qa, self.qa_d, 0, self._since, self._qe, self.Ts,
+            self._lim, self._jmin_a, self._jmax_a, self._guess, self.last_inconsistency,
+        )  # fmt: skip
+        C.check_torque(
+            np.zeros(self.n), self._tau_lim, 0.0, self._prev_tau, self.Ts, 1.0, self._tau
+        )
+        self.reset(q)
 
     def watch(self, fresh: bool, k: int, t: float) -> None:
         """The encoder watchdog: call once per sample before :meth:`step`."""
@@ -300,12 +319,13 @@ class SafetyLayer:
         return {
             C.NONFINITE: f"non-finite encoder reading {qa.tolist()}",
             C.FROZEN: f"frozen encoder {j1}: reading unchanged for {k - self._since[j]} "
-            f"samples while its reference moved {v:.4f} rad (> frozen_motion "
-            f"{L.frozen_motion:g} rad)",
+            f"samples (>= frozen_samples {L.frozen_samples}) while its reference moved "
+            f"{v:.4f} rad (> frozen_motion {L.frozen_motion:g} rad)",
             C.FK_FAILED: f"encoder readings {np.round(qa, 5).tolist()} rad do not assemble "
             "(least-squares FK failed)",
-            C.INCONSISTENT: f"encoder inconsistency: encoder {j1} is {v:.4g} rad from what the "
-            f"others imply (> max_inconsistency {L.max_inconsistency:g} rad)",
+            C.INCONSISTENT: f"encoder inconsistency: the redundant encoders disagree, residual "
+            f"{v:.4g} rad on encoder {j1} (> max_inconsistency {L.max_inconsistency:g} rad); an "
+            "encoder slipped, froze or lost counts",
             C.TRACKING: f"joint {j1} is {v:.4f} rad from its reference (> max_tracking_error "
             f"{L.max_tracking_error:g} rad)",
             C.BELOW_MIN: f"joint {j1} angle {v:.4f} rad below joint_min",
