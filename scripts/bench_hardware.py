@@ -66,8 +66,11 @@ def summary(r, model, after=0.3):
         "max_task_error_mm": 1e3 * m["max_task_error_m"],
         "rms_joint_error_mrad": 1e3 * float(np.sqrt(np.mean(np.square(r.e_a)))),
         "rms_task_error_after_0.3s_mm": 1e3 * (ms["rms_task_error_m"] or np.nan),
+        "samples": len(r.t),
         "rms_joint_error_after_0.3s_mrad": 1e3
-        * float(np.sqrt(np.mean(np.square(r.e_a[r.t >= after])))),
+        * float(np.sqrt(np.mean(np.square(r.e_a[r.t >= after]))))
+        if r.t[-1] >= after
+        else None,
         "peak_torque_Nm": max(m["peak_torque_Nm"]),
     }
 
@@ -86,16 +89,23 @@ def start_robot(exp, cpu):
     return p, port
 
 
+#: The soak tolerates the stalls of a shared machine (up to ~6 ms measured, a few per
+#: minute) so that it measures timing for its whole length; the 1.4 s runs use the
+#: defaults (3 stale samples or 3 missed deadlines in a row trip).
+SOAK_LIMITS = SafetyLimits(stale_samples=10, max_missed=10)
+
+
 def case(Ts, T, scenario, cpus=(0, 1)):
     exp = experiment(Ts, T, scenario)
     model = load_mechanism(exp.mechanism)
     out = {"sample_time_s": Ts, "duration_s": T, "scenario": scenario}
+    out["safety_watchdog"] = "default" if T < 10 else "soak: stale_samples = max_missed = 10"
     t = time.perf_counter()
     out["offline"] = summary(run(exp, model), model)
     # offline with the safety layer between law and plant (same start ramp)
     nominal, plant, _ = build(exp, model)
     law = make_controller(exp.controller, nominal, exp.trajectory, Ts, **OPTIONS)
-    limits = SafetyLimits()
+    limits = SafetyLimits() if T < 10 else SOAK_LIMITS
     ctl = exp.scenario.wrap_controller(SafetyLayer(law, nominal, exp.trajectory, Ts, limits))
     out["offline_with_safety"] = summary(
         simulate(plant, ctl, exp.trajectory, nominal, Ts, T), model
@@ -157,12 +167,13 @@ def main():
             f"{os.getloadavg()[0]:.2f}",
             flush=True,
         )
-        if a.figure_dir and T > 10:
+        if a.figure_dir:
             from rapm.plots.timing import timing_figure
 
             Path(a.figure_dir).mkdir(parents=True, exist_ok=True)
-            timing_figure(hr.timing, tm, Path(a.figure_dir) / f"soak_{Ts * 1e3:g}ms.png",
-                          f"{T:g} s soak, T_s = {Ts * 1e3:g} ms, {sc}")  # fmt: skip
+            name = f"timing_{Ts * 1e3:g}ms_{T:g}s_{sc}.png"
+            timing_figure(hr.timing, tm, Path(a.figure_dir) / name,
+                          f"{T:g} s, T_s = {Ts * 1e3:g} ms, {sc}: {rt['status']}")  # fmt: skip
     doc = {"load_average_start": load0, "load_average_end": os.getloadavg(), "cases": res}
     if a.json:
         Path(a.json).write_text(json.dumps(doc, indent=1, default=float) + "\n")

@@ -136,9 +136,9 @@ def test_run_cli_completes_and_its_log_identifies(robot_factory, tmp_path):
 
 
 def test_robot_killed_mid_run_stops_within_3_samples(robot_factory, model, tmp_path):
-    robot = robot_factory("--die-after", 0.2)
+    robot = robot_factory("--die-after", 0.3)
     with SampleLog(tmp_path / "log.csv", 3) as log:
-        hr = drive(robot.url, model, duration=0.4, log=log)
+        hr = drive(robot.url, model, duration=0.5, log=log)
     assert robot.proc.wait(30) == 3  # it died
     assert hr.status == TRIPPED and "stale encoders" in hr.reason
     fresh = hr.timing["fresh"].astype(bool)
