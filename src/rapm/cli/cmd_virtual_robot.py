@@ -48,8 +48,9 @@ def register(sub) -> None:
     p.add_argument("--command-window", type=float, default=0.6,
                    help="fraction of T_s a command may take to arrive and still act in its "
                    "sample (0.6)")  # fmt: skip
-    p.add_argument("--command-timeout", type=int, default=5,
-                   help="samples without a command before the drive faults (5)")  # fmt: skip
+    p.add_argument("--command-timeout", type=float, default=10.0, metavar="MS",
+                   help="time without a command before the drive faults [ms] (10; at least "
+                   "2 samples)")  # fmt: skip
     f = p.add_argument_group("faults")
     f.add_argument("--drop", type=float, default=0.0, help="probability a datagram is lost")
     f.add_argument("--duplicate", type=float, default=0.0, help="probability it is sent twice")
@@ -74,6 +75,7 @@ def register(sub) -> None:
 
 def run_cmd(args) -> int:
     import json
+    import math
     import signal
     import sys
 
@@ -114,7 +116,7 @@ def run_cmd(args) -> int:
         delay_samples=sc.delay_samples,
         torque_limit=sc.torque_limit,
         command_window=args.command_window,
-        command_timeout=args.command_timeout,
+        command_timeout=max(2, math.ceil(args.command_timeout * 1e-3 / args.period - 1e-9)),
         truth=not args.no_truth,
         faults_in=link,
         faults_out=link,

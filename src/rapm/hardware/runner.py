@@ -192,8 +192,11 @@ def run_on_robot(
                     raise RobotError("the robot sent no reading after ENABLE")
             # phase: the robot's tick of the anchor, in this clock (offset = the least
             # arrival-minus-stamp seen, i.e. clock offset plus the fastest transit)
-            offset = min(r.received_ns - r.t_ns for r in [*got, anchor])
-            t0 = anchor.t_ns + offset
+            if anchor.t_ns:
+                offset = min(r.received_ns - r.t_ns for r in [*got, anchor])
+                t0 = anchor.t_ns + offset
+            else:  # a robot that does not stamp its readings: its arrival
+                t0 = anchor.received_ns
             s0 = anchor.seq
             safety.reset(anchor.qa)
             last, prev = anchor, None
@@ -232,7 +235,7 @@ def run_on_robot(
                     prev, last = last, r
                     if r.mode != P.ENABLED:
                         raise RobotError(
-                            f"the robot is {P.MODE_NAMES.get(r.mode)}"
+                            f"the robot is {'in fault' if r.mode == P.FAULT else 'disabled'}"
                             + (f": {P.FAULT_NAMES.get(r.fault)}" if r.mode == P.FAULT else "")
                             + f" (sample {k}, t = {t:.4f} s)"
                         )

@@ -155,7 +155,6 @@ class UdpRobot:
 
     def _until_mode(self, kind: int, mode: int, timeout: float) -> Reading | None:
         deadline = now_ns() + int(timeout * 1e9)
-        last = None
         while now_ns() < deadline:
             self._send(P.simple(kind, self.session))
             until = min(deadline, now_ns() + int(4 * self.period * 1e9))
@@ -163,14 +162,13 @@ class UdpRobot:
                 r = self.read(until)
                 if r is None:
                     break
-                last = r
-                if r.mode == mode:
-                    return r
+                if r.mode == mode or (kind == P.DISABLE and r.mode == P.FAULT):
+                    return r  # a faulted robot has its torques off too
                 if r.mode == P.FAULT and kind == P.ENABLE:
                     raise RobotError(
                         f"robot reports a fault: {P.FAULT_NAMES.get(r.fault, r.fault)}"
                     )
-        return None if last is None or last.mode != mode else last
+        return None
 
     def enable(self, timeout: float = 0.2) -> Reading:
         r = self._until_mode(P.ENABLE, P.ENABLED, timeout)
