@@ -18,11 +18,12 @@ never drifts on one host; docs/hardware.md discusses separate clocks. At ``D_k``
 3. logs the sample (after sending, off the critical path).
 
 **Miss policy.** A sample whose command leaves later than ``miss_budget * T_s`` after
-its deadline is a *missed deadline*: the robot holds the previous torque until the
-late one arrives (zero-order hold); ``max_missed`` misses in a row trip the safety
-layer. A deadline that has passed entirely before the runner wakes (it overslept by
-more than a period) is skipped: logged with the reading and torque held, ``rt_missed
-= 1``, and counted.
+its deadline is a *missed deadline*: the robot holds the previous torque until the late
+one arrives (zero-order hold); ``max_missed`` misses in a row trip the safety layer.
+A runner that wakes late (it stalled) still runs every sample, in order, at once: the
+law is never skipped, and each sample gets the reading of its own tick (interpolated
+between the last two readings if newer ones already came), so a law's internal state
+(observers, backward differences) stays consistent.
 
 On a trip, a robot fault, a signal or the end: torques zero, drives disabled, the
 robot released, the log closed.
@@ -48,6 +49,12 @@ from .safety import SafetyLayer, SafetyLimits, SafetyTrip
 
 def _wrap(d):
     return (d + np.pi) % (2 * np.pi) - np.pi
+
+
+def _signed(d: int) -> int:
+    """A 32-bit sequence difference as a signed integer."""
+    d &= 0xFFFFFFFF
+    return d - (1 << 32) if d >= 1 << 31 else d
 
 
 #: Runner statuses.
@@ -201,7 +208,6 @@ def run_on_robot(
             safety.reset(anchor.qa)
             last, prev = anchor, None
             misses = 0
-            prev_tau = zeros
             for k in range(N + 1):
                 D = t0 + k * Ts_ns
                 t = t_grid[k]
@@ -213,25 +219,8 @@ def run_on_robot(
                     wake, r = now_ns(), anchor
                 else:
                     wake = wait_until(D, spin_ns)
-                    if wake > D + Ts_ns:  # overslept a whole period: skip this sample
-                        misses += 1
-                        tm["missed"][k] = 1
-                        tm["fresh"][k] = 0
-                        tm["wake"][k] = wake - D
-                        qa[k], tau[k] = last.qa, prev_tau
-                        qe_hat[k], inc[k] = safety.qe_hat, safety.last_inconsistency
-                        if last.qe is not None:
-                            qe[k], dqe[k] = last.qe, last.dqe
-                        last_k = k
-                        if log is not None:
-                            log.row(t, last.qa, prev_tau, k, last.seq, False, True,
-                                    (wake - D) / 1e3, math.nan, math.nan, math.nan)  # fmt: skip
-                        if misses >= limits.max_missed:
-                            raise SafetyTrip(f"missed {misses} deadlines in a row", k, t)
-                        continue
                     r = robot.read(D + wait_ns)
-                fresh = r is not None
-                if fresh:
+                if r is not None:
                     prev, last = last, r
                     if r.mode != P.ENABLED:
                         raise RobotError(
@@ -239,20 +228,21 @@ def run_on_robot(
                             + (f": {P.FAULT_NAMES.get(r.fault)}" if r.mode == P.FAULT else "")
                             + f" (sample {k}, t = {t:.4f} s)"
                         )
+                # the reading for this sample's tick s0 + k, from the last two readings:
+                # extrapolated if it has not come (a repeated reading would look like a
+                # sudden stop to a law's velocity estimate), interpolated if the runner is
+                # catching up after a stall (the law sees every sample, in order)
+                off = _signed(s0 + k - last.seq)
+                fresh = r is not None or off <= 0
                 safety.watch(fresh, k, t)
-                # the reading for this sample's tick; if it is missing or older,
-                # extrapolate the last two at constant rate (a law's velocity
-                # estimate must not see a repeated reading as a stop)
-                behind = (s0 + k - last.seq) & 0xFFFFFFFF
-                if 0 < behind < 0x80000000 and prev is not None and last.seq != prev.seq:
-                    step = ((last.seq - prev.seq) & 0xFFFFFFFF) or 1
-                    q_use = last.qa + (behind / step) * _wrap(last.qa - prev.qa)
-                else:
+                if off == 0 or prev is None or prev.seq == last.seq:
                     q_use = last.qa
+                else:
+                    span = _signed(last.seq - prev.seq)
+                    q_use = last.qa + (max(off, -span) / span) * _wrap(last.qa - prev.qa)
                 u = safety.step(k, t, q_use)
                 robot.write(u, last.seq)
                 sent = now_ns()
-                prev_tau = u
                 missed = sent - D > budget_ns
                 misses = misses + 1 if missed else 0
                 # bookkeeping, after the command left
