@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rapm.cli.main import main
 from rapm.control.factory import make_controller
 from rapm.hardware.log import SampleLog
 from rapm.hardware.robot import RefusedToEnable, RobotError
@@ -111,12 +112,10 @@ def test_run_cli_completes_and_its_log_identifies(robot_factory, tmp_path):
     exp.write_text(EXPERIMENT.format(duration=1.4))  # identify: every joint both ways
     (tmp_path / "safety.toml").write_text(TOLERANT)
     log, out = tmp_path / "log.csv", tmp_path / "out"
-    p = subprocess.run(
-        rapm("run", exp, "--robot", robot.url, "--log", log, "--out", out,
-             "--safety", tmp_path / "safety.toml"),
-        capture_output=True, text=True, env=ENV, timeout=180,
-    )  # fmt: skip
-    assert p.returncode == 0, p.stderr
+    # the CLI in this process (the robot is the other one): `rapm run`, then `rapm identify`
+    code = main(["run", str(exp), "--robot", robot.url, "--log", str(log), "--out", str(out),
+                 "--safety", str(tmp_path / "safety.toml")])  # fmt: skip
+    assert code == 0
     st = robot.stats()
     assert st["enabled"] == 1 and st["timeouts"] == 0  # disabled by the runner, not the watchdog
     lg = read_log(log, 3)
@@ -127,11 +126,9 @@ def test_run_cli_completes_and_its_log_identifies(robot_factory, tmp_path):
     assert tm["samples"] == 701 and "p99" in tm["latency_us"]
     for f in ("fig3.png", "fig4.png", "timing.png", "results.npz", "metrics.md"):
         assert (out / f).is_file()
-    ident = subprocess.run(
-        rapm("identify", "--log", log, "--mechanism", "shang2009", "--out", tmp_path / "id"),
-        capture_output=True, text=True, env=ENV, timeout=180,
-    )  # fmt: skip
-    assert ident.returncode == 0, ident.stderr
+    code = main(["identify", "--log", str(log), "--mechanism", "shang2009",
+                 "--out", str(tmp_path / "id")])  # fmt: skip
+    assert code == 0
     assert (tmp_path / "id" / "identified.json").is_file()
 
 
@@ -183,17 +180,14 @@ def test_frozen_encoder_trips(robot_factory, model):
     assert robot.stats()["timeouts"] == 0
 
 
-def test_torque_limit_trip_exits_3_with_torques_zeroed(robot_factory, tmp_path):
+def test_torque_limit_trip_exits_3_with_torques_zeroed(robot_factory, tmp_path, capsys):
     robot = robot_factory()
     exp = tmp_path / "exp.toml"
     exp.write_text(EXPERIMENT.format(duration=0.3))
-    p = subprocess.run(
-        rapm("run", exp, "--robot", robot.url, "--torque-limit", 2, "--out", tmp_path / "o",
-             "--no-figures"),
-        capture_output=True, text=True, env=ENV, timeout=180,
-    )  # fmt: skip
-    assert p.returncode == 3, p.stderr
-    assert "torque limit" in p.stderr
+    code = main(["run", str(exp), "--robot", robot.url, "--torque-limit", "2",
+                 "--out", str(tmp_path / "o"), "--no-figures"])  # fmt: skip
+    assert code == 3
+    assert "torque limit" in capsys.readouterr().err
     st = robot.stats()
     assert st["enabled"] == 1 and st["timeouts"] == 0
     m = json.loads((tmp_path / "o" / "metrics.json").read_text())
