@@ -62,6 +62,8 @@ def run_cmd(args) -> int:
 
     old = {s: signal.signal(s, on_signal) for s in names}
     log = SampleLog(args.log, model.n) if args.log else None
+    from ..hardware.robot import RobotError
+
     try:
         hr = run_on_robot(
             robot,
@@ -75,6 +77,11 @@ def run_cmd(args) -> int:
             stop=lambda: got["sig"],
             options=RunnerOptions(cpu=args.cpu, fifo=not args.no_fifo),
         )
+    except RobotError as exc:
+        if got["sig"] is None:
+            raise
+        print(f"rapm run: {exc}", file=sys.stderr)
+        return EXIT_SIGNAL.get(got["sig"], 130)
     finally:
         if log is not None:
             log.close()
@@ -139,7 +146,13 @@ def _write(args, exp, model, hr) -> None:
     body = {
         "controllers": {name: m},
         "controllers_steady_state": {name: ms},
-        "run": {"status": hr.status, "reason": hr.reason, "task_error_from": src},
+        "run": {
+            "status": hr.status,
+            "reason": hr.reason,
+            "task_error_from": src,
+            "note": "the experiment's scenario is not applied by `rapm run`: the robot is "
+            "what it is (a virtual robot applies the scenario it was started with)",
+        },
         "timing": rep,
         "precheck": hr.precheck,
         "robot": hr.robot,

@@ -163,6 +163,9 @@ def run_on_robot(
             raise RobotError(f"robot in fault: {P.FAULT_NAMES.get(got[-1].fault)}")
         pre = safety.precheck([r.qa for r in got])
         truth = got[-1].qe is not None
+        why = stop()
+        if why:
+            raise RobotError(f"interrupted by {why} before enabling (nothing was enabled)")
     except BaseException:
         robot.close()
         raise
