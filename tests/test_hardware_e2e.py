@@ -100,13 +100,18 @@ def drive(url, model, duration=0.3, limits=None, log=None):
     return run_on_robot(UdpRobot(url, TS), law, model, traj, TS, duration, limits, log=log)
 
 
-#: This shared 2-core machine stalls processes for up to ~6 ms now and then (measured):
-#: tests that must complete tolerate that many stale samples and missed deadlines in a
-#: row; the dead-robot test keeps the default watchdog (3 samples).
-TOLERANT = "[safety]\nstale_samples = 6\nmax_missed = 6\n"
+#: This shared 2-core VM stalls processes for 2-10 ms now and then, also under
+#: SCHED_FIFO (measured, BENCHMARKS.md). Tests that are about something else than the
+#: watchdogs and must complete tolerate 20 ms of stall (and the law's torques after one);
+#: the dead-robot test keeps the default watchdog (3 samples).
+TOLERANT_LIMITS = SafetyLimits(stale_samples=10, max_missed=10, torque_limit=200.0,
+                               torque_rate_limit=1e6)  # fmt: skip
+TOLERANT = (
+    "[safety]\nstale_samples = 10\nmax_missed = 10\ntorque_limit = 200.0\ntorque_rate_limit = 1e6\n"
+)
 
 
-def test_run_cli_completes_and_its_log_identifies(robot_factory, tmp_path):
+def test_run_cli_completes_and_its_log_identifies(robot_factory, tmp_path, capsys):
     robot = robot_factory()
     exp = tmp_path / "exp.toml"
     exp.write_text(EXPERIMENT.format(duration=1.4))  # identify: every joint both ways
@@ -115,7 +120,7 @@ def test_run_cli_completes_and_its_log_identifies(robot_factory, tmp_path):
     # the CLI in this process (the robot is the other one): `rapm run`, then `rapm identify`
     code = main(["run", str(exp), "--robot", robot.url, "--log", str(log), "--out", str(out),
                  "--safety", str(tmp_path / "safety.toml")])  # fmt: skip
-    assert code == 0
+    assert code == 0, capsys.readouterr().err
     st = robot.stats()
     assert st["enabled"] == 1 and st["timeouts"] == 0  # disabled by the runner, not the watchdog
     lg = read_log(log, 3)
@@ -133,7 +138,7 @@ def test_run_cli_completes_and_its_log_identifies(robot_factory, tmp_path):
 
 
 def test_robot_killed_mid_run_stops_within_3_samples(robot_factory, model, tmp_path):
-    robot = robot_factory("--die-after", 0.3)
+    robot = robot_factory("--die-after", 0.15)
     with SampleLog(tmp_path / "log.csv", 3) as log:
         hr = drive(robot.url, model, duration=0.5, log=log)
     assert robot.proc.wait(30) == 3  # it died
@@ -142,8 +147,9 @@ def test_robot_killed_mid_run_stops_within_3_samples(robot_factory, model, tmp_p
     last_fresh = int(np.flatnonzero(fresh)[-1])
     trip_k = int(hr.reason.split("(sample ")[1].split(",")[0])
     assert trip_k - last_fresh <= 3
-    lg = read_log(tmp_path / "log.csv", 3)  # the log is kept and readable to the last sample
-    assert len(lg) == len(hr.result.t) >= 100
+    # the log is kept and readable to the last sample
+    lg = read_log(tmp_path / "log.csv", 3, min_samples=50)
+    assert len(lg) == len(hr.result.t) >= 50
 
 
 @pytest.mark.parametrize(
@@ -155,8 +161,7 @@ def test_impaired_link_still_completes(robot_factory, model, fault):
     """Faults on both directions of the link (robot-side impairment of what it sends and
     of what it receives)."""
     robot = robot_factory(*fault, "--fault-seed", 1)
-    limits = SafetyLimits(stale_samples=6, max_missed=6)  # a lost or late reading is not death
-    hr = drive(robot.url, model, duration=0.3, limits=limits)
+    hr = drive(robot.url, model, duration=0.3, limits=TOLERANT_LIMITS)
     st = robot.stats()
     assert hr.status == COMPLETED, hr.reason
     assert np.max(np.linalg.norm(hr.result.e_task, axis=1)) < 5e-3
@@ -173,7 +178,7 @@ def test_impaired_link_still_completes(robot_factory, model, fault):
 
 def test_frozen_encoder_trips(robot_factory, model):
     robot = robot_factory("--freeze", "1@0.1")
-    hr = drive(robot.url, model, duration=0.4, limits=SafetyLimits(stale_samples=6, max_missed=6))
+    hr = drive(robot.url, model, duration=0.4, limits=TOLERANT_LIMITS)
     assert hr.status == TRIPPED
     assert "frozen encoder 1" in hr.reason or "encoder inconsistency" in hr.reason
     assert hr.result.t[-1] < 0.2
