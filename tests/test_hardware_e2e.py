@@ -206,7 +206,7 @@ def test_readings_not_matching_the_mechanism_are_refused_before_enabling(robot_f
     assert robot.stats()["enabled"] == 0
 
 
-def test_second_runner_refused_and_sigterm_stops_safely(robot_factory, tmp_path):
+def test_second_runner_refused_and_sigterm_stops_safely(robot_factory, tmp_path, capsys):
     robot = robot_factory()
     exp = tmp_path / "exp.toml"
     exp.write_text(EXPERIMENT.format(duration=20.0))
@@ -224,7 +224,11 @@ def test_second_runner_refused_and_sigterm_stops_safely(robot_factory, tmp_path)
         ) and time.monotonic() - t0 < 120:
             assert first.poll() is None, first.stderr.read()
             time.sleep(0.05)
-        second = UdpRobot(robot.url, TS)
+        # a second `rapm run` on the same robot: refused, nothing enabled, exit 2
+        code = main(["run", str(exp), "--robot", robot.url, "--out", str(tmp_path / "o2")])
+        assert code == 2
+        assert "owned by another runner" in capsys.readouterr().err
+        second = UdpRobot(robot.url, TS)  # and at the protocol level
         with pytest.raises(RobotError, match="owned by another runner"):
             second.connect()
         second.sock.close()
@@ -236,7 +240,7 @@ def test_second_runner_refused_and_sigterm_stops_safely(robot_factory, tmp_path)
     assert first.returncode == 143, err
     assert "interrupted by SIGTERM" in err
     st = robot.stats()
-    assert st["refused"] == 1 and st["timeouts"] == 0
+    assert st["refused"] == 2 and st["timeouts"] == 0
     text = log.read_text()
     assert text.endswith("\n")  # complete to the last sample
     lg = read_log(log, 3)
