@@ -94,20 +94,34 @@ def model():
     return load_mechanism("shang2009")
 
 
-def drive(url, model, duration=0.3, limits=None, log=None):
+def drive(url, model, duration=0.3, limits=None, log=None, options=None):
     traj = Circle(duration=duration)
     law = make_controller("coordination", model, traj, TS, map="pinv")
-    return run_on_robot(UdpRobot(url, TS), law, model, traj, TS, duration, limits, log=log)
+    return run_on_robot(
+        UdpRobot(url, TS), law, model, traj, TS, duration, limits, log=log, options=options
+    )
 
 
 #: This shared 2-core VM stalls processes for 2-10 ms now and then, also under
 #: SCHED_FIFO (measured, BENCHMARKS.md). Tests that are about something else than the
 #: watchdogs and must complete tolerate 20 ms of stall (and the law's torques after one);
 #: the dead-robot test keeps the default watchdog (3 samples).
-TOLERANT_LIMITS = SafetyLimits(stale_samples=10, max_missed=10, torque_limit=200.0,
-                               torque_rate_limit=1e6)  # fmt: skip
-TOLERANT = (
-    "[safety]\nstale_samples = 10\nmax_missed = 10\ntorque_limit = 200.0\ntorque_rate_limit = 1e6\n"
+TOLERANT_LIMITS = SafetyLimits(
+    stale_samples=10,
+    max_missed=10,
+    torque_limit=200.0,
+    torque_rate_limit=1e6,
+    max_joint_velocity=50.0,
+)
+TOLERANT = "[safety]\n" + "".join(
+    f"{k} = {getattr(TOLERANT_LIMITS, k)!r}\n"
+    for k in (
+        "stale_samples",
+        "max_missed",
+        "torque_limit",
+        "torque_rate_limit",
+        "max_joint_velocity",
+    )
 )
 
 
@@ -245,3 +259,15 @@ def test_second_runner_refused_and_sigterm_stops_safely(robot_factory, tmp_path,
     assert text.endswith("\n")  # complete to the last sample
     lg = read_log(log, 3)
     assert 149 <= len(lg) < 10000
+
+
+def test_runner_follows_a_drifting_robot_clock(robot_factory, model):
+    """A robot whose crystal is 2500 ppm slow drifts 5 us per sample: one sample (2 ms)
+    over 0.8 s, more than the runner's 0.4-sample wait for a reading."""
+    robot = robot_factory("--clock-ppm", 2500)
+    hr = drive(robot.url, model, duration=0.8, limits=TOLERANT_LIMITS)
+    assert hr.status == COMPLETED, hr.reason
+    # the share of the last 100 samples whose reading was older than their tick
+    assert np.mean(hr.timing["behind"][-100:] > 0) < 0.1
+    # and the readings still arrive at the deadlines, as at the start
+    assert abs(np.nanmedian(hr.timing["arrival"][-100:])) < 0.1 * TS * 1e9

@@ -65,6 +65,8 @@ def register(sub) -> None:
     f.add_argument("--die-after", type=float, metavar="T",
                    help="exit abruptly T s after enabling (a power cut)")  # fmt: skip
     f.add_argument("--fault-seed", type=int, default=0, help="seed of the link faults (0)")
+    f.add_argument("--clock-ppm", type=float, default=0.0,
+                   help="its clock runs this many ppm slow (a crystal error)")  # fmt: skip
     p.add_argument("--once", action="store_true", help="exit after the first session ends")
     p.add_argument("--max-idle", type=float, metavar="S", help="exit after S s without a runner")
     p.add_argument("--cpu", type=int, help="pin the robot process to this CPU")
@@ -125,6 +127,7 @@ def run_cmd(args) -> int:
         name=f"virtual {nominal.name} ({args.plant}, {sc.name}, seed {args.seed})",
         once=args.once,
         max_idle=args.max_idle,
+        clock_ppm=args.clock_ppm,
     )
     stop = {"sig": None}
 

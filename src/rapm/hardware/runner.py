@@ -1,11 +1,12 @@
 """The real-time runner: any controller against any robot at ``T_s``, on absolute
 deadlines, through the safety layer.
 
-Sample ``k`` has the deadline ``D_k = t0 + k T_s`` (``perf_counter_ns``): ``t0`` is
-the robot's tick of the first reading after ENABLE, moved into the runner's clock by
-the smallest arrival-minus-time-stamp seen (the clock offset plus the fastest transit),
-so the runner wakes as the reading of its tick arrives. The phase is locked once and
-never drifts on one host; docs/hardware.md discusses separate clocks. At ``D_k`` the runner
+Sample ``k`` has the deadline ``D_k = t0 + k T_s`` (``perf_counter_ns``): ``t0`` starts
+at the arrival of the first reading after ENABLE, so the runner wakes as the reading of
+its tick arrives, and then follows the robot's clock: each reading moves ``t0`` by a
+fifth of how late it came against its deadline (clipped to ``T_s / 20`` first), which
+tracks a robot clock off by up to ~5000 ppm and moves ``t0`` by at most ``T_s / 100``
+per sample during a stall. At ``D_k`` the runner
 
 1. takes the newest reading, waiting up to ``state_wait * T_s`` past ``D_k`` for one;
    if none came, or it is older than the tick this sample expects (``seq = s0 + k``),
@@ -82,7 +83,8 @@ class HardwareRun:
 class RunnerOptions:
     """``state_wait``, ``miss_budget``: fractions of ``T_s``; ``precheck_samples``
     readings are checked before enabling; ``cpu``: pin the runner to this CPU;
-    ``fifo``: try SCHED_FIFO; ``spin`` [s] before each deadline."""
+    ``fifo``: try SCHED_FIFO; ``spin`` [s] before each deadline; ``track_phase``: follow
+    a robot clock that drifts against the runner's."""
 
     state_wait: float = 0.4
     miss_budget: float = 0.5
@@ -90,6 +92,7 @@ class RunnerOptions:
     cpu: int | None = None
     fifo: bool = True
     spin: float = DEFAULT_SPIN_NS * 1e-9
+    track_phase: bool = True
 
     def __post_init__(self):
         for f in ("state_wait", "miss_budget"):
@@ -179,7 +182,7 @@ def run_on_robot(
     inc = np.full((N + 1, n), np.nan)
     tm = {
         k: np.full(N + 1, np.nan)
-        for k in ("wake", "arrival", "latency", "robot_latency", "fresh", "missed", "seq")
+        for k in ("wake", "arrival", "latency", "robot_latency", "fresh", "missed", "seq", "behind")
     }
     t_grid = np.arange(N + 1) * Ts
     zeros = np.zeros(n)
@@ -188,6 +191,7 @@ def run_on_robot(
     spin_ns = int(options.spin * 1e9)
     wait_ns = int(options.state_wait * Ts_ns)
     budget_ns = int(options.miss_budget * Ts_ns)
+    track_ns = Ts_ns // 20 if options.track_phase else 0
 
     last = None
     rt = realtime(cpu=options.cpu, fifo=options.fifo)
@@ -200,13 +204,8 @@ def run_on_robot(
                 anchor = robot.read(until)
                 if now_ns() > until:
                     raise RobotError("the robot sent no reading after ENABLE")
-            # phase: the robot's tick of the anchor, in this clock (offset = the least
-            # arrival-minus-stamp seen, i.e. clock offset plus the fastest transit)
-            if anchor.t_ns:
-                offset = min(r.received_ns - r.t_ns for r in [*got, anchor])
-                t0 = anchor.t_ns + offset
-            else:  # a robot that does not stamp its readings: its arrival
-                t0 = anchor.received_ns
+            # phase: the anchor's arrival (then followed, below)
+            t0 = anchor.received_ns
             s0 = anchor.seq
             safety.reset(anchor.qa)
             last, prev = anchor, None
@@ -225,6 +224,11 @@ def run_on_robot(
                     r = robot.read(D + wait_ns)
                 if r is not None:
                     prev, last = last, r
+                    # phase tracking: move t0 by a fifth of how late this reading came
+                    # against its own deadline, clipped to T_s / 20 first (follows a robot
+                    # clock off by up to ~5000 ppm; a stall moves it T_s / 100 per sample)
+                    a = r.received_ns - (t0 + _signed(r.seq - s0) * Ts_ns)
+                    t0 += int(0.2 * max(-track_ns, min(track_ns, a)))
                     if r.mode != P.ENABLED:
                         raise RobotError(
                             f"the robot is {'in fault' if r.mode == P.FAULT else 'disabled'}"
@@ -261,6 +265,7 @@ def run_on_robot(
                 tm["fresh"][k] = fresh
                 tm["missed"][k] = missed
                 tm["seq"][k] = last.seq
+                tm["behind"][k] = off  # ticks the reading used was older than this sample
                 last_k = k
                 if log is not None:
                     log.row(t, q_use, u, k, last.seq, fresh, missed, (wake - D) / 1e3,

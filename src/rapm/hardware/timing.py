@@ -41,6 +41,7 @@ def timing_report(timing: dict, sample_time: float, miss_budget: float) -> dict:
         "missed_fraction": float(missed.sum() / n) if n else 0.0,
         "longest_miss_streak": best,
         "stale_samples": int(n - fresh.sum()),
+        "extrapolated_samples": int(np.sum(np.nan_to_num(timing.get("behind", np.zeros(n))) > 0)),
         "overran_period": int(np.sum(np.asarray(lat) > sample_time * 1e9)),
         "wake_us": _stats_us(timing["wake"]),
         "latency_us": _stats_us(lat),

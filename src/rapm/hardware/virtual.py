@@ -64,6 +64,7 @@ class VirtualRobot:
         once: bool = False,
         max_idle: float | None = None,
         reset_on_session: bool = True,
+        clock_ppm: float = 0.0,
     ):
         self.plant = plant
         self.n = plant.n
@@ -84,6 +85,8 @@ class VirtualRobot:
         self.once = once
         self.max_idle_ns = None if max_idle is None else int(max_idle * 1e9)
         self.reset_on_session = reset_on_session
+        # its crystal: ticks every Ts of its own clock, (1 + ppm 1e-6) Ts of real time
+        self.tick_ns = self.Ts_ns * (1.0 + clock_ppm * 1e-6)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((host, port))
         self.sock.setblocking(False)
@@ -285,7 +288,7 @@ class VirtualRobot:
         self._pending = None
         self.tau = tau
         self.applied_seq = seq
-        sent = self._r0 + state_seq * self.Ts_ns  # when the state it answers went out
+        sent = self._r0 + round(state_seq * self.tick_ns)  # when the state it answers went out
         self.cmd_latency_ns = arrival - sent if 0 <= arrival - sent < 2**31 else -1
         self._last_cmd_tick = self._tick
 
@@ -313,7 +316,8 @@ class VirtualRobot:
             qe = dqe = None
             if self.truth:
                 qe, dqe = self.plant.state()
-            s = P.State(j, R, self.mode, self.fault, self.applied_seq, int(self.cmd_latency_ns),
+            stamp = self._r0 + j * self.Ts_ns  # its own clock
+            s = P.State(j, stamp, self.mode, self.fault, self.applied_seq, int(self.cmd_latency_ns),
                         qa, qe, dqe)  # fmt: skip
             self._send_out(P.state(self.session, s), now_ns())
         if self.delay_samples == 1 or self.mode != P.ENABLED:
@@ -339,11 +343,11 @@ class VirtualRobot:
         idle_since = r0
         j = 0
         while not (stop() or self._done):
-            R = r0 + j * self.Ts_ns
+            R = r0 + round(j * self.tick_ns)
             self._service(R)
             self.tick(j, R)
             j += 1
-            late = now_ns() - (r0 + j * self.Ts_ns)
+            late = now_ns() - (r0 + round(j * self.tick_ns))
             if late > self.Ts_ns:  # fell behind by whole samples: keep the plant in real time
                 skip = late // self.Ts_ns
                 self.stats["overruns"] += 1
