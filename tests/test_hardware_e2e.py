@@ -21,7 +21,7 @@ from rapm.cli.main import main
 from rapm.control.factory import make_controller
 from rapm.hardware.log import SampleLog
 from rapm.hardware.robot import RefusedToEnable, RobotError
-from rapm.hardware.runner import COMPLETED, TRIPPED, run_on_robot
+from rapm.hardware.runner import COMPLETED, TRIPPED, RunnerOptions, run_on_robot
 from rapm.hardware.safety import SafetyLimits
 from rapm.hardware.udp import UdpRobot
 from rapm.identify.logs import read_log
@@ -265,7 +265,8 @@ def test_runner_follows_a_drifting_robot_clock(robot_factory, model):
     """A robot whose crystal is 2500 ppm slow drifts 5 us per sample: one sample (2 ms)
     over 0.8 s, more than the runner's 0.4-sample wait for a reading."""
     robot = robot_factory("--clock-ppm", 2500)
-    hr = drive(robot.url, model, duration=0.8, limits=TOLERANT_LIMITS)
+    hr = drive(robot.url, model, duration=0.8, limits=TOLERANT_LIMITS,
+               options=RunnerOptions(track_phase=True))  # fmt: skip
     assert hr.status == COMPLETED, hr.reason
     # the share of the last 100 samples whose reading was older than their tick
     assert np.mean(hr.timing["behind"][-100:] > 0) < 0.1

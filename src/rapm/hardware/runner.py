@@ -1,12 +1,12 @@
 """The real-time runner: any controller against any robot at ``T_s``, on absolute
 deadlines, through the safety layer.
 
-Sample ``k`` has the deadline ``D_k = t0 + k T_s`` (``perf_counter_ns``): ``t0`` starts
-at the arrival of the first reading after ENABLE, so the runner wakes as the reading of
-its tick arrives, and then follows the robot's clock: each reading moves ``t0`` by a
-fifth of how late it came against its deadline (clipped to ``T_s / 20`` first), which
-tracks a robot clock off by up to ~5000 ppm and moves ``t0`` by at most ``T_s / 100``
-per sample during a stall. At ``D_k`` the runner
+Sample ``k`` has the deadline ``D_k = t0 + k T_s`` (``perf_counter_ns``): ``t0`` is
+the arrival of the first reading after ENABLE, so the runner wakes as the reading of
+its tick arrives. With ``RunnerOptions(track_phase=True)`` it then follows a robot
+clock that drifts: a reading it had to wait for moves ``t0`` later by a fifth of its
+lateness (clipped to ``T_s / 20``), one already waiting at the wake-up moves it
+earlier by ``T_s / 500``. At ``D_k`` the runner
 
 1. takes the newest reading, waiting up to ``state_wait * T_s`` past ``D_k`` for one;
    if none came, or it is older than the tick this sample expects (``seq = s0 + k``),
@@ -84,7 +84,8 @@ class RunnerOptions:
     """``state_wait``, ``miss_budget``: fractions of ``T_s``; ``precheck_samples``
     readings are checked before enabling; ``cpu``: pin the runner to this CPU;
     ``fifo``: try SCHED_FIFO; ``spin`` [s] before each deadline; ``track_phase``: follow
-    a robot clock that drifts against the runner's."""
+    a robot clock that drifts against the runner's (off by default: on one host there is
+    no drift, and the estimator is newer than the measurements in BENCHMARKS.md)."""
 
     state_wait: float = 0.4
     miss_budget: float = 0.5
@@ -92,7 +93,7 @@ class RunnerOptions:
     cpu: int | None = None
     fifo: bool = True
     spin: float = DEFAULT_SPIN_NS * 1e-9
-    track_phase: bool = True
+    track_phase: bool = False
 
     def __post_init__(self):
         for f in ("state_wait", "miss_budget"):
@@ -224,11 +225,6 @@ def run_on_robot(
                     r = robot.read(D + wait_ns)
                 if r is not None:
                     prev, last = last, r
-                    # phase tracking: move t0 by a fifth of how late this reading came
-                    # against its own deadline, clipped to T_s / 20 first (follows a robot
-                    # clock off by up to ~5000 ppm; a stall moves it T_s / 100 per sample)
-                    a = r.received_ns - (t0 + _signed(r.seq - s0) * Ts_ns)
-                    t0 += int(0.2 * max(-track_ns, min(track_ns, a)))
                     if r.mode != P.ENABLED:
                         raise RobotError(
                             f"the robot is {'in fault' if r.mode == P.FAULT else 'disabled'}"
@@ -240,6 +236,15 @@ def run_on_robot(
                 # sudden stop to a law's velocity estimate), interpolated if the runner is
                 # catching up after a stall (the law sees every sample, in order)
                 off = _signed(s0 + k - last.seq)
+                if track_ns and r is not None and off == 0:
+                    # phase tracking (opt-in): a reading the runner had to wait for
+                    # arrived (received_ns - D) late: move t0 by a fifth of that (clipped
+                    # to T_s / 20); one already waiting at the wake-up arrived at an
+                    # unknown earlier time: move t0 earlier by T_s / 500
+                    if r.received_ns - wake > 20_000:
+                        t0 += int(0.2 * min(track_ns, r.received_ns - D))
+                    else:
+                        t0 -= Ts_ns // 500
                 fresh = r is not None or off <= 0
                 safety.watch(fresh, k, t)
                 if off == 0 or prev is None or prev.seq == last.seq:
