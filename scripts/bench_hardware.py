@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rapm.control.factory import make_controller
+from rapm.control import make_controller
 from rapm.experiments.run import Experiment, build, run
 from rapm.hardware.runner import RunnerOptions, run_on_robot
 from rapm.hardware.safety import SafetyLayer, SafetyLimits

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from rapm.cli.main import main
-from rapm.control.factory import make_controller
+from rapm.control import make_controller
 from rapm.hardware.log import SampleLog
 from rapm.hardware.robot import RefusedToEnable, RobotError
 from rapm.hardware.runner import COMPLETED, TRIPPED, RunnerOptions, run_on_robot

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from rapm.control.factory import make_controller
+from rapm.control import make_controller
 from rapm.hardware import protocol as P
 from rapm.hardware.faults import Link, LinkFaults
 from rapm.hardware.robot import RefusedToEnable

@@ -37,7 +37,7 @@ def run_cmd(args) -> int:
     import signal
     import sys
 
-    from ..control.factory import make_controller
+    from ..control import make_controller
     from ..experiments.run import load_experiment
     from ..hardware.log import SampleLog
     from ..hardware.runner import COMPLETED, INTERRUPTED, RunnerOptions, run_on_robot

@@ -37,7 +37,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..control.base import check_sample_time
 from ..errors import ParameterError
 from ..mechanism import Mechanism
 from ..simulation.result import RunResult
@@ -125,7 +124,9 @@ def run_on_robot(
     enabled.
     """
     options = options or RunnerOptions()
-    Ts = check_sample_time(sample_time)
+    Ts = float(sample_time)
+    if not (math.isfinite(Ts) and 0 < Ts <= 0.1):
+        raise ParameterError("sample_time", sample_time, "must be a number in (0, 0.1] [s]")
     T = trajectory.duration if duration is None else float(duration)
     if not (math.isfinite(T) and T > 0):
         raise ParameterError("duration", duration, "must be a finite number > 0 [s]")
