@@ -35,6 +35,8 @@ COMMANDS = (
     "bench",
     "plot",
     "animate",
+    "run",
+    "virtual_robot",
 )
 
 
