@@ -89,10 +89,10 @@ _SPECIALIZED: dict = {}
 
 def specializations(template) -> list:
     """The compiled specialisations of ``template`` made in this process so far."""
-    return [fn for (t, _), (fn, _) in _SPECIALIZED.items() if t is template]
+    return [fn for (t, _, _), (fn, _) in _SPECIALIZED.items() if t is template]
 
 
-def specialize(template, compile: bool = True, **bindings):
+def specialize(template, compile: bool = True, inline: bool = False, **bindings):
     """``template`` with its global names ``bindings`` rebound, compiled as a kernel.
 
     ``template`` is a plain Python function written in numba's subset that calls
@@ -104,7 +104,7 @@ def specialize(template, compile: bool = True, **bindings):
     kernels of a law or a plant: a handful per process).
     """
     compile = compile and JIT_ENABLED
-    key = (template, tuple(sorted((k, id(v)) for k, v in bindings.items())))
+    key = (template, inline, tuple(sorted((k, id(v)) for k, v in bindings.items())))
     if compile:
         hit = _SPECIALIZED.get(key)
         if hit is not None:
@@ -124,6 +124,6 @@ def specialize(template, compile: bool = True, **bindings):
     fn.__doc__ = template.__doc__
     if not compile:  # cheap: a new function object each time, nothing memoised
         return fn
-    fn = kernel(fn)
+    fn = inline_kernel(fn) if inline else kernel(fn)
     _SPECIALIZED[key] = (fn, tuple(bindings.values()))  # keep the bound objects alive
     return fn

@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel
 from ..dynamics.distribution import distribute_min_norm
 from ..dynamics.friction import add_compensation
 from ..dynamics.task import task_terms
@@ -44,7 +44,7 @@ def pd_gains(p) -> PDGains:
     return PDGains(gain_array(p.Kp), gain_array(p.Kv), FRICTION_VELOCITY.index(p.friction_velocity))
 
 
-@kernel
+@inline_kernel
 def apd_torque(model, g, est, ref):
     """APD torques (n,) [N m] (:class:`~.law.KernelModel`, :class:`PDGains`,
     :class:`~.observer.Estimate`, :class:`~.law.RefRow`)."""
@@ -71,7 +71,7 @@ def apd_torque(model, g, est, ref):
     return add_compensation(model.P, tau, est.dqa, ref.dqa, g.friction_mode)
 
 
-@kernel
+@inline_kernel
 def apd_step(model, params, state, est, ref, tau, sig):
     """The APD law step (the :class:`~.law.Law` kernel form)."""
     u = apd_torque(model, params, est, ref)

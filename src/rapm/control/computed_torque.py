@@ -15,7 +15,7 @@ import dataclasses
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel
 from ..dynamics.distribution import distribute_min_norm
 from ..dynamics.friction import add_compensation
 from ..dynamics.task import task_terms
@@ -59,7 +59,7 @@ def _gain(x):
     return tuple(tuple(float(v) for v in row) for row in gain_matrix(x, "gain"))
 
 
-@kernel
+@inline_kernel
 def computed_torque(model, g, est, ref):
     """Computed-torque torques (n,) [N m] (arguments as :func:`.apd.apd_torque`)."""
     Me, Ce, S, _, _, _, _ = task_terms(model.P, model.me, est.qe, est.dqe)
@@ -80,7 +80,7 @@ def computed_torque(model, g, est, ref):
     return add_compensation(model.P, tau, est.dqa, ref.dqa, g.friction_mode)
 
 
-@kernel
+@inline_kernel
 def computed_torque_step(model, params, state, est, ref, tau, sig):
     """The computed-torque law step (the :class:`~.law.Law` kernel form)."""
     u = computed_torque(model, params, est, ref)

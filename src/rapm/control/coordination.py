@@ -32,7 +32,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
 from ..dynamics.distribution import distribute_min_norm_terms
 from ..dynamics.friction import friction_one
 from ..dynamics.task import task_terms
@@ -120,7 +120,7 @@ def neighbour_differences(e):
     return out
 
 
-@kernel
+@inline_kernel
 def coordination_torque(model, g, state, est, ref):
     """One step of eqs. (2)-(16) from the estimate ``est`` and the reference row ``ref``,
     with the memory ``state`` (:class:`CoordinationState`, updated in place). Returns
@@ -202,7 +202,7 @@ def coordination_torque(model, g, state, est, ref):
     return tau, eps_a, ee0, ee1, s0, s1
 
 
-@kernel
+@inline_kernel
 def coordination_step(model, params, state, est, ref, tau, sig):
     """The coordination law step (the :class:`~.law.Law` kernel form); signals
     ``eps_e`` (m), ``s`` (m)."""

@@ -262,7 +262,7 @@ class Law:
         law's kernel bound), or None if the law runs in Python."""
         if _python_law(type(self)):
             return None
-        return specialize(controller_step, LAW=type(self).kernel)
+        return specialize(controller_step, inline=True, LAW=type(self).kernel)
 
     def python_step(self, steps: int | None = None):
         """``(fn, arg)`` to run the compiled step from Python as ``fn(arg, k, qa, tau,

@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
 from ..errors import WorkspaceError
 from ..kinematics.chain import wrap_angle
 from ..kinematics.parallel import forward_kinematics, jacobian, solve_normal_2
@@ -65,7 +65,7 @@ class ObserverData(NamedTuple):
     qe_prev: np.ndarray  # (m,)
 
 
-@kernel
+@inline_kernel
 def observe_into(P, obs, qa, est):
     """:func:`observe` with the memory in ``obs`` (:class:`ObserverData`) and the result
     written into ``est`` (:class:`Estimate`); both updated in place. Returns the status

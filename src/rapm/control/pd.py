@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel
 from ..dynamics.friction import add_compensation
 from ..kinematics.chain import wrap_angle
 from .law import Law
@@ -37,7 +37,7 @@ class JointPDGains(NamedTuple):
     friction_mode: int
 
 
-@kernel
+@inline_kernel
 def joint_pd_torque(model, g, est, ref):
     """Joint PD torques (n,) [N m]."""
     qa, dqa = est.qa, est.dqa
@@ -48,7 +48,7 @@ def joint_pd_torque(model, g, est, ref):
     return add_compensation(model.P, tau, dqa, ref.dqa, g.friction_mode)
 
 
-@kernel
+@inline_kernel
 def joint_pd_step(model, params, state, est, ref, tau, sig):
     """The joint PD law step (the :class:`~.law.Law` kernel form)."""
     u = joint_pd_torque(model, params, est, ref)

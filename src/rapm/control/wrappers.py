@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel
 from ..errors import ParameterError
 
 
-@kernel
+@inline_kernel
 def delay_push(pending, u):
     """A pure delay line: ``pending`` (d, n) holds the last ``d`` commands, oldest first.
     ``u`` (n,) goes in; the oldest comes out into ``u`` (in place). ``d = 0``: no delay."""
@@ -31,7 +31,7 @@ def delay_push(pending, u):
         u[i] = out
 
 
-@kernel
+@inline_kernel
 def saturate(u, limit):
     """Clip ``u`` (n,) to ``[-limit_i, limit_i]`` in place (``limit`` may be ``inf``)."""
     for i in range(u.shape[0]):

@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel, specialize
+from .._jit import inline_kernel, specialize
 from ..errors import ParameterError
 from ..kinematics.chain import inverse_kinematics
 from ..mechanism import Mechanism
@@ -50,7 +50,7 @@ class RigidData(NamedTuple):
     smoothing: float
 
 
-@kernel
+@inline_kernel
 def rigid_measure(plant, qa):
     """Encoder readings into ``qa`` (n,); returns -1, or the chain out of reach."""
     q, _, bad = inverse_kinematics(plant.P, plant.x[0:2])  # once per sample
@@ -77,7 +77,7 @@ def rigid_advance(plant, tau, dt):
     return -1
 
 
-@kernel
+@inline_kernel
 def rigid_truth(plant, qe, dqe):
     """The true task position and velocity into ``qe``, ``dqe`` (m,)."""
     x = plant.x
@@ -87,7 +87,7 @@ def rigid_truth(plant, qe, dqe):
         dqe[j] = x[m + j]
 
 
-@kernel
+@inline_kernel
 def rigid_closure(plant):
     """Loop-closure residual [m]: 0, the rigid model is closed by construction."""
     return 0.0
@@ -145,7 +145,7 @@ class RigidPlant:
 
     def kernels(self) -> PlantKernels:
         """The compiled kernels of this plant and their record (sharing its state)."""
-        advance = specialize(rigid_advance, INTEGRATE=self.kernel)
+        advance = specialize(rigid_advance, inline=True, INTEGRATE=self.kernel)
         return PlantKernels(
             rigid_measure, advance, rigid_truth, rigid_closure, self._data(), PLANT_STATUS
         )

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel
 from ..errors import ParameterError
 
 
-@kernel
+@inline_kernel
 def quantize(qa, resolution):
     """Round each reading of ``qa`` (n,) to a multiple of ``resolution`` [rad], in place
     (``resolution = 0``: exact encoders)."""
