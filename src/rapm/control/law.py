@@ -37,7 +37,7 @@ from typing import ClassVar, NamedTuple
 
 import numpy as np
 
-from .._jit import JIT_ENABLED, kernel, specialize
+from .._jit import JIT_ENABLED, specialize
 from ..errors import ParameterError, WorkspaceError
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
@@ -140,18 +140,18 @@ def boxed_step(box, k, qa, tau, sig):
 
 if JIT_ENABLED:
     from numba.typed import List as _TypedList
+else:  # pragma: no cover - the interpreted reference path boxes in a plain list
+    _TypedList = list
 
-    @kernel
-    def box_data(data):
-        """``data`` in a one-element typed list (see :func:`boxed_step`)."""
-        out = _TypedList()
-        out.append(data)
-        return out
 
-else:  # pragma: no cover - the interpreted reference path needs no boxing
-
-    def box_data(data):
-        return [data]
+def box_data(data):
+    """Template: ``data`` in a one-element typed list (see :func:`boxed_step`),
+    specialised per law (``LAW`` bound, unused) so that each law's record type has its
+    own cache entry: a shared one would hold every law's types, and a law from a module
+    another process cannot import would break that entry for all."""
+    out = _TypedList()
+    out.append(data)
+    return out
 
 
 def did_you_mean(word: str, choices) -> str:
@@ -272,7 +272,8 @@ class Law:
             return None
         data = self.kernel_data(steps)
         if self._boxed is None or self._boxed[0] is not data:
-            self._boxed = (data, box_data(data))
+            box = specialize(box_data, LAW=type(self).kernel)
+            self._boxed = (data, box(data))
         return specialize(boxed_step, CTL_STEP=step), self._boxed[1]
 
     def kernel_data(self, steps: int | None = None) -> LawData:

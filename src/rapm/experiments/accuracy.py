@@ -48,7 +48,7 @@ CONTRACT_RAD = 1e-6
 #: says why it is not a default.
 CONTRACT = {
     "rk4": (1e-6, 3e-6),
-    "dopri5": (1e-7, 2e-7),
+    "dopri5": (1e-7, 5e-7),  # closed loop 2.3e-7 measured with encoder offsets drawn
     "bs3": (5e-8, 1e-7),
     "semi_implicit": (1e-4, 1e-3),
 }

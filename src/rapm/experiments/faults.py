@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..control.factory import make_controller
+from ..control.registry import make_controller
 from ..faults import Fault, FaultTolerant, Thresholds
 from ..faults.tolerant import DEFAULT_MAX_CONDITION
 from ..mechanism import Mechanism, load_mechanism

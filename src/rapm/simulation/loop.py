@@ -205,6 +205,9 @@ def _py_ctl_step(h, k, qa, tau, sig):
     try:
         out = h.ctl.step(k, float(h.t[k]), qa.copy())
         u = np.asarray(out, dtype=float)
+    except RapmError as exc:  # a refusal or a safe stop of the controller: its own words
+        h.error = str(exc)
+        return 2
     except Exception as exc:  # a user's law: the run stops, naming it
         h.error = f"the controller raised {type(exc).__name__}: {exc}"
         return 2
