@@ -46,6 +46,10 @@ from .realtime import DEFAULT_SPIN_NS, now_ns, realtime, wait_until
 from .robot import RobotError
 from .safety import SafetyLayer, SafetyLimits, SafetyTrip
 
+#: How long the runner waits for the robot to confirm ENABLE [s] (no torque is sent
+#: before): generous, since a robot may still be starting up when the runner connects.
+ENABLE_TIMEOUT_S = 1.0
+
 
 def _wrap(d):
     return (d + np.pi) % (2 * np.pi) - np.pi
@@ -199,7 +203,7 @@ def run_on_robot(
     rt = realtime(cpu=options.cpu, fifo=options.fifo)
     with rt as setup:
         try:
-            robot.enable(timeout=0.2)
+            robot.enable(timeout=ENABLE_TIMEOUT_S)
             anchor = None
             until = now_ns() + int(0.1 * 1e9)
             while anchor is None or anchor.mode != P.ENABLED:

@@ -170,7 +170,7 @@ class UdpRobot:
                     )
         return None
 
-    def enable(self, timeout: float = 0.2) -> Reading:
+    def enable(self, timeout: float = 1.0) -> Reading:
         r = self._until_mode(P.ENABLE, P.ENABLED, timeout)
         if r is None:
             raise RobotError(f"robot did not confirm ENABLE within {timeout:g} s")
