@@ -25,6 +25,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: How the user's copy of APD is compiled: what rapm's inline_kernel does, spelled in numba.
+NJIT = '@njit(cache=True, nogil=True, error_model="numpy", inline="always")'
+
+
 TIMER = textwrap.dedent(
     """
     import json, statistics, sys, time
@@ -114,14 +118,14 @@ def per_sample(samples: int = 701) -> dict:
     tmp = Path(tempfile.mkdtemp())
     (tmp / "doc_law_bench.py").write_text("import numpy as np\n" + blocks[0] + blocks[1])
     src = (ROOT / "src/rapm/control/apd.py").read_text()
-    body = src[src.index("@kernel\ndef apd_torque") : src.index("class APD(Law):")]
+    body = src[src.index("@inline_kernel\ndef apd_torque") : src.index("class APD(Law):")]
     (tmp / "user_apd_bench.py").write_text(
         "import numpy as np\nfrom numba import njit\nfrom rapm.control import Law\n"
         "from rapm.control.apd import APDParams, pd_gains\n"
         "from rapm.dynamics.distribution import distribute_min_norm\n"
         "from rapm.dynamics.friction import add_compensation\n"
         "from rapm.dynamics.task import task_terms\n\n"
-        + body.replace("@kernel", "@njit(cache=True)")
+        + body.replace("@inline_kernel", NJIT).replace("@kernel", NJIT)
         + "\n\nclass UserAPD(Law):\n    name = 'user_apd'\n    Params = APDParams\n"
         "    kernel = apd_step\n\n    def kernel_params(self):\n"
         "        return pd_gains(self.params)\n"

@@ -124,12 +124,24 @@ def _validate(name: str, hint, value, meta: dict):
     return value
 
 
+_HINTS: dict[type, dict] = {}
+
+
+def _hints(cls) -> dict:
+    """``typing.get_type_hints(cls)``, evaluated once per class (it compiles every
+    string annotation each time)."""
+    hints = _HINTS.get(cls)
+    if hints is None:
+        hints = _HINTS[cls] = typing.get_type_hints(cls, include_extras=False)
+    return hints
+
+
 @dataclass(frozen=True, kw_only=True)
 class LawParams:
     """Base of every law's parameter record (see the module docstring)."""
 
     def __post_init__(self):
-        hints = typing.get_type_hints(type(self), include_extras=False)
+        hints = _hints(type(self))
         for f in dataclasses.fields(self):
             value = _validate(f.name, hints[f.name], getattr(self, f.name), dict(f.metadata))
             object.__setattr__(self, f.name, value)
