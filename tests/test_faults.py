@@ -323,3 +323,31 @@ def test_an_ambiguous_actuator_isolation_is_revised_on_fourchain():
     rec = [e for e in c.tolerant.events if e["event"] == "reconfigured"]
     assert [e["chain"] for e in rec] == [3, 1] and "revised" in rec[-1]["action"]
     assert c.tolerant.lost == [0] and c.result.stable and _rms_after(c) < 1.5e-3
+
+
+def test_the_virtual_robot_takes_machine_faults():
+    """rapm virtual-robot --fault: the fault wrappers go around the robot's plant."""
+    from rapm import load_mechanism
+    from rapm.cli.cmd_virtual_robot import parse_fault, with_faults
+    from rapm.errors import ParameterError
+    from rapm.experiments.run import make_plant
+    from rapm.simulation.scenario import from_spec
+
+    m = load_mechanism("shang2009")
+    sc = with_faults(from_spec("realistic"), ["actuator_lost:2@0.5", "encoder_frozen:1@0.2"], m.n)
+    assert [(f.kind, f.chain, f.start) for f in sc.faults] == [
+        ("actuator_lost", 2, 0.5),
+        ("encoder_frozen", 1, 0.2),
+    ]
+    plant = sc.wrap_plant(make_plant("rigid", sc.true_mechanism(m, 0)))
+    names = []
+    p = plant
+    while p is not None:
+        names.append(type(p).__name__)
+        p = getattr(p, "plant", None)
+    assert len(names) >= 3  # the faults and the quantisation wrap the rigid plant
+    for bad in ("actuator_lost", "actuator_lost:x@1", "nosuch:1@0.1"):
+        with pytest.raises(ParameterError):
+            parse_fault(bad)
+    with pytest.raises(ParameterError, match="chain must be in 1..3"):
+        with_faults(from_spec("ideal"), ["actuator_lost:4@0.5"], m.n)

@@ -27,6 +27,39 @@ def _xy(s):
         raise argparse.ArgumentTypeError(f"{s!r}: expected X,Y in metres") from None
 
 
+def parse_fault(text: str):
+    """``KIND:CHAIN@START[:MAGNITUDE]`` -> a :class:`rapm.faults.Fault`."""
+    from ..errors import ParameterError
+    from ..faults import Fault
+
+    allowed = "KIND:CHAIN@START[:MAGNITUDE], e.g. actuator_lost:2@0.5"
+    kind, sep, rest = text.partition(":")
+    chain, at, when = rest.partition("@")
+    if not sep or not at:
+        raise ParameterError("--fault", text, f"must read {allowed}")
+    start, _, magnitude = when.partition(":")
+    try:
+        values = {"chain": int(chain), "start": float(start)}
+        if magnitude:
+            values["magnitude"] = float(magnitude)
+    except ValueError:
+        raise ParameterError("--fault", text, f"must read {allowed}") from None
+    return Fault(kind=kind, **values)
+
+
+def with_faults(scenario, texts, n: int):
+    """``scenario`` with the machine faults of the ``--fault`` options added."""
+    from dataclasses import replace
+
+    from ..errors import ParameterError
+
+    faults = tuple(parse_fault(t) for t in texts)
+    for f in faults:
+        if f.chain > n:
+            raise ParameterError("--fault", f.chain, f"chain must be in 1..{n}")
+    return replace(scenario, faults=(*scenario.faults, *faults)) if faults else scenario
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "virtual-robot",
@@ -65,6 +98,14 @@ def register(sub) -> None:
     f.add_argument("--die-after", type=float, metavar="T",
                    help="exit abruptly T s after enabling (a power cut)")  # fmt: skip
     f.add_argument("--fault-seed", type=int, default=0, help="seed of the link faults (0)")
+    f.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="KIND:CHAIN@START[:MAGNITUDE]",
+        help="a machine fault of rapm.faults (docs/faults.md), e.g. actuator_lost:2@0.5 or "
+        "encoder_bias:1@0.3:0.002; repeat for several",
+    )
     f.add_argument("--clock-ppm", type=float, default=0.0,
                    help="its clock runs this many ppm slow (a crystal error)")  # fmt: skip
     p.add_argument("--once", action="store_true", help="exit after the first session ends")
@@ -90,7 +131,7 @@ def run_cmd(args) -> int:
     from ..simulation.scenario import from_spec
 
     nominal = load_mechanism(args.mechanism)
-    sc = from_spec(args.scenario)
+    sc = with_faults(from_spec(args.scenario), args.fault, nominal.n)
     if not (0 < args.period <= 0.1):
         raise ParameterError("--period", args.period, "must be in (0, 0.1] [s]")
     if not (0 < args.command_window < 1):
