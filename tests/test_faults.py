@@ -349,5 +349,5 @@ def test_the_virtual_robot_takes_machine_faults():
     for bad in ("actuator_lost", "actuator_lost:x@1", "nosuch:1@0.1"):
         with pytest.raises(ParameterError):
             parse_fault(bad)
-    with pytest.raises(ParameterError, match="chain must be in 1..3"):
+    with pytest.raises(ParameterError, match=r"chain must be in 1\.\.3"):
         with_faults(from_spec("ideal"), ["actuator_lost:4@0.5"], m.n)
