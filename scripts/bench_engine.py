@@ -190,8 +190,13 @@ def per_sample(samples: int = 701) -> dict:
 
     rigid = RigidPlant(model)
     zp = ZeroProtocol(model.n)
-    t_zero_protocol = med(lambda: simulate(rigid, zp, traj, model, 0.002), 5) / samples * 1e6
-    t_zero_law = med(lambda: simulate(rigid, Zero(model, traj, 0.002), traj, model, 0.002), 5)
+    t_zero_protocol = (
+        med(lambda: simulate(rigid, zp, traj, model, 0.002, max_task_error=1.0), 5) / samples * 1e6
+    )
+    t_zero_law = med(
+        lambda: simulate(rigid, Zero(model, traj, 0.002), traj, model, 0.002, max_task_error=1.0),
+        5,
+    )
     # the plant's own compiled cost per sample: the compiled loop with the zero kernel law
     t_plant = out["builtin_apd_loop_us_per_sample"]
     out["python_protocol_law_us_per_sample"] = t_zero_protocol
