@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -77,21 +78,28 @@ def run_cmd(args) -> int:
         after=_float("--after", args.after),
         margin=_float("--margin", args.margin),
     )
+    from ._results import claim_output
+
     workers = None if args.workers is None else _int("--workers", args.workers, 1)
     out = Path(args.out)
-    with tqdm(
-        total=len(spec.scenarios) * len(spec.laws),
-        unit="law",
-        desc="compare",
-        disable=None,
-        file=sys.stderr,
-        leave=False,
-    ) as bar:
+    with (
+        claim_output(args.out) as rd,
+        tqdm(
+            total=len(spec.scenarios) * len(spec.laws),
+            unit="law",
+            desc="compare",
+            disable=None,
+            file=sys.stderr,
+            leave=False,
+        ) as bar,
+    ):
         res = run_compare(
             spec, out / "studies", runner_for(workers), on_law=lambda s, law: bar.update(1)
         )
-    cmd = "rapm " + " ".join(sys.argv[1:]) if len(sys.argv) > 1 else "rapm compare"
-    files = write_compare(out, res, cmd, workers)
+        cmd = "rapm " + " ".join(sys.argv[1:]) if len(sys.argv) > 1 else "rapm compare"
+        if (out / "studies").is_dir():  # the studies go in with the results
+            os.replace(out / "studies", rd.path("studies"))
+        files = write_compare(rd, res, cmd, workers)
     print(compare_md(res, cmd))
     print(f"wrote {', '.join(files)} to {out}/")
     return 0
@@ -237,12 +245,12 @@ def compare_md(res, cmd: str) -> str:
     return "\n".join(L) + "\n"
 
 
-def write_compare(out: Path, res, cmd: str, workers) -> list[str]:
+def write_compare(rd: Path, res, cmd: str, workers) -> list[str]:
     from dataclasses import replace
 
     from .. import __version__
     from ..experiments.compare import COMPARED, paired_difference, unit
-    from ..experiments.output import ResultDir, provenance, write_json
+    from ..experiments.output import provenance, write_json
     from ..experiments.tune import TuneResult, experiment_toml
     from ..plots.tuning import comparison_figure, paired_figure, wins_figure
 
@@ -299,43 +307,40 @@ def write_compare(out: Path, res, cmd: str, workers) -> list[str]:
             for m in COMPARED:
                 mean, lo, hi, n = paired_difference(rows[row], rows[ref_row], m)
                 diffs[sc.name][row][m] = (mean, lo, hi, *unit(m)) if n else None
-    with ResultDir(out) as rd:
-        for sc in s.scenarios:
-            for law, tr in res.tuned[sc.name].items():
-                if isinstance(tr, TuneResult):
-                    exp = replace(tr.spec.base, controller_options=tr.tuned_options)
-                    rd.path(f"tuned-{sc.name}-{law}.toml").write_text(
-                        experiment_toml(exp, f"Tuned by rapm {__version__}: {cmd}")
-                    )
-        comparison_figure(
-            table,
+    for sc in s.scenarios:
+        for law, tr in res.tuned[sc.name].items():
+            if isinstance(tr, TuneResult):
+                exp = replace(tr.spec.base, controller_options=tr.tuned_options)
+                rd.path(f"tuned-{sc.name}-{law}.toml").write_text(
+                    experiment_toml(exp, f"Tuned by rapm {__version__}: {cmd}")
+                )
+    comparison_figure(
+        table,
+        list(COMPARED),
+        rd.path("comparison.png"),
+        f"held-out draws, mean and 95 % CI; budget {s.budget.text() if s.budget else 'none'}",
+    )
+    if diffs:
+        paired_figure(
+            diffs,
             list(COMPARED),
-            rd.path("comparison.png"),
-            f"held-out draws, mean and 95 % CI; budget {s.budget.text() if s.budget else 'none'}",
+            rd.path("paired.png"),
+            ref_row,
+            "held-out draws: paired difference to tuned APD, mean and 95 % CI",
         )
-        if diffs:
-            paired_figure(
-                diffs,
-                list(COMPARED),
-                rd.path("paired.png"),
-                ref_row,
-                "held-out draws: paired difference to tuned APD, mean and 95 % CI",
-            )
-        wins_figure(
-            wins, laws_tuned, rd.path("wins.png"), f"fraction of held-out draws, {s.objective}"
-        )
-        rd.path("compare.md").write_text(compare_md(res, cmd))
-        write_json(
-            rd.path("compare.json"),
-            {
-                "command": cmd,
-                "rapm_version": __version__,
-                "settings": {**s.settings(), "workers": workers},
-                "provenance": provenance(),
-                "runs": res.runs,
-                "resumed": res.resumed,
-                "wall_s": res.wall_s,
-                "scenarios": summary,
-            },
-        )
-        return rd.commit()
+    wins_figure(wins, laws_tuned, rd.path("wins.png"), f"fraction of held-out draws, {s.objective}")
+    rd.path("compare.md").write_text(compare_md(res, cmd))
+    write_json(
+        rd.path("compare.json"),
+        {
+            "command": cmd,
+            "rapm_version": __version__,
+            "settings": {**s.settings(), "workers": workers},
+            "provenance": provenance(),
+            "runs": res.runs,
+            "resumed": res.resumed,
+            "wall_s": res.wall_s,
+            "scenarios": summary,
+        },
+    )
+    return rd.commit()

@@ -24,6 +24,9 @@ from ..errors import OutputPathError
 MANIFEST = "MANIFEST.json"
 #: Files rapm writes into result folders (a folder holding only these, and hidden
 #: leftovers of older versions, is a previous result folder).
+#: Folders rapm's commands keep inside a result folder (rapm compare's resumable studies).
+RESULT_DIRS = frozenset({"studies"})
+
 RESULT_FILES = frozenset(
     {
         MANIFEST,
@@ -164,7 +167,9 @@ def check_output_dir(path, field: str = "--out") -> tuple[Path, list[Path]]:
         foreign = sorted(
             n
             for n in names
-            if not _rapm_leftover(n) and (n not in RESULT_FILES or (p / n).is_dir())
+            if not _rapm_leftover(n)
+            and not (n in RESULT_DIRS and (p / n).is_dir())
+            and (n not in RESULT_FILES or (p / n).is_dir())
         )
         if foreign:
             raise OutputPathError(
