@@ -74,9 +74,7 @@ def apd_torque(model, g, est, ref):
 @inline_kernel
 def apd_step(model, params, state, est, ref, tau, sig):
     """The APD law step (the :class:`~.law.Law` kernel form)."""
-    u = apd_torque(model, params, est, ref)
-    for i in range(tau.shape[0]):
-        tau[i] = u[i]
+    tau[:] = apd_torque(model, params, est, ref)
 
 
 class APD(Law):

@@ -83,9 +83,7 @@ def computed_torque(model, g, est, ref):
 @inline_kernel
 def computed_torque_step(model, params, state, est, ref, tau, sig):
     """The computed-torque law step (the :class:`~.law.Law` kernel form)."""
-    u = computed_torque(model, params, est, ref)
-    for i in range(tau.shape[0]):
-        tau[i] = u[i]
+    tau[:] = computed_torque(model, params, est, ref)
 
 
 class ComputedTorque(Law):

@@ -159,6 +159,19 @@ def did_you_mean(word: str, choices) -> str:
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
+def check_parameters(parameters: dict, allowed, who: str) -> None:
+    """A :class:`ParameterError` for the first of ``parameters`` that the law ``who``
+    does not have (with a did-you-mean and the list of those it has)."""
+    for key in parameters:
+        if key not in allowed:
+            raise ParameterError(
+                f"controller.{key}",
+                parameters[key],
+                f"not a parameter of '{who}'{did_you_mean(key, allowed)}; "
+                f"its parameters: {', '.join(allowed) or '(none)'}",
+            )
+
+
 class Law:
     """Base of every encoder-feedback controller law (see the module docstring).
 
@@ -180,15 +193,7 @@ class Law:
     def __init__(
         self, model: Mechanism, trajectory: Trajectory, sample_time: float = 0.002, **parameters
     ):
-        fields = self.Params.fields()
-        for key in parameters:
-            if key not in fields:
-                raise ParameterError(
-                    f"controller.{key}",
-                    parameters[key],
-                    f"not a parameter of '{self.name}'{did_you_mean(key, fields)}; "
-                    f"its parameters: {', '.join(fields)}",
-                )
+        check_parameters(parameters, self.Params.fields(), self.name)
         self.params = self.Params(**parameters)
         self.model = model
         self.n = model.n

@@ -51,9 +51,7 @@ def joint_pd_torque(model, g, est, ref):
 @inline_kernel
 def joint_pd_step(model, params, state, est, ref, tau, sig):
     """The joint PD law step (the :class:`~.law.Law` kernel form)."""
-    u = joint_pd_torque(model, params, est, ref)
-    for i in range(tau.shape[0]):
-        tau[i] = u[i]
+    tau[:] = joint_pd_torque(model, params, est, ref)
 
 
 class JointPD(Law):

@@ -20,7 +20,7 @@ import inspect
 from importlib.metadata import entry_points
 
 from ..errors import ParameterError, RapmError
-from .law import Law, did_you_mean
+from .law import Law, check_parameters, did_you_mean
 
 #: The shipped laws: short name -> import path.
 BUILTINS = {
@@ -178,14 +178,7 @@ def make_controller(kind, model, trajectory, sample_time: float, /, **params):
             )
     allowed = parameters(cls)
     if allowed is not None:
-        for key in params:
-            if key not in allowed:
-                raise ParameterError(
-                    f"controller.{key}",
-                    params[key],
-                    f"not a parameter of '{kind}'{did_you_mean(key, allowed)}; "
-                    f"its parameters: {', '.join(allowed) or '(none)'}",
-                )
+        check_parameters(params, list(allowed), kind)
     try:
         ctl = cls(model, trajectory, sample_time, **params)
     except RapmError:
