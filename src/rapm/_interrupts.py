@@ -99,9 +99,20 @@ class handling:
         if threading.current_thread() is threading.main_thread():
             for s in SIGNALS:
                 self.previous[s] = signal.signal(s, self._handler)
+        # a signal that lands in a C callback (numba's cache notification, a ctypes
+        # callback) raises there and is "ignored" by Python: keep it quiet; ``received``
+        # still says it came, and the entry point and ResultDir.commit check that
+        self._unraisable = sys.unraisablehook
+        sys.unraisablehook = self._unraisable_hook
         return self
+
+    def _unraisable_hook(self, unraisable):
+        if isinstance(unraisable.exc_value, KeyboardInterrupt) and received is not None:
+            return
+        self._unraisable(unraisable)
 
     def __exit__(self, *exc):
         for s, h in self.previous.items():
             signal.signal(s, h)
+        sys.unraisablehook = self._unraisable
         return False

@@ -120,7 +120,10 @@ def main(argv: list[str] | None = None) -> int:
             saved = {k: os.environ.get(k) for k in ("RAPM_MAX_SECONDS", "RAPM_MAX_MEMORY_GB")}
             try:
                 os.environ.update(_limits_env(args))
-                return int(args.func(args) or 0)
+                code = int(args.func(args) or 0)
+                if _interrupts.received is not None:  # a signal a C callback swallowed
+                    return _interrupted(h.label)
+                return code
             finally:
                 for k, v in saved.items():
                     if v is None:

@@ -205,6 +205,10 @@ class ResultDir:
         names (the manifest last)."""
         if self.tmp is None or self.committed:
             raise RuntimeError("nothing to commit")
+        from .. import _interrupts
+
+        if _interrupts.received is not None:  # a signal swallowed by a C callback
+            raise KeyboardInterrupt
         manifest = self._manifest()
         names = sorted(manifest["files"])
         data = (json.dumps(manifest, indent=2) + "\n").encode()
