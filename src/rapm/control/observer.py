@@ -128,9 +128,16 @@ class EncoderObserver:
         """``(qe_hat, inconsistency, dqa_hat, dqe_hat)`` from this sample's encoders
         (copies; :attr:`estimate` holds the same numbers in place)."""
         qa = np.ascontiguousarray(qa, dtype=float)
-        if observe_into(self.model.P, self.data, qa, self.estimate) == 1:
+        d, e = self.data, self.estimate
+        # what observe_into does, with array arguments only (records of arrays are slow
+        # to pass from Python to a compiled function)
+        qe, r, dqa, dqe, st = observe(
+            self.model.P, qa, d.qa_prev, d.qe_prev, d.dqa_prev, d.dt, d.alpha
+        )
+        if st == 1:
             raise WorkspaceError(
                 f"the encoder readings qa = {np.round(qa, 6).tolist()} rad do not assemble"
             )
-        e = self.estimate
+        e.qa[:], e.dqa[:], e.inconsistency[:], e.qe[:], e.dqe[:] = qa, dqa, r, qe, dqe
+        d.qa_prev[:], d.dqa_prev[:], d.qe_prev[:] = qa, dqa, qe
         return e.qe.copy(), e.inconsistency.copy(), e.dqa.copy(), e.dqe.copy()

@@ -101,11 +101,9 @@ def closed_loop(plant, ctl, drv, rec, qe_d, max_err, dt):
             break
         quantize(qa, resolution)
         PLANT_TRUTH(plant, qe, dqe)  # noqa: F821
-        for i in range(n):
-            rec_qa[k, i] = qa[i]
-        for j in range(m):
-            rec_qe[k, j] = qe[j]
-            rec_dqe[k, j] = dqe[j]
+        rec_qa[k] = qa  # row copies: one call each when interpreted
+        rec_qe[k] = qe
+        rec_dqe[k] = dqe
         rec_closure[k] = PLANT_CLOSURE(plant)  # noqa: F821
         st = CTL_STEP(ctl, k, qa, u, rec_sig[k])  # noqa: F821
         if st != 0:
@@ -113,14 +111,10 @@ def closed_loop(plant, ctl, drv, rec, qe_d, max_err, dt):
             break
         delay_push(pending, u)
         saturate(u, limit)
-        finite = True
-        for i in range(n):
-            finite = finite and np.isfinite(u[i])
-        if not finite:  # this sample is not kept
+        if not np.all(np.isfinite(u)):  # this sample is not kept
             code = NONFINITE_TORQUE
             break
-        for i in range(n):
-            rec_tau[k, i] = u[i]
+        rec_tau[k] = u
         last = k
         if m == 2:
             err = math.hypot(qe_d[k, 0] - qe[0], qe_d[k, 1] - qe[1])
@@ -472,9 +466,12 @@ def _signals(inner_ctl, step, rec, ctl_h, count):
             keys.setdefault(key, np.size(v))
     out = {}
     for key, size in keys.items():
+        values = [r.get(key) for r in rows]
+        if len(values) == count and all(v is not None and np.size(v) == size for v in values):
+            out[key] = np.array(values, dtype=float).reshape(count, size)  # the usual case
+            continue
         a = np.full((count, size), np.nan)
-        for k, r in enumerate(rows):
-            v = r.get(key)
+        for k, v in enumerate(values):
             if v is not None and np.size(v) == size:
                 a[k] = np.ravel(v)
         out[key] = a
