@@ -260,7 +260,9 @@ class Law:
         self._sig[:] = np.nan
         self._data = None
         self._boxed = None
-        self._entry = None
+        # the compiled entry is set up here, not in the first step: a real-time loop's
+        # first sample must not pay for it
+        self._entry = self.python_step() or ()
 
     def compiled_step(self):
         """The compiled controller step of this law (:func:`controller_step` with the
