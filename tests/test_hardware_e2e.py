@@ -28,6 +28,12 @@ from rapm.identify.logs import read_log
 from rapm.mechanism import load_mechanism
 from rapm.trajectories import Circle
 
+#: These runs are real time across two processes on a shared VM, whose scheduler stalls
+#: of 2-10 ms (measured: BENCHMARKS.md, "Hardware path") can trip a watchdog by chance.
+#: A test is retried twice after a failure: a stall does not repeat three times in a row,
+#: a defect does.
+pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=1)
+
 TS = 0.002
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 ENV = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
