@@ -28,19 +28,18 @@ docs/performance.md; neither is a dependency of rapm).
 from __future__ import annotations
 
 import os
-import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from dataclasses import replace
 
 import numpy as np
 
-from ..control.registry import make_controller
 from ..errors import ParameterError
-from ..mechanism import Mechanism, load_mechanism
-from ..simulation.result import RunResult, metrics
-from ..trajectories import check_trajectory
-from .run import Experiment, finish, make_plant, plant_options, simulate_built
+from .executors import map_runs
+from .run import Experiment
+from .unit import _Setup, run_one
+
+__all__ = ["BACKENDS", "run_batch", "run_one", "seeded"]
 
 BACKENDS = ("threads", "processes")
 
@@ -51,83 +50,6 @@ def seeded(base: Experiment, n: int, root_seed: int = 0) -> list[Experiment]:
         raise ParameterError("n", n, "must be an integer >= 0")
     children = np.random.SeedSequence(root_seed).spawn(n)
     return [replace(base, seed=int(c.generate_state(1, np.uint64)[0] >> 1)) for c in children]
-
-
-class _Setup:
-    """Per-batch cache of what runs share: nominal models, checked trajectories and a
-    prototype controller per configuration (its reference table); each run gets its own
-    controller (``prototype.clone()``), plant and wrappers.
-
-    Mirrors :func:`.run.build`; the tests check a batch run equals :func:`.run.run`.
-    """
-
-    def __init__(self):
-        self._lock = threading.Lock()
-        self._models: dict[str, Mechanism] = {}
-        self._controllers: dict = {}
-
-    def model(self, name: str) -> Mechanism:
-        with self._lock:
-            if name not in self._models:
-                self._models[name] = load_mechanism(name)
-            return self._models[name]
-
-    def controller(self, exp: Experiment, nominal: Mechanism):
-        key = (
-            exp.model or exp.mechanism,
-            exp.trajectory,
-            exp.sample_time,
-            exp.controller,
-            repr(sorted(exp.controller_options.items())),
-        )
-        with self._lock:
-            proto = self._controllers.get(key)
-        if proto is None:
-            check_trajectory(nominal, exp.trajectory, exp.sample_time)
-            proto = make_controller(
-                exp.controller, nominal, exp.trajectory, exp.sample_time, **exp.controller_options
-            )
-            with self._lock:
-                self._controllers[key] = proto
-            return proto if not hasattr(proto, "clone") else proto.clone()
-        if hasattr(proto, "clone"):
-            return proto.clone()
-        return make_controller(
-            exp.controller, nominal, exp.trajectory, exp.sample_time, **exp.controller_options
-        )
-
-    def run(self, exp: Experiment) -> RunResult:
-        nominal = self.model(exp.model or exp.mechanism)
-        ctl = exp.scenario.wrap_controller(self.controller(exp, nominal))
-        true = exp.scenario.true_mechanism(self.model(exp.mechanism), exp.seed)
-        plant = exp.scenario.wrap_plant(make_plant(exp.plant, true, **plant_options(exp)))
-        return finish(exp, simulate_built(exp, nominal, plant, ctl))
-
-
-def _summarise(r: RunResult, exp: Experiment, index, keep_series, model_P, after) -> dict:
-    m = {"index": index, "seed": exp.seed, **metrics(r, model_P, after=after)}
-    if keep_series:
-        m["result"] = r
-    return m
-
-
-#: The cache of a worker process (``backend="processes"``, cluster workers).
-_PROCESS_SETUP = _Setup()
-
-
-def run_one(
-    exp: Experiment,
-    index: int = 0,
-    keep_series: bool = False,
-    internal_torque: bool = False,
-    after: float = 0.0,
-    setup: _Setup | None = None,
-) -> dict:
-    """One run's metrics dict (the unit of work of :func:`run_batch`, picklable)."""
-    setup = _PROCESS_SETUP if setup is None else setup
-    r = setup.run(exp)
-    P = setup.model(exp.model or exp.mechanism).P if internal_torque else None
-    return _summarise(r, exp, index, keep_series, P, after)
 
 
 def _run_chunk(exps, start, keep_series, internal_torque, after, setup=None):
@@ -169,8 +91,6 @@ def run_batch(
         if not isinstance(e, Experiment):
             raise ParameterError("experiments", type(e).__name__, "must be Experiment objects")
     if executor is not None:
-        from .executors import map_runs
-
         return map_runs(
             exps,
             executor,

@@ -1,6 +1,6 @@
 """Run many experiments on an executor: local threads or processes, Dask or Ray.
 
-:func:`map_runs` maps the picklable unit of work :func:`.batch.run_one` (or any
+:func:`map_runs` maps the picklable unit of work :func:`.unit.run_one` (or any
 function ``task(exp, index, **options) -> dict``) over a list of
 :class:`~.run.Experiment` and returns one record per run, in input order, whatever
 the executor:
@@ -55,8 +55,8 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 
 from ..errors import ParameterError, RapmError
-from .batch import run_one
 from .run import Experiment
+from .unit import run_one
 
 EXECUTORS = ("local", "dask", "ray")
 BACKENDS = ("threads", "processes")
@@ -176,7 +176,7 @@ def map_runs(
     """One record per experiment, in input order (see the module docstring).
 
     ``task(exp, index, keep_series=, internal_torque=, after=)`` is the unit of work
-    (default :func:`.batch.run_one`: the run's metrics dict); ``chunk`` runs go into
+    (default :func:`.unit.run_one`: the run's metrics dict); ``chunk`` runs go into
     one task (default: about four tasks per worker, at most 32 runs each).
     """
     exps, workers = _check(experiments, executor, backend, workers, retries, chunk)

@@ -22,6 +22,8 @@ from ..simulation.result import RunResult
 from ..simulation.rigid import DEFAULT_SUBSTEPS, RigidPlant
 from ..simulation.scenario import Scenario, from_spec
 from ..trajectories import Trajectory, check_trajectory, from_dict, paper_circle
+from .budget import check_experiment_work
+from .schema import read_experiment_file
 
 PLANTS = ("rigid", "mujoco")
 
@@ -182,30 +184,10 @@ def finish(exp: Experiment, r: RunResult) -> RunResult:
     return r
 
 
-EXPERIMENT_KEYS = (
-    "mechanism",
-    "model",
-    "duration",
-    "sample_time",
-    "scenario",
-    "seed",
-    "plant",
-    "substeps",
-    "max_task_error",
-    "engine",
-    "integrator",
-    "fault_tolerance",
-    "fault_thresholds",
-)
-
-
 def load_experiment(path: str | Path) -> Experiment:
     """Read an experiment file: ``[experiment]``, ``[trajectory]``, ``[controller]`` and
     any ``[[fault]]`` tables (:func:`rapm.faults.fault_from_dict`; they and
     ``[experiment] fault_tolerance`` go into the scenario)."""
-    from .budget import check_experiment_work
-    from .schema import read_experiment_file
-
     path = Path(path)
     e, traj_table, c_table, fault_tables = read_experiment_file(path)
     data = {"controller": c_table} if c_table is not None else {}

@@ -39,11 +39,13 @@ EXPERIMENT_TYPES = {
 }
 
 
-def _allowed_keys() -> tuple[str, ...]:
-    """The ``[experiment]`` keys the Experiment record takes (its own list)."""
-    from .run import EXPERIMENT_KEYS
+#: The keys ``[experiment]`` may hold (each a field of rapm.experiments.run.Experiment,
+#: or ``fault_tolerance``/``fault_thresholds``, which go into its scenario).
+EXPERIMENT_KEYS = tuple(EXPERIMENT_TYPES)
 
-    return tuple(EXPERIMENT_KEYS)
+
+def _allowed_keys() -> tuple[str, ...]:
+    return EXPERIMENT_KEYS
 
 
 def _check_type(field: str, value, kind: str) -> None:
