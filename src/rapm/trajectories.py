@@ -9,6 +9,7 @@ leaves the workspace or comes too close to a singularity, naming the first bad i
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -408,6 +409,42 @@ def check_trajectory(
     """
     if not _is_number(sample_time) or not (math.isfinite(sample_time) and sample_time > 0):
         raise ParameterError("sample_time", sample_time, "must be a finite number > 0 [s]")
+    key = _passed_key(m, traj, sample_time, min_transmission, max_condition)
+    if key is not None and key in _PASSED:
+        return
+    _check_path(m, traj, sample_time, min_transmission, max_condition)
+    if key is not None:
+        with _PASSED_LOCK:
+            _PASSED[key] = None
+            while len(_PASSED) > 256:
+                _PASSED.pop(next(iter(_PASSED)))
+
+
+#: The checks that passed in this process (a check is a pure function of the model's
+#: parameters, the trajectory and the limits, so a pass is not repeated for each run of
+#: a sweep); a failing check is never remembered.
+_PASSED: dict = {}
+_PASSED_LOCK = threading.Lock()
+
+
+def _passed_key(m, traj, sample_time, min_transmission, max_condition):
+    try:
+        hash(traj)
+    except TypeError:
+        return None
+    P = np.ascontiguousarray(m.P)
+    return (
+        P.shape,
+        P.tobytes(),
+        type(traj),
+        traj,
+        float(sample_time),
+        float(min_transmission),
+        float(max_condition),
+    )
+
+
+def _check_path(m, traj, sample_time, min_transmission, max_condition) -> None:
     n_samples = math.floor(traj.duration / sample_time + 0.5) + 1
     chunk = 100_000  # bounded memory, whatever the duration
     for k0 in range(0, n_samples, chunk):

@@ -194,7 +194,7 @@ class Law:
         self, model: Mechanism, trajectory: Trajectory, sample_time: float = 0.002, **parameters
     ):
         check_parameters(parameters, self.Params.fields(), self.name)
-        self.params = self.Params(**parameters)
+        self.params = self.Params.make(**parameters)
         self.model = model
         self.n = model.n
         self.trajectory = trajectory

@@ -175,6 +175,37 @@ class LawParams:
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)
 
+    @classmethod
+    def make(cls, **parameters):
+        """``cls(**parameters)``, validated once per process for each distinct set of
+        values: the record is frozen, so the runs of a sweep share one. A failing set is
+        validated (and refused) every time."""
+        try:
+            key = (cls, tuple(sorted((k, _frozen(v)) for k, v in parameters.items())))
+            hit = _MADE.get(key)
+        except TypeError:  # a value that cannot be a key: validate every time
+            return cls(**parameters)
+        if hit is None:
+            hit = cls(**parameters)
+            if len(_MADE) >= 512:
+                _MADE.clear()
+            _MADE[key] = hit
+        return hit
+
+
+_MADE: dict = {}
+
+
+def _frozen(value):
+    """A hashable, type-exact stand-in for a parameter value (TypeError if none)."""
+    if isinstance(value, np.ndarray):
+        return ("ndarray", str(value.dtype), value.shape, tuple(value.ravel().tolist()))
+    if isinstance(value, (list, tuple)):
+        return (type(value).__name__, tuple(_frozen(v) for v in value))
+    if value is None or isinstance(value, (bool, int, float, str, np.generic)):
+        return (type(value).__name__, value)
+    raise TypeError(type(value).__name__)
+
 
 @dataclass(frozen=True, kw_only=True)
 class ObserverParams(LawParams):

@@ -32,9 +32,9 @@ import numpy as np
 
 from .._jit import kernel, specialize
 from ..control.params import check_sample_time
+from ..control.reference import grid_reference
 from ..control.wrappers import ControllerWrapper, delay_push, saturate
 from ..errors import ParameterError, RapmError
-from ..kinematics.parallel import joint_reference
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
 from .base import PlantFailure
@@ -350,12 +350,12 @@ def simulate(
     N = round(T / Ts)
     n = model.n
     t = np.arange(N + 1) * Ts
-    qe_d, dqe_d, _ = trajectory.evaluate(t)
-    qe_d = np.ascontiguousarray(qe_d)
-    dqe_d = np.ascontiguousarray(dqe_d)
-    qa_d, _, bad = joint_reference(model.P, qe_d, dqe_d)
-    if bad >= 0:
-        model.inverse_kinematics(qe_d[bad])  # raises WorkspaceError naming the chain
+    # the desired path and the nominal joint references: the rows the controller's
+    # reference reads too (computed once per model, trajectory and sample time)
+    grid = grid_reference(model, trajectory, Ts, N + 1)
+    if 0 <= grid.bad <= N:
+        model.inverse_kinematics(grid.qe[grid.bad])  # raises WorkspaceError naming the chain
+    qe_d, dqe_d, qa_d = grid.qe[: N + 1], grid.dqe[: N + 1], grid.qa[: N + 1]
 
     inner_ctl, delay, limit = unwrap_controller(controller)
     inner_plant, resolution = unwrap_plant(plant)
@@ -428,11 +428,11 @@ def simulate(
         controller=getattr(controller, "name", type(controller).__name__),
         t=t[keep],
         qa=rec.qa[keep],
-        qa_d=qa_d[keep],
+        qa_d=qa_d[keep].copy(),  # copies: the grid is shared
         qe=rec.qe[keep],
         dqe=rec.dqe[keep],
-        qe_d=qe_d[keep],
-        dqe_d=dqe_d[keep],
+        qe_d=qe_d[keep].copy(),
+        dqe_d=dqe_d[keep].copy(),
         tau=rec.tau[keep],
         inconsistency=inc,
         qe_hat=qe_hat,
