@@ -96,7 +96,17 @@ def test_builtins_equal_the_runs_recorded_before_the_rewrite(scenario, name):
     # the realistic machine of dc60c32 had no encoder-offset error (issue 15 added it,
     # on its own random stream): switched off, the draws are the recorded ones
     sc = replace(from_spec(scenario), offset_error=0.0)
-    r = run(Experiment(controller=kind, controller_options=opts, scenario=sc, seed=3, duration=0.4))
+    # and the recorded runs integrated the plant by RK4 with 10 substeps, the default then
+    r = run(
+        Experiment(
+            controller=kind,
+            controller_options=opts,
+            scenario=sc,
+            seed=3,
+            duration=0.4,
+            integrator="rk4",
+        )
+    )
     assert r.stable == meta[key]["stable"] and len(r.t) == meta[key]["n"]
     np.testing.assert_allclose(r.qa, data[key + "__qa"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(r.tau, data[key + "__tau"], rtol=1e-12, atol=1e-12)

@@ -32,12 +32,17 @@ def refs(request):
 
 
 def test_default_meets_the_contract(refs):
-    ref, _ = refs
+    """The default integrator meets 1e-6 rad in one sample and, with exact encoders, in
+    closed loop too (RK4 with 10 substeps, the default before, met only the first)."""
+    ref, ref_exact = refs
     plant = RigidPlant(ref.mechanism)
-    assert plant.integrator == "rk4"
+    assert plant.integrator == Experiment().integrator == "bs3"
     e = one_sample_errors(ref, plant.integrator, plant.substeps)
     assert np.max(e) <= CONTRACT_RAD
-    assert CONTRACT["rk4"][0] <= CONTRACT_RAD
+    assert max(CONTRACT[plant.integrator]) <= CONTRACT_RAD
+    closed = closed_loop_error(ref_exact, plant.integrator, plant.substeps, encoders=False)
+    assert closed <= CONTRACT_RAD
+    assert closed_loop_error(ref_exact, "rk4", 10, encoders=False) > CONTRACT_RAD
 
 
 @pytest.mark.parametrize("name", sorted(INTEGRATORS))
@@ -80,12 +85,15 @@ def test_plant_attributes_and_bad_names():
     p = RigidPlant(m, integrator="bs3")
     assert (p.integrator, p.substeps, p.friction, p.smoothing) == ("bs3", 1, True, 1e-3)
     assert p.kernel is INTEGRATORS["bs3"]
-    assert RigidPlant(m).substeps == 10
+    assert RigidPlant(m).substeps == 1  # bs3: one trial step per sample
+    assert RigidPlant(m, integrator="rk4").substeps == 10
     with pytest.raises(ParameterError, match="integrator"):
         RigidPlant(m, integrator="euler")
     with pytest.raises(ParameterError, match=r"experiment\.integrator"):
         Experiment(integrator="euler")
-    assert Experiment().settings()["integrator"] == "rk4"
+    assert Experiment().settings()["integrator"] == "bs3"
+    assert Experiment().settings()["substeps"] == 1  # the number used is recorded
+    assert Experiment(integrator="rk4").settings()["substeps"] == 10
 
 
 def test_bs3_scalar_kernel_is_the_generic_pair(refs):

@@ -77,7 +77,12 @@ def register(sub) -> None:
     p.add_argument("--port", type=int, default=9870, help="UDP port (9870; 0 = any free one)")
     p.add_argument("--period", type=float, default=0.002, help="sample period T_s [s] (0.002)")
     p.add_argument("--at", type=_xy, help="start position X,Y [m] (default: the mechanism's home)")
-    p.add_argument("--substeps", type=int, default=10, help="RK4 steps per sample (rigid)")
+    p.add_argument("--integrator", default="bs3",
+                   help="the rigid plant's integrator: bs3 (default) | rk4 | dopri5 | "
+                   "semi_implicit")  # fmt: skip
+    p.add_argument("--substeps", type=int, default=None,
+                   help="steps per sample of the rigid plant's integrator (default: its own; "
+                   "rk4 10, bs3 1 trial step)")  # fmt: skip
     p.add_argument("--command-window", type=float, default=0.6,
                    help="fraction of T_s a command may take to arrive and still act in its "
                    "sample (0.6)")  # fmt: skip
@@ -140,7 +145,9 @@ def run_cmd(args) -> int:
         if v is not None and not (1 <= v[0] <= nominal.n):
             raise ParameterError(name, v[0], f"joint must be in 1..{nominal.n}")
     true = sc.true_mechanism(nominal, args.seed)
-    opts = {"substeps": args.substeps} if args.plant == "rigid" else {}
+    opts = (
+        {"substeps": args.substeps, "integrator": args.integrator} if args.plant == "rigid" else {}
+    )
     plant = sc.wrap_plant(make_plant(args.plant, true, **opts))
     at = nominal.home if args.at is None else args.at
     nominal.inverse_kinematics(at)  # raises naming the chain that cannot reach it

@@ -7,7 +7,7 @@ is never read without the conditions that produced it.
 
 The unit "paper run" is one closed-loop run of the paper's experiment: the
 coordination controller (map ``S^+``, paper gains R = 30, P = 100, Kd = 210) on the
-paper's circle (1.4 s, T_s = 2 ms, 701 samples, 10 RK4 substeps per sample) on a plant
+paper's circle (1.4 s, T_s = 2 ms, 701 samples, the default integrator: bs3) on a plant
 drawn from the realistic scenario, through :func:`rapm.experiments.run.run` (setup,
 compiled loop, result) -- the same thing ``rapm reproduce`` runs three times.
 """
@@ -38,18 +38,17 @@ from .output import provenance
 from .reproduce import PAPER_CONTROLLERS
 from .run import Experiment, build, run
 
-#: RK4 substeps of the separately reported coarse-integrator batch (the default, and the
-#: benchmarked figure, is the rigid plant's DEFAULT_SUBSTEPS = 10).
-COARSE_SUBSTEPS = 2
-
-#: Targets of issue #6 (and #12 for the MuJoCo ratio): key -> (comparison, value).
+#: Targets of issue #12 (set on the 2-core Intel VM of BENCHMARKS.md; the bench reports
+#: the machine, so a figure from another machine is read against its own "before"):
+#: key -> (comparison, value).
 TARGETS = {
-    "controller_step_us": ("<=", 10.0),
-    "model_eval_us": ("<=", 5.0),
-    "paper_run_ms": ("<=", 20.0),
-    "batch_runs_per_s": (">=", 500.0),
+    "controller_step_us": ("<=", 2.0),
+    "paper_run_ms": ("<=", 2.0),
+    "batch_runs_per_s": (">=", 1000.0),
     "mujoco_ratio_matched_accuracy": (">=", 8.0),
-    "batch_peak_memory_mb": ("<=", 1024.0),
+    "help_s": ("<=", 0.25),
+    "first_run_s": ("<=", 10.0),
+    "batch_peak_memory_mb": ("<=", 300.0),
 }
 
 #: Steps per 2 ms sample scanned for the MuJoCo comparison (RK4 and implicitfast), and
@@ -123,6 +122,15 @@ def _time_plant(P, me, x, tau, Ts, substeps, reps):
 
 
 @kernel
+def _time_plant_bs3(P, me, x, tau, Ts, reps):
+    s = 0.0
+    for _ in range(reps):
+        y, _st, _ne = bs3_advance_tol(P, me, x, tau, Ts, 1, True, 1e-3, BS3_TOL)
+        s += y[0]
+    return s
+
+
+@kernel
 def _time_observer(P, qa, qe, dqa, Ts, reps):
     """The observer over a recorded encoder series ``qa`` (N+1, n), each step started
     from the previous estimate, as in the loop (quantized, inconsistent readings: the
@@ -181,7 +189,9 @@ def _replay_bs3(P, me, X, TAU, dt):
 
 def kernel_split(exp: Experiment, repeats: int, reps: int) -> dict:
     """Per sample [us], timed inside compiled loops (no Python dispatch): the plant's
-    RK4 advance (``substeps`` x 4 forward dynamics), the observer and the whole
+    RK4 advance (10 substeps x 4 forward dynamics) and bs3 advance from one state of
+    the run (a smooth one: one bs3 step; along a whole run bs3 costs more where the
+    friction switches, see ``mujoco_comparison``'s plant-kernel rows), the observer and the whole
     controller step (observer + law) over the encoder series of a recorded paper run,
     and one task-model evaluation (IK, S, Me, Ce, with angles)."""
     nominal, _plant, ctl = build(exp)
@@ -201,7 +211,8 @@ def kernel_split(exp: Experiment, repeats: int, reps: int) -> dict:
     sig = np.empty(max(sl.stop for sl in inner.signal_names().values()))
     steps = len(qa_rec) - 1
     args = {
-        "plant_rk4_us": (_time_plant, (P, me, x, tau, exp.sample_time, exp.substeps), 1),
+        "plant_rk4_us": (_time_plant, (P, me, x, tau, exp.sample_time, 10), 1),
+        "plant_bs3_us": (_time_plant_bs3, (P, me, x, tau, exp.sample_time), 1),
         "observer_us": (
             _time_observer,
             (P, qa_rec, qe0, np.zeros(nominal.n), exp.sample_time),
@@ -219,7 +230,7 @@ def kernel_split(exp: Experiment, repeats: int, reps: int) -> dict:
         r = max(1, reps // 50) if per > 1 else reps  # passes over the recorded run
         fn(*a, 1)
         out[key] = _median_time(lambda fn=fn, a=a, r=r: fn(*a, r), repeats) / (r * per) * 1e6
-    out["forward_dynamics_us"] = out["plant_rk4_us"] / (4 * exp.substeps)
+    out["forward_dynamics_us"] = out["plant_rk4_us"] / (4 * 10)
     return out
 
 
@@ -278,10 +289,9 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def batch(n: int, substeps: int | None = None, key: str = "batch") -> tuple[dict, list]:
-    """``n`` paper runs (seeds from ``SeedSequence(2009)``) on all cores; with
-    ``substeps`` the plant uses that many RK4 steps per sample instead of the default."""
-    base = paper_experiment() if substeps is None else paper_experiment(substeps=substeps)
+def batch(n: int, key: str = "batch") -> tuple[dict, list]:
+    """``n`` paper runs (seeds from ``SeedSequence(2009)``) on all cores."""
+    base = paper_experiment()
     exps = seeded(base, n, root_seed=2009)
     run_batch(exps[: 2 * (os.cpu_count() or 1)])  # warm-up
     rss0 = _rss_mb()
@@ -298,45 +308,9 @@ def batch(n: int, substeps: int | None = None, key: str = "batch") -> tuple[dict
         f"{key}_cpu_ms_per_run": cpu / n * 1e3,
         f"{key}_stable_runs": stable,
     }
-    if substeps is None:
-        out["batch_peak_memory_mb"] = _rss_mb()
-        out["batch_rss_before_mb"] = rss0
-    else:
-        out[f"{key}_substeps"] = substeps
+    out["batch_peak_memory_mb"] = _rss_mb()
+    out["batch_rss_before_mb"] = rss0
     return out, res
-
-
-#: Per-run metrics compared between integrators (relative differences).
-_COMPARED = ("rms_task_error_m", "max_task_error_m", "rms_torque_Nm", "rms_tracking_error_rad")
-
-
-def _rel_diffs(rows_a, rows_b) -> dict:
-    """Median and max over runs of ``|a / b - 1|`` for each compared metric (runs
-    stable in both; list-valued metrics: the worst joint)."""
-    out = {}
-    for key in _COMPARED:
-        d = []
-        for a, b in zip(rows_a, rows_b, strict=True):
-            if a["stable"] and b["stable"]:
-                x = np.atleast_1d(np.asarray(a[key], float))
-                y = np.atleast_1d(np.asarray(b[key], float))
-                d.append(float(np.max(np.abs(x / y - 1.0))))
-        out[key] = {"median": float(np.median(d)), "max": float(np.max(d))} if d else None
-    return out
-
-
-def integrator_error(default_rows: list, coarse_rows: list, n_ref: int) -> dict:
-    """How far the coarse-integrator batch is from the default one, per run, and for
-    scale how far the default is from a 4x finer integration (40 substeps) on the
-    first ``n_ref`` seeds."""
-    fine = seeded(paper_experiment(substeps=40), n_ref, root_seed=2009)
-    fine_rows = run_batch(fine)
-    return {
-        "coarse_vs_default": _rel_diffs(coarse_rows, default_rows),
-        "default_vs_40_substeps": _rel_diffs(default_rows[:n_ref], fine_rows),
-        "coarse_vs_40_substeps": _rel_diffs(coarse_rows[:n_ref], fine_rows),
-        "n_ref": n_ref,
-    }
 
 
 def mujoco_run(quick: bool) -> dict:
@@ -401,12 +375,14 @@ def mujoco_comparison(quick: bool, log=None) -> dict:
     Ts = exp.sample_time
     model = load_mechanism(exp.mechanism)
     rapm_rows, mj_rows = {}, {}
-    for sub in (10,) if quick else RAPM_SCAN:
-        e = float(np.max(one_sample_errors(ref, "rk4", sub)))
-        ex = paper_experiment(substeps=sub)
+    scan = [("rk4", sub) for sub in ((10,) if quick else RAPM_SCAN)] + [("bs3", 1)]
+    for integ, sub in scan:
+        e = float(np.max(one_sample_errors(ref, integ, sub)))
+        ex = paper_experiment(integrator=integ, substeps=sub)
         cpu, wall = _thread_time(lambda ex=ex: run(ex, model), reps)
-        rapm_rows[f"rk4/{sub}"] = {"one_sample_rad": e, "cpu_ms": cpu * 1e3, "wall_ms": wall * 1e3}
-        log(f"  rapm rk4/{sub}: {e:.2e} rad, {cpu * 1e3:.2f} ms")
+        key = f"{integ}/{sub}" if integ == "rk4" else integ
+        rapm_rows[key] = {"one_sample_rad": e, "cpu_ms": cpu * 1e3, "wall_ms": wall * 1e3}
+        log(f"  rapm {key}: {e:.2e} rad, {cpu * 1e3:.2f} ms")
     scan = {"RK4": (10,)} if quick else MUJOCO_SCAN
     for integ, steps in scan.items():
         for n in steps:
@@ -422,8 +398,7 @@ def mujoco_comparison(quick: bool, log=None) -> dict:
             mj_rows[f"{integ}/{n}"] = row
             log(f"  mujoco {integ}/{n}: {e:.2e} rad, {cpu * 1e3:.1f} ms")
 
-    # the plant kernel alone along the reference run: RK4/10 against bs3 (bs3 is not on
-    # the compiled loop yet, so it is not in the ratios)
+    # the plant kernel alone along the reference run: RK4/10 against bs3
     X, TAU = np.ascontiguousarray(ref.x), np.ascontiguousarray(ref.tau)
     P, me = ref.mechanism.P, ref.mechanism.me
     plant_only = {}
@@ -505,6 +480,47 @@ def _scalar_fma(n):
     return a + b + c + d
 
 
+def startup(quick: bool) -> dict:
+    """``rapm --help`` (median wall time of a fresh process, 5 runs) and, unless
+    ``quick``, the first paper run of a fresh process with an empty kernel cache (wall
+    time: compilation included, as a new user meets it)."""
+    import tempfile
+
+    exe = [sys.executable, "-c", "import sys; from rapm.cli.main import main; sys.exit(main())"]
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    walls = []
+    for _ in range(2 if quick else 5):
+        t0 = time.perf_counter()
+        subprocess.run([*exe, "--help"], env=env, capture_output=True, check=True, timeout=60)
+        walls.append(time.perf_counter() - t0)
+    out = {"help_s": statistics.median(walls)}
+    if quick:
+        out["first_run_s"] = None
+        out["first_run_note"] = "not measured with --quick (a cold compile takes seconds)"
+        return out
+    code = (
+        "import time; t = time.perf_counter()\n"
+        "from rapm.experiments.bench import paper_experiment\n"
+        "from rapm.experiments.run import run\n"
+        "run(paper_experiment())\n"
+        "print(time.perf_counter() - t)\n"
+    )
+    with tempfile.TemporaryDirectory() as cache:
+        c = subprocess.run(
+            [sys.executable, "-c", code],
+            env=dict(env, NUMBA_CACHE_DIR=cache),
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+    try:
+        out["first_run_s"] = float(c.stdout.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        out["first_run_s"] = None
+        out["first_run_note"] = (c.stderr or c.stdout)[-500:]
+    return out
+
+
 def check_targets(res: dict) -> dict:
     out = {}
     for key, (op, target) in TARGETS.items():
@@ -517,7 +533,7 @@ def check_targets(res: dict) -> dict:
 
 
 def bench(quick: bool = False, log=None) -> dict:
-    """Every figure of issue #6; ``quick`` uses few repeats and a small batch."""
+    """Every figure of issues #6 and #12; ``quick`` uses few repeats and a small batch."""
     log = log or (lambda s: None)
     res: dict = {"quick": quick, "machine": machine(), "versions": versions()}
     t_all = time.perf_counter()
@@ -533,16 +549,14 @@ def bench(quick: bool = False, log=None) -> dict:
     )
     n = 20 if quick else 1000
     log(f"batch of {n} runs ...")
-    summary, rows = batch(n)
+    summary, _rows = batch(n)
     res.update(summary)
-    log(f"batch of {n} runs, coarse integrator ({COARSE_SUBSTEPS} substeps) ...")
-    summary_c, rows_c = batch(n, substeps=COARSE_SUBSTEPS, key="batch_coarse")
-    res.update(summary_c)
-    res["batch_coarse_error"] = integrator_error(rows, rows_c, 5 if quick else 100)
     log("mujoco run (MujocoPlant, Python loop) ...")
     res.update(mujoco_run(quick))
     log("plain MuJoCo loop against rapm, single thread each ...")
     res.update(mujoco_comparison(quick, log))
+    log("start-up: rapm --help, first run with an empty kernel cache ...")
+    res.update(startup(quick))
     log("single-core peak ...")
     res.update(single_core_peak())
     res["targets_met"] = check_targets(res)
@@ -555,7 +569,11 @@ def table(res: dict) -> str:
     rows = [
         ("controller_step_us", "one coordination-controller step from Python", "µs"),
         ("model_eval_us", "IK + S + Me + Ce at one configuration", "µs"),
-        ("paper_run_ms", "one paper run, realistic, rigid plant (fast engine)", "ms"),
+        (
+            "paper_run_ms",
+            "one paper run, realistic, rigid plant, default integrator (fast engine)",
+            "ms",
+        ),
         ("paper_run_setup_ms", "  of which setup (build: draw, checks, reference)", "ms"),
         ("paper_run_loop_ms", "  of which the compiled loop", "ms"),
         ("paper_run_python_engine_ms", "the same run on the Python loop", "ms"),
@@ -578,12 +596,8 @@ def table(res: dict) -> str:
             "×",
         ),
         ("batch_peak_memory_mb", "peak RSS of the process after the batch", "MB"),
-        (
-            "batch_coarse_runs_per_s",
-            f"(not the target figure) the batch with {res.get('batch_coarse_substeps')} RK4 "
-            "substeps per sample",
-            "runs/s",
-        ),
+        ("help_s", "`rapm --help`, a fresh process", "s"),
+        ("first_run_s", "first paper run of a fresh process, empty kernel cache", "s"),
     ]
     met = res.get("targets_met", {})
     lines = ["| figure | what | value | target | met |", "|---|---|---:|---|---|"]

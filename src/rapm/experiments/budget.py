@@ -108,6 +108,19 @@ def samples(duration: float, sample_time: float) -> int:
     return math.floor(min(duration / sample_time, 1e18)) + 1
 
 
+#: Cost of a default ``bs3`` sample in RK4 substeps of the same work (measured on the
+#: paper run: 10.3 ms against 15.9 ms per run for RK4 with 10 substeps, an estimate).
+BS3_AS_RK4_SUBSTEPS = 6
+
+
+def _rk4_equivalent(exp) -> int:
+    """The experiment's plant work in RK4 substeps per sample (an estimate)."""
+    integrator = getattr(exp, "integrator", "rk4")
+    if integrator in ("rk4", "semi_implicit"):
+        return exp.steps_per_sample
+    return BS3_AS_RK4_SUBSTEPS
+
+
 def runs_estimate(
     n_runs: int,
     n_samples: int,
@@ -150,7 +163,7 @@ def check_experiment_work(exp, n_runs: int = 1, field: str | None = None, value=
     T = exp.duration if exp.duration is not None else exp.trajectory.duration
     n = samples(T, exp.sample_time)
     engine = "mujoco" if exp.plant == "mujoco" else exp.engine
-    est = runs_estimate(n_runs, n, engine=engine, substeps=exp.substeps, records=n_runs)
+    est = runs_estimate(n_runs, n, engine=engine, substeps=_rk4_equivalent(exp), records=n_runs)
     n_check = samples(exp.trajectory.duration, exp.sample_time)
     est = Estimate(est.seconds + 2 * n_check * CHECK_SECONDS_PER_SAMPLE, est.bytes)
     if field is None:

@@ -48,7 +48,7 @@ def reproduce(
     sample_time: float = 0.002,
     mechanism: str = "shang2009",
     ablation: bool = True,
-    substeps: int = 10,
+    substeps: int | None = None,
     progress=None,
     ramp: float = 0.0,
     fair: bool = False,

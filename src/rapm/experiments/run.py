@@ -19,7 +19,7 @@ from ..mechanism import Mechanism, load_mechanism
 from ..simulation.integrators import INTEGRATORS
 from ..simulation.loop import DEFAULT_MAX_TASK_ERROR, simulate
 from ..simulation.result import RunResult
-from ..simulation.rigid import DEFAULT_SUBSTEPS, RigidPlant
+from ..simulation.rigid import DEFAULT_INTEGRATOR, INTEGRATOR_SUBSTEPS, RigidPlant
 from ..simulation.scenario import Scenario, from_spec
 from ..trajectories import Trajectory, check_trajectory, from_dict, paper_circle
 from .budget import check_experiment_work
@@ -57,11 +57,11 @@ class Experiment:
     sample_time: float = 0.002
     duration: float | None = None
     plant: str = "rigid"
-    substeps: int = DEFAULT_SUBSTEPS
+    substeps: int | None = None  # the plant integrator's steps per sample; None: its default
     max_task_error: float = DEFAULT_MAX_TASK_ERROR
     model: str | None = None  # the controllers' model file, if not the mechanism itself
     engine: str = "fast"  # "fast" (compiled loop where it applies) or "python"
-    integrator: str = "rk4"  # the rigid plant's (rapm.simulation.integrators.INTEGRATORS)
+    integrator: str = DEFAULT_INTEGRATOR  # the rigid plant's (simulation.integrators.INTEGRATORS)
 
     def __post_init__(self):
         if self.plant not in PLANTS:
@@ -110,7 +110,7 @@ class Experiment:
                 raise ParameterError(
                     f"experiment.{name}", v, "must be a preset name or a path (a string)"
                 )
-        if (
+        if self.substeps is not None and (
             isinstance(self.substeps, bool)
             or not isinstance(self.substeps, int)
             or not (1 <= self.substeps <= 10000)
@@ -118,6 +118,14 @@ class Experiment:
             raise ParameterError(
                 "experiment.substeps", self.substeps, "must be an integer in [1, 10000]"
             )
+
+    @property
+    def steps_per_sample(self) -> int:
+        """``substeps``, or the integrator's default when not given
+        (:data:`rapm.simulation.rigid.INTEGRATOR_SUBSTEPS`)."""
+        if self.substeps is not None:
+            return self.substeps
+        return INTEGRATOR_SUBSTEPS[self.integrator]
 
     def settings(self) -> dict:
         return {
@@ -131,7 +139,7 @@ class Experiment:
             "sample_time": self.sample_time,
             "duration": self.duration or self.trajectory.duration,
             "plant": self.plant,
-            "substeps": self.substeps,
+            "substeps": self.steps_per_sample,
             "max_task_error": self.max_task_error,
             "engine": self.engine,
             "integrator": self.integrator,
@@ -141,7 +149,7 @@ class Experiment:
 def plant_options(exp: Experiment) -> dict:
     """The plant's options of ``exp`` (the rigid plant's integrator and substeps)."""
     if exp.plant == "rigid":
-        return {"substeps": exp.substeps, "integrator": exp.integrator}
+        return {"substeps": exp.steps_per_sample, "integrator": exp.integrator}
     return {}
 
 

@@ -58,6 +58,7 @@ def stability_map(
         controller="coordination",
         scenario=sc,
         seed=seed,
+        integrator="rk4",  # fixed steps of at most MAX_RK4_STEP at every sample time
     )
     stable, rms, fail = {}, {}, {}
     for mp in maps:

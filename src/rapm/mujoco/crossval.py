@@ -97,8 +97,12 @@ def open_loop_gap(
     steps = round(duration / sample_time)
     taus = rng.normal(0.0, torque_std, (steps, mechanism.n))
     options = MjcfOptions() if options is None else options
+    # the same integrator and step as MuJoCo's (RK4 at its timestep), not the default
     rigid = RigidPlant(
-        mechanism, substeps=max(1, round(sample_time / options.timestep)), friction=friction
+        mechanism,
+        substeps=max(1, round(sample_time / options.timestep)),
+        friction=friction,
+        integrator="rk4",
     )
     mj = MujocoPlant(mechanism, options, friction="applied" if friction else "none")
     dqe0 = np.asarray(dqe0, dtype=float)
@@ -136,7 +140,7 @@ def preload_stretch(
     u = preload * null_space_preload(mechanism)
     steps = round(settle / 0.002)
     mj = MujocoPlant(mechanism, options, friction="applied" if friction else "none")
-    rigid = RigidPlant(mechanism, friction=friction)
+    rigid = RigidPlant(mechanism, friction=friction, integrator="rk4")
     rigid.reset(mechanism.home, np.zeros(2))
     for _ in range(steps):
         mj.advance(u, 0.002)
@@ -151,7 +155,9 @@ def closed_loop_gap(options: MjcfOptions | None = None, friction: bool = True) -
     m = load_mechanism("shang2009")
     traj = paper_circle()
     options = MjcfOptions() if options is None else options
-    rigid = RigidPlant(m, substeps=max(1, round(0.002 / options.timestep)), friction=friction)
+    rigid = RigidPlant(
+        m, substeps=max(1, round(0.002 / options.timestep)), friction=friction, integrator="rk4"
+    )
     mj = MujocoPlant(m, options, friction="applied" if friction else "none")
     runs = [
         simulate(p, APD(m, traj, 0.002, Kp=35000.0, Kv=300.0), traj, m, 0.002) for p in (rigid, mj)

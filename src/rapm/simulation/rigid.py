@@ -1,6 +1,7 @@
 """The rigid-body plant: the task-space model of a (possibly perturbed) mechanism,
 integrated under zero-order-hold torques by one of the kernels of
-:mod:`.integrators` (default: fixed-step RK4, 10 substeps per sample).
+:mod:`.integrators` (default: ``bs3``, Bogacki-Shampine 3(2) with error control, one
+trial step per sample).
 
 Besides the plant protocol it supplies compiled kernels of itself (:meth:`RigidPlant.kernels`:
 measure, advance, truth, closure on a :class:`RigidData` record that shares the plant's
@@ -20,11 +21,14 @@ from ..mechanism import Mechanism
 from .base import PlantFailure, PlantKernels
 from .integrators import INTEGRATORS
 
-#: The default integrator (a key of :data:`.integrators.INTEGRATORS`).
-DEFAULT_INTEGRATOR = "rk4"
+#: The default integrator (a key of :data:`.integrators.INTEGRATORS`): Bogacki-Shampine
+#: 3(2) with error control, chosen by the accuracy-cost curve of docs/performance.md
+#: (on the paper run 65x more accurate in one sample than RK4 with 10 substeps, and the
+#: only default that meets the 1e-6 rad contract in closed loop too, for ~4x less work).
+DEFAULT_INTEGRATOR = "bs3"
 
-#: Default RK4 substeps per controller sample (0.2 ms at T_s = 2 ms; see the tests'
-#: convergence study and the accuracy contract, rapm.experiments.accuracy).
+#: RK4 (and semi-implicit) substeps per controller sample when not given (0.2 ms at
+#: T_s = 2 ms; see the accuracy contract, rapm.experiments.accuracy).
 DEFAULT_SUBSTEPS = 10
 
 #: ``substeps`` when not given, per integrator: fixed-step schemes take
