@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel, specialize
+from .._jit import inline_kernel, kernel, specialize
 from ..control.params import check_sample_time
 from ..control.wrappers import ControllerWrapper, delay_push, saturate
 from ..errors import ParameterError, RapmError
@@ -72,9 +72,64 @@ class Record(NamedTuple):
     closure: np.ndarray  # (N+1,) loop-closure residual
 
 
+def loop_sample(plant, ctl, drv, rec, qe_d, max_err, dt, k, qa, u, qe, dqe):
+    """Template of sample ``k`` of the closed loop (the bound names ``PLANT_*``,
+    ``CTL_STEP``: see the module docstring), shared by :func:`closed_loop` and the
+    lock-step engine (:mod:`.lockstep`), so a lane does exactly what a run alone does.
+
+    ``qa``, ``u`` (n,) and ``qe``, ``dqe`` (m,) are scratch. Returns ``(code, info,
+    err)``: :data:`OK` when the sample is complete and the plant advanced, otherwise the
+    outcome code and the failing status; ``err`` [m] is the task error at the divergence
+    test (0 if the sample did not reach it). The sample is kept (``rec_tau[k]`` written)
+    iff ``code`` is ``OK``, ``DIVERGED`` or ``ADVANCE_FAILED``.
+    """
+    rec_qa, rec_qe, rec_dqe, rec_tau, rec_sig, rec_closure = rec
+    resolution, pending, limit = drv
+    N1 = qe_d.shape[0]
+    m = qe.shape[0]
+    st = PLANT_MEASURE(plant, qa)  # noqa: F821
+    if st != -1:
+        return MEASURE_FAILED, st, 0.0
+    quantize(qa, resolution)
+    PLANT_TRUTH(plant, qe, dqe)  # noqa: F821
+    rec_qa[k] = qa  # row copies: one call each when interpreted
+    rec_qe[k] = qe
+    rec_dqe[k] = dqe
+    rec_closure[k] = PLANT_CLOSURE(plant)  # noqa: F821
+    st = CTL_STEP(ctl, k, qa, u, rec_sig[k])  # noqa: F821
+    if st != 0:
+        return CONTROLLER_FAILED, st, 0.0
+    delay_push(pending, u)
+    saturate(u, limit)
+    if not np.all(np.isfinite(u)):  # this sample is not kept
+        return NONFINITE_TORQUE, -1, 0.0
+    rec_tau[k] = u
+    if m == 2:
+        err = math.hypot(qe_d[k, 0] - qe[0], qe_d[k, 1] - qe[1])
+    else:
+        err = 0.0
+        for j in range(m):
+            err += (qe_d[k, j] - qe[j]) ** 2
+        err = math.sqrt(err)
+    if err > max_err:
+        return DIVERGED, -1, err
+    if k < N1 - 1:
+        st = PLANT_ADVANCE(plant, u, dt)  # noqa: F821
+        if st != -1:
+            return ADVANCE_FAILED, st, err
+    return OK, -1, err
+
+
+@inline_kernel
+def kept(code):
+    """Whether a sample that ended with ``code`` (from :func:`loop_sample`) is kept."""
+    return code == OK or code >= DIVERGED
+
+
 def closed_loop(plant, ctl, drv, rec, qe_d, max_err, dt):
-    """Template of the closed loop over ``N + 1 = len(qe_d)`` samples (see the module
-    docstring for the bound names ``PLANT_*``, ``CTL_STEP``, ``PROGRESS``).
+    """Template of the closed loop over ``N + 1 = len(qe_d)`` samples: the sample
+    ``SAMPLE`` (:func:`loop_sample` specialised) for ``k = 0, 1, ...`` until one fails,
+    ``PROGRESS(k)`` after each.
 
     ``drv`` a :class:`Drives`, ``rec`` a :class:`Record`, ``qe_d`` (N+1, m) the desired
     path (the divergence test), ``max_err`` [m], ``dt`` the sample time [s]. Returns
@@ -82,10 +137,8 @@ def closed_loop(plant, ctl, drv, rec, qe_d, max_err, dt):
     code, the failing status, and the task error at the divergence test.
     """
     N1 = qe_d.shape[0]
-    rec_qa, rec_qe, rec_dqe, rec_tau, rec_sig, rec_closure = rec  # locals: no refcounting
-    resolution, pending, limit = drv  # of the record's fields in the loop
-    n = rec_qa.shape[1]
-    m = rec_qe.shape[1]
+    n = rec.qa.shape[1]
+    m = rec.qe.shape[1]
     qa = np.empty(n)
     u = np.empty(n)
     qe = np.empty(m)
@@ -95,42 +148,12 @@ def closed_loop(plant, ctl, drv, rec, qe_d, max_err, dt):
     info = -1
     err = 0.0
     for k in range(N1):
-        st = PLANT_MEASURE(plant, qa)  # noqa: F821
-        if st != -1:
-            code, info = MEASURE_FAILED, st
+        code, info, e = SAMPLE(plant, ctl, drv, rec, qe_d, max_err, dt, k, qa, u, qe, dqe)  # noqa: F821
+        if kept(code):
+            last = k
+            err = e
+        if code != OK:
             break
-        quantize(qa, resolution)
-        PLANT_TRUTH(plant, qe, dqe)  # noqa: F821
-        rec_qa[k] = qa  # row copies: one call each when interpreted
-        rec_qe[k] = qe
-        rec_dqe[k] = dqe
-        rec_closure[k] = PLANT_CLOSURE(plant)  # noqa: F821
-        st = CTL_STEP(ctl, k, qa, u, rec_sig[k])  # noqa: F821
-        if st != 0:
-            code, info = CONTROLLER_FAILED, st
-            break
-        delay_push(pending, u)
-        saturate(u, limit)
-        if not np.all(np.isfinite(u)):  # this sample is not kept
-            code = NONFINITE_TORQUE
-            break
-        rec_tau[k] = u
-        last = k
-        if m == 2:
-            err = math.hypot(qe_d[k, 0] - qe[0], qe_d[k, 1] - qe[1])
-        else:
-            err = 0.0
-            for j in range(m):
-                err += (qe_d[k, j] - qe[j]) ** 2
-            err = math.sqrt(err)
-        if err > max_err:
-            code = DIVERGED
-            break
-        if k < N1 - 1:
-            st = PLANT_ADVANCE(plant, u, dt)  # noqa: F821
-            if st != -1:
-                code, info = ADVANCE_FAILED, st
-                break
         PROGRESS(k)  # noqa: F821
     return last, code, info, err
 
@@ -270,16 +293,22 @@ def check_compatible(plant, controller, model: Mechanism, sample_time: float) ->
 
 
 # ---------------------------------------------------------------- the engine
-def _compiled(pk, step):
+def compiled_sample(pk, step):
+    """:func:`loop_sample` compiled for the plant kernels ``pk`` and the compiled
+    controller step ``step`` (inlined into its callers; memoised)."""
     return specialize(
-        closed_loop,
+        loop_sample,
+        inline=True,
         PLANT_MEASURE=pk.measure,
         PLANT_ADVANCE=pk.advance,
         PLANT_TRUTH=pk.truth,
         PLANT_CLOSURE=pk.closure,
         CTL_STEP=step,
-        PROGRESS=_no_progress,
     )
+
+
+def _compiled(pk, step):
+    return specialize(closed_loop, SAMPLE=compiled_sample(pk, step), PROGRESS=_no_progress)
 
 
 def compiled_loop(plant, controller):
@@ -340,22 +369,9 @@ def simulate(
     numbers of samples done (e.g. a tqdm ``update``). ``compiled=False`` runs the loop
     interpreted even where it could be compiled (the reference path: the same code).
     """
-    Ts = check_sample_time(sample_time)
-    T = trajectory.duration if duration is None else duration
-    if isinstance(T, bool) or not isinstance(T, (int, float)) or not (math.isfinite(T) and T > 0):
-        raise ParameterError("duration", duration, "must be a finite number > 0 [s]")
-    if not (isinstance(max_task_error, (int, float)) and max_task_error > 0):
-        raise ParameterError("max_task_error", max_task_error, "must be a number > 0 [m]")
-    check_compatible(plant, controller, model, Ts)
-    N = round(T / Ts)
+    g = sample_grid(trajectory, model, sample_time, duration, max_task_error, [(plant, controller)])
+    Ts, N, t, qe_d = g.Ts, g.N, g.t, g.qe_d
     n = model.n
-    t = np.arange(N + 1) * Ts
-    qe_d, dqe_d, _ = trajectory.evaluate(t)
-    qe_d = np.ascontiguousarray(qe_d)
-    dqe_d = np.ascontiguousarray(dqe_d)
-    qa_d, _, bad = joint_reference(model.P, qe_d, dqe_d)
-    if bad >= 0:
-        model.inverse_kinematics(qe_d[bad])  # raises WorkspaceError naming the chain
 
     inner_ctl, delay, limit = unwrap_controller(controller)
     inner_plant, resolution = unwrap_plant(plant)
@@ -397,16 +413,16 @@ def simulate(
             # step -- or, for a compiled law, its compiled step on the record boxed once
             ticks = (lambda k: progress(1)) if progress is not None else (lambda k: None)
             entry = inner_ctl.python_step(N + 1) if step is not None else None
-            loop = specialize(
-                closed_loop,
+            sample = specialize(
+                loop_sample,
                 compile=False,
                 PLANT_MEASURE=_py_measure,
                 PLANT_ADVANCE=_py_advance,
                 PLANT_TRUTH=_py_truth,
                 PLANT_CLOSURE=_py_closure,
                 CTL_STEP=_py_ctl_step if entry is None else entry[0],
-                PROGRESS=ticks,
             )
+            loop = specialize(closed_loop, compile=False, SAMPLE=sample, PROGRESS=ticks)
             plant_arg, ctl_arg = plant_h, (ctl_h if entry is None else entry[1])
         last, code, info, err = loop(
             plant_arg, ctl_arg, drives, rec, qe_d, float(max_task_error), Ts
@@ -419,6 +435,50 @@ def simulate(
         if progress is not None and ticks is None:  # the compiled loop: once, after the run
             done = code in (OK, MEASURE_FAILED, CONTROLLER_FAILED, NONFINITE_TORQUE)
             progress(max(last + 1 if done else last, 0))
+    return run_result(g, controller, inner_ctl, step, rec, ctl_h, last, failure)
+
+
+class Grid(NamedTuple):
+    """The sample grid of a run and its desired path: ``t`` (N+1,) [s], ``qe_d``,
+    ``dqe_d`` (N+1, m), ``qa_d = IK(qe_d)`` (N+1, n) of the nominal model."""
+
+    Ts: float
+    N: int
+    t: np.ndarray
+    qe_d: np.ndarray
+    dqe_d: np.ndarray
+    qa_d: np.ndarray
+    max_err: float
+
+
+def sample_grid(trajectory, model, sample_time, duration, max_task_error, pairs=()) -> Grid:
+    """The checked settings of :func:`simulate` and the path on its sample grid;
+    ``pairs`` the ``(plant, controller)`` of each run, checked by
+    :func:`check_compatible` before the trajectory is evaluated."""
+    Ts = check_sample_time(sample_time)
+    T = trajectory.duration if duration is None else duration
+    if isinstance(T, bool) or not isinstance(T, (int, float)) or not (math.isfinite(T) and T > 0):
+        raise ParameterError("duration", duration, "must be a finite number > 0 [s]")
+    if not (isinstance(max_task_error, (int, float)) and max_task_error > 0):
+        raise ParameterError("max_task_error", max_task_error, "must be a number > 0 [m]")
+    for plant, controller in pairs:
+        check_compatible(plant, controller, model, Ts)
+    N = round(T / Ts)
+    t = np.arange(N + 1) * Ts
+    qe_d, dqe_d, _ = trajectory.evaluate(t)
+    qe_d = np.ascontiguousarray(qe_d)
+    dqe_d = np.ascontiguousarray(dqe_d)
+    qa_d, _, bad = joint_reference(model.P, qe_d, dqe_d)
+    if bad >= 0:
+        model.inverse_kinematics(qe_d[bad])  # raises WorkspaceError naming the chain
+    return Grid(Ts, N, t, qe_d, dqe_d, qa_d, float(max_task_error))
+
+
+def run_result(g: Grid, controller, inner_ctl, step, rec, ctl_h, last, failure) -> RunResult:
+    """The :class:`RunResult` of a run on the grid ``g`` whose series are in ``rec``,
+    complete up to sample ``last``."""
+    n = rec.qa.shape[1]
+    t, qa_d, qe_d, dqe_d, Ts = g.t, g.qa_d, g.qe_d, g.dqe_d, g.Ts
     keep = slice(0, last + 1)
     signals, units = _signals(inner_ctl, step, rec, ctl_h, last + 1)
     inc = signals.get("inconsistency", np.full((last + 1, n), np.nan))
