@@ -37,7 +37,7 @@ import numpy as np
 from ..errors import ParameterError
 from .executors import map_runs
 from .run import Experiment
-from .unit import _Setup, run_one
+from .unit import LANE_WIDTH, _Setup, lane_groups, run_lanes, run_one
 
 __all__ = ["BACKENDS", "run_batch", "run_one", "seeded"]
 
@@ -52,11 +52,22 @@ def seeded(base: Experiment, n: int, root_seed: int = 0) -> list[Experiment]:
     return [replace(base, seed=int(c.generate_state(1, np.uint64)[0] >> 1)) for c in children]
 
 
-def _run_chunk(exps, start, keep_series, internal_torque, after, setup=None):
-    return [
-        run_one(e, start + j, keep_series, internal_torque, after, setup)
-        for j, e in enumerate(exps)
-    ]
+def _run_chunk(exps, start, keep_series, internal_torque, after, setup=None, width=LANE_WIDTH):
+    """The metrics of ``exps`` (batch indices from ``start``), in lock-step groups."""
+    out: list[dict | None] = [None] * len(exps)
+    for g in lane_groups(exps, width):
+        rows = run_lanes(
+            [exps[j] for j in g], [start + j for j in g], keep_series, internal_torque, after, setup
+        )
+        for j, row in zip(g, rows, strict=True):
+            out[j] = row
+    return out
+
+
+def _run_group(exps, indices, keep_series, internal_torque, after, setup):
+    return run_lanes(
+        [exps[i] for i in indices], indices, keep_series, internal_torque, after, setup
+    )
 
 
 def run_batch(
@@ -109,30 +120,43 @@ def run_batch(
         raise ParameterError("workers", workers, "must be >= 1")
     out: list[dict | None] = [None] * len(exps)
     setup = _Setup()  # this batch's cache (threads share it)
+    if backend == "threads" or workers == 1 or len(exps) <= 1:
+        # one task per lock-step group (runs sharing a lane key, LANE_WIDTH at most)
+        tasks = [(g[0], g) for g in lane_groups(exps, LANE_WIDTH)]
+    else:
+        size = max(1, min(64, len(exps) // (4 * workers)))
+        tasks = [(s, list(range(s, min(len(exps), s + size)))) for s in range(0, len(exps), size)]
+        setup = None  # each process has its own
+
+    def store(idx, res):
+        for i, row in zip(idx, res, strict=True):
+            out[i] = row
+        if progress is not None:
+            progress(len(res))
+
     if workers == 1 or len(exps) <= 1:
-        for i, e in enumerate(exps):
-            out[i] = run_one(e, i, keep_series, internal_torque, after, setup)
-            if progress is not None:
-                progress(1)
+        for _, g in tasks:
+            store(g, _run_group(exps, g, keep_series, internal_torque, after, setup))
         return out  # type: ignore[return-value]
     if backend == "threads":
         pool = ThreadPoolExecutor(max_workers=workers)
-        size = 1
     else:
         pool = ProcessPoolExecutor(max_workers=workers)
-        size = max(1, min(64, len(exps) // (4 * workers)))
-        setup = None  # each process has its own
     with pool:
-        # a bounded window of chunks in flight keeps memory flat for huge batches
-        chunks = [(s, exps[s : s + size]) for s in range(0, len(exps), size)]
+        # a bounded window of tasks in flight keeps memory flat for huge batches
         window = 4 * workers
         pending = {}
-        it = iter(chunks)
+        it = iter(tasks)
 
         def submit():
-            for s, c in it:
-                f = pool.submit(_run_chunk, c, s, keep_series, internal_torque, after, setup)
-                pending[f] = s
+            for s, g in it:
+                if setup is not None:
+                    f = pool.submit(_run_group, exps, g, keep_series, internal_torque, after, setup)
+                else:  # a process: only its experiments are pickled
+                    f = pool.submit(
+                        _run_chunk, [exps[i] for i in g], s, keep_series, internal_torque, after
+                    )
+                pending[f] = g
                 if len(pending) >= window:
                     return
 
@@ -140,10 +164,6 @@ def run_batch(
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for f in done:
-                s = pending.pop(f)
-                res = f.result()
-                out[s : s + len(res)] = res
-                if progress is not None:
-                    progress(len(res))
+                store(pending.pop(f), f.result())
             submit()
     return out  # type: ignore[return-value]

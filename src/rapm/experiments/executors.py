@@ -56,7 +56,7 @@ from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_compl
 
 from ..errors import ParameterError, RapmError
 from .run import Experiment
-from .unit import run_one
+from .unit import LANE_WIDTH, lane_groups, run_lanes, run_one
 
 EXECUTORS = ("local", "dask", "ray")
 BACKENDS = ("threads", "processes")
@@ -104,6 +104,24 @@ def error_record(exp: Experiment, index: int, message: str, tb: str = "", attemp
 def run_chunk(items, retries: int, options: dict, task=run_one) -> list[dict]:
     """The records of ``items`` (``[(index, Experiment), ...]``): one task's work."""
     return [_attempt(task, e, i, retries, options) for i, e in items]
+
+
+def run_chunk_lanes(items, retries: int, options: dict) -> list[dict]:
+    """:func:`run_chunk` of the default task, with runs sharing a lane key advanced in
+    lock-step (:func:`.unit.run_lanes`): the same records. A group in which any run
+    raises is run again one run at a time, so each run keeps its own retries and error
+    record."""
+    exps = [e for _, e in items]
+    out: list[dict | None] = [None] * len(items)
+    for g in lane_groups(exps, LANE_WIDTH):
+        sub = [items[j] for j in g]
+        try:
+            rows = run_lanes([e for _, e in sub], [i for i, _ in sub], **options)
+        except Exception:
+            rows = run_chunk(sub, retries, options)
+        for j, row in zip(g, rows, strict=True):
+            out[j] = row
+    return out  # type: ignore[return-value]
 
 
 def kernel_cache_status(run: bool = False) -> dict:
@@ -203,14 +221,24 @@ def map_runs(
     return out  # type: ignore[return-value]
 
 
+def _local_chunk(items, retries: int, options: dict, task) -> list[dict]:
+    """A local task: the default unit of work in lock-step where runs share a lane key
+    (:func:`run_chunk_lanes`), any other ``task`` run by run."""
+    if task is run_one:
+        return run_chunk_lanes(items, retries, options)
+    return run_chunk(items, retries, options, task)
+
+
 def _local(groups, store, lost, retries, options, task, workers, backend, address, scratch):
     if workers == 1:
         for items in groups:
-            store(items, run_chunk(items, retries, options, task))
+            store(items, _local_chunk(items, retries, options, task))
         return
     Pool = ThreadPoolExecutor if backend == "threads" else ProcessPoolExecutor
     with Pool(max_workers=workers) as pool:
-        futures = {pool.submit(run_chunk, items, retries, options, task): items for items in groups}
+        futures = {
+            pool.submit(_local_chunk, items, retries, options, task): items for items in groups
+        }
         for f in as_completed(futures):
             items = futures[f]
             try:

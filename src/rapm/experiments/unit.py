@@ -9,9 +9,11 @@ process, what runs share (nominal models, a prototype controller per configurati
 from __future__ import annotations
 
 import threading
+from collections.abc import Sequence
 
 from ..control.registry import make_controller
 from ..mechanism import Mechanism, load_mechanism
+from ..simulation.lockstep import simulate_lockstep
 from ..simulation.result import RunResult, metrics
 from ..trajectories import check_trajectory
 from .run import Experiment, finish, make_plant, plant_options, simulate_built
@@ -60,12 +62,73 @@ class _Setup:
             exp.controller, nominal, exp.trajectory, exp.sample_time, **exp.controller_options
         )
 
-    def run(self, exp: Experiment) -> RunResult:
+    def build(self, exp: Experiment):
+        """``(nominal model, plant, controller)`` of ``exp``, wrapped as its scenario says."""
         nominal = self.model(exp.model or exp.mechanism)
         ctl = exp.scenario.wrap_controller(self.controller(exp, nominal))
         true = exp.scenario.true_mechanism(self.model(exp.mechanism), exp.seed)
         plant = exp.scenario.wrap_plant(make_plant(exp.plant, true, **plant_options(exp)))
+        return nominal, plant, ctl
+
+    def run(self, exp: Experiment) -> RunResult:
+        nominal, plant, ctl = self.build(exp)
         return finish(exp, simulate_built(exp, nominal, plant, ctl))
+
+    def run_lanes(self, exps: list[Experiment]) -> list[RunResult]:
+        """The runs of ``exps``, which share a :func:`lane_key`, through one lock-step
+        call (:func:`rapm.simulation.lockstep.simulate_lockstep`; runs it cannot take
+        run alone inside it): each result equals :meth:`run` of its experiment."""
+        built = [self.build(e) for e in exps]
+        e0 = exps[0]
+        results = simulate_lockstep(
+            [b[1] for b in built],
+            [b[2] for b in built],
+            e0.trajectory,
+            built[0][0],
+            e0.sample_time,
+            e0.duration,
+            e0.max_task_error,
+        )
+        return [finish(e, r) for e, r in zip(exps, results, strict=True)]
+
+
+#: Lanes per lock-step call in a batch (docs/performance.md, "Lock-step batches").
+LANE_WIDTH = 16
+
+
+def lane_key(exp: Experiment):
+    """What experiments must share to run as lanes of one lock-step call: the nominal
+    model, the path, its sample grid and the divergence bound (the law, the plant's
+    integrator and the delay are grouped again inside the call); None for an experiment
+    that runs alone (the Python engine, a plant other than the rigid one)."""
+    if exp.engine != "fast" or exp.plant != "rigid":
+        return None
+    return (
+        exp.model or exp.mechanism,
+        exp.trajectory,
+        exp.sample_time,
+        exp.duration,
+        exp.max_task_error,
+    )
+
+
+def lane_groups(exps: Sequence[Experiment], width: int) -> list[list[int]]:
+    """The indices of ``exps`` as groups of at most ``width`` experiments sharing a
+    :func:`lane_key`, in order of their first member (an experiment without a key is a
+    group of its own)."""
+    open_groups: dict = {}
+    out: list[list[int]] = []
+    for i, e in enumerate(exps):
+        key = lane_key(e)
+        if key is None or width <= 1:
+            out.append([i])
+            continue
+        g = open_groups.get(key)
+        if g is None or len(g) >= width:
+            g = open_groups[key] = []
+            out.append(g)
+        g.append(i)
+    return out
 
 
 def _summarise(r: RunResult, exp: Experiment, index, keep_series, model_P, after) -> dict:
@@ -92,3 +155,29 @@ def run_one(
     r = setup.run(exp)
     P = setup.model(exp.model or exp.mechanism).P if internal_torque else None
     return _summarise(r, exp, index, keep_series, P, after)
+
+
+def run_lanes(
+    exps: Sequence[Experiment],
+    indices: Sequence[int],
+    keep_series: bool = False,
+    internal_torque: bool = False,
+    after: float = 0.0,
+    setup: _Setup | None = None,
+) -> list[dict]:
+    """The metrics dicts of ``exps`` (one :func:`lane_key`; ``indices`` their indices in
+    the batch), run as lanes of one lock-step call: each equals :func:`run_one` of its
+    experiment. One experiment runs through :func:`run_one`."""
+    setup = _PROCESS_SETUP if setup is None else setup
+    if len(exps) == 1 or lane_key(exps[0]) is None:
+        return [
+            run_one(e, i, keep_series, internal_torque, after, setup)
+            for e, i in zip(exps, indices, strict=True)
+        ]
+    results = setup.run_lanes(list(exps))
+    e0 = exps[0]
+    P = setup.model(e0.model or e0.mechanism).P if internal_torque else None
+    return [
+        _summarise(r, e, i, keep_series, P, after)
+        for r, e, i in zip(results, exps, indices, strict=True)
+    ]

@@ -150,7 +150,22 @@ def lockstep_key(plant, controller):
     if step is None:
         return None
     pk = inner_plant.kernels()
-    return (id(step), id(pk.advance), id(pk.measure), id(pk.truth), id(pk.closure), delay)
+    kinds = (id(step), id(pk.advance), id(pk.measure), id(pk.truth), id(pk.closure), delay)
+    # the lanes' records go into typed lists: their numba types must be equal
+    ctl_types = _signature(
+        (getattr(inner_ctl, "_kparams", None), getattr(inner_ctl, "state", None))
+    )
+    return (*kinds, _signature(pk.data), ctl_types, _packed_size(inner_ctl))
+
+
+def _signature(obj):
+    """A cheap stand-in for ``numba.typeof(obj)``: equal for records whose numba types
+    are equal (arrays by dtype, dimensions and layout; tuples field by field)."""
+    if isinstance(obj, np.ndarray):
+        return ("a", obj.dtype.str, obj.ndim, obj.flags.c_contiguous)
+    if isinstance(obj, tuple):
+        return (type(obj), *(_signature(x) for x in obj))
+    return type(obj)
 
 
 def simulate_lockstep(
