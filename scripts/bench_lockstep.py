@@ -1,6 +1,6 @@
 """Lock-step batches: CPU time per run against the lane width, and the 1000-run batch.
 
-    PYTHONPATH=src python scripts/bench_lockstep.py widths [--n 256] [--repeats 3] [--integrator bs3]
+    PYTHONPATH=src python scripts/bench_lockstep.py widths [--n 256] [--repeats 3]
     PYTHONPATH=src python scripts/bench_lockstep.py batch [--n 1000] [--workers 2] [--width 16]
 
 ``widths``: one thread, the same ``n`` paper runs (realistic, seeds from

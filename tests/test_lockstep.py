@@ -186,8 +186,8 @@ def test_a_lane_built_alone_is_left_where_its_run_ended():
     rs = simulate_lockstep(
         [b[1] for b in built], [b[2] for b in built], exps[0].trajectory, built[0][0]
     )
-    for e, (nom, p, c), r in zip(exps, built, rs, strict=True):
-        qe, dqe = p.state()
+    for e, (_, p, _), r in zip(exps, built, rs, strict=True):
+        qe, _ = p.state()
         np.testing.assert_array_equal(qe, r.qe[-1])  # the last sample is not advanced
         alone = simulate_built(e, *build(e))
         np.testing.assert_array_equal(alone.tau, r.tau)
