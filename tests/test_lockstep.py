@@ -98,7 +98,7 @@ def test_failing_lanes_are_frozen_beside_running_ones():
     assert all(lanes[i].failure.startswith("diverged") for i in (1, 3))
     assert len(lanes[0].t) == 701 and len(lanes[1].t) < 701
     # a huge gain throws its plant out of the workspace beside a lane that runs on
-    pd = Experiment(controller="pd", max_task_error=1.0, scenario=REALISTIC, duration=0.3)
+    pd = Experiment(controller="pd", max_task_error=1.0, duration=0.3)  # no torque limit
     leaves = replace(pd, controller_options={"Kp": 5e6, "Kd": 0.0}, seed=5)
     alone, lanes = _alone_and_lanes([leaves, pd, replace(leaves, seed=6)])
     for a, b in zip(alone, lanes, strict=True):
@@ -184,7 +184,7 @@ def test_a_lane_built_alone_is_left_where_its_run_ended():
     exps = seeded(Experiment(scenario=REALISTIC, duration=0.1), 2, root_seed=2)
     built = [build(e) for e in exps]
     rs = simulate_lockstep(
-        [b[1] for b in built], [b[2] for b in built], exps[0].trajectory, built[0][0]
+        [b[1] for b in built], [b[2] for b in built], exps[0].trajectory, built[0][0], 0.002, 0.1
     )
     for e, (_, p, _), r in zip(exps, built, rs, strict=True):
         qe, _ = p.state()
