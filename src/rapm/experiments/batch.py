@@ -8,10 +8,13 @@ and, with ``keep_series=True``, ``"result"``: the run's :class:`RunResult`). Wit
 flight (one per worker), whatever the batch size.
 
 Where the loop runs compiled (a plant and a law with kernels: the rigid plant and every
-built-in law or user law with a ``kernel``), each run's work is one call of the compiled
-:func:`rapm.simulation.loop.closed_loop`, which releases the GIL:
-the default ``backend="threads"`` then keeps every core busy with no process start-up,
-no pickling and one copy of the compiled code. ``backend="processes"`` uses a
+built-in law or user law with a ``kernel``), runs that share the nominal model, the
+path, its sample grid and the divergence bound (:func:`.unit.lane_key`: the seeds of an
+experiment, the cells of a sweep) go, up to :data:`.unit.LANE_WIDTH` at a time, into
+one lock-step call (:mod:`rapm.simulation.lockstep`), which releases the GIL; each
+run's numbers equal the run done alone, bit for bit. The default ``backend="threads"``
+then keeps every core busy with no process start-up, no pickling and one copy of the
+compiled code. ``backend="processes"`` uses a
 :class:`concurrent.futures.ProcessPoolExecutor` instead (for plants that hold the
 GIL, e.g. MuJoCo through the Python loop).
 
