@@ -113,7 +113,7 @@ def test_mixed_lanes_are_grouped_and_the_rest_run_alone():
     exps = [
         base,
         replace(base, controller="pd", seed=1),
-        replace(base, integrator="bs3", seed=2),
+        replace(base, integrator="rk4", seed=2),
         replace(base, seed=3, scenario=IDEAL),  # no delay line: a call of its own
         replace(base, seed=4),
         replace(base, controller="coordination", controller_options={"map": "transpose"}),
@@ -151,7 +151,7 @@ def test_batch_of_a_width_that_does_not_divide_it_equals_run_one(monkeypatch):
     exps = seeded(base, 11, root_seed=4)
     exps[2] = replace(exps[2], controller="apd", controller_options={})
     exps[6] = replace(exps[6], engine="python")
-    exps[7] = replace(exps[7], integrator="bs3")
+    exps[7] = replace(exps[7], integrator="rk4")
     setup = _Setup()
     one = [run_one(e, i, after=0.1, setup=setup) for i, e in enumerate(exps)]
     monkeypatch.setattr(unit, "LANE_WIDTH", 4)
