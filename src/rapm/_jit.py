@@ -54,6 +54,15 @@ if JIT_ENABLED:
         the body (argument passing, array reference counting)."""
         return numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(fn)
 
+    def llvm_inline_kernel(fn):
+        """:func:`kernel`, compiled once by numba and inlined by LLVM into its compiled
+        callers (``forceinline``: the LLVM ``alwaysinline`` attribute). For a kernel
+        called from several places of one caller (the stages of an integrator): numba IR
+        inlining would type the whole body again at every call site, which made one
+        integrator cost a quarter of a first run's compilation; here numba types it
+        once, and LLVM still removes the call (no change to the arithmetic)."""
+        return numba.njit(cache=True, nogil=True, error_model="numpy", forceinline=True)(fn)
+
     def parallel_kernel(fn):
         """Compile ``fn`` with numba, with ``prange`` loops run on all cores."""
         return numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")(fn)
@@ -66,6 +75,7 @@ else:  # pragma: no cover - exercised by the RAPM_DISABLE_JIT test run
         return fn
 
     inline_kernel = kernel
+    llvm_inline_kernel = kernel
     parallel_kernel = kernel
     prange = range
 

@@ -254,15 +254,18 @@ class Law:
     def signal_units(self) -> dict[str, str]:
         return {s.name: s.unit for s in (*OBSERVER_SIGNALS, *self.signals_spec)}
 
-    def reset(self, qa) -> None:
+    def reset(self, qa, prepare_step: bool = True) -> None:
+        """Back to the start with the encoder angles ``qa`` (n,) [rad]. ``prepare_step``:
+        set up the compiled entry of :meth:`step` here, not in the first step (a
+        real-time loop's first sample must not pay for it); False where nothing will call
+        :meth:`step` from Python (the compiled closed loop runs the step itself, and a
+        run that never needs the boxed record must not compile it)."""
         self.observer.reset(qa)
         self.state = self.initial_state()
         self._sig[:] = np.nan
         self._data = None
         self._boxed = None
-        # the compiled entry is set up here, not in the first step: a real-time loop's
-        # first sample must not pay for it
-        self._entry = self.python_step() or ()
+        self._entry = (self.python_step() or ()) if prepare_step else None
 
     def compiled_step(self):
         """The compiled controller step of this law (:func:`controller_step` with the

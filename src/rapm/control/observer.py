@@ -32,7 +32,10 @@ from .params import ObserverParams, check_sample_time
 def observe(P, qa, qa_prev, qe_guess, dqa_prev, dt, alpha):
     """One estimation step; returns ``(qe_hat, inconsistency, dqa_hat, dqe_hat, status)``
     with ``status`` that of :func:`rapm.kinematics.parallel.forward_kinematics`."""
-    qe, r, _, status = forward_kinematics(P, qa, qe_guess, True, 1e-13, 30)
+    # bool()/int(): numba types them as the Python callers' bool and int64, not as
+    # literals, so forward_kinematics compiles once for both (not twice on a cold cache)
+    use_guess, max_iter = bool(True), int(30)  # noqa: UP018, RUF046
+    qe, r, _, status = forward_kinematics(P, qa, qe_guess, use_guess, 1e-13, max_iter)
     n = P.shape[0]
     dqa = np.empty(n)
     for i in range(n):

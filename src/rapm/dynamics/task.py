@@ -22,7 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import inline_kernel, kernel
+from .._jit import inline_kernel, kernel, llvm_inline_kernel
 from ..kinematics.chain import (
     SINGULAR_SIN,
     chain_directions,
@@ -380,7 +380,7 @@ def forward_dynamics_terms(P, me, q0, q1, v0, v1, tau, use_friction, smoothing):
     return forward_dynamics_k(chain_constants(P), me, q0, q1, v0, v1, tau, use_friction, smoothing)
 
 
-@inline_kernel
+@llvm_inline_kernel  # called at every stage of the integrators: numba types it once
 def forward_dynamics_k(K, me, q0, q1, v0, v1, tau, use_friction, smoothing):
     """The plant's inner kernel (:mod:`rapm.simulation.integrators`): the forward
     dynamics on scalars, with no array made, from the derived constants ``K``

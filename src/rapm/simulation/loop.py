@@ -31,6 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import kernel, specialize
+from ..control.law import Law
 from ..control.params import check_sample_time
 from ..control.wrappers import ControllerWrapper, delay_push, saturate
 from ..errors import ParameterError, RapmError
@@ -366,6 +367,7 @@ def simulate(
 
     pk = inner_plant.kernels() if hasattr(inner_plant, "kernels") else None
     step = inner_ctl.compiled_step() if hasattr(inner_ctl, "compiled_step") else None
+    fast = pk is not None and step is not None and compiled
     plant_h = _PythonPlant(inner_plant)
     ctl_h = _PythonController(inner_ctl, t, n)
     m = 2
@@ -381,13 +383,16 @@ def simulate(
     try:
         qa0 = np.array(inner_plant.measure(), dtype=float)
         quantize(qa0, resolution)
-        inner_ctl.reset(qa0)
+        if fast and isinstance(inner_ctl, Law) and type(inner_ctl).reset is Law.reset:
+            inner_ctl.reset(qa0, prepare_step=False)  # the loop runs the step itself
+        else:
+            inner_ctl.reset(qa0)
     except (PlantFailure, RapmError) as exc:
         failure = f"{exc} (at t = {t[0]:.4f} s)"
     if failure:
         last, code = -1, -1
     else:
-        if pk is not None and step is not None and compiled:
+        if fast:
             # compiled end to end: the plant's and the law's kernels inlined
             loop = _compiled(pk, step)
             ticks = None
