@@ -78,22 +78,17 @@ def test_lazy_package_names():
         rapm.no_such_name  # noqa: B018
 
 
-def test_cold_cache_is_announced(tmp_path, monkeypatch, capsys):
+def test_main_announces_compiles_while_a_command_runs(monkeypatch, capsys):
+    """``rapm`` installs the compile announcer for the command and restores the previous
+    reporter after it (what it prints is tests/test_compile_notice.py's)."""
     from rapm import _cache
+    from rapm.cli._progress import CompileAnnouncer
     from rapm.cli.main import main
 
-    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
-    monkeypatch.delenv("RAPM_DISABLE_JIT", raising=False)
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    assert _cache.cache_is_cold()
+    calls = []
+    real = _cache.set_compile_reporter
+    monkeypatch.setattr(_cache, "set_compile_reporter", lambda fn: (calls.append(fn), real(fn)))
+    before = _cache.compile_reporter()
     assert main(["model", "--dump", "shang2009"]) == 0
-    assert "compiling numeric kernels (first run only" in capsys.readouterr().err
-    folder = tmp_path / "rapm" / "numba" / _cache._source_digest() / "sub"
-    folder.mkdir(parents=True)
-    (folder / "k.nbi").write_bytes(b"")
-    assert not _cache.cache_is_cold()
-    assert main(["model", "--dump", "shang2009"]) == 0
-    assert "compiling" not in capsys.readouterr().err
-    monkeypatch.setenv("RAPM_DISABLE_JIT", "1")
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "empty"))
-    assert not _cache.cache_is_cold()  # nothing compiles on the interpreted path
+    assert len(calls) == 2 and isinstance(calls[0], CompileAnnouncer) and calls[1] is before
+    assert _cache.compile_reporter() is before

@@ -1,5 +1,5 @@
-"""Progress: log lines (done/total, rate, ETA) when stderr is not a terminal, and the
-one-time compilation notice when the kernel cache is cold."""
+"""Progress: log lines (done/total, rate, ETA) when stderr is not a terminal (the compile
+announcement: tests/test_compile_notice.py)."""
 
 import io
 
@@ -43,18 +43,3 @@ def test_a_terminal_gets_a_bar():
         update(3)
     text = buf.getvalue()
     assert "0/3 [" in text and "\r" in text and "runs (" not in text  # tqdm, not log lines
-
-
-def test_compile_notice_only_on_a_cold_cache(monkeypatch, tmp_path):
-    import rapm._jit as jit
-
-    if not jit.JIT_ENABLED:  # the interpreted reference run compiles nothing
-        assert _progress.kernels_cached()
-        return
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
-    buf = io.StringIO()
-    assert _progress.compile_notice(buf)
-    assert "compiling numeric kernels (first run only" in buf.getvalue()
-    (tmp_path / "simulation_x").mkdir()
-    (tmp_path / "simulation_x" / "loop.closed_loop__0123456789abcdef-82.py311.nbi").write_bytes(b"")
-    assert not _progress.compile_notice(io.StringIO())

@@ -1,5 +1,5 @@
-"""Where compiled kernels are cached, and whether that cache is still empty (standard
-library only: the CLI asks before anything imports numba).
+"""Where compiled kernels are cached, and who is told when numba compiles (standard
+library only: the CLI sets the reporter before anything imports numba).
 
 The cache lives in ``$XDG_CACHE_HOME/rapm/numba/<hash>`` (default ``~/.cache``), where
 ``<hash>`` is a digest of every rapm source file (see :mod:`rapm._jit`), unless
@@ -28,15 +28,28 @@ def cache_dir() -> str:
     return os.path.join(base, "rapm", "numba", _source_digest())
 
 
-def cache_is_cold() -> bool:
-    """True when kernels will be compiled rather than loaded: compilation enabled and no
-    compiled kernel (numba index file) in the cache directory in use yet."""
-    if os.environ.get("RAPM_DISABLE_JIT", "").strip() not in ("", "0", "false", "False"):
-        return False
-    folder = os.environ.get("NUMBA_CACHE_DIR") or cache_dir()
-    if not os.path.isdir(folder):
-        return True
-    for _, _, files in os.walk(folder):
-        if any(f.endswith(".nbi") for f in files):
-            return False
-    return True
+# ------------------------------------------------------- announcing compilation
+#: The process's compile reporter (None: silent), set by the CLI; see
+#: :func:`set_compile_reporter`.
+_reporter = None
+
+
+def set_compile_reporter(fn) -> None:
+    """Have ``fn(event, what, seconds)`` called around every compilation that numba
+    actually does in this process (a kernel neither compiled in memory nor found in the
+    on-disk cache): ``fn("start", what, 0.0)`` before it starts and ``fn("end", what,
+    seconds)`` after it [s, wall] (``"failed"`` if it raised), for the outermost kernel
+    being compiled only (its callees compile inside it). ``what`` names it (e.g. "the
+    closed loop for coordination on the rigid plant (bs3)", see
+    :func:`rapm._jit.describe`), or is None for a kernel without a description (the
+    setup's helpers). ``None`` switches reporting off.
+
+    The numerics never print: the engine only labels what it compiles; what is said,
+    and where, is the reporter's (the CLI prints on stderr)."""
+    global _reporter
+    _reporter = fn
+
+
+def compile_reporter():
+    """The reporter set by :func:`set_compile_reporter`, or None."""
+    return _reporter

@@ -16,6 +16,13 @@ cacheable nor inlined), so this is how one loop written once serves every law an
 plant at compiled speed. Each specialisation has its own cache entry, named by a digest
 of what was bound (and of the bound kernels' source files).
 
+Announcing compilation: numba fires a ``numba:compile`` event exactly when it compiles
+(after finding neither a compiled overload in memory nor an entry in the on-disk cache);
+a listener registered here forwards the outermost such compilation of each thread to the
+reporter that :func:`rapm._cache.set_compile_reporter` installed (the CLI's), named by
+:func:`describe` where the engine labelled the kernel. Nothing is reported on a cached
+run, and nothing prints unless a reporter is set.
+
 Cache: numba invalidates a cached kernel only when *its own* file changes, not when a
 kernel it calls (in another file) does, which would silently run stale physics after
 an edit or an upgrade. So unless ``NUMBA_CACHE_DIR`` is already set, the cache lives in
@@ -29,9 +36,12 @@ import hashlib
 import inspect
 import os
 import sys
+import threading
+import time
 import types
 from pathlib import Path
 
+from . import _cache
 from ._cache import _source_digest, cache_dir  # noqa: F401  (re-exported)
 
 JIT_ENABLED = os.environ.get("RAPM_DISABLE_JIT", "").strip() in ("", "0", "false", "False")
@@ -68,6 +78,36 @@ if JIT_ENABLED:
         return numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")(fn)
 
     prange = numba.prange
+
+    from numba.core import event as _event
+
+    class _CompileListener(_event.Listener):
+        """Forwards the outermost compilation of each thread to the reporter."""
+
+        def __init__(self):
+            self._local = threading.local()
+
+        def on_start(self, event):
+            depth = getattr(self._local, "depth", 0)
+            self._local.depth = depth + 1
+            if depth == 0:
+                self._local.t0 = time.perf_counter()
+                fn = _cache.compile_reporter()
+                if fn is not None:
+                    fn("start", _describe_event(event), 0.0)
+
+        def on_end(self, event):
+            self._local.depth -= 1
+            if self._local.depth == 0:
+                fn = _cache.compile_reporter()
+                if fn is not None:
+                    dt = time.perf_counter() - self._local.t0
+                    # numba 0.68's Event.is_failed is inverted (True without an
+                    # exception); the exception details themselves are None when none
+                    failed = getattr(event, "_exc_details", None) is not None
+                    fn("failed" if failed else "end", _describe_event(event), dt)
+
+    _event.register("numba:compile", _CompileListener())
 else:  # pragma: no cover - exercised by the RAPM_DISABLE_JIT test run
 
     def kernel(fn):
@@ -78,6 +118,23 @@ else:  # pragma: no cover - exercised by the RAPM_DISABLE_JIT test run
     llvm_inline_kernel = kernel
     parallel_kernel = kernel
     prange = range
+
+
+_DESCRIPTIONS: dict = {}
+
+
+def describe(fn, what: str):
+    """Name the compiled kernel ``fn`` for the compile announcement (e.g. "the closed loop
+    for coordination on the rigid plant (bs3)"); returns ``fn``. No effect on what runs."""
+    if JIT_ENABLED and hasattr(fn, "py_func"):
+        _DESCRIPTIONS[id(fn)] = (fn, what)  # the dispatcher kept alive with its label
+    return fn
+
+
+def _describe_event(event):
+    d = event.data.get("dispatcher") if isinstance(event.data, dict) else None
+    hit = _DESCRIPTIONS.get(id(d))
+    return hit[1] if hit is not None and hit[0] is d else None
 
 
 def _source_of(obj) -> bytes:

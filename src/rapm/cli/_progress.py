@@ -3,13 +3,12 @@
 :func:`progress` yields an ``update(k)`` callable. On a terminal it drives a tqdm bar
 on stderr; when stderr is a file or a pipe (a batch job's log, CI) it prints one line
 every ``interval`` seconds and at the end: ``DESC: done/total unit (pct %), rate
-unit/s, ETA``. :func:`compile_notice` says, once, that numba is about to compile the
-numeric kernels when their on-disk cache is cold.
+unit/s, ETA``. :class:`CompileAnnouncer` says what numba is about to compile, when it
+really compiles (a cold cache), and how long it took.
 """
 
 from __future__ import annotations
 
-import glob
 import os
 import sys
 import time
@@ -84,32 +83,48 @@ def progress(total: int, desc: str, unit: str = "run", stream=None, interval=LOG
         log.close()
 
 
-def kernels_cached() -> bool:
-    """Whether a compiled closed loop (``closed_loop__<digest>``: one per law and plant)
-    is in the on-disk cache (the folder :mod:`rapm._jit` chose, or ``NUMBA_CACHE_DIR``);
-    True with the JIT off."""
-    from .._jit import JIT_ENABLED, cache_dir
+class CompileAnnouncer:
+    """The CLI's compile reporter (:func:`rapm._cache.set_compile_reporter`): says on
+    ``stream`` (default stderr) what numba is about to compile, that it happens once, and
+    how long it took. A labelled kernel (the closed loop, a controller step) gets its own
+    line, completed when it is done: ``rapm: compiling the closed loop for coordination on
+    the rigid plant (bs3) (first run only; cached in DIR) ... compiled in 8.1 s``; the
+    unlabelled helpers of a run's setup one line per process. Called only when numba
+    really compiles, so a cached run prints nothing."""
 
-    if not JIT_ENABLED:
-        return True
-    root = os.environ.get("NUMBA_CACHE_DIR") or cache_dir()
-    return bool(glob.glob(os.path.join(root, "**", "*closed_loop__*.nbi"), recursive=True))
+    def __init__(self, stream=None):
+        self.stream = stream
+        self.helpers_said = False
+
+    def _out(self):
+        return sys.stderr if self.stream is None else self.stream
+
+    def __call__(self, event: str, what, seconds: float) -> None:
+        out = self._out()
+        if what is None:
+            if event == "start" and not self.helpers_said:
+                self.helpers_said = True
+                print(
+                    f"rapm: compiling numeric kernels (first run only; cached in {_cache_root()})"
+                    " ...",
+                    file=out,
+                    flush=True,
+                )
+            return
+        if event == "start":
+            print(
+                f"rapm: compiling {what} (first run only; cached in {_cache_root()}) ...",
+                end="",
+                file=out,
+                flush=True,
+            )
+        elif event == "failed":
+            print(f" failed after {seconds:.1f} s", file=out, flush=True)
+        else:
+            print(f" compiled in {seconds:.1f} s", file=out, flush=True)
 
 
-def compile_notice(stream=None) -> bool:
-    """Print "compiling numeric kernels (first run only)" if no closed loop is cached yet
-    and ``rapm``'s entry point has not already said so (an empty cache, see
-    :func:`rapm._cache.cache_is_cold`); returns whether it printed."""
-    from .._cache import cache_is_cold
+def _cache_root() -> str:
+    from .._cache import cache_dir
 
-    if kernels_cached() or (stream is None and cache_is_cold()):
-        return False
-    from .._jit import cache_dir
-
-    root = os.environ.get("NUMBA_CACHE_DIR") or cache_dir()
-    print(
-        f"rapm: compiling numeric kernels (first run only; cached in {root}) ...",
-        file=sys.stderr if stream is None else stream,
-        flush=True,
-    )
-    return True
+    return os.environ.get("NUMBA_CACHE_DIR") or cache_dir()

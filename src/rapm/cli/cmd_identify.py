@@ -257,9 +257,6 @@ def _run(args, rd) -> int:
 
     from ..experiments.output import write_json
     from ..identify.closed_loop import run_plant_experiment
-    from ._progress import compile_notice
-
-    compile_notice()
     from ..identify.logs import write_log
     from ..simulation.scenario import from_spec
 

@@ -87,7 +87,7 @@ def _run(args, rd) -> int:
     from ..experiments.report import ablation_table, fairness_notes, metrics_table
     from ..experiments.reproduce import PAPER_CONTROLLERS, reproduce, seed_study, seed_table
     from ..simulation.scenario import PARTS, from_spec
-    from ._progress import compile_notice, progress
+    from ._progress import progress
     from ._results import write_result_set
 
     formats, dpi = figure_options(args)
@@ -106,7 +106,6 @@ def _run(args, rd) -> int:
     check_work(args)
     n_runs = len(PAPER_CONTROLLERS) * (1 + (0 if args.no_ablation else len(PARTS) + 1))
     steps = round(1.4 / args.sample_time) + 1
-    compile_notice()
     with progress(n_runs * steps, "reproduce", "sample") as update:
         rep = reproduce(
             scenario,

@@ -84,7 +84,7 @@ def _run(args, rd) -> int:
     from ..experiments.run import load_experiment, run
     from ..mechanism import load_mechanism
     from ..simulation.result import metrics
-    from ._progress import compile_notice, progress
+    from ._progress import progress
     from ._results import write_result_set
 
     formats, dpi = figure_options(args)
@@ -94,7 +94,6 @@ def _run(args, rd) -> int:
     if args.fair:
         exp, fair = _fair(args, exp, model)
     T = exp.duration or exp.trajectory.duration
-    compile_notice()
     with progress(round(T / exp.sample_time) + 1, "simulate", "sample") as update:
         r = run(exp, model, progress=update)
     name = r.controller

@@ -59,7 +59,7 @@ def _run(args, rd) -> int:
     from ..mechanism import load_mechanism
     from ..plots.stability import stability_figure
     from ..simulation.scenario import from_spec
-    from ._progress import compile_notice, progress
+    from ._progress import progress
 
     formats, dpi = figure_options(args)
     mech = load_mechanism(args.mechanism)  # a bad file fails here, in one line
@@ -75,7 +75,6 @@ def _run(args, rd) -> int:
     for ts in Ts:
         est = est + runs_estimate(len(R) * len(maps), samples(1.4, ts))
     check("--R x --Ts", f"{len(R)} x {len(Ts)} values", est)
-    compile_notice()
     with progress(len(R) * len(Ts) * len(maps), "stability", "run") as update:
         sm = stability_map(
             R,

@@ -234,7 +234,7 @@ def _run(args, rd) -> int:
     from ..experiments.sweep import Sweep, aggregate, run_scalars
     from ..experiments.tables import TABLE, runs_frame, write_table
     from ..plots.sweep import sweep_figures
-    from ._progress import compile_notice, progress
+    from ._progress import progress
 
     grid = parse_grid(args.grid)
     seeds = _int("--seeds", args.seeds, 1)
@@ -261,8 +261,6 @@ def _run(args, rd) -> int:
     for n in notes:
         print(f"rapm sweep: note: {n}", file=sys.stderr)
     runs = sweep.experiments()
-    if args.executor == "local":
-        compile_notice()
     with progress(sweep.n_runs, f"sweep ({args.executor})", "run") as update:
         rows = map_runs(
             [e for _, e in runs],

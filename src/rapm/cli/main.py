@@ -77,15 +77,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-#: Printed on stderr before a command runs with an empty kernel cache (measured cold
-#: start of a paper run on the benchmark machine: BENCHMARKS.md, "Start-up").
-COMPILE_NOTICE = (
-    "rapm: compiling numeric kernels (first run only, ~{} s of CPU, longer on a busy machine; "
-    "cached afterwards)"
-)
-COLD_START_S = "25"
-
-
 def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
@@ -113,10 +104,12 @@ def main(argv: list[str] | None = None) -> int:
             parser = build_parser()
             args = parser.parse_args(argv)  # --help, --version, usage errors: SystemExit
             h.label = f"rapm {args.command}"
-            from .._cache import cache_is_cold
+            from .._cache import compile_reporter, set_compile_reporter
+            from ._progress import CompileAnnouncer
 
-            if cache_is_cold():
-                print(COMPILE_NOTICE.format(COLD_START_S), file=sys.stderr, flush=True)
+            # what numba compiles (a cold cache only) is said on stderr as it happens
+            reporter = compile_reporter()
+            set_compile_reporter(CompileAnnouncer())
             saved = {k: os.environ.get(k) for k in ("RAPM_MAX_SECONDS", "RAPM_MAX_MEMORY_GB")}
             try:
                 os.environ.update(_limits_env(args))
@@ -125,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
                     return _interrupted(h.label)
                 return code
             finally:
+                set_compile_reporter(reporter)
                 for k, v in saved.items():
                     if v is None:
                         os.environ.pop(k, None)

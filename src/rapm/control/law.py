@@ -37,7 +37,7 @@ from typing import ClassVar, NamedTuple
 
 import numpy as np
 
-from .._jit import JIT_ENABLED, specialize
+from .._jit import JIT_ENABLED, describe, specialize
 from ..errors import ParameterError, WorkspaceError
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
@@ -284,7 +284,8 @@ class Law:
         if self._boxed is None or self._boxed[0] is not data:
             box = specialize(box_data, LAW=type(self).kernel)
             self._boxed = (data, box(data))
-        return specialize(boxed_step, CTL_STEP=step), self._boxed[1]
+        fn = specialize(boxed_step, CTL_STEP=step)
+        return describe(fn, f"the controller step for {self.name}"), self._boxed[1]
 
     def kernel_data(self, steps: int | None = None) -> LawData:
         """The compiled step's :class:`LawData`, sharing this object's memory (a run

@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import kernel, specialize
+from .._jit import describe, kernel, specialize
 from ..control.law import Law
 from ..control.params import check_sample_time
 from ..control.wrappers import ControllerWrapper, delay_push, saturate
@@ -296,6 +296,13 @@ def compiled_loop(plant, controller):
     return _compiled(pk, step)
 
 
+def _loop_description(ctl, plant) -> str:
+    """What the compile announcement calls the compiled loop of ``ctl`` on ``plant``."""
+    who = getattr(ctl, "name", None) or type(ctl).__name__
+    on = getattr(plant, "description", None) or f"the {type(plant).__name__}"
+    return f"the closed loop for {who} on {on}"
+
+
 def _messages(code, info, err, t, last, max_err, pk_messages, plant_h, ctl_h, qa_row):
     if code == OK:
         return True, ""
@@ -394,7 +401,7 @@ def simulate(
     else:
         if fast:
             # compiled end to end: the plant's and the law's kernels inlined
-            loop = _compiled(pk, step)
+            loop = describe(_compiled(pk, step), _loop_description(inner_ctl, inner_plant))
             ticks = None
             plant_arg, ctl_arg = pk.data, inner_ctl.kernel_data(N + 1)
         else:

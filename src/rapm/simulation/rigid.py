@@ -139,6 +139,11 @@ class RigidPlant:
         self.smoothing = float(smoothing)
         self._x = np.concatenate([mechanism.home, np.zeros(2)])
 
+    @property
+    def description(self) -> str:
+        """What this plant is called in messages: "the rigid plant (bs3)"."""
+        return f"the rigid plant ({self.integrator})"
+
     def _data(self) -> RigidData:
         m = self.mechanism
         return RigidData(m.P, m.me, self._x, self.substeps, self.friction, self.smoothing)
