@@ -3,6 +3,7 @@ in the on-disk cache), before it starts and with its duration after; silent when
 
 import io
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -110,12 +111,14 @@ def test_cli_announces_a_cold_cache_only(tmp_path):
 
     cache = tmp_path / "cache"
     err = _simulate(tmp_path / "a", cache)
-    line = (
-        "rapm: compiling the closed loop for coordination on the rigid plant "
-        f"({Experiment().integrator}) "
-        f"(first run only; cached in {cache}) ... compiled in "
+    line = re.search(
+        r"^rapm: compiling the closed loop for coordination\w* on the rigid plant "
+        + re.escape(f"({Experiment().integrator}) (first run only; cached in {cache}) ...")
+        + r" compiled in \d+\.\d s$",
+        err,
+        re.MULTILINE,
     )
-    assert line in err, err
-    assert err.index("rapm: compiling numeric kernels") < err.index(line)
+    assert line, err
+    assert err.index("rapm: compiling numeric kernels") < line.start()
     err = _simulate(tmp_path / "b", cache)
     assert "compiling" not in err, err
