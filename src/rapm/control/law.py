@@ -37,7 +37,7 @@ from typing import ClassVar, NamedTuple
 
 import numpy as np
 
-from .._jit import JIT_ENABLED, specialize
+from .._jit import JIT_ENABLED, describe, specialize
 from ..errors import ParameterError, WorkspaceError
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
@@ -254,15 +254,18 @@ class Law:
     def signal_units(self) -> dict[str, str]:
         return {s.name: s.unit for s in (*OBSERVER_SIGNALS, *self.signals_spec)}
 
-    def reset(self, qa) -> None:
+    def reset(self, qa, prepare_step: bool = True) -> None:
+        """Back to the start with the encoder angles ``qa`` (n,) [rad]. ``prepare_step``:
+        set up the compiled entry of :meth:`step` here, not in the first step (a
+        real-time loop's first sample must not pay for it); False where nothing will call
+        :meth:`step` from Python (the compiled closed loop runs the step itself, and a
+        run that never needs the boxed record must not compile it)."""
         self.observer.reset(qa)
         self.state = self.initial_state()
         self._sig[:] = np.nan
         self._data = None
         self._boxed = None
-        # the compiled entry is set up here, not in the first step: a real-time loop's
-        # first sample must not pay for it
-        self._entry = self.python_step() or ()
+        self._entry = (self.python_step() or ()) if prepare_step else None
 
     def compiled_step(self):
         """The compiled controller step of this law (:func:`controller_step` with the
@@ -281,7 +284,8 @@ class Law:
         if self._boxed is None or self._boxed[0] is not data:
             box = specialize(box_data, LAW=type(self).kernel)
             self._boxed = (data, box(data))
-        return specialize(boxed_step, CTL_STEP=step), self._boxed[1]
+        fn = specialize(boxed_step, CTL_STEP=step)
+        return describe(fn, f"the controller step for {self.name}"), self._boxed[1]
 
     def kernel_data(self, steps: int | None = None) -> LawData:
         """The compiled step's :class:`LawData`, sharing this object's memory (a run

@@ -30,7 +30,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import JIT_ENABLED, specialize
+from .._jit import JIT_ENABLED, describe, specialize
+from ..control.law import Law
 from ..errors import RapmError
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
@@ -40,6 +41,7 @@ from .loop import (
     OK,
     Drives,
     Record,
+    _loop_description,
     _messages,
     _packed_size,
     _PythonController,
@@ -251,7 +253,11 @@ def _run_lanes(g, plants, controllers) -> list[RunResult]:
         try:
             qa0 = np.array(sensors[b][0].measure(), dtype=float)
             quantize(qa0, res[b])
-            inner_ctls[b].reset(qa0)
+            c = inner_ctls[b]
+            if isinstance(c, Law) and type(c).reset is Law.reset:
+                c.reset(qa0, prepare_step=False)  # the loop runs the step itself
+            else:
+                c.reset(qa0)
         except (PlantFailure, RapmError) as exc:
             failures[b] = f"{exc} (at t = {t[0]:.4f} s)"
             status[b] = (-1, NOT_STARTED, -1, 0)
@@ -265,7 +271,10 @@ def _run_lanes(g, plants, controllers) -> list[RunResult]:
         # first started lane's (it is skipped, never touched)
         plant_data = [pks[b if status[b, 3] else b0].data for b in range(B)]
         ctl_data = [inner_ctls[b if status[b, 3] else b0].kernel_data(N + 1) for b in range(B)]
-        loop = specialize(lockstep_loop, SAMPLE=compiled_sample(pks[b0], step))
+        loop = describe(
+            specialize(lockstep_loop, SAMPLE=compiled_sample(pks[b0], step)),
+            "the lock-step " + _loop_description(inner_ctls[b0], sensors[b0][0])[len("the ") :],
+        )
         err = loop(
             _typed_list(plant_data, pks[b0].advance),
             _typed_list(ctl_data, type(inner_ctls[b0]).kernel),

@@ -30,7 +30,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import inline_kernel, kernel, specialize
+from .._jit import describe, inline_kernel, kernel, specialize
+from ..control.law import Law
 from ..control.params import check_sample_time
 from ..control.reference import grid_reference
 from ..control.wrappers import ControllerWrapper, delay_push, saturate
@@ -324,6 +325,13 @@ def compiled_loop(plant, controller):
     return _compiled(pk, step)
 
 
+def _loop_description(ctl, plant) -> str:
+    """What the compile announcement calls the compiled loop of ``ctl`` on ``plant``."""
+    who = getattr(ctl, "name", None) or type(ctl).__name__
+    on = getattr(plant, "description", None) or f"the {type(plant).__name__}"
+    return f"the closed loop for {who} on {on}"
+
+
 def _messages(code, info, err, t, last, max_err, pk_messages, plant_h, ctl_h, qa_row):
     if code == OK:
         return True, ""
@@ -382,6 +390,7 @@ def simulate(
 
     pk = inner_plant.kernels() if hasattr(inner_plant, "kernels") else None
     step = inner_ctl.compiled_step() if hasattr(inner_ctl, "compiled_step") else None
+    fast = pk is not None and step is not None and compiled
     plant_h = _PythonPlant(inner_plant)
     ctl_h = _PythonController(inner_ctl, t, n)
     m = 2
@@ -397,15 +406,18 @@ def simulate(
     try:
         qa0 = np.array(inner_plant.measure(), dtype=float)
         quantize(qa0, resolution)
-        inner_ctl.reset(qa0)
+        if fast and isinstance(inner_ctl, Law) and type(inner_ctl).reset is Law.reset:
+            inner_ctl.reset(qa0, prepare_step=False)  # the loop runs the step itself
+        else:
+            inner_ctl.reset(qa0)
     except (PlantFailure, RapmError) as exc:
         failure = f"{exc} (at t = {t[0]:.4f} s)"
     if failure:
         last, code = -1, -1
     else:
-        if pk is not None and step is not None and compiled:
+        if fast:
             # compiled end to end: the plant's and the law's kernels inlined
-            loop = _compiled(pk, step)
+            loop = describe(_compiled(pk, step), _loop_description(inner_ctl, inner_plant))
             ticks = None
             plant_arg, ctl_arg = pk.data, inner_ctl.kernel_data(N + 1)
         else:
