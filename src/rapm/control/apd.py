@@ -15,10 +15,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import inline_kernel
-from ..dynamics.distribution import distribute_min_norm
+from .._jit import inline_kernel, kernel
+from ..dynamics.distribution import distribute_min_norm_into
 from ..dynamics.friction import add_compensation
-from ..dynamics.task import task_terms
+from ..dynamics.task import task_terms_into
 from .law import Law
 from .params import FRICTION_VELOCITY, FrictionVelocity, Gain, ObserverParams, gain_array
 
@@ -45,36 +45,56 @@ def pd_gains(p) -> PDGains:
 
 
 @inline_kernel
-def apd_torque(model, g, est, ref):
-    """APD torques (n,) [N m] (:class:`~.law.KernelModel`, :class:`PDGains`,
-    :class:`~.observer.Estimate`, :class:`~.law.RefRow`)."""
-    Me, Ce, S, _, _, _, _ = task_terms(model.P, model.me, est.qe, est.dqe)
+def apd_into(model, g, est, ref, tau):
+    """APD torques into ``tau`` (n,) [N m] (:class:`~.law.KernelModel`, :class:`PDGains`,
+    :class:`~.observer.Estimate`, :class:`~.law.RefRow`); ``S`` into the model's scratch
+    ``model.S``. Allocates nothing."""
+    S = model.S
+    me00, me01, me10, me11, ce00, ce01, ce10, ce11, _, _ = task_terms_into(
+        model.P, model.me, est.qe, est.dqe, S
+    )
     qed, dqed, ddqed = ref.qe, ref.dqe, ref.ddqe
     Kp, Kv = g.Kp, g.Kv
     e0 = qed[0] - est.qe[0]
     e1 = qed[1] - est.qe[1]
     de0 = dqed[0] - est.dqe[0]
     de1 = dqed[1] - est.dqe[1]
-    tau_e = np.empty(2)
-    for r in range(2):
-        tau_e[r] = (
-            Me[r, 0] * ddqed[0]
-            + Me[r, 1] * ddqed[1]
-            + Ce[r, 0] * dqed[0]
-            + Ce[r, 1] * dqed[1]
-            + Kp[r, 0] * e0
-            + Kp[r, 1] * e1
-            + Kv[r, 0] * de0
-            + Kv[r, 1] * de1
-        )
-    tau = distribute_min_norm(S, tau_e)
-    return add_compensation(model.P, tau, est.dqa, ref.dqa, g.friction_mode)
+    t0 = (
+        me00 * ddqed[0]
+        + me01 * ddqed[1]
+        + ce00 * dqed[0]
+        + ce01 * dqed[1]
+        + Kp[0, 0] * e0
+        + Kp[0, 1] * e1
+        + Kv[0, 0] * de0
+        + Kv[0, 1] * de1
+    )
+    t1 = (
+        me10 * ddqed[0]
+        + me11 * ddqed[1]
+        + ce10 * dqed[0]
+        + ce11 * dqed[1]
+        + Kp[1, 0] * e0
+        + Kp[1, 1] * e1
+        + Kv[1, 0] * de0
+        + Kv[1, 1] * de1
+    )
+    distribute_min_norm_into(S, t0, t1, tau)
+    add_compensation(model.P, tau, est.dqa, ref.dqa, g.friction_mode)
+
+
+@kernel
+def apd_torque(model, g, est, ref):
+    """APD torques (n,) [N m], a new array (:func:`apd_into`)."""
+    tau = np.empty(model.P.shape[0])
+    apd_into(model, g, est, ref, tau)
+    return tau
 
 
 @inline_kernel
 def apd_step(model, params, state, est, ref, tau, sig):
     """The APD law step (the :class:`~.law.Law` kernel form)."""
-    tau[:] = apd_torque(model, params, est, ref)
+    apd_into(model, params, est, ref, tau)
 
 
 class APD(Law):

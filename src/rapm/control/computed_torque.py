@@ -15,10 +15,10 @@ import dataclasses
 
 import numpy as np
 
-from .._jit import inline_kernel
-from ..dynamics.distribution import distribute_min_norm
+from .._jit import inline_kernel, kernel
+from ..dynamics.distribution import distribute_min_norm_into
 from ..dynamics.friction import add_compensation
-from ..dynamics.task import task_terms
+from ..dynamics.task import task_terms_into
 from ..errors import ParameterError
 from .apd import pd_gains
 from .law import Law
@@ -60,9 +60,13 @@ def _gain(x):
 
 
 @inline_kernel
-def computed_torque(model, g, est, ref):
-    """Computed-torque torques (n,) [N m] (arguments as :func:`.apd.apd_torque`)."""
-    Me, Ce, S, _, _, _, _ = task_terms(model.P, model.me, est.qe, est.dqe)
+def computed_torque_into(model, g, est, ref, tau):
+    """Computed-torque torques into ``tau`` (n,) [N m] (arguments as
+    :func:`.apd.apd_into`; ``S`` into ``model.S``). Allocates nothing."""
+    S = model.S
+    me00, me01, me10, me11, ce00, ce01, ce10, ce11, _, _ = task_terms_into(
+        model.P, model.me, est.qe, est.dqe, S
+    )
     qed, dqed, ddqed = ref.qe, ref.dqe, ref.ddqe
     qe, dqe = est.qe, est.dqe
     Kp, Kv = g.Kp, g.Kv
@@ -70,20 +74,26 @@ def computed_torque(model, g, est, ref):
     e1 = qed[1] - qe[1]
     de0 = dqed[0] - dqe[0]
     de1 = dqed[1] - dqe[1]
-    v = np.empty(2)
-    for r in range(2):
-        v[r] = ddqed[r] + Kv[r, 0] * de0 + Kv[r, 1] * de1 + Kp[r, 0] * e0 + Kp[r, 1] * e1
-    tau_e = np.empty(2)
-    for r in range(2):
-        tau_e[r] = Me[r, 0] * v[0] + Me[r, 1] * v[1] + Ce[r, 0] * dqe[0] + Ce[r, 1] * dqe[1]
-    tau = distribute_min_norm(S, tau_e)
-    return add_compensation(model.P, tau, est.dqa, ref.dqa, g.friction_mode)
+    v0 = ddqed[0] + Kv[0, 0] * de0 + Kv[0, 1] * de1 + Kp[0, 0] * e0 + Kp[0, 1] * e1
+    v1 = ddqed[1] + Kv[1, 0] * de0 + Kv[1, 1] * de1 + Kp[1, 0] * e0 + Kp[1, 1] * e1
+    t0 = me00 * v0 + me01 * v1 + ce00 * dqe[0] + ce01 * dqe[1]
+    t1 = me10 * v0 + me11 * v1 + ce10 * dqe[0] + ce11 * dqe[1]
+    distribute_min_norm_into(S, t0, t1, tau)
+    add_compensation(model.P, tau, est.dqa, ref.dqa, g.friction_mode)
+
+
+@kernel
+def computed_torque(model, g, est, ref):
+    """Computed-torque torques (n,) [N m], a new array (:func:`computed_torque_into`)."""
+    tau = np.empty(model.P.shape[0])
+    computed_torque_into(model, g, est, ref, tau)
+    return tau
 
 
 @inline_kernel
 def computed_torque_step(model, params, state, est, ref, tau, sig):
     """The computed-torque law step (the :class:`~.law.Law` kernel form)."""
-    tau[:] = computed_torque(model, params, est, ref)
+    computed_torque_into(model, params, est, ref, tau)
 
 
 class ComputedTorque(Law):

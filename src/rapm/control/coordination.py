@@ -33,9 +33,9 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from .._jit import inline_kernel, kernel
-from ..dynamics.distribution import distribute_min_norm_terms
+from ..dynamics.distribution import distribute_min_norm_into
 from ..dynamics.friction import friction_one
-from ..dynamics.task import task_terms
+from ..dynamics.task import task_terms_into
 from ..kinematics.chain import wrap_angle
 from ..kinematics.parallel import solve_normal_2_terms
 from .law import Law, Signal
@@ -121,21 +121,23 @@ def neighbour_differences(e):
 
 
 @inline_kernel
-def coordination_torque(model, g, state, est, ref):
+def coordination_into(model, g, state, est, ref, tau):
     """One step of eqs. (2)-(16) from the estimate ``est`` and the reference row ``ref``,
-    with the memory ``state`` (:class:`CoordinationState`, updated in place). Returns
-    ``(tau (n,), eps_a (n,), eps_e0, eps_e1, s0, s1)``.
+    with the memory ``state`` (:class:`CoordinationState`, updated in place): the
+    torques into ``tau`` (n,), ``eps_a`` into ``model.work[0]``; returns ``(eps_e0,
+    eps_e1, s0, s1)``.
 
-    Written on scalars (2-vectors as pairs, ``A x`` written out): the only arrays made
-    are ``tau``, ``eps_a`` and ``eps_a'``."""
+    Written on scalars (2-vectors as pairs, ``A x`` written out) on the model's scratch
+    (``S`` into ``model.S``, ``eps_a, eps_a'`` into ``model.work``): allocates nothing."""
     P = model.P
     qe, dqe, dqa, qa = est.qe, est.dqe, est.dqa, est.qa
     qed, dqed, ddqed, qad, dqad = ref.qe, ref.dqe, ref.ddqe, ref.qa, ref.dqa
     R, Pg, Kd, dt = g.R, g.P, g.Kd, g.dt
-    Me, Ce, S, _, _, _, _ = task_terms(P, model.me, qe, dqe)
+    S = model.S
+    me00, me01, me10, me11, ce00, ce01, ce10, ce11, _, _ = task_terms_into(P, model.me, qe, dqe, S)
     n = P.shape[0]
-    eps_a = np.empty(n)
-    deps_a = np.empty(n)
+    eps_a = model.work[0]
+    deps_a = model.work[1]
     for i in range(n):
         eps_a[i] = wrap_angle(qad[i] - qa[i])
         deps_a[i] = dqad[i] - dqa[i]
@@ -169,16 +171,8 @@ def coordination_torque(model, g, state, est, ref):
     ar0 = ddqed[0] + (R[0, 0] * de0 + R[0, 1] * de1) + (Pg[0, 0] * dc0 + Pg[0, 1] * dc1)
     ar1 = ddqed[1] + (R[1, 0] * de0 + R[1, 1] * de1) + (Pg[1, 0] * dc0 + Pg[1, 1] * dc1)
     # tau_e = Me qe_r'' + Ce qe_r' + Kd s
-    t0 = (
-        (Me[0, 0] * ar0 + Me[0, 1] * ar1)
-        + (Ce[0, 0] * vr0 + Ce[0, 1] * vr1)
-        + (Kd[0, 0] * s0 + Kd[0, 1] * s1)
-    )
-    t1 = (
-        (Me[1, 0] * ar0 + Me[1, 1] * ar1)
-        + (Ce[1, 0] * vr0 + Ce[1, 1] * vr1)
-        + (Kd[1, 0] * s0 + Kd[1, 1] * s1)
-    )
+    t0 = (me00 * ar0 + me01 * ar1) + (ce00 * vr0 + ce01 * vr1) + (Kd[0, 0] * s0 + Kd[0, 1] * s1)
+    t1 = (me10 * ar0 + me11 * ar1) + (ce10 * vr0 + ce11 * vr1) + (Kd[1, 0] * s0 + Kd[1, 1] * s1)
     fric_mode = g.friction_mode
     if g.friction_place == 0:
         if fric_mode < 2:
@@ -187,9 +181,9 @@ def coordination_torque(model, g, state, est, ref):
                 f = friction_one(P, i, v, 0.0)
                 t0 += S[i, 0] * f
                 t1 += S[i, 1] * f
-        tau = distribute_min_norm_terms(S, t0, t1)
+        distribute_min_norm_into(S, t0, t1, tau)
     else:
-        tau = distribute_min_norm_terms(S, t0, t1)
+        distribute_min_norm_into(S, t0, t1, tau)
         if fric_mode < 2:
             for i in range(n):
                 v = dqa[i] if fric_mode == 0 else dqad[i]
@@ -199,16 +193,23 @@ def coordination_torque(model, g, state, est, ref):
     state.eps_e_prev[0] = ee0
     state.eps_e_prev[1] = ee1
     state.first[0] = 0.0
-    return tau, eps_a, ee0, ee1, s0, s1
+    return ee0, ee1, s0, s1
+
+
+@kernel
+def coordination_torque(model, g, state, est, ref):
+    """:func:`coordination_into` returning ``(tau (n,), eps_a (n,), eps_e0, eps_e1, s0,
+    s1)`` as new arrays."""
+    tau = np.empty(model.P.shape[0])
+    ee0, ee1, s0, s1 = coordination_into(model, g, state, est, ref, tau)
+    return tau, model.work[0].copy(), ee0, ee1, s0, s1
 
 
 @inline_kernel
 def coordination_step(model, params, state, est, ref, tau, sig):
     """The coordination law step (the :class:`~.law.Law` kernel form); signals
     ``eps_e`` (m), ``s`` (m)."""
-    u, _, ee0, ee1, s0, s1 = coordination_torque(model, params, state, est, ref)
-    for i in range(tau.shape[0]):
-        tau[i] = u[i]
+    ee0, ee1, s0, s1 = coordination_into(model, params, state, est, ref, tau)
     sig[0] = ee0
     sig[1] = ee1
     sig[2] = s0

@@ -41,7 +41,14 @@ from .._jit import JIT_ENABLED, specialize
 from ..errors import ParameterError, WorkspaceError
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
-from .observer import EncoderObserver, Estimate, ObserverData, observe_into
+from .observer import (
+    EncoderObserver,
+    Estimate,
+    ObserverData,
+    ObserverWork,
+    observe_into,
+    observer_work,
+)
 from .params import LawParams, ObserverParams, check_sample_time
 from .reference import Reference
 
@@ -76,10 +83,19 @@ def signal_layout(spec, n: int, m: int = 2) -> dict[str, slice]:
 
 
 class KernelModel(NamedTuple):
-    """The nominal model as compiled law kernels read it."""
+    """The nominal model as compiled law kernels read it, with two scratch arrays the
+    built-in laws write into instead of allocating (a law may use them too: they are
+    overwritten by every step, and hold nothing between steps)."""
 
     P: np.ndarray  # (n, k) chain data (rapm.model.layout)
     me: float  # end-effector mass [kg]
+    S: np.ndarray  # (n, m) scratch: the built-in laws' S at the estimate
+    work: np.ndarray  # (2, n) scratch
+
+
+def kernel_model(model: Mechanism) -> KernelModel:
+    """The :class:`KernelModel` of the nominal ``model``, with fresh scratch."""
+    return KernelModel(model.P, model.me, np.zeros((model.n, 2)), np.zeros((2, model.n)))
 
 
 class RefRow(NamedTuple):
@@ -101,6 +117,7 @@ class LawData(NamedTuple):
     ref: np.ndarray  # (N, 3 m + 2 n) reference rows (rapm.control.reference)
     params: tuple
     state: object
+    work: ObserverWork  # the observer's scratch
 
 
 def controller_step(ctl, k, qa, tau, sig):
@@ -109,11 +126,11 @@ def controller_step(ctl, k, qa, tau, sig):
     write the torques into ``tau`` (n,) and the packed signals (observer's first) into
     ``sig``. ``ctl`` is a :class:`LawData`. Returns 0, or 1 when the readings do not
     assemble (``tau`` is then NaN and nothing is updated)."""
-    model, obs, est, table, params, state = ctl  # locals: no refcounting per access
+    model, obs, est, table, params, state, work = ctl  # locals: no refcounting per access
     n = qa.shape[0]
     e_qe, e_dqe, _, e_dqa, e_inc = est
     m = e_qe.shape[0]
-    if observe_into(model.P, obs, qa, est) == 1:
+    if observe_into(model.P, obs, qa, est, work) == 1:
         for i in range(n):
             tau[i] = np.nan
         return 1
@@ -133,25 +150,58 @@ def controller_step(ctl, k, qa, tau, sig):
 
 def boxed_step(box, k, qa, tau, sig):
     """Template: :func:`controller_step` (bound as ``CTL_STEP``) on the :class:`LawData`
-    held in ``box`` (a one-element typed list). Calling compiled code from Python with
-    one boxed object costs one pointer to unbox, not the ~15 arrays of the record."""
-    return CTL_STEP(box[0], k, qa, tau, sig)  # noqa: F821
+    held in ``box`` (a :class:`LawBox`). Calling compiled code from Python with one
+    boxed object costs one pointer to unbox, not the ~15 arrays of the record (a
+    structref's meminfo: ~0.4 us, against ~2 us for a one-element typed list)."""
+    return CTL_STEP(box.data, k, qa, tau, sig)  # noqa: F821
 
 
 if JIT_ENABLED:
-    from numba.typed import List as _TypedList
-else:  # pragma: no cover - the interpreted reference path boxes in a plain list
-    _TypedList = list
+    from numba.core import types as _nb_types
+    from numba.experimental import structref as _structref
+
+    @_structref.register
+    class LawBoxType(_nb_types.StructRef):
+        """The numba type of a :class:`LawBox` (one field, ``data``)."""
+
+        def preprocess_fields(self, fields):
+            return tuple((name, _nb_types.unliteral(typ)) for name, typ in fields)
+
+    class LawBox(_structref.StructRefProxy):
+        """A :class:`LawData` held by reference in one compiled object (a numba
+        structref), for :func:`boxed_step`."""
+
+        def __new__(cls, data):
+            return _structref.StructRefProxy.__new__(cls, data)
+
+    _structref.define_proxy(LawBox, LawBoxType, ["data"])
+else:  # pragma: no cover - the interpreted reference path boxes in a plain object
+
+    class LawBox:
+        """A :class:`LawData` held by reference (interpreted: a plain object)."""
+
+        def __init__(self, data):
+            self.data = data
 
 
 def box_data(data):
-    """Template: ``data`` in a one-element typed list (see :func:`boxed_step`),
-    specialised per law (``LAW`` bound, unused) so that each law's record type has its
-    own cache entry: a shared one would hold every law's types, and a law from a module
-    another process cannot import would break that entry for all."""
-    out = _TypedList()
-    out.append(data)
-    return out
+    """Template: ``data`` in a :class:`LawBox` (see :func:`boxed_step`), specialised per
+    law (``LAW`` bound, unused) so that each law's record type has its own cache entry:
+    a shared one would hold every law's types, and a law from a module another process
+    cannot import would break that entry for all."""
+    return LawBox(data)
+
+
+def entry_point(fn, *args):
+    """The compiled entry of the dispatcher ``fn`` for the types of ``args`` (compiled
+    or loaded from the cache now): calling it skips the dispatcher's type resolution
+    (~2 us from Python). Only for arguments of exactly those types; ``fn`` itself when
+    the kernels run interpreted."""
+    if not JIT_ENABLED or not hasattr(fn, "get_overload"):
+        return fn
+    sig = tuple(fn.typeof_pyval(a) for a in args)
+    fn.compile(sig)
+    return fn.get_overload(sig)
 
 
 def did_you_mean(word: str, choices) -> str:
@@ -236,7 +286,7 @@ class Law:
             raise NotImplementedError(f"{type(self).__name__} defines neither law() nor kernel")
         tau = np.zeros(self.n)
         type(self).kernel(
-            KernelModel(self.model.P, self.model.me),
+            kernel_model(self.model),
             self._kparams,
             self.state,
             est,
@@ -262,7 +312,7 @@ class Law:
         self._boxed = None
         # the compiled entry is set up here, not in the first step: a real-time loop's
         # first sample must not pay for it
-        self._entry = self.python_step() or ()
+        self._entry = self._step_entry()
 
     def compiled_step(self):
         """The compiled controller step of this law (:func:`controller_step` with the
@@ -283,6 +333,16 @@ class Law:
             self._boxed = (data, box(data))
         return specialize(boxed_step, CTL_STEP=step), self._boxed[1]
 
+    def _step_entry(self, steps: int | None = None):
+        """``(fn, box)`` for :meth:`step`: :meth:`python_step` with ``fn`` the compiled
+        entry for ``step``'s argument types (:func:`entry_point`); ``()`` for a Python
+        law."""
+        entry = self.python_step(steps)
+        if entry is None:
+            return ()
+        fn, box = entry
+        return entry_point(fn, box, 0, self._tau, self._tau, self._sig), box
+
     def kernel_data(self, steps: int | None = None) -> LawData:
         """The compiled step's :class:`LawData`, sharing this object's memory (a run
         through it leaves this object where the run ended). ``steps``: the samples
@@ -290,23 +350,26 @@ class Law:
         grew = self.ref.extend(steps) if steps is not None else False
         if self._data is None or grew:
             self._data = LawData(
-                KernelModel(self.model.P, self.model.me),
+                kernel_model(self.model),
                 self.observer.data,
                 self.observer.estimate,
                 self.ref.table,
                 self._kparams,
                 self.state,
+                observer_work(self.n),
             )
         return self._data
 
     def step(self, k: int, t: float, qa) -> np.ndarray:
         qa = np.ascontiguousarray(qa, dtype=float)
+        if qa.shape != self._tau.shape:  # the compiled entry reads n floats
+            raise ParameterError("qa", qa.tolist(), f"must be {self.n} encoder angles [rad]")
         entry = self._entry
         if entry is None or k >= len(self.ref.table):
-            entry = self._entry = self.python_step(k + 1) or ()
+            entry = self._entry = self._step_entry(k + 1)
         if entry:
             fn, arg = entry
-            if fn(arg, k, qa, self._tau, self._sig) == 1:
+            if fn(arg, int(k), qa, self._tau, self._sig) == 1:
                 raise WorkspaceError(
                     f"the encoder readings qa = {np.round(qa, 6).tolist()} rad do not assemble"
                 )

@@ -23,7 +23,7 @@ import numpy as np
 from .._jit import inline_kernel, kernel
 from ..errors import WorkspaceError
 from ..kinematics.chain import wrap_angle
-from ..kinematics.parallel import forward_kinematics, jacobian, solve_normal_2
+from ..kinematics.parallel import gauss_newton_into, jacobian_into, solve_normal_2_terms
 from ..mechanism import Mechanism
 from .params import ObserverParams, check_sample_time
 
@@ -32,17 +32,53 @@ from .params import ObserverParams, check_sample_time
 def observe(P, qa, qa_prev, qe_guess, dqa_prev, dt, alpha):
     """One estimation step; returns ``(qe_hat, inconsistency, dqa_hat, dqe_hat, status)``
     with ``status`` that of :func:`rapm.kinematics.parallel.forward_kinematics`."""
-    qe, r, _, status = forward_kinematics(P, qa, qe_guess, True, 1e-13, 30)
     n = P.shape[0]
-    dqa = np.empty(n)
+    w = ObserverWork(np.empty(n), np.empty((n, 2)), np.empty(n), np.empty(n), np.empty(n))
+    x, y, d0, d1, status = observe_core(P, qa, qa_prev, qe_guess, dqa_prev, dt, alpha, w)
+    qe = np.empty(2)
+    qe[0] = x
+    qe[1] = y
+    dqe = np.empty(2)
+    dqe[0] = d0
+    dqe[1] = d1
+    return qe, w.r, w.dqa, dqe, status
+
+
+class ObserverWork(NamedTuple):
+    """Scratch of :func:`observe_core` (allocated once per run; overwritten each step)."""
+
+    r: np.ndarray  # (n,) the FK residual (the encoder inconsistency)
+    S: np.ndarray  # (n, 2) the Jacobian at the estimate
+    cq: np.ndarray  # (n,) cos of the link angles
+    sq: np.ndarray  # (n,) sin of the link angles
+    dqa: np.ndarray  # (n,) the joint rate estimate
+
+
+def observer_work(n: int) -> ObserverWork:
+    """Fresh :class:`ObserverWork` for ``n`` chains."""
+    return ObserverWork(np.zeros(n), np.zeros((n, 2)), np.zeros(n), np.zeros(n), np.zeros(n))
+
+
+@inline_kernel
+def observe_core(P, qa, qa_prev, qe_guess, dqa_prev, dt, alpha, w):
+    """:func:`observe` on the scratch ``w`` (:class:`ObserverWork`; allocates nothing):
+    ``(x, y, dqe0, dqe1, status)`` with the residual in ``w.r`` and ``dqa_hat`` in
+    ``w.dqa`` (``dqe`` NaN with status 1). The Jacobian for ``dqe`` is the one of the
+    Gauss-Newton iteration's last residual, evaluated at the returned point when it
+    converged (the same numbers as :func:`~rapm.kinematics.parallel.jacobian` there),
+    else evaluated afresh."""
+    r, S, cq, sq, dqa = w
+    x, y, _, status = gauss_newton_into(P, qa, qe_guess[0], qe_guess[1], 1e-13, 30, r, S, cq, sq)
+    n = P.shape[0]
     for i in range(n):
         raw = wrap_angle(qa[i] - qa_prev[i]) / dt
         dqa[i] = alpha * dqa_prev[i] + (1.0 - alpha) * raw
-    S, bad, _ = jacobian(P, qe)
-    if bad >= 0:
-        return qe, r, dqa, np.full(2, np.nan), 1
-    dqe = solve_normal_2(S, dqa)
-    return qe, r, dqa, dqe, status
+    if status != 0:
+        bad, _ = jacobian_into(P, x, y, S)
+        if bad >= 0:
+            return x, y, np.nan, np.nan, 1
+    d0, d1 = solve_normal_2_terms(S, dqa)
+    return x, y, d0, d1, status
 
 
 class Estimate(NamedTuple):
@@ -66,15 +102,18 @@ class ObserverData(NamedTuple):
 
 
 @inline_kernel
-def observe_into(P, obs, qa, est):
+def observe_into(P, obs, qa, est, w):
     """:func:`observe` with the memory in ``obs`` (:class:`ObserverData`) and the result
-    written into ``est`` (:class:`Estimate`); both updated in place. Returns the status
-    (1: the readings do not assemble; then nothing is updated)."""
+    written into ``est`` (:class:`Estimate`); both updated in place, ``w`` the scratch
+    (:class:`ObserverWork`). Allocates nothing. Returns the status (1: the readings do
+    not assemble; then nothing is updated)."""
     alpha, dt, qa_prev, dqa_prev, qe_prev = obs  # locals: no refcounting per element
     e_qe, e_dqe, e_qa, e_dqa, e_inc = est
-    qe, r, dqa, dqe, st = observe(P, qa, qa_prev, qe_prev, dqa_prev, dt, alpha)
+    x, y, d0, d1, st = observe_core(P, qa, qa_prev, qe_prev, dqa_prev, dt, alpha, w)
     if st == 1:
         return st
+    r = w.r
+    dqa = w.dqa
     n = qa.shape[0]
     for i in range(n):
         e_qa[i] = qa[i]
@@ -82,10 +121,12 @@ def observe_into(P, obs, qa, est):
         e_inc[i] = r[i]
         qa_prev[i] = qa[i]
         dqa_prev[i] = dqa[i]
-    for j in range(qe.shape[0]):
-        e_qe[j] = qe[j]
-        e_dqe[j] = dqe[j]
-        qe_prev[j] = qe[j]
+    e_qe[0] = x
+    e_qe[1] = y
+    e_dqe[0] = d0
+    e_dqe[1] = d1
+    qe_prev[0] = x
+    qe_prev[1] = y
     return st
 
 

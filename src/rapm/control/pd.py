@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import inline_kernel
+from .._jit import inline_kernel, kernel
 from ..dynamics.friction import add_compensation
 from ..kinematics.chain import wrap_angle
 from .law import Law
@@ -38,20 +38,27 @@ class JointPDGains(NamedTuple):
 
 
 @inline_kernel
-def joint_pd_torque(model, g, est, ref):
-    """Joint PD torques (n,) [N m]."""
+def joint_pd_into(model, g, est, ref, tau):
+    """Joint PD torques into ``tau`` (n,) [N m]; allocates nothing."""
     qa, dqa = est.qa, est.dqa
     n = qa.shape[0]
-    tau = np.empty(n)
     for i in range(n):
         tau[i] = g.kp * wrap_angle(ref.qa[i] - qa[i]) + g.kd * (ref.dqa[i] - dqa[i])
-    return add_compensation(model.P, tau, dqa, ref.dqa, g.friction_mode)
+    add_compensation(model.P, tau, dqa, ref.dqa, g.friction_mode)
+
+
+@kernel
+def joint_pd_torque(model, g, est, ref):
+    """Joint PD torques (n,) [N m], a new array (:func:`joint_pd_into`)."""
+    tau = np.empty(est.qa.shape[0])
+    joint_pd_into(model, g, est, ref, tau)
+    return tau
 
 
 @inline_kernel
 def joint_pd_step(model, params, state, est, ref, tau, sig):
     """The joint PD law step (the :class:`~.law.Law` kernel form)."""
-    tau[:] = joint_pd_torque(model, params, est, ref)
+    joint_pd_into(model, params, est, ref, tau)
 
 
 class JointPD(Law):

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import kernel
+from .._jit import inline_kernel, kernel
 
 
 @kernel
@@ -48,11 +48,11 @@ def distribute_weighted(S, tau_e, w):
     return tau
 
 
-@kernel
-def distribute_min_norm_terms(S, t0, t1):
-    """:func:`distribute_min_norm` of ``tau_e = (t0, t1)``: the same numbers as
-    :func:`distribute_weighted` with unit weights (multiplying and dividing by 1 is
-    exact), without the weight array."""
+@inline_kernel
+def distribute_min_norm_into(S, t0, t1, tau):
+    """:func:`distribute_min_norm` of ``tau_e = (t0, t1)`` into ``tau`` (n,): the same
+    numbers as :func:`distribute_weighted` with unit weights (multiplying and dividing
+    by 1 is exact), without the weight array; allocates nothing."""
     n = S.shape[0]
     a = 0.0
     b = 0.0
@@ -64,9 +64,16 @@ def distribute_min_norm_terms(S, t0, t1):
     i00, i01, i10, i11 = _inv_2x2(a, b, b, c)
     y0 = i00 * t0 + i01 * t1
     y1 = i10 * t0 + i11 * t1
-    tau = np.empty(n)
     for i in range(n):
         tau[i] = S[i, 0] * y0 + S[i, 1] * y1
+
+
+@kernel
+def distribute_min_norm_terms(S, t0, t1):
+    """:func:`distribute_min_norm` of ``tau_e = (t0, t1)`` (a new array; see
+    :func:`distribute_min_norm_into`)."""
+    tau = np.empty(S.shape[0])
+    distribute_min_norm_into(S, t0, t1, tau)
     return tau
 
 

@@ -102,9 +102,12 @@ def friction(P, dqa, smoothing):
 def add_compensation(P, tau, dqa, dqad, mode):
     """``tau`` (n,) plus the model friction at the measured rates ``dqa`` (``mode`` 0),
     at the desired rates ``dqad`` (1), or nothing (2): the controllers' joint-space
-    friction compensation (unsmoothed sign)."""
+    friction compensation (unsmoothed sign). In place (and returned); allocates
+    nothing."""
     if mode == 0:
-        tau += friction(P, dqa, 0.0)
+        for i in range(tau.shape[0]):
+            tau[i] += friction_one(P, i, dqa[i], 0.0)
     elif mode == 1:
-        tau += friction(P, dqad, 0.0)
+        for i in range(tau.shape[0]):
+            tau[i] += friction_one(P, i, dqad[i], 0.0)
     return tau

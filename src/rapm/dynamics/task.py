@@ -266,6 +266,48 @@ def _task_model(P, me, qe, dqe, angles):
     return Me, Ce, S, Sd, qa, phi, dqa, -1, singular
 
 
+@inline_kernel
+def task_terms_into(P, me, qe, dqe, S):
+    """:func:`task_terms` for the controllers, allocating nothing: ``S`` (n, 2) written
+    into the caller's buffer (NaN when some chain cannot reach ``qe``), ``Me`` and ``Ce``
+    returned as scalars, row-major: ``(Me00, Me01, Me10, Me11, Ce00, Ce01, Ce10, Ce11,
+    bad, singular)``. The same sums in the same order as :func:`task_model`, so the
+    same numbers bit for bit."""
+    n = P.shape[0]
+    m00 = me
+    m01 = 0.0
+    m10 = 0.0
+    m11 = me
+    c00 = 0.0
+    c01 = 0.0
+    c10 = 0.0
+    c11 = 0.0
+    singular = -1
+    for i in range(n):
+        ok, ca, sa, cp, sp, sd, cd = chain_directions(P, i, qe[0], qe[1])
+        if not ok:
+            for j in range(n):
+                S[j, 0] = np.nan
+                S[j, 1] = np.nan
+            return me, 0.0, 0.0, me, 0.0, 0.0, 0.0, 0.0, i, -1
+        if abs(sd) < SINGULAR_SIN and singular < 0:
+            singular = i
+        g00, g01, _, _, e00, e01, e10, e11, f00, f01, f10, f11 = chain_task_terms(
+            P, i, ca, sa, cp, sp, sd, cd, dqe[0], dqe[1]
+        )
+        m00 += e00
+        m01 += e01
+        m10 += e10
+        m11 += e11
+        c00 += f00
+        c01 += f01
+        c10 += f10
+        c11 += f11
+        S[i, 0] = g00
+        S[i, 1] = g01
+    return m00, m01, m10, m11, c00, c01, c10, c11, -1, singular
+
+
 class TaskModel(NamedTuple):
     """What :func:`task_model` returns (see there)."""
 

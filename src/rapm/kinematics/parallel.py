@@ -27,6 +27,7 @@ from .chain import (
     SINGULAR_SIN,
     chain_directions,
     elbow_points,
+    encoder_reading,
     inverse_kinematics,
     link_angle,
     transmission,
@@ -146,22 +147,33 @@ def _jacobian_row(P, i, cp, sp, sd, S):
     return worst
 
 
+@inline_kernel
+def jacobian_into(P, x, y, S):
+    """:func:`jacobian` at ``(x, y)`` written into ``S`` (n, 2) (rows from ``bad`` on
+    NaN); returns ``(bad, worst)``. Allocates nothing."""
+    n = P.shape[0]
+    worst = -1
+    for i in range(n):
+        ok, _, _, cp, sp, sd, _ = chain_directions(P, i, x, y)
+        if not ok:
+            for j in range(i, n):
+                S[j, 0] = np.nan
+                S[j, 1] = np.nan
+            return i, worst
+        if _jacobian_row(P, i, cp, sp, sd, S):
+            worst = i
+    return -1, worst
+
+
 @kernel
 def jacobian(P, qe):
     """``S`` (n, 2) at the task point ``qe`` without angles (:func:`chain_directions`).
 
     Returns ``(S, bad, worst)``: ``bad`` the first chain that cannot reach ``qe`` (then
     ``S`` is NaN from that row on), ``worst`` as :func:`jacobian_from_angles`."""
-    n = P.shape[0]
-    S = np.full((n, 2), np.nan)
-    worst = -1
-    for i in range(n):
-        ok, _, _, cp, sp, sd, _ = chain_directions(P, i, qe[0], qe[1])
-        if not ok:
-            return S, i, worst
-        if _jacobian_row(P, i, cp, sp, sd, S):
-            worst = i
-    return S, -1, worst
+    S = np.empty((P.shape[0], 2))
+    bad, worst = jacobian_into(P, qe[0], qe[1], S)
+    return S, bad, worst
 
 
 @inline_kernel
@@ -228,7 +240,8 @@ def forward_kinematics(P, qa, guess, use_guess, tol, max_iter):
 
     The step test is relative: ``|dqe|_1 < tol (1 + |qe|_1)``. The iterations form
     no angle (:func:`_residual_jacobian`: one ``atan2`` per chain and iteration) and
-    allocate nothing.
+    allocate nothing (:func:`gauss_newton_into`: the loop's observer calls it on its
+    own buffers).
     Returns ``(qe (2,), residual (n,) [rad], iterations, status)``; ``status`` is 0 on
     convergence, 1 if an iterate left some chain's reach, 2 if not converged.
     """
@@ -251,18 +264,31 @@ def forward_kinematics(P, qa, guess, use_guess, tol, max_iter):
                 if cost < best:
                     best = cost
                     qe[:] = cand[k]
-    status = 2
-    it = 0
-    r = np.zeros(n)
+    r = np.empty(n)
     S = np.empty((n, 2))
     cq = np.empty(n)
     sq = np.empty(n)
+    x, y, it, status = gauss_newton_into(P, qa, qe[0], qe[1], tol, max_iter, r, S, cq, sq)
+    qe[0] = x
+    qe[1] = y
+    return qe, r, it, status
+
+
+@kernel
+def gauss_newton_into(P, qa, x, y, tol, max_iter, r, S, cq, sq):
+    """The iterations of :func:`forward_kinematics` from ``(x, y)`` on the caller's
+    buffers: the residual into ``r`` (n,), the Jacobian of the last residual's point
+    into ``S`` (n, 2), ``cq, sq`` (n,) scratch. Allocates nothing. Returns ``(x, y,
+    iterations, status)``; with status 0 ``S`` is the Jacobian at the returned point
+    (bit for bit :func:`jacobian`'s)."""
+    n = P.shape[0]
+    status = 2
+    it = 0
     for i in range(n):
+        r[i] = 0.0
         th = link_angle(P, i, qa[i])
         cq[i] = math.cos(th)
         sq[i] = math.sin(th)
-    x = qe[0]
-    y = qe[1]
     final = False  # the step test passed: one more residual at the final point
     while True:
         if not final:
@@ -280,9 +306,7 @@ def forward_kinematics(P, qa, guess, use_guess, tol, max_iter):
         x += dx0
         y += dx1
         final = abs(dx0) + abs(dx1) < tol * (1.0 + abs(x) + abs(y))
-    qe[0] = x
-    qe[1] = y
-    return qe, r, it, status
+    return x, y, it, status
 
 
 @kernel
@@ -335,17 +359,28 @@ def check_path(P, qe, min_transmission, max_condition):
 def joint_reference(P, qe, dqe):
     """Nominal joint references on a grid: ``qa_d = IK(qe_d)`` and ``dqa_d = S(qe_d)
     dqe_d``, each (N, n), for ``qe, dqe`` (N, 2); and the first row whose point some
-    chain cannot reach (-1 if none; the rows from there on are NaN)."""
+    chain cannot reach (-1 if none; the rows from there on are NaN).
+
+    Row by row the numbers of :func:`~rapm.kinematics.chain.inverse_kinematics` and
+    :func:`jacobian_from_angles`, without their arrays (no allocation per sample)."""
     N = qe.shape[0]
     n = P.shape[0]
     qa_d = np.full((N, n), np.nan)
     dqa_d = np.full((N, n), np.nan)
     for k in range(N):
-        qa, phi, bad = inverse_kinematics(P, qe[k])
-        if bad >= 0:
-            return qa_d, dqa_d, k
-        S, _ = jacobian_from_angles(P, qa, phi)
         for i in range(n):
-            qa_d[k, i] = qa[i]
-            dqa_d[k, i] = S[i, 0] * dqe[k, 0] + S[i, 1] * dqe[k, 1]
+            ok, ca, sa, cp, sp, _, _ = chain_directions(P, i, qe[k, 0], qe[k, 1])
+            if not ok:
+                for j in range(n):
+                    qa_d[k, j] = np.nan
+                    dqa_d[k, j] = np.nan
+                return qa_d, dqa_d, k
+            qa = encoder_reading(P, i, math.atan2(sa, ca))
+            phi = math.atan2(sp, cp)
+            s = math.sin(phi - link_angle(P, i, qa))
+            if abs(s) < SINGULAR_SIN:
+                s = SINGULAR_SIN if s >= 0.0 else -SINGULAR_SIN
+            g = 1.0 / (P[i, L1] * s)
+            qa_d[k, i] = qa
+            dqa_d[k, i] = (math.cos(phi) * g) * dqe[k, 0] + (math.sin(phi) * g) * dqe[k, 1]
     return qa_d, dqa_d, -1

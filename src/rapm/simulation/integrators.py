@@ -76,10 +76,23 @@ def rk4_advance(P, me, x, tau, dt, substeps, use_friction, smoothing):
     """``substeps`` RK4 steps of ``dt / substeps`` each under the held torques ``tau``.
 
     Returns ``(x_next (4,), status)`` as :func:`rk4_step`. The state stays in
-    registers between substeps (:func:`rk4_step_terms`): no allocation but the result.
+    registers between substeps (:func:`rk4_step_terms`): no allocation but the result
+    (and ``chain_constants``; :func:`rk4_advance_into` makes neither).
     """
+    out = np.empty(4)
+    status = rk4_advance_into(
+        chain_constants(P), me, x, tau, dt, substeps, use_friction, smoothing, out, out
+    )
+    return out, status
+
+
+@inline_kernel
+def rk4_advance_into(K, me, x, tau, dt, substeps, use_friction, smoothing, out, work):
+    """:func:`rk4_advance` from the derived constants ``K``
+    (:func:`rapm.model.derived.chain_constants`), the result into ``out`` (4,); returns
+    the status. ``work`` is unused (the signature of :data:`INTEGRATORS_INTO`).
+    Allocates nothing."""
     h = dt / substeps
-    K = chain_constants(P)
     y0 = x[0]
     y1 = x[1]
     y2 = x[2]
@@ -91,12 +104,11 @@ def rk4_advance(P, me, x, tau, dt, substeps, use_friction, smoothing):
         )
         if status >= 0:
             break
-    out = np.empty(4)
     out[0] = y0
     out[1] = y1
     out[2] = y2
     out[3] = y3
-    return out, status
+    return status
 
 
 # --------------------------------------------------------------------------------------
@@ -174,8 +186,17 @@ def semi_implicit_step_terms(K, me, q0, q1, v0, v1, tau, h, use_friction, smooth
 def semi_implicit_advance(P, me, x, tau, dt, substeps, use_friction, smoothing):
     """``substeps`` steps of :func:`semi_implicit_step_terms` of ``dt / substeps`` each;
     same arguments and return as :func:`rk4_advance`."""
+    out = np.empty(4)
+    status = semi_implicit_advance_into(
+        chain_constants(P), me, x, tau, dt, substeps, use_friction, smoothing, out, out
+    )
+    return out, status
+
+
+@inline_kernel
+def semi_implicit_advance_into(K, me, x, tau, dt, substeps, use_friction, smoothing, out, work):
+    """:func:`semi_implicit_advance` on ``K``, into ``out`` (as :func:`rk4_advance_into`)."""
     h = dt / substeps
-    K = chain_constants(P)
     y0 = x[0]
     y1 = x[1]
     y2 = x[2]
@@ -187,12 +208,11 @@ def semi_implicit_advance(P, me, x, tau, dt, substeps, use_friction, smoothing):
         )
         if status >= 0:
             break
-    out = np.empty(4)
     out[0] = y0
     out[1] = y1
     out[2] = y2
     out[3] = y3
-    return out, status
+    return status
 
 
 # --------------------------------------------------------------------------------------
@@ -257,19 +277,43 @@ def erk_advance(P, me, x, tau, dt, substeps, use_friction, smoothing, A, E, orde
     Returns ``(x_next (4,), status, evaluations)`` (status as :func:`rk4_advance`;
     state NaN with status -1 after :data:`ERK_MAX_STEPS` steps).
     """
+    y = np.empty(4)
+    work = np.empty((A.shape[0] + 1, 4))
+    status, nev = erk_into(
+        chain_constants(P),
+        me,
+        x,
+        tau,
+        dt,
+        substeps,
+        use_friction,
+        smoothing,
+        A,
+        E,
+        order,
+        tol,
+        y,
+        work,
+    )
+    return y, status, nev
+
+
+@kernel
+def erk_into(K, me, x, tau, dt, substeps, use_friction, smoothing, A, E, order, tol, y, work):
+    """:func:`erk_advance` on ``K``, the result into ``y`` (4,), the stages in ``work``
+    (at least (s + 1, 4)); returns ``(status, evaluations)``. Allocates nothing."""
     s_n = A.shape[0]
-    K = chain_constants(P)
-    k = np.empty((s_n, 4))
-    y = x.copy()
-    s = np.empty(4)
+    s = work[s_n]
+    for j in range(4):
+        y[j] = x[j]
     t = 0.0
     h = dt / substeps
     expo = -1.0 / (order + 1.0)
     nev = 1
-    status = _rhs(K, me, y, k[0], tau, use_friction, smoothing)
+    status = _rhs(K, me, y, work[0], tau, use_friction, smoothing)
     if status >= 0:
-        y[:] = np.nan
-        return y, status, nev
+        _fill_nan(y)
+        return status, nev
     steps = 0
     while t < dt:
         last = t + h >= dt * (1.0 - 1e-12)
@@ -277,30 +321,30 @@ def erk_advance(P, me, x, tau, dt, substeps, use_friction, smoothing, A, E, orde
             h = dt - t
         steps += 1
         if steps > ERK_MAX_STEPS:
-            y[:] = np.nan
-            return y, -1, nev
+            _fill_nan(y)
+            return -1, nev
         bad = -1
         for st in range(1, s_n):
             for j in range(4):
                 acc = 0.0
                 for m in range(st):
-                    acc += A[st, m] * k[m, j]
+                    acc += A[st, m] * work[m, j]
                 s[j] = y[j] + h * acc
-            bad = _rhs(K, me, s, k[st], tau, use_friction, smoothing)
+            bad = _rhs(K, me, s, work[st], tau, use_friction, smoothing)
             nev += 1
             if bad >= 0:
                 break
         if bad >= 0:  # a stage left the workspace: retry shorter, or give up
             if h < dt * 1e-9:
-                y[:] = np.nan
-                return y, bad, nev
+                _fill_nan(y)
+                return bad, nev
             h *= 0.25
             continue
         err = 0.0
         for j in range(4):
             e = 0.0
             for m in range(s_n):
-                e += E[m] * k[m, j]
+                e += E[m] * work[m, j]
             e = abs(h * e)
             if j >= 2:
                 e *= dt
@@ -313,9 +357,15 @@ def erk_advance(P, me, x, tau, dt, substeps, use_friction, smoothing, A, E, orde
         t = dt if last else t + h
         for j in range(4):
             y[j] = s[j]  # the last stage point is the new state (FSAL)
-            k[0, j] = k[s_n - 1, j]
+            work[0, j] = work[s_n - 1, j]
         h *= 5.0 if err == 0.0 else min(5.0, 0.9 * err**expo)
-    return y, -1, nev
+    return -1, nev
+
+
+@inline_kernel
+def _fill_nan(y):
+    for j in range(y.shape[0]):
+        y[j] = np.nan
 
 
 @kernel
@@ -330,23 +380,55 @@ def dopri5_advance(P, me, x, tau, dt, substeps, use_friction, smoothing):
     return y, status
 
 
+@inline_kernel
+def dopri5_advance_into(K, me, x, tau, dt, substeps, use_friction, smoothing, out, work):
+    """:func:`dopri5_advance` on ``K``, into ``out`` (4,) with the stages in ``work``
+    (8, 4); returns the status. Allocates nothing."""
+    status, _ = erk_into(
+        K,
+        me,
+        x,
+        tau,
+        dt,
+        substeps,
+        use_friction,
+        smoothing,
+        DP5_A,
+        DP5_E,
+        4,
+        DOPRI5_TOL,
+        out,
+        work,
+    )
+    return status
+
+
 @kernel
 def bs3_advance_tol(P, me, x, tau, dt, substeps, use_friction, smoothing, tol):
     """:func:`erk_advance` with the Bogacki-Shampine pair written out on scalars (no
     arrays but the result; the same operations in the same order, so the same numbers):
     ``(x_next (4,), status, evaluations)``."""
-    K = chain_constants(P)
+    out = np.empty(4)
+    status, nev = bs3_into(
+        chain_constants(P), me, x, tau, dt, substeps, use_friction, smoothing, tol, out
+    )
+    return out, status, nev
+
+
+@inline_kernel
+def bs3_into(K, me, x, tau, dt, substeps, use_friction, smoothing, tol, out):
+    """:func:`bs3_advance_tol` on ``K``, the result into ``out`` (4,); returns
+    ``(status, evaluations)``. Allocates nothing."""
     y0 = x[0]
     y1 = x[1]
     y2 = x[2]
     y3 = x[3]
-    out = np.empty(4)
     # k1 = f(y): (y2, y3, a0, a1)
     p0, p1, bad, _ = forward_dynamics_k(K, me, y0, y1, y2, y3, tau, use_friction, smoothing)
     nev = 1
     if bad >= 0:
-        out[:] = np.nan
-        return out, bad, nev
+        _fill_nan(out)
+        return bad, nev
     k10, k11, k12, k13 = y2, y3, p0, p1
     t = 0.0
     h = dt / substeps
@@ -366,8 +448,8 @@ def bs3_advance_tol(P, me, x, tau, dt, substeps, use_friction, smoothing, tol):
             h = dt - t
         steps += 1
         if steps > ERK_MAX_STEPS:
-            out[:] = np.nan
-            return out, -1, nev
+            _fill_nan(out)
+            return -1, nev
         s0 = y0 + h * (a21 * k10)
         s1 = y1 + h * (a21 * k11)
         s2 = y2 + h * (a21 * k12)
@@ -392,8 +474,8 @@ def bs3_advance_tol(P, me, x, tau, dt, substeps, use_friction, smoothing, tol):
             nev += 1
         if bad >= 0:  # a stage left the workspace: retry shorter, or give up
             if h < dt * 1e-9:
-                out[:] = np.nan
-                return out, bad, nev
+                _fill_nan(out)
+                return bad, nev
             h *= 0.25
             continue
         k40, k41, k42, k43 = s2, s3, p0, p1
@@ -417,7 +499,7 @@ def bs3_advance_tol(P, me, x, tau, dt, substeps, use_friction, smoothing, tol):
     out[1] = y1
     out[2] = y2
     out[3] = y3
-    return out, -1, nev
+    return -1, nev
 
 
 @kernel
@@ -430,6 +512,13 @@ def bs3_advance(P, me, x, tau, dt, substeps, use_friction, smoothing):
     return y, status
 
 
+@inline_kernel
+def bs3_advance_into(K, me, x, tau, dt, substeps, use_friction, smoothing, out, work):
+    """:func:`bs3_advance` on ``K``, into ``out`` (4,) (as :func:`rk4_advance_into`)."""
+    status, _ = bs3_into(K, me, x, tau, dt, substeps, use_friction, smoothing, BS3_TOL, out)
+    return status
+
+
 #: The plant integrators by name: kernel with the signature and return of
 #: :func:`rk4_advance`.
 INTEGRATORS = {
@@ -437,4 +526,14 @@ INTEGRATORS = {
     "semi_implicit": semi_implicit_advance,
     "dopri5": dopri5_advance,
     "bs3": bs3_advance,
+}
+
+#: The same integrators on the derived constants, allocating nothing (the compiled
+#: plant's): ``f(K, me, x, tau, dt, substeps, use_friction, smoothing, out, work) ->
+#: status``, ``out`` (4,) the new state, ``work`` (8, 4) scratch.
+INTEGRATORS_INTO = {
+    "rk4": rk4_advance_into,
+    "semi_implicit": semi_implicit_advance_into,
+    "dopri5": dopri5_advance_into,
+    "bs3": bs3_advance_into,
 }

@@ -111,7 +111,11 @@ def closed_loop(plant, ctl, drv, rec, qe_d, max_err, dt):
             break
         delay_push(pending, u)
         saturate(u, limit)
-        if not np.all(np.isfinite(u)):  # this sample is not kept
+        finite = True
+        for i in range(n):  # not np.all(np.isfinite(u)): that makes an array
+            if not math.isfinite(u[i]):
+                finite = False
+        if not finite:  # this sample is not kept
             code = NONFINITE_TORQUE
             break
         rec_tau[k] = u

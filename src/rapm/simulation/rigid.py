@@ -9,16 +9,18 @@ state array), so the closed loop runs compiled end to end on it.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
 from .._jit import inline_kernel, specialize
 from ..errors import ParameterError
-from ..kinematics.chain import inverse_kinematics
+from ..kinematics.chain import chain_directions, encoder_reading, inverse_kinematics
 from ..mechanism import Mechanism
+from ..model.derived import chain_constants
 from .base import PlantFailure, PlantKernels
-from .integrators import INTEGRATORS
+from .integrators import INTEGRATORS, INTEGRATORS_INTO
 
 #: The default integrator (a key of :data:`.integrators.INTEGRATORS`).
 DEFAULT_INTEGRATOR = "rk4"
@@ -40,7 +42,8 @@ INTEGRATOR_SUBSTEPS = {
 
 class RigidData(NamedTuple):
     """The rigid plant as its kernels read it; ``x = [qe, dqe]`` (4,) is the plant's own
-    state array, updated in place."""
+    state array, updated in place. ``K``, ``xn`` and ``work`` are made once per
+    :meth:`RigidPlant.kernels` so that the kernels allocate nothing."""
 
     P: np.ndarray
     me: float
@@ -48,16 +51,21 @@ class RigidData(NamedTuple):
     substeps: int
     friction: bool
     smoothing: float
+    K: np.ndarray  # (n, KCOL) chain_constants(P)
+    xn: np.ndarray  # (4,) scratch: the integrator's result
+    work: np.ndarray  # (8, 4) scratch: the integrator's stages
 
 
 @inline_kernel
 def rigid_measure(plant, qa):
     """Encoder readings into ``qa`` (n,); returns -1, or the chain out of reach."""
-    q, _, bad = inverse_kinematics(plant.P, plant.x[0:2])  # once per sample
-    if bad >= 0:
-        return bad
-    for i in range(qa.shape[0]):
-        qa[i] = q[i]
+    P = plant.P
+    x = plant.x
+    for i in range(qa.shape[0]):  # inverse_kinematics' readings, without its arrays
+        ok, ca, sa, _, _, _, _ = chain_directions(P, i, x[0], x[1])
+        if not ok:
+            return i  # qa is then partly written
+        qa[i] = encoder_reading(P, i, math.atan2(sa, ca))
     return -1
 
 
@@ -65,8 +73,8 @@ def rigid_advance(plant, tau, dt):
     """Template: advance by ``dt`` under ``tau`` with the integrator ``INTEGRATE``.
     Returns -1, the chain that left its reach, or -2 (non-finite state; the state is
     then left as it was)."""
-    P, me, x, substeps, friction, smoothing = plant
-    xn, st = INTEGRATE(P, me, x, tau, dt, substeps, friction, smoothing)  # noqa: F821
+    _, me, x, substeps, friction, smoothing, K, xn, work = plant
+    st = INTEGRATE(K, me, x, tau, dt, substeps, friction, smoothing, xn, work)  # noqa: F821
     if st >= 0:
         return st
     for j in range(xn.shape[0]):
@@ -141,11 +149,23 @@ class RigidPlant:
 
     def _data(self) -> RigidData:
         m = self.mechanism
-        return RigidData(m.P, m.me, self._x, self.substeps, self.friction, self.smoothing)
+        return RigidData(
+            m.P,
+            m.me,
+            self._x,
+            self.substeps,
+            self.friction,
+            self.smoothing,
+            chain_constants(m.P),
+            np.zeros(4),
+            np.zeros((8, 4)),
+        )
 
     def kernels(self) -> PlantKernels:
         """The compiled kernels of this plant and their record (sharing its state)."""
-        advance = specialize(rigid_advance, inline=True, INTEGRATE=self.kernel)
+        advance = specialize(
+            rigid_advance, inline=True, INTEGRATE=INTEGRATORS_INTO[self.integrator]
+        )
         return PlantKernels(
             rigid_measure, advance, rigid_truth, rigid_closure, self._data(), PLANT_STATUS
         )
