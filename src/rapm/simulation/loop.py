@@ -102,8 +102,9 @@ def loop_sample(plant, ctl, drv, rec, qe_d, max_err, dt, k, qa, u, qe, dqe):
         return CONTROLLER_FAILED, st, 0.0
     delay_push(pending, u)
     saturate(u, limit)
-    if not np.all(np.isfinite(u)):  # this sample is not kept
-        return NONFINITE_TORQUE, -1, 0.0
+    for i in range(u.shape[0]):  # not np.all(np.isfinite(u)): that makes an array
+        if not math.isfinite(u[i]):  # this sample is not kept
+            return NONFINITE_TORQUE, -1, 0.0
     rec_tau[k] = u
     if m == 2:
         err = math.hypot(qe_d[k, 0] - qe[0], qe_d[k, 1] - qe[1])
