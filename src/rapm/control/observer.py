@@ -70,7 +70,7 @@ def observe_core(P, qa, qa_prev, qe_guess, dqa_prev, dt, alpha, w):
     r, S, cq, sq, dqa = w
     # int(): numba types it as forward_kinematics' callers' int64, not as the literal 30,
     # so gauss_newton_into compiles once for both (not twice on a cold cache)
-    max_iter = int(30)  # noqa: UP018
+    max_iter = int(30)  # noqa: UP018, RUF046
     x, y, _, status = gauss_newton_into(
         P, qa, qe_guess[0], qe_guess[1], 1e-13, max_iter, r, S, cq, sq
     )
