@@ -32,7 +32,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
-from .._jit import inline_kernel, kernel
+from .._jit import inline_kernel, kernel, llvm_inline_kernel
 from ..dynamics.distribution import distribute_min_norm_into
 from ..dynamics.friction import friction_one
 from ..dynamics.task import task_terms_into
@@ -120,7 +120,7 @@ def neighbour_differences(e):
     return out
 
 
-@inline_kernel
+@llvm_inline_kernel
 def coordination_into(model, g, state, est, ref, tau):
     """One step of eqs. (2)-(16) from the estimate ``est`` and the reference row ``ref``,
     with the memory ``state`` (:class:`CoordinationState`, updated in place): the

@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import inline_kernel, kernel
+from .._jit import inline_kernel, kernel, llvm_inline_kernel
 from ..errors import WorkspaceError
 from ..kinematics.chain import wrap_angle
 from ..kinematics.parallel import gauss_newton_into, jacobian_into, solve_normal_2_terms
@@ -59,7 +59,7 @@ def observer_work(n: int) -> ObserverWork:
     return ObserverWork(np.zeros(n), np.zeros((n, 2)), np.zeros(n), np.zeros(n), np.zeros(n))
 
 
-@inline_kernel
+@llvm_inline_kernel
 def observe_core(P, qa, qa_prev, qe_guess, dqa_prev, dt, alpha, w):
     """:func:`observe` on the scratch ``w`` (:class:`ObserverWork`; allocates nothing):
     ``(x, y, dqe0, dqe1, status)`` with the residual in ``w.r`` and ``dqa_hat`` in

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import inline_kernel, kernel
+from .._jit import kernel, llvm_inline_kernel
 
 
 @kernel
@@ -48,7 +48,7 @@ def distribute_weighted(S, tau_e, w):
     return tau
 
 
-@inline_kernel
+@llvm_inline_kernel
 def distribute_min_norm_into(S, t0, t1, tau):
     """:func:`distribute_min_norm` of ``tau_e = (t0, t1)`` into ``tau`` (n,): the same
     numbers as :func:`distribute_weighted` with unit weights (multiplying and dividing

@@ -178,7 +178,7 @@ def chain_task_terms(P, i, ca, sa, cp, sp, sd, cd, v0, v1):
     return chain_task_core(P[i, L1], P[i, L2], J1, J2, h, ca, sa, cp, sp, sd, cd, v0, v1)
 
 
-@inline_kernel
+@llvm_inline_kernel
 def chain_task_core(l1, l2, J1, J2, h, ca, sa, cp, sp, sd, cd, v0, v1):
     """The body of :func:`chain_task_terms` on scalars (``J1, J2, h`` of
     :func:`~rapm.model.derived.chain_inertia_constants`)."""
@@ -266,7 +266,7 @@ def _task_model(P, me, qe, dqe, angles):
     return Me, Ce, S, Sd, qa, phi, dqa, -1, singular
 
 
-@inline_kernel
+@llvm_inline_kernel
 def task_terms_into(P, me, qe, dqe, S):
     """:func:`task_terms` for the controllers, allocating nothing: ``S`` (n, 2) written
     into the caller's buffer (NaN when some chain cannot reach ``qe``), ``Me`` and ``Ce``

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from .._jit import inline_kernel, kernel
+from .._jit import inline_kernel, kernel, llvm_inline_kernel
 from ..model.layout import L1, L2
 from .chain import (
     SINGULAR_SIN,
@@ -147,7 +147,7 @@ def _jacobian_row(P, i, cp, sp, sd, S):
     return worst
 
 
-@inline_kernel
+@llvm_inline_kernel
 def jacobian_into(P, x, y, S):
     """:func:`jacobian` at ``(x, y)`` written into ``S`` (n, 2) (rows from ``bad`` on
     NaN); returns ``(bad, worst)``. Allocates nothing."""

@@ -300,7 +300,7 @@ def compiled_sample(pk, step):
     controller step ``step`` (inlined into its callers; memoised)."""
     return specialize(
         loop_sample,
-        inline=True,
+        inline=False,
         PLANT_MEASURE=pk.measure,
         PLANT_ADVANCE=pk.advance,
         PLANT_TRUTH=pk.truth,
