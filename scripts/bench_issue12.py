@@ -11,7 +11,8 @@ which is what "default accuracy" means for a user of that tree):
   end to end, ``bench.paper_run``), single thread (``NUMBA_NUM_THREADS=1``), CPU and
   wall medians of ``--rounds`` processes;
 * ``batch_runs_per_s``, ``batch_cpu_ms_per_run``, ``batch_peak_memory_mb`` -- the
-  1000-run realistic batch on 2 worker threads (``bench.batch``) in a fresh process;
+  1000-run realistic batch on 2 worker threads (``bench.batch``) in a fresh process,
+  after a 20-run batch in another process has filled the kernel cache;
 * ``mujoco_ratio_*`` -- the plain MuJoCo loop against rapm, one thread each
   (``bench.mujoco_comparison``);
 * ``help_s`` -- ``rapm --help`` in a fresh process (median of 5), and ``first_run_s``
@@ -58,6 +59,13 @@ BATCH = """
 import json
 from rapm.experiments import bench
 out, _ = bench.batch(1000)
+print(json.dumps(out))
+"""
+
+BATCH_WARM = """
+import json
+from rapm.experiments import bench
+out, _ = bench.batch(20)
 print(json.dumps(out))
 """
 
@@ -141,6 +149,9 @@ def measure(trees: dict, rounds: int, log) -> dict:
         out[name] = {k: statistics.median(v) for k, v in out[name].items()}
     for name in trees:
         log(f"{name}: batch of 1000 runs")
+        # a first batch process fills the kernel cache, so that the measured one loads
+        # its kernels instead of compiling them (LLVM's peak memory is in ru_maxrss)
+        _json_of(trees[name], BATCH_WARM)
         out[name].update(_json_of(trees[name], BATCH))
         log(f"{name}: plain MuJoCo loop against rapm")
         out[name].update(_json_of(trees[name], MUJOCO, **single))
