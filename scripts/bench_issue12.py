@@ -36,15 +36,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-TARGETS = {
-    "paper_run_ms": ("<=", 2.0),
-    "batch_runs_per_s": (">=", 1000.0),
-    "mujoco_ratio_matched_accuracy": (">=", 8.0),
-    "controller_step_us": ("<=", 2.0),
-    "help_s": ("<=", 0.25),
-    "first_run_s": ("<=", 10.0),
-    "batch_peak_memory_mb": ("<=", 300.0),
-}
+sys.path.insert(0, str(ROOT / "src"))
+from rapm.experiments.bench import TARGETS, machine, versions  # noqa: E402  (issue 12's)
 
 STEP_AND_RUN = """
 import json, time
@@ -216,9 +209,6 @@ def main() -> int:
         t0 = time.perf_counter()
         res = {"trees": measure(trees, args.rounds, log)}
     res["seconds"] = time.perf_counter() - t0
-    sys.path.insert(0, str(ROOT / "src"))
-    from rapm.experiments.bench import machine, versions
-
     res.update(machine=machine(), versions=versions(), baseline=args.baseline)
     print(table(res, args.baseline))
     if args.json:
