@@ -1,8 +1,9 @@
 """End to end across a process boundary: `rapm virtual-robot` in a child process, the
 runner here or as `rapm run`, over UDP on 127.0.0.1 (free ports), short runs.
 
-Every child is bounded: the robot exits after its session (--once) or after 20 s
-without a runner, and every wait has a timeout.
+Every child is bounded: the robot exits after its session (--once) or after 120 s
+without a runner (a runner may first compile its law for tens of seconds on a cold
+cache), and every wait has a timeout.
 """
 
 import json
@@ -62,7 +63,7 @@ class Robot:
     def __init__(self, *extra):
         self.proc = subprocess.Popen(
             rapm("virtual-robot", "shang2009", "--port", 0, "--at", "0.29,0.29", "--once",
-                 "--max-idle", 20, *extra),
+                 "--max-idle", 120, *extra),
             stdout=subprocess.PIPE, text=True, env=ENV,
         )  # fmt: skip
         r, _, _ = select.select([self.proc.stdout], [], [], 120)

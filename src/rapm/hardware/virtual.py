@@ -116,6 +116,22 @@ class VirtualRobot:
             ),
             0,
         )
+        self.warm_up()
+
+    def warm_up(self) -> None:
+        """Call everything a tick calls on the plant once (compiling it on a first run),
+        then put the plant back at :attr:`at` at rest: a robot answers from its first tick,
+        and a compilation inside :meth:`serve` (under ``SCHED_FIFO``) would stall its core
+        for seconds."""
+        zeros = np.zeros(self.n)
+        self.plant.reset(self.at, np.zeros(2))
+        try:
+            self.plant.advance(zeros, self.Ts)
+            self.plant.advance(zeros, 0.5 * self.Ts)  # a command inside the sample
+            self.plant.measure()
+            self.plant.state()
+        except PlantFailure:
+            pass  # reported by the first tick that meets it
         self.plant.reset(self.at, np.zeros(2))
 
     # ------------------------------------------------------------- messages
