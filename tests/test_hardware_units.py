@@ -179,3 +179,37 @@ def test_precheck_refuses_readings_that_do_not_match(shang):
     moving = [q0 + 1e-3 * i for i in range(5)]
     with pytest.raises(RefusedToEnable, match="not at rest"):
         s.precheck(moving)
+
+
+class _CountingPlant:
+    """A plant that records what is called on it (the protocol, nothing compiled)."""
+
+    def __init__(self, inner):
+        self.inner, self.n, self.calls = inner, inner.n, []
+
+    def __getattr__(self, name):
+        f = getattr(self.inner, name)
+
+        def call(*a):
+            self.calls.append(name)
+            return f(*a)
+
+        return call
+
+
+def test_virtual_robot_calls_its_plant_before_serving_and_starts_at_rest(shang):
+    """A first tick must not compile (a cold compile under SCHED_FIFO stalled a core for
+    seconds): the constructor calls advance, measure and state once, then resets."""
+    from rapm.hardware.virtual import VirtualRobot
+
+    plant = _CountingPlant(RigidPlant(shang))
+    at = np.array([0.29, 0.29])
+    robot = VirtualRobot(plant, at)
+    try:
+        assert {"advance", "measure", "state"} <= set(plant.calls)
+        assert plant.calls[-1] == "reset"
+        qe, dqe = plant.inner.state()
+        np.testing.assert_array_equal(qe, at)
+        np.testing.assert_array_equal(dqe, np.zeros(2))
+    finally:
+        robot.sock.close()
