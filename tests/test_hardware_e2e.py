@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,13 @@ from rapm.trajectories import Circle
 pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=1)
 
 TS = 0.002
+#: Runner and robot pinned to CPUs of their own where there are two: two SCHED_FIFO
+#: processes of ~50 % CPU each that the scheduler puts on one CPU exhaust its real-time
+#: budget (sched_rt_runtime_us, 95 % of each second) and are throttled for ~50 ms at once
+#: (measured on this 2-core VM), as a real robot on its own controller never is.
+TWO_CPUS = len(os.sched_getaffinity(0)) >= 2
+RUNNER_CPU = ["--cpu", "0"] if TWO_CPUS else []
+ROBOT_CPU = ["--cpu", "1"] if TWO_CPUS else []
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 ENV = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
 EXPERIMENT = """
@@ -63,7 +71,7 @@ class Robot:
     def __init__(self, *extra):
         self.proc = subprocess.Popen(
             rapm("virtual-robot", "shang2009", "--port", 0, "--at", "0.29,0.29", "--once",
-                 "--max-idle", 120, *extra),
+                 "--max-idle", 120, *ROBOT_CPU, *extra),
             stdout=subprocess.PIPE, text=True, env=ENV,
         )  # fmt: skip
         r, _, _ = select.select([self.proc.stdout], [], [], 120)
@@ -102,6 +110,9 @@ def model():
 
 
 def drive(url, model, duration=0.3, limits=None, log=None, options=None):
+    options = options or RunnerOptions()
+    if TWO_CPUS and options.cpu is None:
+        options = replace(options, cpu=0)
     traj = Circle(duration=duration)
     law = make_controller("coordination", model, traj, TS, map="pinv")
     return run_on_robot(
@@ -140,7 +151,7 @@ def test_run_cli_completes_and_its_log_identifies(robot_factory, tmp_path, capsy
     log, out = tmp_path / "log.csv", tmp_path / "out"
     # the CLI in this process (the robot is the other one): `rapm run`, then `rapm identify`
     code = main(["run", str(exp), "--robot", robot.url, "--log", str(log), "--out", str(out),
-                 "--safety", str(tmp_path / "safety.toml")])  # fmt: skip
+                 "--safety", str(tmp_path / "safety.toml"), *RUNNER_CPU])  # fmt: skip
     assert code == 0, capsys.readouterr().err
     st = robot.stats()
     assert st["enabled"] == 1 and st["timeouts"] == 0  # disabled by the runner, not the watchdog
@@ -211,7 +222,7 @@ def test_torque_limit_trip_exits_3_with_torques_zeroed(robot_factory, tmp_path, 
     exp = tmp_path / "exp.toml"
     exp.write_text(EXPERIMENT.format(duration=0.3))
     code = main(["run", str(exp), "--robot", robot.url, "--torque-limit", "2",
-                 "--out", str(tmp_path / "o"), "--no-figures"])  # fmt: skip
+                 "--out", str(tmp_path / "o"), "--no-figures", *RUNNER_CPU])  # fmt: skip
     assert code == 3
     assert "torque limit" in capsys.readouterr().err
     st = robot.stats()
@@ -235,7 +246,7 @@ def test_second_runner_refused_and_sigterm_stops_safely(robot_factory, tmp_path,
     log = tmp_path / "log.csv"
     first = subprocess.Popen(
         rapm("run", exp, "--robot", robot.url, "--log", log, "--out", tmp_path / "o",
-             "--no-figures", "--safety", tmp_path / "safety.toml"),
+             "--no-figures", "--safety", tmp_path / "safety.toml", *RUNNER_CPU),
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV,
     )  # fmt: skip
     try:

@@ -203,13 +203,10 @@ def run_on_robot(
     rt = realtime(cpu=options.cpu, fifo=options.fifo)
     with rt as setup:
         try:
-            robot.enable(timeout=ENABLE_TIMEOUT_S)
-            anchor = None
-            until = now_ns() + int(0.1 * 1e9)
-            while anchor is None or anchor.mode != P.ENABLED:
-                anchor = robot.read(until)
-                if now_ns() > until:
-                    raise RobotError("the robot sent no reading after ENABLE")
+            # the reading that confirmed ENABLE is the anchor: the first command goes out
+            # now (the drive's watchdog counts from its ENABLE), not a sample later
+            anchor = robot.enable(timeout=ENABLE_TIMEOUT_S)
+            robot.write(zeros, anchor.seq)  # zero torque at once: feeds the drive's watchdog
             # phase: the anchor's arrival (then followed, below)
             t0 = anchor.received_ns
             s0 = anchor.seq
