@@ -1,6 +1,6 @@
 """Keeping time in Python: absolute deadlines, sleep-then-spin, and the process
-settings that make a 1-2 ms loop dependable (garbage collector off, memory locked in
-RAM, CPU affinity, SCHED_FIFO where permitted).
+settings that make a 1-2 ms loop dependable (garbage collector off, CPU affinity,
+SCHED_FIFO where permitted).
 
 Deadlines are absolute instants of ``time.perf_counter_ns()`` (CLOCK_MONOTONIC on
 Linux), ``t0 + k T_s``, so lateness never accumulates (no drift). :func:`wait_until`
@@ -10,8 +10,6 @@ on a loaded machine) and spins for the rest.
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import gc
 import os
 import time
@@ -21,35 +19,6 @@ from dataclasses import dataclass, field
 DEFAULT_SPIN_NS = 300_000
 
 now_ns = time.perf_counter_ns
-
-#: mlockall(2) flags (Linux): the pages mapped now, and those mapped later.
-MCL_CURRENT, MCL_FUTURE = 1, 2
-
-
-def _libc():
-    try:
-        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-    except OSError:
-        return None
-
-
-def lock_memory() -> str | None:
-    """``mlockall(MCL_CURRENT | MCL_FUTURE)``: every page of the process resident from
-    now on, so the loop never waits for a page fault (the kernel may page out a long-lived
-    process's cold pages -- shared libraries' code, say -- and reading one back from disk
-    takes milliseconds). Returns None, or why it was refused."""
-    libc = _libc()
-    if libc is None or not hasattr(libc, "mlockall"):
-        return "mlockall unavailable"
-    if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
-        return f"mlockall refused ({os.strerror(ctypes.get_errno())})"
-    return None
-
-
-def unlock_memory() -> None:
-    libc = _libc()
-    if libc is not None and hasattr(libc, "munlockall"):
-        libc.munlockall()
 
 
 def wait_until(deadline_ns: int, spin_ns: int = DEFAULT_SPIN_NS) -> int:
@@ -69,7 +38,6 @@ class RealtimeSetup:
     """What :func:`realtime` obtained (reported with every timing result)."""
 
     gc_disabled: bool = False
-    memory_locked: bool = False
     affinity: list | None = None
     scheduler: str = "SCHED_OTHER"
     notes: list = field(default_factory=list)
@@ -77,7 +45,6 @@ class RealtimeSetup:
     def as_dict(self) -> dict:
         return {
             "gc_disabled": self.gc_disabled,
-            "memory_locked": self.memory_locked,
             "affinity": self.affinity,
             "scheduler": self.scheduler,
             "notes": list(self.notes),
@@ -85,18 +52,14 @@ class RealtimeSetup:
 
 
 class realtime:
-    """Context manager: ``gc.collect(); gc.freeze(); gc.disable()``, lock the process's
-    memory (:func:`lock_memory`, unless ``lock=False``), optionally pin to ``cpu`` and try
-    ``SCHED_FIFO`` at ``priority``; everything is restored on exit. Refusals (no
-    permission, no such CPU) are recorded in :attr:`setup`, never raised."""
+    """Context manager: ``gc.collect(); gc.freeze(); gc.disable()``, optionally pin to
+    ``cpu`` and try ``SCHED_FIFO`` at ``priority``; everything is restored on exit.
+    Refusals (no permission, no such CPU) are recorded in :attr:`setup`, never raised."""
 
-    def __init__(
-        self, cpu: int | None = None, fifo: bool = True, priority: int = 50, lock: bool = True
-    ):
+    def __init__(self, cpu: int | None = None, fifo: bool = True, priority: int = 50):
         self.cpu = cpu
         self.fifo = fifo
         self.priority = priority
-        self.lock = lock
         self.setup = RealtimeSetup()
 
     def __enter__(self) -> RealtimeSetup:
@@ -106,12 +69,6 @@ class realtime:
         gc.freeze()
         gc.disable()
         s.gc_disabled = True
-        self._locked = False
-        if self.lock:
-            why = lock_memory()
-            self._locked = s.memory_locked = why is None
-            if why is not None:
-                s.notes.append(why)
         self._aff = None
         if hasattr(os, "sched_getaffinity"):
             self._aff = os.sched_getaffinity(0)
@@ -143,8 +100,6 @@ class realtime:
                 os.sched_setaffinity(0, self._aff)
             except OSError:
                 pass
-        if self._locked:
-            unlock_memory()
         gc.unfreeze()
         if self._gc:
             gc.enable()
