@@ -203,10 +203,10 @@ def run_on_robot(
     rt = realtime(cpu=options.cpu, fifo=options.fifo)
     with rt as setup:
         try:
-            # the reading that confirmed ENABLE is the anchor: the first command goes out
-            # now (the drive's watchdog counts from its ENABLE), not a sample later
+            # the reading that confirmed ENABLE is the anchor (sample 0): the law's first
+            # command goes out now (the drive's watchdog counts from its ENABLE), not a
+            # sample later
             anchor = robot.enable(timeout=ENABLE_TIMEOUT_S)
-            robot.write(zeros, anchor.seq)  # zero torque at once: feeds the drive's watchdog
             # phase: the anchor's arrival (then followed, below)
             t0 = anchor.received_ns
             s0 = anchor.seq
