@@ -22,7 +22,8 @@ run: $(BIN)/.installed
 test: $(BIN)/.installed
 	$(BIN)/ruff check src tests examples
 	$(BIN)/ruff format --check src tests examples
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -m "not realtime"
+	$(BIN)/python -m pytest -q -m realtime
 
 bench: $(BIN)/.installed
 	$(BIN)/rapm bench

@@ -33,8 +33,11 @@ from rapm.trajectories import Circle
 #: These runs are real time across two processes on a shared VM, whose scheduler stalls
 #: of 2-10 ms (measured: BENCHMARKS.md, "Hardware path") can trip a watchdog by chance.
 #: A test is retried twice after a failure: a stall does not repeat three times in a row,
-#: a defect does.
-pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=1)
+#: a defect does. `make test` runs them in a pytest process of their own (marker
+#: ``realtime``), after the rest: a process that has done the rest of the suite (drawn
+#: animations, compiled hundreds of kernels) stalls a real-time loop more often than a
+#: fresh one, as a `rapm run` is.
+pytestmark = [pytest.mark.flaky(reruns=2, reruns_delay=1), pytest.mark.realtime]
 
 TS = 0.002
 #: Runner and robot pinned to CPUs of their own where there are two: two SCHED_FIFO
