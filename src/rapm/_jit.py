@@ -168,7 +168,9 @@ def specialize(template, compile: bool = True, inline: bool = False, **bindings)
     ``RAPM_DISABLE_JIT=1``) the copy runs interpreted, calling whatever the names are
     bound to: Python callables, or compiled kernels from Python. Compiled
     specialisations are memoised per process on the identity of what was bound (the
-    kernels of a law or a plant: a handful per process).
+    kernels of a law or a plant: a handful per process). ``inline``: False (a kernel
+    called), True (:func:`inline_kernel`: numba types it again in every caller) or
+    ``"llvm"`` (:func:`llvm_inline_kernel`: typed once, inlined by LLVM).
     """
     compile = compile and JIT_ENABLED
     key = (template, inline, tuple(sorted((k, id(v)) for k, v in bindings.items())))
@@ -191,6 +193,6 @@ def specialize(template, compile: bool = True, inline: bool = False, **bindings)
     fn.__doc__ = template.__doc__
     if not compile:  # cheap: a new function object each time, nothing memoised
         return fn
-    fn = inline_kernel(fn) if inline else kernel(fn)
+    fn = (llvm_inline_kernel if inline == "llvm" else inline_kernel if inline else kernel)(fn)
     _SPECIALIZED[key] = (fn, tuple(bindings.values()))  # keep the bound objects alive
     return fn

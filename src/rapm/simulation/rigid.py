@@ -172,8 +172,11 @@ class RigidPlant:
 
     def kernels(self) -> PlantKernels:
         """The compiled kernels of this plant and their record (sharing its state)."""
+        # typed once per integrator and inlined by LLVM: a loop for another law on this
+        # plant does not type the integrator's stages again (~7 s of a cold compile for
+        # bs3; the warm loop is as fast as with numba's IR inlining, docs/performance.md)
         advance = specialize(
-            rigid_advance, inline=True, INTEGRATE=INTEGRATORS_INTO[self.integrator]
+            rigid_advance, inline="llvm", INTEGRATE=INTEGRATORS_INTO[self.integrator]
         )
         return PlantKernels(
             rigid_measure, advance, rigid_truth, rigid_closure, self._data(), PLANT_STATUS
