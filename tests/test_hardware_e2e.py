@@ -44,9 +44,9 @@ TS = 0.002
 #: processes of ~50 % CPU each that the scheduler puts on one CPU exhaust its real-time
 #: budget (sched_rt_runtime_us, 95 % of each second) and are throttled for ~50 ms at once
 #: (measured on this 2-core VM), as a real robot on its own controller never is.
-TWO_CPUS = len(os.sched_getaffinity(0)) >= 2
-RUNNER_CPU = ["--cpu", "0"] if TWO_CPUS else []
-ROBOT_CPU = ["--cpu", "1"] if TWO_CPUS else []
+RUNNER_CPU_ID, ROBOT_CPU_ID = (0, 1) if len(os.sched_getaffinity(0)) >= 2 else (None, None)
+RUNNER_CPU = [] if RUNNER_CPU_ID is None else ["--cpu", str(RUNNER_CPU_ID)]
+ROBOT_CPU = [] if ROBOT_CPU_ID is None else ["--cpu", str(ROBOT_CPU_ID)]
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 ENV = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
 EXPERIMENT = """
@@ -114,8 +114,8 @@ def model():
 
 def drive(url, model, duration=0.3, limits=None, log=None, options=None):
     options = options or RunnerOptions()
-    if TWO_CPUS and options.cpu is None:
-        options = replace(options, cpu=0)
+    if options.cpu is None:
+        options = replace(options, cpu=RUNNER_CPU_ID)
     traj = Circle(duration=duration)
     law = make_controller("coordination", model, traj, TS, map="pinv")
     return run_on_robot(
