@@ -254,7 +254,8 @@ def forward_kinematics(P, qa, guess, use_guess, tol, max_iter):
         B = elbow_points(P, qa)
         cand = _circle_candidates(B, P, 0, 1)
         best = np.inf
-        qe[:] = cand[0]
+        qe[0] = cand[0, 0]  # not qe[:] = cand[0]: see simulation.loop.copy_row
+        qe[1] = cand[0, 1]
         for k in range(2):
             r, _, _, bad = joint_residual(P, qa, cand[k])
             if bad < 0:
@@ -263,7 +264,8 @@ def forward_kinematics(P, qa, guess, use_guess, tol, max_iter):
                     cost += r[i] * r[i]
                 if cost < best:
                     best = cost
-                    qe[:] = cand[k]
+                    qe[0] = cand[k, 0]
+                    qe[1] = cand[k, 1]
     r = np.empty(n)
     S = np.empty((n, 2))
     cq = np.empty(n)

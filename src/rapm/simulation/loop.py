@@ -73,6 +73,15 @@ class Record(NamedTuple):
     closure: np.ndarray  # (N+1,) loop-closure residual
 
 
+@inline_kernel
+def copy_row(dst, k, src):
+    """``dst[k, :] = src`` element by element. ``dst[k] = src`` would make numba compile
+    its formatted shape-mismatch error (string repr and concatenation helpers: ~3.5 s of
+    a cold first run, docs/performance.md); the lengths here match by construction."""
+    for i in range(src.shape[0]):
+        dst[k, i] = src[i]
+
+
 def loop_sample(plant, ctl, drv, rec, qe_d, max_err, dt, k, qa, u, qe, dqe):
     """Template of sample ``k`` of the closed loop (the bound names ``PLANT_*``,
     ``CTL_STEP``: see the module docstring), shared by :func:`closed_loop` and the
@@ -93,9 +102,9 @@ def loop_sample(plant, ctl, drv, rec, qe_d, max_err, dt, k, qa, u, qe, dqe):
         return MEASURE_FAILED, st, 0.0
     quantize(qa, resolution)
     PLANT_TRUTH(plant, qe, dqe)  # noqa: F821
-    rec_qa[k] = qa  # row copies: one call each when interpreted
-    rec_qe[k] = qe
-    rec_dqe[k] = dqe
+    copy_row(rec_qa, k, qa)
+    copy_row(rec_qe, k, qe)
+    copy_row(rec_dqe, k, dqe)
     rec_closure[k] = PLANT_CLOSURE(plant)  # noqa: F821
     st = CTL_STEP(ctl, k, qa, u, rec_sig[k])  # noqa: F821
     if st != 0:
@@ -105,7 +114,7 @@ def loop_sample(plant, ctl, drv, rec, qe_d, max_err, dt, k, qa, u, qe, dqe):
     for i in range(u.shape[0]):  # not np.all(np.isfinite(u)): that makes an array
         if not math.isfinite(u[i]):  # this sample is not kept
             return NONFINITE_TORQUE, -1, 0.0
-    rec_tau[k] = u
+    copy_row(rec_tau, k, u)
     if m == 2:
         err = math.hypot(qe_d[k, 0] - qe[0], qe_d[k, 1] - qe[1])
     else:
