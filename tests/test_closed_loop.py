@@ -397,6 +397,11 @@ def test_metrics_on_known_arrays(rng):
     # a window starts at the first sample at or after `after`
     w = metrics(r, after=r.t[10])
     assert w["peak_torque_Nm"] == pytest.approx(np.abs(r.tau[10:]).max(0).tolist())
+    np.testing.assert_allclose(w["rms_tracking_error_rad"], np.sqrt((e[10:] ** 2).mean(0)))
+    np.testing.assert_allclose(w["max_coordination_error_rad"], np.abs(eps[10:]).max(0))
+    assert w["rms_task_error_m"] == pytest.approx(np.sqrt((et[10:] ** 2).mean()), rel=1e-12)
+    assert w["verdicts"]["tracking"]["max_task_error_m"] == pytest.approx(et[10:].max())
+    assert w["control_energy"] == pytest.approx(np.sum(r.tau[10:] ** 2) * 0.002, rel=1e-12)
 
 
 def test_tracking_error_wraps_across_pi(rng):

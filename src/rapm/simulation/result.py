@@ -133,42 +133,50 @@ def metrics(r: RunResult, model_P=None, after: float = 0.0) -> dict:
             "verdict": "no samples",
             "ok": False,
         }
-    e = r.e_a[sel]
-    eps = r.eps_a[sel]
-    et = np.linalg.norm(r.e_task[sel], axis=1)
-    tau = r.tau[sel]
+    k0 = int(np.argmax(sel))  # t increases: the window is the slice from k0
+    ea = r.e_a  # once: each property evaluation wraps the whole series again
+    e = ea[k0:]
+    eps = (ea - np.roll(ea, -1, axis=1))[k0:]  # r.eps_a, from the same e_a
+    et = np.linalg.norm(r.e_task[k0:], axis=1)
+    tau = r.tau[k0:]
+    n = e.shape[1]
+    # one pass for the per-joint columns of e, eps and tau (the same column sums)
+    x = np.concatenate([e, eps, tau], axis=1)
+    rms = _rms(x).tolist()
+    peak = np.max(np.abs(x), axis=0).tolist()
     m = {
         "stable": bool(r.stable),
         "failure": r.failure,
         "duration_s": float(r.t[-1]) if len(r.t) else 0.0,
         "window_start_s": float(after),
-        "rms_tracking_error_rad": _rms(e).tolist(),
-        "max_tracking_error_rad": np.max(np.abs(e), axis=0).tolist(),
-        "rms_coordination_error_rad": _rms(eps).tolist(),
-        "max_coordination_error_rad": np.max(np.abs(eps), axis=0).tolist(),
+        "rms_tracking_error_rad": rms[:n],
+        "max_tracking_error_rad": peak[:n],
+        "rms_coordination_error_rad": rms[n : 2 * n],
+        "max_coordination_error_rad": peak[n : 2 * n],
         "rms_task_error_m": float(_rms(et)),
         "max_task_error_m": float(np.max(et)),
-        "rms_torque_Nm": _rms(tau).tolist(),
-        "peak_torque_Nm": np.max(np.abs(tau), axis=0).tolist(),
+        "rms_torque_Nm": rms[2 * n :],
+        "peak_torque_Nm": peak[2 * n :],
         "control_energy": float(np.sum(tau * tau) * r.sample_time),
-        "rms_encoder_inconsistency_rad": float(_rms(np.linalg.norm(r.inconsistency[sel], axis=1))),
-        "max_closure_residual_m": float(np.max(r.closure_residual[sel])),
+        "rms_encoder_inconsistency_rad": float(_rms(np.linalg.norm(r.inconsistency[k0:], axis=1))),
+        "max_closure_residual_m": float(np.max(r.closure_residual[k0:])),
     }
     if model_P is not None and r.tau.shape[1] > 2:
-        it = internal_torque(model_P, r.qe_hat[sel], tau)
+        it = internal_torque(model_P, r.qe_hat[k0:], tau)
         m["rms_internal_torque_Nm"] = float(_rms(it))
     if not r.stable:
         m["note"] = "unstable run: metrics cover the partial data before it diverged"
-    _add_verdicts(m, r, after)
+    _add_verdicts(m, r, tau, et)
     return m
 
 
-def _add_verdicts(m: dict, r: RunResult, after: float) -> None:
-    """``verdicts`` (:func:`.verdicts.verdicts`), ``verdict`` (its one-line summary) and
-    ``ok`` into the metrics dict ``m``."""
-    from .verdicts import summary, verdicts
+def _add_verdicts(m: dict, r: RunResult, tau, et) -> None:
+    """``verdicts`` (:func:`.verdicts.verdicts` of the window's torques ``tau`` and task
+    error norms ``et``), ``verdict`` (its one-line summary) and ``ok`` into the metrics
+    dict ``m``."""
+    from .verdicts import summary, window_verdicts
 
-    v = verdicts(r, after)
+    v = window_verdicts(r, tau, et)
     m["verdicts"] = v
     m["verdict"] = summary(v)
     m["ok"] = v["ok"]
