@@ -15,10 +15,11 @@ from ..errors import ParameterError
 @inline_kernel
 def quantize(qa, resolution):
     """Round each reading of ``qa`` (n,) to a multiple of ``resolution`` [rad], in place
-    (``resolution = 0``: exact encoders)."""
+    (``resolution = 0``: exact encoders). Ties go to the even count (``np.rint``, what
+    ``np.round`` does; numba compiles ``np.round``'s ``decimals`` path too)."""
     if resolution > 0.0:
         for i in range(qa.shape[0]):
-            qa[i] = np.round(qa[i] / resolution) * resolution
+            qa[i] = np.rint(qa[i] / resolution) * resolution
 
 
 class PlantWrapper:
