@@ -19,7 +19,9 @@ except SystemExit as exc:
 heavy = [m for m in {heavy!r} if m in sys.modules]
 kernels = [m for m in sys.modules if m.startswith("rapm.") and not m.startswith("rapm.cli")
            and m not in ("rapm.errors", "rapm._interrupts", "rapm._cache")]
-print(json.dumps({{"code": code, "heavy": heavy, "rapm": kernels}}), file=sys.stderr)
+commands = sorted(m for m in sys.modules if m.startswith("rapm.cli.cmd_"))
+print(json.dumps({{"code": code, "heavy": heavy, "rapm": kernels, "commands": commands}}),
+      file=sys.stderr)
 """
 
 
@@ -53,6 +55,36 @@ def test_no_heavy_import(argv, code):
     assert out["code"] == code, p.stderr
     assert out["heavy"] == [], out
     assert out["rapm"] == [], out
+    # only the named subcommand's module is imported (rapm --help: none)
+    named = [w for w in argv if not w.startswith("-") and w != "nosuchcommand"]
+    assert out["commands"] == [f"rapm.cli.cmd_{w}" for w in named], out
+
+
+def test_the_help_table_is_what_each_command_registers(capsys):
+    """``rapm --help`` lists the commands from ``_light.COMMAND_HELP`` without importing
+    them: each module registers exactly that name and help, and the full parser (every
+    module imported) prints the same command list."""
+    import argparse
+    import importlib
+
+    from rapm.cli._light import COMMAND_HELP
+    from rapm.cli.main import COMMANDS, build_parser
+
+    assert list(COMMAND_HELP) == list(COMMANDS)
+
+    class Sub:
+        def __init__(self):
+            self.seen = {}
+
+        def add_parser(self, name, **kw):
+            self.seen[name] = kw.get("help")
+            return argparse.ArgumentParser(prog=name)
+
+    for module in COMMANDS:
+        sub = Sub()
+        importlib.import_module(f"rapm.cli.cmd_{module}").register(sub)
+        assert sub.seen == {COMMAND_HELP[module][0]: COMMAND_HELP[module][1]}
+    assert build_parser().format_help() == build_parser(["--help"]).format_help()
 
 
 def test_help_constants_are_the_librarys():

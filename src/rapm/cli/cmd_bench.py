@@ -5,11 +5,13 @@ from __future__ import annotations
 import json
 import sys
 
+from ._light import COMMAND_HELP
+
 
 def register(sub) -> None:
     p = sub.add_parser(
         "bench",
-        help="measure the speed of the model, the controller, the closed loop and a batch",
+        help=COMMAND_HELP["bench"][1],
         description="Times one controller step, one model evaluation, one paper run (fast "
         "and Python loop), a batch of 1000 paper runs on all cores, the same run on the "
         "MuJoCo plant, and this machine's single-core peak; prints a table and, with "

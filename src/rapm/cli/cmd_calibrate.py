@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import argparse
 
+from ._light import COMMAND_HELP
+
 
 def register(sub) -> None:
     p = sub.add_parser(
         "calibrate",
-        help="kinematic calibration (bases, link lengths, encoder offsets) from encoder logs",
+        help=COMMAND_HELP["calibrate"][1],
         description="With --log: read a CSV/NPZ log (t,qa1..qan[,tau..]; only t and qa are "
         "used), fit the geometry that makes the n encoders consistent (and, with --points "
         "t,x,y,sigma, matches the measured end-effector positions), and write "

@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import math
 
+from ._light import COMMAND_HELP
+
 
 def register(sub) -> None:
     p = sub.add_parser(
         "faults",
-        help="fault study: thresholds, detection delays, reconfiguration, controllability map",
+        help=COMMAND_HELP["faults"][1],
         description="Measures the detectors' thresholds on fault-free realistic runs (SEEDS "
         "seeds; threshold = MARGIN x the largest peak), their false alarms on SEEDS held-out "
         "seeds and detection delays over them; then, on the circle, each actuator lost at "

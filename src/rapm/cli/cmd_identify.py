@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import ParameterError
-from ._light import preset_names
+from ._light import COMMAND_HELP, preset_names
 
 if TYPE_CHECKING:
     from ..mechanism import Mechanism
@@ -21,7 +21,7 @@ TORQUE_SERIES = ("t", "tau", "tau_predicted", "measured", "predicted")
 def register(sub) -> None:
     p = sub.add_parser(
         "identify",
-        help="identify joint friction (optionally inertia) from a log or a simulated plant",
+        help=COMMAND_HELP["identify"][1],
         description="With --log: read a CSV (header t,qa1..qan,tau1..taun; s, rad, N m) or "
         "NPZ log, identify each active joint's Coulomb and viscous friction by least squares "
         "on the task-space balance of eq. (1), and write identified.json, identified.toml "

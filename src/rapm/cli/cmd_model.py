@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from ._light import preset_names
+from ._light import COMMAND_HELP, preset_names
 
 
 def register(sub) -> None:
     p = sub.add_parser(
         "model",
-        help="summarise a mechanism (kinematics and dynamics along a circle), check it",
+        help=COMMAND_HELP["model"][1],
         description="Load a mechanism (preset name or TOML path), run check_mechanism on "
         "it, and tabulate its kinematics and dynamics along a circle about a centre.",
     )

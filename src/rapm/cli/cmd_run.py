@@ -3,6 +3,8 @@ real time, through the safety layer."""
 
 from __future__ import annotations
 
+from ._light import COMMAND_HELP
+
 #: Exit statuses besides 0 (completed) and 2 (refused before enabling / bad input).
 EXIT_TRIPPED = 3
 EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
@@ -12,7 +14,7 @@ STEADY_AFTER = 0.3
 def register(sub) -> None:
     p = sub.add_parser(
         "run",
-        help="run an experiment on a robot (or `rapm virtual-robot`) in real time",
+        help=COMMAND_HELP["run"][1],
         description="Builds the experiment's controller, checks the robot's readings against "
         "the mechanism file, enables the drives and runs the law every T_s through the safety "
         "layer. Every sample is logged (--log: the CSV `rapm identify --log` reads, plus rt_ "

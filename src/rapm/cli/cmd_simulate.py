@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ._figargs import add_figure_args, figure_options
+from ._light import COMMAND_HELP
 
 STEADY_AFTER = 0.3
 
@@ -12,7 +13,7 @@ STEADY_AFTER = 0.3
 def register(sub) -> None:
     p = sub.add_parser(
         "simulate",
-        help="run one experiment described in a TOML file",
+        help=COMMAND_HELP["simulate"][1],
         description="Runs the experiment of FILE ([experiment] mechanism, duration, "
         "sample_time, scenario, seed, plant; [trajectory] kind and parameters; [controller] "
         "kind (apd, coordination, computed_torque, pd, an installed law's name, or "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ..errors import ParameterError
 from ._figargs import add_figure_args, figure_options
+from ._light import COMMAND_HELP
 from ._light import STABILITY_R as DEFAULT_R
 from ._light import STABILITY_TS as DEFAULT_TS
 
@@ -22,7 +23,7 @@ def _floats(name, text):
 def register(sub) -> None:
     p = sub.add_parser(
         "stability",
-        help="map the coordination controller's closed-loop stability over R and T_s",
+        help=COMMAND_HELP["stability"][1],
         description="Runs the coordination controller on the paper's circle (on another "
         "--mechanism: the same circle about its home point, halved until it fits) for every "
         "(R, T_s) and each task-space map of the coordination error, and writes stability.png, "

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 from .. import __version__
 from ..errors import ParameterError
+from ._light import COMMAND_HELP
 from ._light import SWEEP_AFTER as DEFAULT_AFTER
 
 if TYPE_CHECKING:
@@ -72,7 +73,7 @@ def _float(name: str, text: str) -> float:
 def register(sub) -> None:
     p = sub.add_parser(
         "sweep",
-        help="sweep controller options x scenarios x seeds and aggregate per cell",
+        help=COMMAND_HELP["sweep"][1],
         description="Runs the experiment of FILE for every combination of the --grid values "
         "(Cartesian product; they override or extend the file's [controller] options), on "
         "each --scenario, with --seeds plant draws per cell (seeded from the file's seed), "

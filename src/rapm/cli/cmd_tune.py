@@ -6,6 +6,8 @@ import math
 import sys
 from pathlib import Path
 
+from ._light import COMMAND_HELP
+
 STUDY = "study.jsonl"
 
 
@@ -124,7 +126,7 @@ def add_common(p, trials_default: str, seeds_default: str) -> None:
 def register(sub) -> None:
     p = sub.add_parser(
         "tune",
-        help="tune a law's options on plant draws, under a budget (resumable)",
+        help=COMMAND_HELP["tune"][1],
         description="Minimises the --statistic of --objective over --seeds plant draws (the "
         "same draws for every candidate) subject to the same statistic of the --budget "
         "metric (whole run) being <= REF (a number or a named run on the same draws: "

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._light import COMMAND_HELP
+
 
 def _pair(kind):
     def parse(s):
@@ -63,7 +65,7 @@ def with_faults(scenario, texts, n: int):
 def register(sub) -> None:
     p = sub.add_parser(
         "virtual-robot",
-        help="serve a simulated robot over UDP in real time (for `rapm run`)",
+        help=COMMAND_HELP["virtual_robot"][1],
         description="Runs the true machine of a scenario (rigid or MuJoCo plant) on its own "
         "clock and serves it with the rapm UDP protocol (docs/hardware.md) on 127.0.0.1. "
         "Fault options impair the link (both directions) or the machine.",

@@ -18,6 +18,7 @@ import sys
 
 from .. import __version__, _interrupts
 from ..errors import RapmError
+from ._light import COMMAND_HELP
 
 #: Subcommand modules, in the order ``rapm --help`` lists them.
 COMMANDS = (
@@ -47,7 +48,21 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {_one_line(message)} (see {self.prog} --help)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _chosen(argv: list[str]) -> str | None:
+    """The subcommand ``argv`` names (its first word that is one), or None."""
+    names = {COMMAND_HELP[m][0] for m in COMMANDS}
+    for word in argv:
+        if word == "--":
+            return None
+        if word in names:
+            return word
+    return None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The ``rapm`` parser. Only the subcommand that ``argv`` names (default: every one)
+    gets its own arguments, by importing its module; the others are listed by name and
+    help alone (``rapm --help`` imports no subcommand module)."""
     parser = _Parser(
         prog="rapm",
         description="Model, simulate, identify and control redundantly actuated "
@@ -72,8 +87,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    for name in COMMANDS:
-        importlib.import_module(f"{__package__}.cmd_{name}").register(sub)
+    chosen = _chosen(argv) if argv is not None else None
+    for module in COMMANDS:
+        name, help_ = COMMAND_HELP[module]
+        if argv is None or name == chosen:
+            importlib.import_module(f"{__package__}.cmd_{module}").register(sub)
+        else:
+            sub.add_parser(name, help=help_)
     return parser
 
 
@@ -101,7 +121,8 @@ def _limits_env(args) -> dict:
 def main(argv: list[str] | None = None) -> int:
     with _interrupts.handling() as h:
         try:
-            parser = build_parser()
+            argv = sys.argv[1:] if argv is None else list(argv)
+            parser = build_parser(argv)
             args = parser.parse_args(argv)  # --help, --version, usage errors: SystemExit
             h.label = f"rapm {args.command}"
             from .._cache import compile_reporter, set_compile_reporter
