@@ -5,6 +5,10 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 OUT ?= results
+# The suite (but the real-time tests) in parallel processes, one per CPU, at most 8:
+# most of its time is numba compiling kernels, one core each. `make test
+# PYTEST_WORKERS=` runs it in one process.
+PYTEST_WORKERS ?= -n logical --maxprocesses 8 --dist loadfile
 
 .PHONY: run test lint bench clean
 
@@ -22,7 +26,7 @@ run: $(BIN)/.installed
 test: $(BIN)/.installed
 	$(BIN)/ruff check src tests examples
 	$(BIN)/ruff format --check src tests examples
-	$(BIN)/python -m pytest -q -m "not realtime"
+	$(BIN)/python -m pytest -q -m "not realtime" $(PYTEST_WORKERS)
 	$(BIN)/python -m pytest -q -m realtime
 
 bench: $(BIN)/.installed
