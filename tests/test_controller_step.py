@@ -100,3 +100,73 @@ def test_readings_that_do_not_assemble_raise_and_keep_the_state(shang):
         np.testing.assert_array_equal(a, b)
     for a, b in zip(ctl.observer.data[2:], obs, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+# ------------------------------------------------------- set-up of the compiled entry
+def _counting(monkeypatch):
+    """Count the set-ups of ``Law.step``'s compiled entry (the boxed record)."""
+    calls = []
+    real = Law._step_entry
+
+    def counted(self, steps=None):
+        calls.append(steps)
+        return real(self, steps)
+
+    monkeypatch.setattr(Law, "_step_entry", counted)
+    return calls
+
+
+def test_prepare_sets_up_the_step_once_and_reset_alone_defers_it(shang, readings, monkeypatch):
+    calls = _counting(monkeypatch)
+    law = make_controller("coordination", shang, paper_circle(), TS, map="pinv")
+    law.reset(readings[0])
+    assert calls == []  # reset alone does not box the record
+    law.step(1, TS, readings[1])
+    assert len(calls) == 1  # the first step does, once
+    law.step(2, 2 * TS, readings[2])
+    assert len(calls) == 1
+    law.reset(readings[0])
+    law.prepare()
+    assert len(calls) == 2
+    tau = law.step(1, TS, readings[1])
+    assert len(calls) == 2  # prepared: the first step pays nothing more
+    fresh = make_controller("coordination", shang, paper_circle(), TS, map="pinv")
+    fresh.reset(readings[0])
+    np.testing.assert_array_equal(tau, fresh.step(1, TS, readings[1]))
+
+
+def test_prepare_reaches_the_law_through_every_wrapper(shang, readings, monkeypatch):
+    from rapm.control.protocol import prepare
+    from rapm.control.wrappers import OneSampleDelay, TorqueSaturation
+    from rapm.faults.tolerant import FaultTolerant
+    from rapm.hardware.safety import SafetyLayer, SafetyLimits
+
+    traj = paper_circle()
+    law = make_controller("apd", shang, traj, TS)
+    layers = [
+        TorqueSaturation(OneSampleDelay(law), 60.0),
+        FaultTolerant(law),
+        SafetyLayer(law, shang, traj, TS, SafetyLimits()),
+    ]
+    for outer in layers:
+        calls = _counting(monkeypatch)
+        outer.reset(readings[0])
+        assert calls == []
+        prepare(outer)
+        assert len(calls) == 1, type(outer).__name__
+    prepare(object())  # a controller without prepare: nothing to do
+
+
+def test_the_compiled_loop_never_boxes_the_record_even_for_an_overridden_reset(shang, monkeypatch):
+    from rapm.simulation.loop import simulate
+    from rapm.simulation.rigid import RigidPlant
+
+    class Mine(Coordination):
+        def reset(self, qa):
+            super().reset(qa)
+
+    calls = _counting(monkeypatch)
+    ctl = Mine(shang, paper_circle(), TS, map="pinv")
+    plant = RigidPlant(shang)
+    res = simulate(plant, ctl, paper_circle(), shang, TS, duration=0.02)
+    assert res.stable and res.failure == "" and calls == []

@@ -304,18 +304,22 @@ class Law:
     def signal_units(self) -> dict[str, str]:
         return {s.name: s.unit for s in (*OBSERVER_SIGNALS, *self.signals_spec)}
 
-    def reset(self, qa, prepare_step: bool = True) -> None:
-        """Back to the start with the encoder angles ``qa`` (n,) [rad]. ``prepare_step``:
-        set up the compiled entry of :meth:`step` here, not in the first step (a
-        real-time loop's first sample must not pay for it); False where nothing will call
-        :meth:`step` from Python (the compiled closed loop runs the step itself, and a
-        run that never needs the boxed record must not compile it)."""
+    def reset(self, qa) -> None:
+        """Back to the start with the encoder angles ``qa`` (n,) [rad]. The compiled
+        entry of :meth:`step` is set up by the first step, or by :meth:`prepare`."""
         self.observer.reset(qa)
         self.state = self.initial_state()
         self._sig[:] = np.nan
         self._data = None
         self._boxed = None
-        self._entry = self._step_entry() if prepare_step else None
+        self._entry = None
+
+    def prepare(self) -> None:
+        """Set up the compiled entry of :meth:`step` (the record boxed for calls from
+        Python, ~0.13 ms warm) now, not in the first step: a real-time loop calls it
+        after :meth:`reset`. The compiled closed loop runs the step itself and never
+        needs it."""
+        self._entry = self._step_entry()
 
     def compiled_step(self):
         """The compiled controller step of this law (:func:`controller_step` with the

@@ -5,6 +5,11 @@ with the encoder angles read at ``t_k``; the returned torques are held until
 ``t_{k+1}``. The simplest controller is a class with these members, constructed as
 ``Cls(model, trajectory, sample_time, **parameters)``; a law defined on
 :class:`rapm.control.law.Law` gets them, and a compiled loop, for free.
+
+One member is optional: ``prepare()``, called after ``reset`` by a loop whose first
+``step`` must be as cheap as the others (the real-time runner), does there whatever a
+first step would otherwise do once (a :class:`~rapm.control.law.Law` sets up its
+compiled entry, ~0.13 ms). :func:`prepare` calls it where it exists; wrappers forward it.
 """
 
 from __future__ import annotations
@@ -33,3 +38,11 @@ class Controller(Protocol):
     def signals(self) -> dict[str, np.ndarray]:
         """The last step's internal signals (e.g. ``qe_hat``), for logging."""
         ...
+
+
+def prepare(ctl) -> None:
+    """Call ``ctl.prepare()`` if the controller has one (see the module): after
+    ``reset``, before a first ``step`` that must not pay for set-up."""
+    fn = getattr(ctl, "prepare", None)
+    if fn is not None:
+        fn()

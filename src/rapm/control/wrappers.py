@@ -13,6 +13,7 @@ import numpy as np
 
 from .._jit import inline_kernel
 from ..errors import ParameterError
+from .protocol import prepare
 
 
 @inline_kernel
@@ -42,8 +43,8 @@ def saturate(u, limit):
 
 
 class ControllerWrapper:
-    """Base of the controller wrappers: forwards ``reset``, ``signals``, ``settings`` and
-    the identity attributes (``n``, ``name``, ``sample_time``) to ``inner``."""
+    """Base of the controller wrappers: forwards ``reset``, ``prepare``, ``signals``,
+    ``settings`` and the identity attributes (``n``, ``name``, ``sample_time``) to ``inner``."""
 
     def __init__(self, inner):
         self.inner = inner
@@ -54,6 +55,9 @@ class ControllerWrapper:
 
     def reset(self, qa) -> None:
         self.inner.reset(qa)
+
+    def prepare(self) -> None:
+        prepare(self.inner)
 
     def signals(self) -> dict:
         return self.inner.signals()

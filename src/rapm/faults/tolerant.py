@@ -36,6 +36,7 @@ from collections import deque
 
 import numpy as np
 
+from ..control.protocol import prepare
 from ..dynamics.task import task_terms
 from ..errors import ParameterError, RapmError
 from ..kinematics.chain import inverse_kinematics
@@ -144,6 +145,9 @@ class FaultTolerant:
         self._r_base = None
         self.momentum.reset()
         self._sig: dict = {}
+
+    def prepare(self) -> None:
+        prepare(self.inner)
 
     def _event(self, t, event, what, chain, **detail) -> None:
         self.events.append(

@@ -211,6 +211,7 @@ def run_on_robot(
             t0 = anchor.received_ns
             s0 = anchor.seq
             safety.reset(anchor.qa)
+            safety.prepare()  # the law's first step costs what the others do
             last, prev = anchor, None
             misses = 0
             for k in range(N + 1):

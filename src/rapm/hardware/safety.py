@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+from ..control.protocol import prepare
 from ..errors import ParameterError, RapmError
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
@@ -239,6 +240,11 @@ class SafetyLayer:
         )  # fmt: skip
         self._jmin_a = np.full(n, -np.inf) if self._jmin is None else self._jmin
         self._jmax_a = np.full(n, np.inf) if self._jmax is None else self._jmax
+
+    def prepare(self) -> None:
+        """The inner controller's :func:`~rapm.control.protocol.prepare`: after
+        :meth:`reset`, so that the first sample costs what the others do."""
+        prepare(self.inner)
 
     def warm_up(self) -> None:
         """Run the law and the compiled checks once on the nominal start, checking

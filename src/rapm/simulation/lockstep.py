@@ -31,7 +31,6 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import JIT_ENABLED, describe, specialize
-from ..control.law import Law
 from ..errors import RapmError
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
@@ -253,11 +252,7 @@ def _run_lanes(g, plants, controllers) -> list[RunResult]:
         try:
             qa0 = np.array(sensors[b][0].measure(), dtype=float)
             quantize(qa0, res[b])
-            c = inner_ctls[b]
-            if isinstance(c, Law) and type(c).reset is Law.reset:
-                c.reset(qa0, prepare_step=False)  # the loop runs the step itself
-            else:
-                c.reset(qa0)
+            inner_ctls[b].reset(qa0)
         except (PlantFailure, RapmError) as exc:
             failures[b] = f"{exc} (at t = {t[0]:.4f} s)"
             status[b] = (-1, NOT_STARTED, -1, 0)

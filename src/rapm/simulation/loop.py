@@ -31,7 +31,6 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import describe, inline_kernel, kernel, specialize
-from ..control.law import Law
 from ..control.params import check_sample_time
 from ..control.reference import grid_reference
 from ..control.wrappers import ControllerWrapper, delay_push, saturate
@@ -416,10 +415,7 @@ def simulate(
     try:
         qa0 = np.array(inner_plant.measure(), dtype=float)
         quantize(qa0, resolution)
-        if fast and isinstance(inner_ctl, Law) and type(inner_ctl).reset is Law.reset:
-            inner_ctl.reset(qa0, prepare_step=False)  # the loop runs the step itself
-        else:
-            inner_ctl.reset(qa0)
+        inner_ctl.reset(qa0)
     except (PlantFailure, RapmError) as exc:
         failure = f"{exc} (at t = {t[0]:.4f} s)"
     if failure:
