@@ -35,6 +35,12 @@ SERIES = (
 )
 
 
+def coordination_errors(e: np.ndarray) -> np.ndarray:
+    """``eps_i = e_i - e_{i+1}`` (cyclic) for each row of the joint errors ``e`` (k, n)
+    [rad]: :func:`rapm.control.coordination.neighbour_differences` per sample."""
+    return e - np.roll(e, -1, axis=1)
+
+
 @dataclass
 class RunResult:
     """Time series of one run on the sample grid (``len(t)`` samples)."""
@@ -70,8 +76,7 @@ class RunResult:
 
     @property
     def eps_a(self) -> np.ndarray:
-        e = self.e_a  # eps_i = e_i - e_{i+1} (cyclic), as neighbour_differences per row
-        return e - np.roll(e, -1, axis=1)
+        return coordination_errors(self.e_a)
 
     @property
     def e_task(self) -> np.ndarray:
@@ -134,9 +139,8 @@ def metrics(r: RunResult, model_P=None, after: float = 0.0) -> dict:
             "ok": False,
         }
     k0 = int(np.argmax(sel))  # t increases: the window is the slice from k0
-    ea = r.e_a  # once: each property evaluation wraps the whole series again
-    e = ea[k0:]
-    eps = (ea - np.roll(ea, -1, axis=1))[k0:]  # r.eps_a, from the same e_a
+    e = r.e_a[k0:]  # once: each property evaluation wraps the whole series again
+    eps = coordination_errors(e)  # r.eps_a over the window, from the same e_a
     et = np.linalg.norm(r.e_task[k0:], axis=1)
     tau = r.tau[k0:]
     n = e.shape[1]
