@@ -66,11 +66,15 @@ def test_the_help_table_is_what_each_command_registers(capsys):
     module imported) prints the same command list."""
     import argparse
     import importlib
+    from pathlib import Path
 
+    import rapm.cli
     from rapm.cli._light import COMMAND_HELP
     from rapm.cli.main import COMMANDS, build_parser
 
-    assert list(COMMAND_HELP) == list(COMMANDS)
+    # every command module is in the table, and the table names no missing module
+    files = {p.stem[4:] for p in Path(rapm.cli.__file__).parent.glob("cmd_*.py")}
+    assert set(COMMANDS) == files
 
     class Sub:
         def __init__(self):

@@ -18,8 +18,9 @@ STABILITY_TS = (0.00025, 0.0005, 0.001, 0.002, 0.004)
 #: rapm.experiments.sweep.DEFAULT_AFTER [s]
 SWEEP_AFTER = 0.3
 
-#: The subcommands: module (``cli/cmd_<module>.py``) -> (command, one-line help). Each
-#: module's parser takes its help from here, so that ``rapm --help`` lists every command
+#: The subcommands, in the order ``rapm --help`` lists them: module
+#: (``cli/cmd_<module>.py``) -> (command, one-line help). Each module's parser takes both
+#: from here (:func:`command_parser`), so that ``rapm --help`` lists every command
 #: without importing any (``rapm.cli.main.build_parser``).
 COMMAND_HELP = {
     "model": (
@@ -88,6 +89,13 @@ COMMAND_HELP = {
         "serve a simulated robot over UDP in real time (for `rapm run`)",
     ),
 }
+
+
+def command_parser(sub, module: str, **kwargs):
+    """The subparser of ``cli/cmd_<module>.py`` (or its light stand-in): the command's
+    name and one-line help from :data:`COMMAND_HELP`, ``kwargs`` to ``add_parser``."""
+    name, help_ = COMMAND_HELP[module]
+    return sub.add_parser(name, help=help_, **kwargs)
 
 
 def preset_names() -> list[str]:

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._light import COMMAND_HELP
+from ._light import command_parser
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "animate",
-        help=COMMAND_HELP["animate"][1],
         description="Reads RESULTS/results.npz (written by rapm reproduce or rapm simulate) "
         "and writes an animation of the mechanism (links, joints, the end-effector's trail "
         "over the desired path) beside the live joint and coordination errors, one column "

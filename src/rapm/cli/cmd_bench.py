@@ -5,13 +5,13 @@ from __future__ import annotations
 import json
 import sys
 
-from ._light import COMMAND_HELP
+from ._light import command_parser
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "bench",
-        help=COMMAND_HELP["bench"][1],
         description="Times one controller step, one model evaluation, one paper run (fast "
         "and Python loop), a batch of 1000 paper runs on all cores, the same run on the "
         "MuJoCo plant, and this machine's single-core peak; prints a table and, with "

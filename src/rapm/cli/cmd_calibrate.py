@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import argparse
 
-from ._light import COMMAND_HELP
+from ._light import command_parser
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "calibrate",
-        help=COMMAND_HELP["calibrate"][1],
         description="With --log: read a CSV/NPZ log (t,qa1..qan[,tau..]; only t and qa are "
         "used), fit the geometry that makes the n encoders consistent (and, with --points "
         "t,x,y,sigma, matches the measured end-effector positions), and write "

@@ -7,15 +7,15 @@ import os
 import sys
 from pathlib import Path
 
-from ._light import COMMAND_HELP
+from ._light import command_parser
 
 
 def register(sub) -> None:
     from .cmd_tune import add_common
 
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "compare",
-        help=COMMAND_HELP["compare"][1],
         description="For each --scenario, tunes every law's gains (rapm tune, the same "
         "objective, budget, training draws, optimiser and trial budget for all), then runs "
         "every tuned law and every law at its paper gains on the same held-out draws. "

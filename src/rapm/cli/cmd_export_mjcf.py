@@ -7,13 +7,13 @@ its keyframe, so it opens closed in MuJoCo's own viewer
 
 from __future__ import annotations
 
-from ._light import COMMAND_HELP, preset_names
+from ._light import command_parser, preset_names
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
-        "export-mjcf",
-        help=COMMAND_HELP["export_mjcf"][1],
+    p = command_parser(
+        sub,
+        "export_mjcf",
         description="Generate the MJCF of a mechanism (preset name or TOML path): one hinge "
         "chain per RR chain, loops closed by connect equalities, an assembled keyframe, one "
         "motor per active joint. Needs the optional extra: pip install 'rapm[mujoco]'.",

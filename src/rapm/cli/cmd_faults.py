@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import math
 
-from ._light import COMMAND_HELP
+from ._light import command_parser
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "faults",
-        help=COMMAND_HELP["faults"][1],
         description="Measures the detectors' thresholds on fault-free realistic runs (SEEDS "
         "seeds; threshold = MARGIN x the largest peak), their false alarms on SEEDS held-out "
         "seeds and detection delays over them; then, on the circle, each actuator lost at "

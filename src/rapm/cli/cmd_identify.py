@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import ParameterError
-from ._light import COMMAND_HELP, preset_names
+from ._light import command_parser, preset_names
 
 if TYPE_CHECKING:
     from ..mechanism import Mechanism
@@ -19,9 +19,9 @@ TORQUE_SERIES = ("t", "tau", "tau_predicted", "measured", "predicted")
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "identify",
-        help=COMMAND_HELP["identify"][1],
         description="With --log: read a CSV (header t,qa1..qan,tau1..taun; s, rad, N m) or "
         "NPZ log, identify each active joint's Coulomb and viscous friction by least squares "
         "on the task-space balance of eq. (1), and write identified.json, identified.toml "

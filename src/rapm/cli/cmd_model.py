@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from ._light import COMMAND_HELP, preset_names
+from ._light import command_parser, preset_names
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "model",
-        help=COMMAND_HELP["model"][1],
         description="Load a mechanism (preset name or TOML path), run check_mechanism on "
         "it, and tabulate its kinematics and dynamics along a circle about a centre.",
     )

@@ -6,13 +6,13 @@ import json
 from pathlib import Path
 
 from ._figargs import add_figure_args, figure_options
-from ._light import COMMAND_HELP
+from ._light import command_parser
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "plot",
-        help=COMMAND_HELP["plot"][1],
         description="Reads what rapm reproduce, simulate, sweep, stability or identify wrote "
         "into DIR (results.npz; runs.parquet and sweep.json; stability.json; torques.npz) and "
         "draws its figures again, in the --format and --dpi asked for, into --out (default: "

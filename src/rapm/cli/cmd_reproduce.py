@@ -6,13 +6,13 @@ from pathlib import Path
 
 from ..errors import ParameterError
 from ._figargs import add_figure_args, figure_options
-from ._light import COMMAND_HELP, SCENARIO_PARTS
+from ._light import SCENARIO_PARTS, command_parser
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "reproduce",
-        help=COMMAND_HELP["reproduce"][1],
         description="Runs APD (eq. 24), coordination with eps_e = S^T eps_a (eq. 8) and with "
         "eps_e = S^+ eps_a on the paper's 0.2 m/s circle at T_s = 2 ms, writes fig3-5.png, "
         "results.npz, metrics.json and metrics.md into DIR, and prints the table.",

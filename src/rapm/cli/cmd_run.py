@@ -3,7 +3,7 @@ real time, through the safety layer."""
 
 from __future__ import annotations
 
-from ._light import COMMAND_HELP
+from ._light import command_parser
 
 #: Exit statuses besides 0 (completed) and 2 (refused before enabling / bad input).
 EXIT_TRIPPED = 3
@@ -12,9 +12,9 @@ STEADY_AFTER = 0.3
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "run",
-        help=COMMAND_HELP["run"][1],
         description="Builds the experiment's controller, checks the robot's readings against "
         "the mechanism file, enables the drives and runs the law every T_s through the safety "
         "layer. Every sample is logged (--log: the CSV `rapm identify --log` reads, plus rt_ "

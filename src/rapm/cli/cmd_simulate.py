@@ -5,15 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 from ._figargs import add_figure_args, figure_options
-from ._light import COMMAND_HELP
+from ._light import command_parser
 
 STEADY_AFTER = 0.3
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "simulate",
-        help=COMMAND_HELP["simulate"][1],
         description="Runs the experiment of FILE ([experiment] mechanism, duration, "
         "sample_time, scenario, seed, plant; [trajectory] kind and parameters; [controller] "
         "kind (apd, coordination, computed_torque, pd, an installed law's name, or "

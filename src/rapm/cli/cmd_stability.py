@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from ..errors import ParameterError
 from ._figargs import add_figure_args, figure_options
-from ._light import COMMAND_HELP
 from ._light import STABILITY_R as DEFAULT_R
 from ._light import STABILITY_TS as DEFAULT_TS
+from ._light import command_parser
 
 
 def _floats(name, text):
@@ -21,9 +21,9 @@ def _floats(name, text):
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "stability",
-        help=COMMAND_HELP["stability"][1],
         description="Runs the coordination controller on the paper's circle (on another "
         "--mechanism: the same circle about its home point, halved until it fits) for every "
         "(R, T_s) and each task-space map of the coordination error, and writes stability.png, "

@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING
 
 from .. import __version__
 from ..errors import ParameterError
-from ._light import COMMAND_HELP
 from ._light import SWEEP_AFTER as DEFAULT_AFTER
+from ._light import command_parser
 
 if TYPE_CHECKING:
     pass
@@ -71,9 +71,9 @@ def _float(name: str, text: str) -> float:
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "sweep",
-        help=COMMAND_HELP["sweep"][1],
         description="Runs the experiment of FILE for every combination of the --grid values "
         "(Cartesian product; they override or extend the file's [controller] options), on "
         "each --scenario, with --seeds plant draws per cell (seeded from the file's seed), "

@@ -6,7 +6,7 @@ import math
 import sys
 from pathlib import Path
 
-from ._light import COMMAND_HELP
+from ._light import command_parser
 
 STUDY = "study.jsonl"
 
@@ -124,9 +124,9 @@ def add_common(p, trials_default: str, seeds_default: str) -> None:
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
+    p = command_parser(
+        sub,
         "tune",
-        help=COMMAND_HELP["tune"][1],
         description="Minimises the --statistic of --objective over --seeds plant draws (the "
         "same draws for every candidate) subject to the same statistic of the --budget "
         "metric (whole run) being <= REF (a number or a named run on the same draws: "

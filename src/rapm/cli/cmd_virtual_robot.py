@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._light import COMMAND_HELP
+from ._light import command_parser
 
 
 def _pair(kind):
@@ -63,9 +63,9 @@ def with_faults(scenario, texts, n: int):
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
-        "virtual-robot",
-        help=COMMAND_HELP["virtual_robot"][1],
+    p = command_parser(
+        sub,
+        "virtual_robot",
         description="Runs the true machine of a scenario (rigid or MuJoCo plant) on its own "
         "clock and serves it with the rapm UDP protocol (docs/hardware.md) on 127.0.0.1. "
         "Fault options impair the link (both directions) or the machine.",

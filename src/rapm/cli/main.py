@@ -18,27 +18,10 @@ import sys
 
 from .. import __version__, _interrupts
 from ..errors import RapmError
-from ._light import COMMAND_HELP
+from ._light import COMMAND_HELP, command_parser
 
 #: Subcommand modules, in the order ``rapm --help`` lists them.
-COMMANDS = (
-    "model",
-    "reproduce",
-    "simulate",
-    "stability",
-    "sweep",
-    "tune",
-    "compare",
-    "faults",
-    "export_mjcf",
-    "identify",
-    "calibrate",
-    "bench",
-    "plot",
-    "animate",
-    "run",
-    "virtual_robot",
-)
+COMMANDS = tuple(COMMAND_HELP)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -89,11 +72,10 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     sub.required = True
     chosen = _chosen(argv) if argv is not None else None
     for module in COMMANDS:
-        name, help_ = COMMAND_HELP[module]
-        if argv is None or name == chosen:
+        if argv is None or COMMAND_HELP[module][0] == chosen:
             importlib.import_module(f"{__package__}.cmd_{module}").register(sub)
         else:
-            sub.add_parser(name, help=help_)
+            command_parser(sub, module)
     return parser
 
 
