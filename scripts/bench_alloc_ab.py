@@ -22,9 +22,9 @@ from dataclasses import replace
 import numpy as np
 
 from rapm._jit import specialize
-from rapm.experiments import bench
 from rapm.experiments.run import build, simulate_built
 from rapm.simulation.scenario import REALISTIC
+from rapm.studies import bench
 
 REP = int(sys.argv[1]) if len(sys.argv) > 1 else 7
 

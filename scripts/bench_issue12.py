@@ -7,7 +7,7 @@ subprocesses (same machine, same moment; each tree at *its own default* integrat
 which is what "default accuracy" means for a user of that tree):
 
 * ``controller_step_us`` -- one coordination-controller step from Python
-  (``rapm.experiments.bench.controller_step_us``), and ``paper_run_ms`` (the paper run
+  (``rapm.studies.bench.controller_step_us``), and ``paper_run_ms`` (the paper run
   end to end, ``bench.paper_run``), single thread (``NUMBA_NUM_THREADS=1``), CPU and
   wall medians of ``--rounds`` processes;
 * ``batch_runs_per_s``, ``batch_cpu_ms_per_run``, ``batch_peak_memory_mb`` -- the
@@ -37,11 +37,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 sys.path.insert(0, str(ROOT / "src"))
-from rapm.experiments.bench import TARGETS, machine, versions  # noqa: E402  (issue 12's)
+from rapm.studies.bench import TARGETS, machine, versions  # noqa: E402  (issue 12's)
 
 STEP_AND_RUN = """
 import json, time
-from rapm.experiments import bench
+try:
+    from rapm.studies import bench
+except ImportError:  # a tree from before the studies/ room
+    from rapm.experiments import bench
 step = bench.controller_step_us(21, 2000)
 paper = bench.paper_run(11)
 print(json.dumps({"controller_step_us": step, **{k: v for k, v in paper.items()
@@ -50,21 +53,30 @@ print(json.dumps({"controller_step_us": step, **{k: v for k, v in paper.items()
 
 BATCH = """
 import json
-from rapm.experiments import bench
+try:
+    from rapm.studies import bench
+except ImportError:  # a tree from before the studies/ room
+    from rapm.experiments import bench
 out, _ = bench.batch(1000)
 print(json.dumps(out))
 """
 
 BATCH_WARM = """
 import json
-from rapm.experiments import bench
+try:
+    from rapm.studies import bench
+except ImportError:  # a tree from before the studies/ room
+    from rapm.experiments import bench
 out, _ = bench.batch(20)
 print(json.dumps(out))
 """
 
 MUJOCO = """
 import json
-from rapm.experiments import bench
+try:
+    from rapm.studies import bench
+except ImportError:  # a tree from before the studies/ room
+    from rapm.experiments import bench
 out = bench.mujoco_comparison(False)
 print(json.dumps({k: v for k, v in out.items() if k != "mujoco_comparison"}
                  | {"detail": out["mujoco_comparison"]}, default=str))
@@ -72,7 +84,10 @@ print(json.dumps({k: v for k, v in out.items() if k != "mujoco_comparison"}
 
 FIRST_RUN = """
 import time; t = time.perf_counter()
-from rapm.experiments.bench import paper_experiment
+try:
+    from rapm.studies.bench import paper_experiment
+except ImportError:  # a tree from before the studies/ room
+    from rapm.experiments.bench import paper_experiment
 from rapm.experiments.run import run
 run(paper_experiment())
 print(time.perf_counter() - t)

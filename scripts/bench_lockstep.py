@@ -21,7 +21,7 @@ import time
 from rapm.experiments import batch as batch_mod
 from rapm.experiments import unit
 from rapm.experiments.batch import run_batch, seeded
-from rapm.experiments.bench import paper_experiment
+from rapm.studies.bench import paper_experiment
 
 
 def _width(w: int) -> None:

@@ -17,8 +17,8 @@ import time
 from dataclasses import replace
 
 from rapm.experiments.run import load_experiment
-from rapm.experiments.tune import run_tuning
-from rapm.experiments.tuning import Budget, TuneSpec, TuningError
+from rapm.studies.tune import run_tuning
+from rapm.studies.tuning import Budget, TuneSpec, TuningError
 
 BOUNDS = ((0.1, 300.0), (10.0, 1000.0), (20.0, 2000.0))
 

@@ -16,9 +16,9 @@ import statistics
 import time
 from dataclasses import replace
 
-from rapm.experiments.bench import paper_experiment
 from rapm.experiments.run import build, run
 from rapm.simulation.loop import simulate
+from rapm.studies.bench import paper_experiment
 
 
 def _cpu(fn) -> float:

@@ -59,8 +59,8 @@ def main(argv=None) -> int:
     event.register("numba:compile", Compiles())
     event.register("numba:llvm_lock", Llvm())
 
-    from rapm.experiments.bench import paper_experiment
     from rapm.experiments.run import run
+    from rapm.studies.bench import paper_experiment
 
     c1, t1 = time.process_time(), time.perf_counter()
     run(paper_experiment(0, integrator=integrator))

@@ -23,9 +23,6 @@ import time
 import numba
 import numpy as np
 
-from rapm.experiments.accuracy import closed_loop_error, one_sample_errors, reference
-from rapm.experiments.bench import paper_experiment
-from rapm.experiments.reproduce import PAPER_CONTROLLERS
 from rapm.simulation.integrators import (
     BS3_A,
     BS3_E,
@@ -35,6 +32,9 @@ from rapm.simulation.integrators import (
     bs3_advance_tol,
     erk_advance,
 )
+from rapm.studies.accuracy import closed_loop_error, one_sample_errors, reference
+from rapm.studies.bench import paper_experiment
+from rapm.studies.reproduce import PAPER_CONTROLLERS
 
 
 @numba.njit(nogil=True)

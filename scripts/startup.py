@@ -23,7 +23,7 @@ import time
 
 PAPER_RUN = (
     "import time; t0 = time.perf_counter()\n"
-    "from rapm.experiments.bench import paper_experiment\n"
+    "from rapm.studies.bench import paper_experiment\n"
     "from rapm.experiments.run import run\n"
     "t1 = time.perf_counter(); run(paper_experiment()); t2 = time.perf_counter()\n"
     "c = []\n"

@@ -50,8 +50,8 @@ def test_html_and_bad_arguments(results, tmp_path, capsys):
 
 def test_two_controllers_side_by_side(results, tmp_path):
     """Two runs, two columns: the frame is twice as wide; a registered-law name works."""
-    from rapm.experiments.load import load_runs
-    from rapm.experiments.output import write_npz
+    from rapm.results.load import load_runs
+    from rapm.results.output import write_npz
 
     runs, settings = load_runs(results)
     (r,) = runs.values()

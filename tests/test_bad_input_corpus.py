@@ -76,15 +76,15 @@ def _no_work(*args, **kwargs):
 
 #: The entry points of every command's work: a refusal must come before any of them.
 WORK = [  # the work itself, where it is defined (the commands import it when they run)
-    ("rapm.experiments.reproduce", "reproduce"),
-    ("rapm.experiments.reproduce", "seed_study"),
+    ("rapm.studies.reproduce", "reproduce"),
+    ("rapm.studies.reproduce", "seed_study"),
     ("rapm.experiments.run", "run"),
-    ("rapm.experiments.stability", "stability_map"),
-    ("rapm.experiments.sweep", "run_sweep"),
+    ("rapm.studies.stability", "stability_map"),
+    ("rapm.studies.sweep", "run_sweep"),
     ("rapm.experiments.executors", "map_runs"),
     ("rapm.identify.closed_loop", "run_plant_experiment"),
     ("rapm.identify.friction", "estimate"),
-    ("rapm.experiments.bench", "bench"),
+    ("rapm.studies.bench", "bench"),
     ("rapm.simulation.loop", "simulate"),
 ]
 
@@ -93,12 +93,12 @@ WORK = [  # the work itself, where it is defined (the commands import it when th
 CONSUMERS = (
     "rapm.experiments.run",
     "rapm.experiments.batch",
-    "rapm.experiments.fair",
-    "rapm.experiments.reproduce",
-    "rapm.experiments.stability",
-    "rapm.experiments.sweep",
+    "rapm.studies.fair",
+    "rapm.studies.reproduce",
+    "rapm.studies.stability",
+    "rapm.studies.sweep",
     "rapm.experiments.executors",
-    "rapm.experiments.tuning",
+    "rapm.studies.tuning",
     "rapm.identify.closed_loop",
     "rapm.mujoco.crossval",
 )
@@ -833,7 +833,7 @@ def test_a_clean_log_passes_the_plausibility_check(tmp_path, capsys, log_arrays)
     doc = json.loads((scratch / "o" / "identified.json").read_text())
     assert doc["plausibility"]["lag_samples"] == 0
     assert doc["plausibility"]["ratio"] == pytest.approx(1.0, rel=1e-2)  # exact model
-    rapm.experiments.output.verify_result_set(scratch / "o")
+    rapm.results.output.verify_result_set(scratch / "o")
 
 
 # ===================================================== class 7: API misuse
@@ -970,7 +970,7 @@ def test_experiment_record_misuse(kwargs, field):
     ],
 )
 def test_write_json_refuses_what_json_cannot_hold(tmp_path, value, field):
-    from rapm.experiments.output import write_json
+    from rapm.results.output import write_json
 
     _api_refused(lambda: write_json(tmp_path / "x.json", value), field)
     assert not list(tmp_path.iterdir())
@@ -979,7 +979,7 @@ def test_write_json_refuses_what_json_cannot_hold(tmp_path, value, field):
 def test_write_json_never_writes_nan_or_infinity(tmp_path):
     import json
 
-    from rapm.experiments.output import write_json
+    from rapm.results.output import write_json
 
     write_json(tmp_path / "x.json", {"a": math.nan, "b": [np.inf, -np.inf], "c": np.float32(2)})
     text = (tmp_path / "x.json").read_text()

@@ -7,10 +7,10 @@ import pytest
 
 from rapm.errors import ParameterError
 from rapm.experiments.batch import run_batch, seeded
-from rapm.experiments.reproduce import PAPER_CONTROLLERS
 from rapm.experiments.run import Experiment, run
 from rapm.simulation.result import METRIC_KEYS, metrics
 from rapm.simulation.scenario import REALISTIC
+from rapm.studies.reproduce import PAPER_CONTROLLERS
 
 
 def _base():

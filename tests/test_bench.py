@@ -3,7 +3,7 @@
 import json
 
 from rapm.cli.main import main
-from rapm.experiments.bench import TARGETS
+from rapm.studies.bench import TARGETS
 
 
 def test_bench_quick_writes_the_keys(tmp_path, capsys):

@@ -93,10 +93,10 @@ def test_the_help_table_is_what_each_command_registers(capsys):
 
 def test_help_constants_are_the_librarys():
     from rapm.cli import _light
-    from rapm.experiments.stability import DEFAULT_R, DEFAULT_TS
-    from rapm.experiments.sweep import DEFAULT_AFTER
     from rapm.model.loading import preset_names
     from rapm.simulation.scenario import PARTS
+    from rapm.studies.stability import DEFAULT_R, DEFAULT_TS
+    from rapm.studies.sweep import DEFAULT_AFTER
 
     assert _light.SCENARIO_PARTS == PARTS
     assert _light.STABILITY_R == DEFAULT_R

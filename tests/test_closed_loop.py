@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from rapm.control import ComputedTorque, Coordination
-from rapm.experiments.output import _clean
-from rapm.experiments.report import metrics_table
 from rapm.experiments.run import Experiment, run
+from rapm.results.output import _clean
+from rapm.results.report import metrics_table
 from rapm.simulation.integrators import rk4_advance, rk4_step
 from rapm.simulation.loop import simulate
 from rapm.simulation.result import METRIC_KEYS, RunResult, metrics

@@ -12,13 +12,13 @@ import pytest
 
 from rapm.control import Law, OneSampleDelay, TorqueSaturation, make_controller
 from rapm.errors import ParameterError
-from rapm.experiments.reproduce import PAPER_CONTROLLERS
 from rapm.experiments.run import Experiment, run
 from rapm.simulation.loop import simulate
 from rapm.simulation.result import SERIES, metrics
 from rapm.simulation.rigid import RigidPlant
 from rapm.simulation.scenario import IDEAL, REALISTIC, from_spec
 from rapm.simulation.wrappers import QuantizedEncoders
+from rapm.studies.reproduce import PAPER_CONTROLLERS
 from rapm.trajectories import paper_circle
 
 DATA = Path(__file__).parent / "data"

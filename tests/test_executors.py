@@ -15,7 +15,7 @@ from rapm.errors import ParameterError
 from rapm.experiments.batch import run_batch, run_one, seeded
 from rapm.experiments.executors import kernel_cache_status, map_runs
 from rapm.experiments.run import Experiment
-from rapm.experiments.tables import load_results
+from rapm.results.tables import load_results
 from rapm.simulation.scenario import REALISTIC
 from rapm.trajectories import paper_circle
 

@@ -10,10 +10,10 @@ import pytest
 
 import rapm
 from rapm.errors import ParameterError
-from rapm.experiments.faults import FaultStudy, controllability_map, run_case
 from rapm.faults import Fault, FaultTolerant, SafeStop, Thresholds, apply_faults, fault_from_dict
 from rapm.simulation.rigid import RigidPlant
 from rapm.simulation.scenario import REALISTIC
+from rapm.studies.faults import FaultStudy, controllability_map, run_case
 
 STUDY = FaultStudy()
 TH = Thresholds()  # the measured defaults (docs/faults.md)
@@ -297,7 +297,7 @@ def test_experiment_file_faults_and_bad_ones(tmp_path, capsys):
 def test_batch_and_sweep_carry_fault_verdicts():
     from rapm.experiments.batch import run_batch
     from rapm.experiments.run import Experiment
-    from rapm.experiments.sweep import Sweep, aggregate
+    from rapm.studies.sweep import Sweep, aggregate
 
     sc = replace(REALISTIC, faults=(Fault("actuator_lost", 1, 0.5),), fault_tolerance="reconfigure")
     base = Experiment(controller="coordination", controller_options={"map": "pinv"}, scenario=sc)

@@ -57,8 +57,8 @@ def _sim(tmp_path):
 def test_paper_figures_str_path_pdf_svg_and_legend_outside(tmp_path, sim_dir):
     import matplotlib.pyplot as plt
 
-    from rapm.experiments.load import load_runs
     from rapm.plots import paper
+    from rapm.results.load import load_runs
 
     runs, _ = load_runs(sim_dir)
     out = tmp_path / "figs"
@@ -140,9 +140,9 @@ def test_plot_identification_folder(tmp_path):
 
 def test_str_paths_everywhere(tmp_path, sim_dir):
     """Every writer and reader of results takes a str as well as a Path."""
-    from rapm.experiments.load import load_runs
-    from rapm.experiments.output import ResultDir, write_json, write_npz
     from rapm.plots.paper import fig_panels
+    from rapm.results.load import load_runs
+    from rapm.results.output import ResultDir, write_json, write_npz
 
     runs, settings = load_runs(str(sim_dir))
     d = str(tmp_path)

@@ -15,7 +15,7 @@ from rapm.cli.main import main
 from rapm.control.registry import make_controller
 from rapm.errors import ParameterError, TrajectoryError
 from rapm.experiments.run import Experiment, load_experiment, run
-from rapm.experiments.sweep import Sweep, run_sweep
+from rapm.studies.sweep import Sweep, run_sweep
 from rapm.trajectories import KINDS, Line, check_trajectory, paper_circle, workspace_circle
 
 ROOT = Path(__file__).resolve().parents[1]

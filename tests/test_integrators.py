@@ -9,19 +9,19 @@ import numpy as np
 import pytest
 
 from rapm.errors import ParameterError
-from rapm.experiments.accuracy import (
+from rapm.experiments.run import Experiment
+from rapm.mechanism import load_mechanism
+from rapm.simulation.integrators import INTEGRATORS, rk4_advance
+from rapm.simulation.rigid import INTEGRATOR_SUBSTEPS, RigidPlant
+from rapm.studies.accuracy import (
     CONTRACT,
     CONTRACT_RAD,
     closed_loop_error,
     one_sample_errors,
     reference,
 )
-from rapm.experiments.bench import paper_experiment
-from rapm.experiments.reproduce import PAPER_CONTROLLERS
-from rapm.experiments.run import Experiment
-from rapm.mechanism import load_mechanism
-from rapm.simulation.integrators import INTEGRATORS, rk4_advance
-from rapm.simulation.rigid import INTEGRATOR_SUBSTEPS, RigidPlant
+from rapm.studies.bench import paper_experiment
+from rapm.studies.reproduce import PAPER_CONTROLLERS
 
 
 @pytest.fixture(scope="module", params=["apd", "coordination_pinv"])

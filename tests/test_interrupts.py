@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from rapm.experiments.output import verify_result_set
+from rapm.results.output import verify_result_set
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux /proc")
 

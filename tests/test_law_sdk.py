@@ -98,8 +98,8 @@ def test_interface_check_says_what_is_missing():
 
 
 def test_a_registered_law_is_drawn_in_its_own_colour_and_label(tmp_path):
-    from rapm.experiments.load import load_runs
     from rapm.plots.paper import _style
+    from rapm.results.load import load_runs
 
     r = run(Experiment(controller="sliding_mode", duration=0.05))
     assert (r.label, r.color) == ("sliding mode", "#8c564b")

@@ -12,13 +12,13 @@ import pytest
 from rapm.experiments import unit
 from rapm.experiments.batch import run_batch, seeded
 from rapm.experiments.executors import map_runs
-from rapm.experiments.reproduce import PAPER_CONTROLLERS
 from rapm.experiments.run import Experiment, build, run, simulate_built
 from rapm.experiments.unit import _Setup, lane_groups, run_one
 from rapm.simulation import lockstep
 from rapm.simulation.lockstep import simulate_lockstep
 from rapm.simulation.result import SERIES
 from rapm.simulation.scenario import IDEAL, REALISTIC
+from rapm.studies.reproduce import PAPER_CONTROLLERS
 
 LAWS = {
     "apd": ("apd", {}),

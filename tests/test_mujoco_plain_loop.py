@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from rapm import _jit
-from rapm.experiments.accuracy import one_sample_errors, reference
-from rapm.experiments.bench import paper_experiment
-from rapm.mujoco import plain_loop
+from rapm.studies import mujoco_baseline as plain_loop
+from rapm.studies.accuracy import one_sample_errors, reference
+from rapm.studies.bench import paper_experiment
 
 pytest.importorskip("mujoco")
 pytestmark = pytest.mark.skipif(not _jit.JIT_ENABLED, reason="the callback is compiled")

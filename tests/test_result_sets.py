@@ -13,9 +13,9 @@ import pytest
 
 from rapm.cli.main import main
 from rapm.errors import OutputBusyError
-from rapm.experiments import resultset
-from rapm.experiments.output import ResultDir, verify_result_set, write_json
-from rapm.experiments.resultset import ResultSetError
+from rapm.results import resultset
+from rapm.results.output import ResultDir, verify_result_set, write_json
+from rapm.results.resultset import ResultSetError
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 QUICK = ["stability", "--R", "30", "--Ts", "2", "--map", "pinv"]  # one short run
@@ -87,7 +87,7 @@ def test_a_writer_in_another_process_is_refused_with_its_pid(tmp_path, capsys):
     ready = tmp_path / "ready"
     code = (
         "import sys, time, pathlib\n"
-        "from rapm.experiments.output import ResultDir\n"
+        "from rapm.results.output import ResultDir\n"
         f"with ResultDir({str(out)!r}) as rd:\n"
         f"    pathlib.Path({str(ready)!r}).write_text('x')\n"
         "    time.sleep(30)\n"

@@ -14,8 +14,8 @@ from rapm.cli.main import main
 from rapm.errors import ParameterError
 from rapm.experiments.batch import run_batch, seeded
 from rapm.experiments.run import load_experiment
-from rapm.experiments.sweep import RUN_METRICS, STATS, Sweep, aggregate, run_sweep
 from rapm.simulation.scenario import REALISTIC, from_spec
+from rapm.studies.sweep import RUN_METRICS, STATS, Sweep, aggregate, run_sweep
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "paper_coordination_pinv.toml"
 

@@ -8,7 +8,7 @@ import pytest
 
 from rapm.experiments.batch import run_batch, seeded
 from rapm.experiments.run import Experiment
-from rapm.experiments.tables import ResultsError, load_results, write_runs
+from rapm.results.tables import ResultsError, load_results, write_runs
 from rapm.simulation.scenario import REALISTIC
 from rapm.trajectories import paper_circle
 

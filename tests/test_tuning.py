@@ -15,10 +15,10 @@ import pytest
 from rapm.cli.main import main
 from rapm.errors import ParameterError
 from rapm.experiments.batch import run_batch, seeded
-from rapm.experiments.compare import CompareSpec, beats, mean_ci, run_compare
 from rapm.experiments.run import Experiment, load_experiment
-from rapm.experiments.tune import run_tuning
-from rapm.experiments.tuning import Budget, StudyError, TuneSpec, TuningError, acceptable
+from rapm.studies.compare import CompareSpec, beats, mean_ci, run_compare
+from rapm.studies.tune import run_tuning
+from rapm.studies.tuning import Budget, StudyError, TuneSpec, TuningError, acceptable
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "paper_coordination_pinv.toml"
 BOUNDS = ((1.0, 100.0), (10.0, 1000.0), (20.0, 2000.0))
@@ -98,7 +98,7 @@ def test_infeasible_candidates_never_win(base):
     assert all(c.params["R"] < 60 and c.budget <= 3.0 for c in feas)
     assert min(c.value for c in bad) > max(c.value for c in feas)
     # the unconstrained minimum is over budget: better raw objective, never chosen
-    from rapm.experiments.tuning import Evaluator, Study
+    from rapm.studies.tuning import Evaluator, Study
 
     spec = spec_of(base, "sobol", 64)
     (c,) = Evaluator(spec, Study(spec), synthetic).evaluate([{"R": 20.0, "P": 200.0, "Kd": 500.0}])
@@ -192,7 +192,7 @@ def test_mean_ci_and_beats_closed_forms():
     t = 0.95 * math.sqrt(2 / (1 - 0.95**2))  # t_{0.975, 2}
     assert m == 2.0 and math.isclose(hi - m, t / math.sqrt(3), rel_tol=1e-9)
     assert math.isclose(m - lo, hi - m, rel_tol=1e-12)
-    from rapm.experiments.compare import LawRows
+    from rapm.studies.compare import LawRows
 
     a = LawRows([True, True, False], {"rms_e_a": [1.0, 3.0, 0.0]})
     b = LawRows([True, False, False], {"rms_e_a": [2.0, 9.0, 0.0]})

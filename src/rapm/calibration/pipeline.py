@@ -115,9 +115,9 @@ def simulated_log(
 ) -> SimulatedLog:
     """Run the calibration excitation under APD (the paper's gains) on the scenario's
     true machine of ``seed``; the log holds the (scenario-quantized) encoder readings."""
-    from ..experiments.reproduce import PAPER_CONTROLLERS
     from ..experiments.run import Experiment, run
     from ..mechanism import load_mechanism
+    from ..studies.reproduce import PAPER_CONTROLLERS
     from .design import calibration_excitation
 
     nominal = load_mechanism(nominal_name)

@@ -6,7 +6,7 @@ machine (:func:`.pipeline.simulated_log`), encoder-only self-calibration, and
 calibration with ``points`` external measurements; each against the truth.
 :func:`coverage_summary` pools the z-scores of many seeds. :func:`closed_loop` runs
 APD and the ``S^+`` coordination controller (the paper's gains,
-:data:`rapm.experiments.reproduce.PAPER_CONTROLLERS`) on the paper's circle on the
+:data:`rapm.studies.reproduce.PAPER_CONTROLLERS`) on the paper's circle on the
 same machines with the nominal, self-calibrated and point-calibrated models, through
 :func:`rapm.experiments.batch.run_batch`, metrics after the start-up transient.
 """
@@ -148,8 +148,8 @@ def closed_loop(
     from dataclasses import replace
 
     from ..experiments.batch import run_batch
-    from ..experiments.reproduce import PAPER_CONTROLLERS, STEADY_AFTER
     from ..experiments.run import Experiment
+    from ..studies.reproduce import PAPER_CONTROLLERS, STEADY_AFTER
 
     base = Experiment(mechanism=nominal_name, scenario=scenario, plant=plant)
     exps, keys = [], []
@@ -244,7 +244,7 @@ def _joint_norm(v):
 
 
 def write_model(path: Path, lc, header: str) -> None:
-    from ..experiments.output import atomic_write_text
     from ..model.loading import dumps
+    from ..results.output import atomic_write_text
 
     atomic_write_text(path, dumps(lc.calibration.calibrated, header=header))

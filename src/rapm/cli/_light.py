@@ -12,10 +12,10 @@ from importlib import resources
 
 #: rapm.simulation.scenario.PARTS
 SCENARIO_PARTS = ("parameters", "friction", "quantization", "delay", "saturation", "calibration")
-#: rapm.experiments.stability.DEFAULT_R, DEFAULT_TS [s]
+#: rapm.studies.stability.DEFAULT_R, DEFAULT_TS [s]
 STABILITY_R = (0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 50.0)
 STABILITY_TS = (0.00025, 0.0005, 0.001, 0.002, 0.004)
-#: rapm.experiments.sweep.DEFAULT_AFTER [s]
+#: rapm.studies.sweep.DEFAULT_AFTER [s]
 SWEEP_AFTER = 0.3
 
 #: The subcommands, in the order ``rapm --help`` lists them: module

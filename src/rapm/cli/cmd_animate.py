@@ -55,9 +55,9 @@ def _num(name, text, kind=float):
 
 def run(args) -> int:
     from ..errors import ParameterError
-    from ..experiments.load import load_runs
     from ..mechanism import load_mechanism
     from ..plots.animation import animate
+    from ..results.load import load_runs
 
     runs, settings = load_runs(args.results)
     if args.controller:

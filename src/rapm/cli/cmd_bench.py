@@ -25,11 +25,11 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ._results import claim_output_file
+    from ..results.writing import claim_output_file
 
     out = None if args.json is None else claim_output_file(args.json, "--json")
-    from ..experiments.bench import bench, table
-    from ..experiments.output import atomic_write_text, json_text
+    from ..results.output import atomic_write_text, json_text
+    from ..studies.bench import bench, table
 
     res = bench(quick=args.quick, log=lambda s: print(f"bench: {s}", file=sys.stderr))
     m = res["machine"]

@@ -126,9 +126,9 @@ def _min_step(args):
 def _write_calibration(
     res, lc, name: str, title: str, header: str, extra: dict, figure: bool = True
 ) -> None:
-    from ..experiments.output import atomic_write_text, provenance, write_json
     from ..model.loading import dumps
     from ..plots.calibration import fig_inconsistency
+    from ..results.output import atomic_write_text, provenance, write_json
 
     atomic_write_text(res.path(f"{name}.toml"), dumps(lc.calibration.calibrated, header=header))
     write_json(res.path(f"{name}.json"), {**lc.to_dict(), **extra, "provenance": provenance()})
@@ -162,8 +162,8 @@ def _summary_line(lc) -> str:
 def _run_log(args, out) -> int:
     from ..calibration.data import read_encoder_log, read_points
     from ..calibration.pipeline import calibrate_log
-    from ..experiments.output import ResultDir
     from ..mechanism import load_mechanism
+    from ..results.output import ResultDir
 
     mech = load_mechanism(args.mechanism)
     log = read_encoder_log(args.log, mech.n)
@@ -203,10 +203,10 @@ def _run_plant(args, out) -> int:
         coverage_summary,
         plant_refusal,
     )
-    from ..experiments.output import ResultDir, provenance, write_json
     from ..identify.logs import write_log
     from ..mechanism import load_mechanism
     from ..plots.calibration import fig_parameter_errors
+    from ..results.output import ResultDir, provenance, write_json
     from ..simulation.scenario import from_spec
 
     name = args.mechanism or "shang2009"
@@ -309,7 +309,7 @@ def _run_plant(args, out) -> int:
         res.commit()
     # the calibrated files must be in place before the closed loop reads them
     if args.close_loop:
-        from ..experiments.output import write_json as _wj
+        from ..results.output import write_json as _wj
 
         cl = closed_loop(name, scenario, args.plant, files, workers=args.workers)
         summary["closed_loop"] = cl

@@ -57,9 +57,9 @@ def register(sub) -> None:
 def run_cmd(args) -> int:
     from tqdm import tqdm
 
-    from ..experiments.compare import LAWS, CompareSpec, run_compare
     from ..experiments.run import Experiment, load_experiment
-    from ..experiments.tuning import Budget
+    from ..studies.compare import LAWS, CompareSpec, run_compare
+    from ..studies.tuning import Budget
     from .cmd_tune import _float, _int, runner_for
 
     base = Experiment() if args.experiment is None else load_experiment(args.experiment)
@@ -79,7 +79,7 @@ def run_cmd(args) -> int:
         after=_float("--after", args.after),
         margin=_float("--margin", args.margin),
     )
-    from ._results import claim_output
+    from ..results.writing import claim_output
 
     workers = None if args.workers is None else _int("--workers", args.workers, 1)
     out = Path(args.out)
@@ -116,8 +116,8 @@ def _ci(v, scale) -> str:
 
 
 def compare_md(res, cmd: str) -> str:
-    from ..experiments.compare import COMPARED, paired_difference, unit
-    from ..experiments.tune import TuneResult
+    from ..studies.compare import COMPARED, paired_difference, unit
+    from ..studies.tune import TuneResult
 
     s = res.spec
     L = [
@@ -250,10 +250,10 @@ def write_compare(rd: Path, res, cmd: str, workers) -> list[str]:
     from dataclasses import replace
 
     from .. import __version__
-    from ..experiments.compare import COMPARED, paired_difference, unit
-    from ..experiments.output import provenance, write_json
-    from ..experiments.tune import TuneResult, experiment_toml
     from ..plots.tuning import comparison_figure, paired_figure, wins_figure
+    from ..results.output import provenance, write_json
+    from ..studies.compare import COMPARED, paired_difference, unit
+    from ..studies.tune import TuneResult, experiment_toml
 
     s = res.spec
     table = {}

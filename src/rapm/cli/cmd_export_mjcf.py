@@ -63,9 +63,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..experiments.output import atomic_write_text
     from ..mechanism import load_mechanism
-    from ._results import claim_output_file
+    from ..results.output import atomic_write_text
+    from ..results.writing import claim_output_file
 
     out = claim_output_file(args.output, "--output")
     from ..mujoco import MjcfOptions, compile_mechanism

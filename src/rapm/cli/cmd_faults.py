@@ -49,11 +49,11 @@ def run(args) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from ..experiments import faults as F
-    from ..experiments.output import ResultDir, provenance, write_json
     from ..mechanism import load_mechanism
     from ..plots.faults import fig_case, fig_map
+    from ..results.output import ResultDir, provenance, write_json
     from ..simulation.scenario import from_spec
+    from ..studies import faults as F
 
     seeds = _number("--seeds", args.seeds, 2, integer=True)
     margin = _number("--margin", args.margin, 1.0)

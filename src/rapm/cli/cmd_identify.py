@@ -130,11 +130,11 @@ def _write_outputs(
 
     import numpy as np
 
-    from ..experiments.output import write_json
     from ..identify import IdentificationError, apply_friction
     from ..mechanism import Mechanism
     from ..model.loading import dumps
     from ..plots.identification import fig_torques
+    from ..results.output import write_json
 
     doc = result.to_dict()
     doc["mechanism"] = mech.name
@@ -201,7 +201,7 @@ def _finite(name: str, value, lo: float, lo_open: bool, hi: float = math.inf) ->
 
 
 def run(args) -> int:
-    from ._results import claim_output
+    from ..results.writing import claim_output
 
     with claim_output(args.out) as rd:
         return _run(args, rd)
@@ -255,9 +255,9 @@ def _run(args, rd) -> int:
         print(f"wrote {', '.join(files)} to {out}/")
         return 0
 
-    from ..experiments.output import write_json
     from ..identify.closed_loop import run_plant_experiment
     from ..identify.logs import write_log
+    from ..results.output import write_json
     from ..simulation.scenario import from_spec
 
     mech = load_mechanism(args.mechanism or "shang2009")

@@ -34,22 +34,22 @@ def redraw(d: Path, out: Path, formats, dpi) -> list[str]:
 
     names: list[str] = []
     if (d / "results.npz").is_file():
-        from ..experiments.load import load_runs
         from ..plots.paper import paper_figures
+        from ..results.load import load_runs
 
         runs, settings = load_runs(d)
         names += paper_figures(runs, out, settings.get("title", ""), formats, dpi)
     if (d / "sweep.json").is_file():
-        from ..experiments.tables import load_results
         from ..plots.sweep import sweep_figures
+        from ..results.tables import load_results
 
         doc = _json(d / "sweep.json")
         df = load_results(d)
         params = list((doc.get("settings") or {}).get("grid") or {})
         names += sweep_figures(df, params, out, doc.get("title", ""), formats, dpi)
     if (d / "stability.json").is_file():
-        from ..experiments.stability import StabilityMap
         from ..plots.stability import stability_figure
+        from ..studies.stability import StabilityMap
 
         doc = _json(d / "stability.json")
         maps = list(doc["maps"])

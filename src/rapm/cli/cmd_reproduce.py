@@ -60,8 +60,8 @@ def check_work(args):
     """The estimated time and memory of ``rapm reproduce`` with ``args``, refused if it
     exceeds the limits (:mod:`rapm.experiments.budget`)."""
     from ..experiments.budget import check, runs_estimate, samples
-    from ..experiments.reproduce import PAPER_CONTROLLERS
     from ..simulation.scenario import PARTS
+    from ..studies.reproduce import PAPER_CONTROLLERS
 
     n_runs = len(PAPER_CONTROLLERS) * (1 + (0 if args.no_ablation else len(PARTS) + 1))
     n_runs += 14 if args.fair else 0  # the fairness bisection
@@ -77,18 +77,18 @@ def check_work(args):
 
 
 def run(args) -> int:
-    from ._results import claim_output
+    from ..results.writing import claim_output
 
     with claim_output(args.out) as rd:
         return _run(args, rd)
 
 
 def _run(args, rd) -> int:
-    from ..experiments.report import ablation_table, fairness_notes, metrics_table
-    from ..experiments.reproduce import PAPER_CONTROLLERS, reproduce, seed_study, seed_table
+    from ..results.report import ablation_table, fairness_notes, metrics_table
+    from ..results.writing import write_result_set
     from ..simulation.scenario import PARTS, from_spec
+    from ..studies.reproduce import PAPER_CONTROLLERS, reproduce, seed_study, seed_table
     from ._progress import progress
-    from ._results import write_result_set
 
     formats, dpi = figure_options(args)
     scenario = from_spec(args.scenario)

@@ -40,13 +40,13 @@ def run_cmd(args) -> int:
     import sys
 
     from ..control import make_controller
-    from ..experiments.outpaths import check_output_dir
     from ..experiments.run import load_experiment
     from ..hardware.log import SampleLog
     from ..hardware.runner import COMPLETED, INTERRUPTED, RunnerOptions, run_on_robot
     from ..hardware.safety import load_limits
     from ..hardware.udp import UdpRobot
     from ..mechanism import load_mechanism
+    from ..results.outpaths import check_output_dir
     from ..trajectories import check_trajectory
 
     out_dir, _ = check_output_dir(args.out)  # a bad --out is refused before the robot
@@ -121,12 +121,12 @@ def run_cmd(args) -> int:
 def _write(args, exp, model, hr) -> None:
     from pathlib import Path
 
-    from ..experiments.output import write_json
-    from ..experiments.report import metrics_table
     from ..hardware.runner import RunnerOptions
     from ..hardware.timing import timing_report
+    from ..results.output import write_json
+    from ..results.report import metrics_table
+    from ..results.writing import claim_output, write_result_set
     from ..simulation.result import metrics
-    from ._results import claim_output, write_result_set
 
     r = hr.result
     name = r.controller

@@ -49,7 +49,7 @@ def _fair(args, exp, model):
 
     from ..control.registry import resolve
     from ..errors import ParameterError
-    from ..experiments.fair import match_peak_torque, reference_peak
+    from ..studies.fair import match_peak_torque, reference_peak
 
     if args.fair_params:
         names = [n.strip() for n in args.fair_params.split(",") if n.strip()]
@@ -74,19 +74,19 @@ def _fair(args, exp, model):
 
 
 def run_cmd(args) -> int:
-    from ._results import claim_output
+    from ..results.writing import claim_output
 
     with claim_output(args.out) as rd:
         return _run(args, rd)
 
 
 def _run(args, rd) -> int:
-    from ..experiments.report import metrics_table
     from ..experiments.run import load_experiment, run
     from ..mechanism import load_mechanism
+    from ..results.report import metrics_table
+    from ..results.writing import write_result_set
     from ..simulation.result import metrics
     from ._progress import progress
-    from ._results import write_result_set
 
     formats, dpi = figure_options(args)
     exp = load_experiment(args.experiment)  # checks the work too

@@ -47,7 +47,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ._results import claim_output
+    from ..results.writing import claim_output
 
     with claim_output(args.out) as rd:
         return _run(args, rd)
@@ -55,11 +55,11 @@ def run(args) -> int:
 
 def _run(args, rd) -> int:
     from ..experiments.budget import Estimate, check, runs_estimate, samples
-    from ..experiments.output import provenance, write_json
-    from ..experiments.stability import stability_map, stability_table
     from ..mechanism import load_mechanism
     from ..plots.stability import stability_figure
+    from ..results.output import provenance, write_json
     from ..simulation.scenario import from_spec
+    from ..studies.stability import stability_map, stability_table
     from ._progress import progress
 
     formats, dpi = figure_options(args)

@@ -221,7 +221,7 @@ def sweep_table(res) -> str:
 
 
 def run_cmd(args) -> int:
-    from ._results import claim_output
+    from ..results.writing import claim_output
 
     with claim_output(args.out) as rd:
         return _run(args, rd)
@@ -230,11 +230,11 @@ def run_cmd(args) -> int:
 def _run(args, rd) -> int:
     from ..experiments.budget import check_experiment_work
     from ..experiments.executors import map_runs
-    from ..experiments.output import provenance, write_json
     from ..experiments.run import load_experiment
-    from ..experiments.sweep import Sweep, aggregate, run_scalars
-    from ..experiments.tables import TABLE, runs_frame, write_table
     from ..plots.sweep import sweep_figures
+    from ..results.output import provenance, write_json
+    from ..results.tables import TABLE, runs_frame, write_table
+    from ..studies.sweep import Sweep, aggregate, run_scalars
     from ._progress import progress
 
     grid = parse_grid(args.grid)

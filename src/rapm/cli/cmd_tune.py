@@ -44,7 +44,7 @@ def parse_bounds(items: list[str]) -> dict:
 def default_bounds(kind: str, options: dict, name: str):
     """A decade either side of the file's value (or the law's default) of ``name``."""
     from ..errors import ParameterError
-    from ..experiments.tuning import law_default
+    from ..studies.tuning import law_default
 
     v = options.get(name)
     if v is None:
@@ -163,8 +163,8 @@ def make_spec(args, exp):
     from dataclasses import replace
 
     from ..errors import ParameterError
-    from ..experiments.tuning import Budget, TuneSpec
     from ..simulation.scenario import from_spec
+    from ..studies.tuning import Budget, TuneSpec
 
     params = parse_params(args.params)
     given = parse_bounds(args.bounds)
@@ -174,8 +174,8 @@ def make_spec(args, exp):
     if args.scenario is not None:
         exp = replace(exp, scenario=from_spec(args.scenario))
     # the law must know every name before bounds are derived from its defaults
-    from ..experiments.tuning import make_controller
     from ..mechanism import load_mechanism
+    from ..studies.tuning import make_controller
 
     model = load_mechanism(exp.model or exp.mechanism)
     probe = {}
@@ -227,9 +227,9 @@ def run_cmd(args) -> int:
     from tqdm import tqdm
 
     from ..experiments.run import load_experiment
-    from ..experiments.tune import run_tuning
-    from ..experiments.tuning import TuningError
-    from ._results import claim_output
+    from ..results.writing import claim_output
+    from ..studies.tune import run_tuning
+    from ..studies.tuning import TuningError
 
     exp = load_experiment(args.experiment)
     spec = make_spec(args, exp)
@@ -262,7 +262,7 @@ def run_cmd(args) -> int:
 
 
 def short_summary(res) -> str:
-    from ..experiments.tuning import SCALARS
+    from ..studies.tuning import SCALARS
 
     s = res.spec
     _, _, scale, unit = SCALARS[s.objective]
@@ -285,11 +285,11 @@ def write_tuning(rd, study: Path, res, args) -> list[str]:
     from dataclasses import replace
 
     from .. import __version__
-    from ..experiments.output import provenance, write_json
-    from ..experiments.tune import experiment_toml
-    from ..experiments.tune_report import history_csv, report_md, sensitivity_csv
-    from ..experiments.tuning import SCALARS
     from ..plots.tuning import heldout_figure, history_figure, sensitivity_figure
+    from ..results.output import provenance, write_json
+    from ..studies.tune import experiment_toml
+    from ..studies.tune_report import history_csv, report_md, sensitivity_csv
+    from ..studies.tuning import SCALARS
 
     s = res.spec
     _, _, scale, unit = SCALARS[s.objective]

@@ -21,7 +21,7 @@ the torques the controller sent):
   actuator's own filtered contribution ``S_i tau_i``: a lost actuator ``i`` gives
   ``rho ~ -g_i``, a derated one ``rho ~ -a g_i`` with ``0 < a < 1``.
 
-Thresholds are not set by hand: :mod:`rapm.experiments.faults` measures each
+Thresholds are not set by hand: :mod:`rapm.studies.faults` measures each
 statistic's peak on fault-free realistic runs over >= 20 seeds and sets the threshold
 to a stated multiple of the largest peak (docs/faults.md).
 """

@@ -1,7 +1,7 @@
 """Sweep figures from the per-run table (``runs.parquet``): a heatmap over two grid
 parameters and the per-seed distributions of every cell.
 
-Both read only the table (:func:`rapm.experiments.tables.load_results`): columns
+Both read only the table (:func:`rapm.results.tables.load_results`): columns
 ``cell``, ``scenario``, ``stable``, ``controller.<parameter>`` for each grid
 parameter, and the sweep's per-run scalars (``mean_rms_tracking_error_rad``...).
 Aggregates are over the stable runs of a cell, as in ``sweep.csv``.

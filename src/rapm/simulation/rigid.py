@@ -30,7 +30,7 @@ from .integrators import INTEGRATORS, INTEGRATORS_INTO
 DEFAULT_INTEGRATOR = "bs3"
 
 #: RK4 (and semi-implicit) substeps per controller sample when not given (0.2 ms at
-#: T_s = 2 ms; see the accuracy contract, rapm.experiments.accuracy).
+#: T_s = 2 ms; see the accuracy contract, rapm.studies.accuracy).
 DEFAULT_SUBSTEPS = 10
 
 #: ``substeps`` when not given, per integrator: fixed-step schemes take
@@ -118,7 +118,7 @@ class RigidPlant:
     kernel is :attr:`kernel`, with the arguments and return of
     :func:`~.integrators.rk4_advance`; :meth:`kernels` binds it into the compiled loop.
     Each integrator's accuracy on the paper run is stated in
-    :data:`rapm.experiments.accuracy.CONTRACT` and checked by a test.
+    :data:`rapm.studies.accuracy.CONTRACT` and checked by a test.
 
     ``mechanism`` is the *true* machine (its parameters may differ from the
     controller's model). Friction, if ``friction``, uses the tanh smoothing with

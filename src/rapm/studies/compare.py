@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..experiments.batch import run_batch
+from ..experiments.run import Experiment
 from ..simulation.scenario import Scenario, from_spec
-from .batch import run_batch
-from .run import Experiment
 from .tune import TuneResult, run_tuning
 from .tuning import (
     SCALARS,

@@ -50,10 +50,10 @@ import numpy as np
 from ..control.law import Law
 from ..control.registry import make_controller, parameters, resolve
 from ..errors import ParameterError, RapmError
+from ..experiments.batch import run_batch, seeded
+from ..experiments.run import Experiment
 from ..mechanism import load_mechanism
 from ..simulation.result import metrics
-from .batch import run_batch, seeded
-from .run import Experiment
 
 
 def law_default(kind: str, name: str):

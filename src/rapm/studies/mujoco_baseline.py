@@ -32,7 +32,7 @@ import time
 import numpy as np
 
 from ..model.derived import KDFS, KFC, KFV, KIVS, chain_constants
-from .mjcf import MjcfOptions, require_mujoco
+from ..mujoco.mjcf import MjcfOptions, require_mujoco
 
 #: Most actuated hinges the callback's buffers hold.
 MAX_ACTIVE = 16
@@ -143,7 +143,7 @@ def friction_callback(plant, smoothing: float = 1e-3):
 def make_plant(mechanism, timestep: float, integrator: str):
     """The MuJoCo model of ``mechanism`` (MJCF export, no friction in the file: the
     callback supplies it) as a :class:`~rapm.mujoco.plant.MujocoPlant`."""
-    from .plant import MujocoPlant
+    from ..mujoco.plant import MujocoPlant
 
     return MujocoPlant(
         mechanism, MjcfOptions(timestep=timestep, integrator=integrator), friction="none"
@@ -206,7 +206,7 @@ def closed_loop(exp, timestep: float, integrator: str, plant=None) -> dict:
 
 
 def one_sample_errors(ref, timestep: float, integrator: str, plant=None) -> np.ndarray:
-    """As :func:`rapm.experiments.accuracy.one_sample_errors`, for MuJoCo: from each
+    """As :func:`rapm.studies.accuracy.one_sample_errors`, for MuJoCo: from each
     reference state (assembled exactly, :meth:`MujocoPlant.reset`), one sample of
     ``mj_step`` under the reference's held torques, the true active angles against the
     reference's (rad, per sample)."""

@@ -29,14 +29,14 @@ import numpy as np
 from .._jit import JIT_ENABLED, kernel, specialize
 from ..control.observer import observe
 from ..dynamics.task import task_model
+from ..experiments.batch import run_batch, seeded
+from ..experiments.run import Experiment, build, run
 from ..mechanism import load_mechanism
+from ..results.output import provenance
 from ..simulation.integrators import BS3_TOL, bs3_advance_tol, rk4_advance
 from ..simulation.loop import simulate
 from ..simulation.scenario import REALISTIC
-from .batch import run_batch, seeded
-from .output import provenance
 from .reproduce import PAPER_CONTROLLERS
-from .run import Experiment, build, run
 
 #: Targets of issue #12 (set on the 2-core Intel VM of BENCHMARKS.md; the bench reports
 #: the machine, so a figure from another machine is read against its own "before"):
@@ -346,14 +346,14 @@ def _thread_time(fn, repeats: int) -> tuple[float, float]:
 
 def mujoco_comparison(quick: bool, log=None) -> dict:
     """rapm single thread against a plain MuJoCo loop single thread
-    (:mod:`rapm.mujoco.plain_loop`: exported MJCF, the controller from Python every 2 ms,
+    (:mod:`rapm.studies.mujoco_baseline`: exported MJCF, the controller from Python every 2 ms,
     ``mj_step(m, d, nstep)``, rapm's friction law per MuJoCo force evaluation through a
     compiled ``mjcb_passive``), on the paper run, coordination "pinv", realistic, seed 0:
 
     (a) at the same integrator and step: RK4 at 0.2 ms in both;
     (b) each at its cheapest scanned setting meeting the accuracy contract: one-sample
         max |delta qa| <= 1e-6 rad against the same converged reference (RK4 x 200,
-        :mod:`rapm.experiments.accuracy`), with the same friction law.
+        :mod:`rapm.studies.accuracy`), with the same friction law.
 
     Times are per run of the closed loop (rapm: ``run(exp)``, fast engine, setup
     included; MuJoCo: the loop, its setup not counted), median thread CPU time (and
@@ -361,8 +361,8 @@ def mujoco_comparison(quick: bool, log=None) -> dict:
     """
     log = log or (lambda s: None)
     try:
-        from ..mujoco import plain_loop
         from ..mujoco.mjcf import require_mujoco
+        from . import mujoco_baseline as plain_loop
 
         require_mujoco()
     except Exception as exc:  # not installed: say so, never fake it
@@ -500,7 +500,7 @@ def startup(quick: bool) -> dict:
         return out
     code = (
         "import time; t = time.perf_counter()\n"
-        "from rapm.experiments.bench import paper_experiment\n"
+        "from rapm.studies.bench import paper_experiment\n"
         "from rapm.experiments.run import run\n"
         "run(paper_experiment())\n"
         "print(time.perf_counter() - t)\n"

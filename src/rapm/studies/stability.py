@@ -16,11 +16,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..experiments.run import Experiment, run
 from ..mechanism import load_mechanism
 from ..simulation.result import metrics
 from ..simulation.scenario import Scenario
 from ..trajectories import workspace_circle
-from .run import Experiment, run
 
 DEFAULT_R = (0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 50.0)
 DEFAULT_TS = (0.00025, 0.0005, 0.001, 0.002, 0.004)

@@ -3,7 +3,7 @@
 :class:`ResultDir` is the one way rapm writes a folder of results:
 
 1. On construction (before any computation) it checks the output folder
-   (:func:`~rapm.experiments.outpaths.check_output_dir`), takes an exclusive lock
+   (:func:`~rapm.results.outpaths.check_output_dir`), takes an exclusive lock
    ``.NAME.lock`` beside it (a second writer to the same folder is refused with
    :class:`~rapm.errors.OutputBusyError` naming the first one's pid; the lock is an
    ``flock``, released by the kernel when its process dies, so it is never stale),

@@ -1,7 +1,7 @@
 """What every writing command does first and last: claim its output, write one result set.
 
 :func:`claim_output` is called before any computation: it checks the output folder
-and locks it (:class:`rapm.experiments.output.ResultDir`), so a bad ``--out`` or a
+and locks it (:class:`rapm.results.output.ResultDir`), so a bad ``--out`` or a
 second writer is refused before the work starts. :func:`write_result_set` writes the
 paper-style set (figures, series, metrics) into the claimed folder and commits it.
 """
@@ -10,15 +10,15 @@ from __future__ import annotations
 
 
 def claim_output(out, field: str = "--out"):
-    """A :class:`~rapm.experiments.output.ResultDir` for ``out`` (checked and locked)."""
-    from ..experiments.output import ResultDir
+    """A :class:`~rapm.results.output.ResultDir` for ``out`` (checked and locked)."""
+    from .output import ResultDir
 
     return ResultDir(out, field=field)
 
 
 def claim_output_file(path, field: str):
     """The checked absolute path of a single output file (written atomically later)."""
-    from ..experiments.outpaths import check_output_file
+    from .outpaths import check_output_file
 
     return check_output_file(path, field)
 
@@ -30,12 +30,12 @@ def write_result_set(
     run, the whole-run metrics), metrics.md and metrics.json into the claimed folder
     ``rd`` and commit it; ``body`` is merged into metrics.json beside ``experiment`` and
     the provenance."""
-    from ..experiments.output import provenance, write_json, write_npz
-    from ..experiments.tables import TABLE, write_runs
     from ..plots.paper import paper_figures
     from ..plots.save import DEFAULT_DPI
     from ..simulation.verdicts import summary
     from ..simulation.verdicts import verdicts as verdicts_of
+    from .output import provenance, write_json, write_npz
+    from .tables import TABLE, write_runs
 
     title = experiment.get("title", "")
     verdicts = "; ".join(f"{name}: {summary(verdicts_of(r))}" for name, r in runs.items())

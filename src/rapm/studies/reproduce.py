@@ -11,12 +11,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+from ..experiments.run import Experiment, run
 from ..mechanism import load_mechanism
 from ..simulation.result import RunResult, metrics
 from ..simulation.scenario import PARTS, Scenario, only
 from ..trajectories import paper_circle
 from .fair import match_peak_torque
-from .run import Experiment, run
 
 #: The three controllers of the reproduction: name -> (kind, options).
 PAPER_CONTROLLERS = {

@@ -2,7 +2,7 @@
 
 A single file is written to a temporary name in its folder and renamed into place
 (:func:`atomic_write_bytes`). A result set (a folder of files) is written through
-:class:`ResultDir` (:mod:`rapm.experiments.resultset`): staged in a hidden sibling
+:class:`ResultDir` (:mod:`rapm.results.resultset`): staged in a hidden sibling
 folder, marked complete by ``MANIFEST.json`` written last, and switched into place in
 one step, under a lock that refuses a second writer. JSON never holds NaN or
 Infinity: :func:`write_json` writes non-finite floats as ``null`` and refuses complex

@@ -1,12 +1,12 @@
 """Checking output paths before any computation.
 
 Every command that writes calls :func:`check_output_dir` (through
-:class:`rapm.experiments.output.ResultDir`) or :func:`check_output_file` first, so a
+:class:`rapm.results.output.ResultDir`) or :func:`check_output_file` first, so a
 path that cannot receive the results is refused in one line before the work starts,
 not with a traceback after it. Standard library only.
 
 An output folder holds one result set and is replaced whole by the next run into it
-(see :class:`~rapm.experiments.output.ResultDir`), so it must be new, empty, or a
+(see :class:`~rapm.results.output.ResultDir`), so it must be new, empty, or a
 previous result folder (a ``MANIFEST.json`` written by rapm, or only files that rapm
 writes): a folder with other files in it is refused rather than emptied.
 """

@@ -26,11 +26,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..experiments.run import Experiment, build
 from ..kinematics.chain import inverse_kinematics
 from ..mechanism import load_mechanism
 from ..simulation.loop import simulate
 from ..simulation.rigid import RigidPlant
-from .run import Experiment, build
 
 #: RK4 substeps per sample of the converged reference (10 us at T_s = 2 ms).
 REFERENCE_SUBSTEPS = 200

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..control.registry import make_controller
+from ..experiments.run import Experiment
 from ..faults import Fault, FaultTolerant, Thresholds
 from ..faults.tolerant import DEFAULT_MAX_CONDITION
 from ..mechanism import Mechanism, load_mechanism
@@ -30,7 +31,6 @@ from ..simulation.result import RunResult, metrics
 from ..simulation.rigid import RigidPlant
 from ..simulation.scenario import REALISTIC, Scenario
 from ..trajectories import Circle, Trajectory, check_trajectory, paper_circle
-from .run import Experiment
 
 #: Disarmed detectors (calibration runs): thresholds no statistic reaches.
 _DISARMED = dict(encoder=1e9, encoder_rate=1e9, momentum=1e9)

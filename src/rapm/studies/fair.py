@@ -18,8 +18,8 @@ import numpy as np
 from ..control.law import Law
 from ..control.registry import parameters, resolve
 from ..errors import ParameterError
+from ..experiments.run import Experiment, run
 from ..simulation.result import metrics
-from .run import Experiment, run
 
 #: The reference of the paper's rule: APD at the paper's gains.
 REFERENCES = {"apd": ("apd", {"Kp": 35000.0, "Kv": 300.0})}

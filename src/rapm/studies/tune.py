@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..experiments.run import Experiment
 from .optimisers import optimise
-from .run import Experiment
 from .tuning import Candidate, Evaluator, Study, TuneSpec, TuningError
 
 #: Sensitivity probes: multiplicative factors for log-scaled parameters, offsets as a

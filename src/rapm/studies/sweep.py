@@ -45,10 +45,10 @@ import numpy as np
 
 from ..control.registry import make_controller
 from ..errors import ParameterError
+from ..experiments.batch import run_batch, seeded
+from ..experiments.run import Experiment
 from ..mechanism import load_mechanism
 from ..simulation.scenario import Scenario, from_spec
-from .batch import run_batch, seeded
-from .run import Experiment
 
 #: Per-run scalars a sweep aggregates (all over ``t >= after``): the mean over joints of
 #: the RMS joint tracking and coordination errors, the RMS and max task error, the
