@@ -1,9 +1,13 @@
 """``check_mechanism``: the physics identities every mechanism model must satisfy.
 
-Run on any :class:`~rapm.mechanism.Mechanism` (every shipped preset is run through it
-in the tests) at seeded random configurations inside the workspace. Each identity is
+Run on any machine of :mod:`rapm.mechanism` -- a point :class:`~rapm.mechanism.Mechanism`
+or a :class:`~rapm.mechanism.PlatformMechanism` (every shipped preset is run through it
+in the tests) -- at seeded random configurations inside the workspace. Each identity is
 independent of the numbers it checks: finite differences, energy conservation,
-inverse/forward round trips, and a second derivation in relative coordinates.
+inverse/forward round trips, and a second derivation (relative coordinates for the
+point machine; for a platform, the kinetic energy summed body by body and the
+Lagrange equations by finite differences). The platform's identities are in
+:mod:`rapm.check_platform`.
 """
 
 from __future__ import annotations
@@ -85,6 +89,10 @@ def check_mechanism(
 ) -> CheckReport:
     """Check the model's identities; raise :class:`MechanismCheckError` naming the first
     that fails, else return a :class:`CheckReport` of the largest errors seen."""
+    if getattr(m, "task", "point") == "platform":
+        from .check_platform import check_platform
+
+        return check_platform(m, samples, seed, energy_duration)
     rng = np.random.default_rng(seed)
     pts = sample_configurations(m, samples, rng)
     tol = {

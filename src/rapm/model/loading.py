@@ -2,7 +2,10 @@
 
 A mechanism file has a ``[mechanism]`` table and one ``[[chain]]`` table per chain,
 in order; every key is required, unknown keys are refused (they are usually typos).
-See ``presets/shang2009.toml`` for a commented example.
+See ``presets/shang2009.toml`` for a commented example. ``[mechanism].task`` selects
+the machine class: ``"point"`` (the default when absent: RR chains meeting at one
+point) or ``"platform"`` (a moving platform, :mod:`.platform_loading`; its presets are
+in ``presets/platform/``).
 """
 
 from __future__ import annotations
@@ -35,23 +38,49 @@ CHAIN_KEYS = (
 )
 CHAIN_OPTIONAL = ("static_friction", "stribeck_velocity", "encoder_offset")
 MECHANISM_REQUIRED = ("name", "end_effector_mass")
-MECHANISM_OPTIONAL = ("source", "home", "description")
+MECHANISM_OPTIONAL = ("source", "home", "description", "task")
+TASKS = ("point", "platform")
+#: Keys of a platform file that a point machine's file must not carry.
+PLATFORM_ONLY_MECHANISM_KEYS = ("gravity",)
+
+
+def _platform_only_chain_keys() -> set[str]:
+    from .platform_loading import CHAIN_KEYS as P
+
+    keys = {k for req, opt in P.values() for k in req + opt} | {"kind"}
+    return keys - set(CHAIN_KEYS) - set(CHAIN_OPTIONAL)
 
 
 def preset_names() -> list[str]:
-    """Names of the mechanism files shipped with rapm."""
+    """Names of the point-machine mechanism files shipped with rapm (the platform
+    presets are :func:`platform_preset_names`)."""
     folder = resources.files("rapm.model") / "presets"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
+def platform_preset_names() -> list[str]:
+    """Names of the platform mechanism files shipped with rapm (``presets/platform/``;
+    kept apart from :func:`preset_names` while the commands above the model still take
+    point machines only)."""
+    folder = resources.files("rapm.model") / "presets" / "platform"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def all_preset_names() -> list[str]:
+    """Every shipped preset, point machines first."""
+    return preset_names() + platform_preset_names()
+
+
 def preset_path(name: str) -> Path:
     """Path of the shipped mechanism file ``name`` (copy it to make your own)."""
-    path = Path(str(resources.files("rapm.model") / "presets" / f"{name}.toml"))
-    if not path.is_file():
-        raise MechanismFileError(
-            name, f"no such preset; available presets: {', '.join(preset_names())}"
-        )
-    return path
+    root = resources.files("rapm.model") / "presets"
+    for folder in (root, root / "platform"):
+        path = Path(str(folder / f"{name}.toml"))
+        if path.is_file():
+            return path
+    raise MechanismFileError(
+        name, f"no such preset; available presets: {', '.join(all_preset_names())}"
+    )
 
 
 def resolve(name_or_path: str | Path) -> Path:
@@ -62,12 +91,12 @@ def resolve(name_or_path: str | Path) -> Path:
         or not isinstance(name_or_path, (str, os.PathLike))
     ):
         raise ParameterError(
-            "mechanism", name_or_path, f"must be a preset name ({preset_names()}) or a path"
+            "mechanism", name_or_path, f"must be a preset name ({all_preset_names()}) or a path"
         )
     text = os.fspath(name_or_path)
     if isinstance(text, bytes) or not text.strip():
         raise ParameterError(
-            "mechanism", name_or_path, f"must be a preset name ({preset_names()}) or a path"
+            "mechanism", name_or_path, f"must be a preset name ({all_preset_names()}) or a path"
         )
     p = Path(text)
     if p.suffix == ".toml" or os.path.lexists(p) or "/" in text:
@@ -75,19 +104,44 @@ def resolve(name_or_path: str | Path) -> Path:
     return preset_path(text)
 
 
-def parameters_from_dict(data: dict, where: str = "<dict>") -> MechanismParameters:
-    """Validate a parsed mechanism document; errors name ``where``, the chain and the field."""
+def parameters_from_dict(data: dict, where: str = "<dict>"):
+    """Validate a parsed mechanism document; errors name ``where``, the chain and the field.
+
+    Returns :class:`MechanismParameters` for a point machine (``task`` absent or
+    ``"point"``), :class:`~.platform.PlatformMechanismParameters` for ``task =
+    "platform"``."""
     if not isinstance(data, dict):
         raise MechanismFileError(where, "the document must be a table")
+    mech = data.get("mechanism")
+    task = mech.get("task", "point") if isinstance(mech, dict) else "point"
+    if task not in TASKS:
+        raise MechanismFileError(
+            where, f"[mechanism].task = {task!r}: must be 'point' (the default) or 'platform'"
+        )
+    if task == "platform":
+        from .platform_loading import platform_parameters_from_dict
+
+        return platform_parameters_from_dict(data, where)
     unknown = set(data) - {"mechanism", "chain"}
     if unknown:
+        more = (
+            ' ([platform] belongs to a platform machine: set [mechanism] task = "platform")'
+            if "platform" in unknown
+            else ""
+        )
         raise MechanismFileError(
             where,
-            f"unknown top-level table(s) {sorted(unknown)}; allowed: [mechanism], [[chain]]",
+            f"unknown top-level table(s) {sorted(unknown)}{more}; allowed: [mechanism], [[chain]]",
         )
-    mech = data.get("mechanism")
     if not isinstance(mech, dict):
         raise MechanismFileError(where, "missing table [mechanism]")
+    for key in PLATFORM_ONLY_MECHANISM_KEYS:
+        if key in mech:
+            raise MechanismFileError(
+                where,
+                f"[mechanism].{key}: a platform machine's key, and this is a point machine "
+                '(task absent or "point", horizontal); set task = "platform" for a platform',
+            )
     for key in MECHANISM_REQUIRED:
         if key not in mech:
             raise MechanismFileError(where, f"[mechanism]: missing key '{key}'")
@@ -113,6 +167,14 @@ def parameters_from_dict(data: dict, where: str = "<dict>") -> MechanismParamete
         if not isinstance(raw, dict):
             raise MechanismFileError(where, f"{label}: must be a [[chain]] table")
         extra = sorted(set(raw) - set(CHAIN_KEYS) - set(CHAIN_OPTIONAL))
+        platform_only = [k for k in extra if k in _platform_only_chain_keys()]
+        if platform_only:
+            raise MechanismFileError(
+                where,
+                f"{label}: '{platform_only[0]}' is a platform chain's key, and this is a point "
+                'machine (task absent or "point"); set [mechanism] task = "platform" '
+                "for a platform",
+            )
         if extra:
             hint = difflib.get_close_matches(extra[0], CHAIN_KEYS + CHAIN_OPTIONAL, n=1)
             raise MechanismFileError(
@@ -175,8 +237,12 @@ def _fmt(v) -> str:
     raise TypeError(f"cannot write {type(v).__name__}")
 
 
-def dumps(params: MechanismParameters, header: str = "") -> str:
+def dumps(params, header: str = "") -> str:
     """The TOML text of ``params`` (loads back to an equal record)."""
+    if getattr(params, "task", "point") == "platform":
+        from .platform_loading import dumps_platform
+
+        return dumps_platform(params, header)
     lines = [f"# {h}" for h in header.splitlines()] if header else []
     lines += ["[mechanism]", f"name = {_fmt(params.name)}"]
     if params.source:

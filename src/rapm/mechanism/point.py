@@ -15,82 +15,40 @@ matrices of eq. (1): ``Me ddqe + Ce dqe + S^T f_a = S^T tau``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
-from .dynamics import distribution as _dist
-from .dynamics import friction as _fric
-from .dynamics import open_chain as _oc
-from .dynamics import task as _task
-from .errors import MechanismFileError, ParameterError, SingularityError, WorkspaceError
-from .kinematics import chain as _chain
-from .kinematics import parallel as _par
-from .model.loading import load_parameters
-from .model.parameters import MechanismParameters
+from ..dynamics import distribution as _dist
+from ..dynamics import friction as _fric
+from ..dynamics import open_chain as _oc
+from ..dynamics import task as _task
+from ..errors import ParameterError, SingularityError, WorkspaceError
+from ..kinematics import chain as _chain
+from ..kinematics import parallel as _par
+from ..model.parameters import MechanismParameters
+from .base import (
+    DEFAULT_MIN_TRANSMISSION,
+    BaseMechanism,
+    ForwardKinematicsSolution,
+    _array,
+    _transmission_floor,
+    _vec,
+)
 
-#: A chain whose ``|sin(phi - qa)|`` falls below this is reported as singular.
-DEFAULT_MIN_TRANSMISSION = 1e-6
-
-
-class ForwardKinematicsSolution(NamedTuple):
-    """Result of :meth:`Mechanism.forward_kinematics_lsq`.
-
-    ``qe`` (2,) [m]; ``inconsistency`` (n,) [rad] = ``qa - IK(qe)``, the encoder
-    readings the best-fitting point cannot explain (zero for consistent encoders, and
-    always zero for n = 2); ``iterations`` of Gauss-Newton.
-    """
-
-    qe: np.ndarray
-    inconsistency: np.ndarray
-    iterations: int
-
-
-def _vec(name: str, value, size: int) -> np.ndarray:
-    """``value`` as a float array of shape ``(size,)``, or a :class:`ParameterError` for
-    strings, mappings, ragged or nested sequences, complex, boolean or non-finite
-    entries."""
-    return _array(name, value, (size,))
-
-
-def _array(name: str, value, shape: tuple) -> np.ndarray:
-    want = f"must be {len(shape)}-D real numbers of shape {shape}"
-    if isinstance(value, (str, bytes, dict, set)) or value is None:
-        raise ParameterError(name, value, want)
-    try:
-        a = np.asarray(value)
-    except (ValueError, TypeError):
-        raise ParameterError(name, value, want + " (a ragged sequence?)") from None
-    if a.dtype.kind in "c":
-        raise ParameterError(name, value, want + ", not complex")
-    if a.dtype.kind not in "iuf":
-        raise ParameterError(name, value, want + f", not {a.dtype.kind!r}-type values")
-    if a.shape != shape:
-        raise ParameterError(name, value, f"{want}, got shape {a.shape}")
-    a = a.astype(float)
-    if not np.all(np.isfinite(a)):
-        raise ParameterError(name, value, "must be finite")
-    return a
-
-
-def _transmission_floor(value) -> float:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float, np.integer, np.floating))
-        or not (0.0 <= float(value) <= 1.0)
-    ):
-        raise ParameterError(
-            "min_transmission", value, "must be a number in [0, 1] (a floor on |sin(phi - qa)|)"
-        )
-    return float(value)
+__all__ = ["DEFAULT_MIN_TRANSMISSION", "ForwardKinematicsSolution", "Mechanism"]
 
 
 @dataclass(frozen=True)
-class Mechanism:
-    """A planar parallel manipulator of ``n`` RR chains meeting at O (2 task DOF)."""
+class Mechanism(BaseMechanism):
+    """A planar parallel manipulator of ``n`` RR chains meeting at O (2 task DOF): the
+    point machine (``task = "point"``, ``qe = [x, y]``)."""
 
     params: MechanismParameters
+
+    #: The task: the common joint O, ``qe = [x, y]`` [m].
+    task = "point"
+    #: Task dimension m (``qe`` has m entries).
+    task_dim = 2
 
     # ------------------------------------------------------------------ basics
     @property
@@ -380,65 +338,3 @@ class Mechanism:
             f"{p.name}: {p.n} RR chains, {p.n - 2} degree(s) of actuation redundancy; "
             f"home = {tuple(round(v, 4) for v in p.home)} m; source: {p.source or 'n/a'}"
         )
-
-
-#: Shipped presets already loaded, by name (package data: read once per process; a
-#: Mechanism is immutable, its packed parameters read-only).
-_PRESETS: dict[str, Mechanism] = {}
-
-
-def _preset_name(name_or_path) -> str | None:
-    """``name_or_path`` if it names a shipped preset (as :func:`~.model.loading.resolve`
-    decides), else None."""
-    if not isinstance(name_or_path, str) or "\x00" in name_or_path or not name_or_path.strip():
-        return None
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or "/" in name_or_path or p.exists():
-        return None
-    return name_or_path
-
-
-def load_mechanism(name_or_path: str | Path) -> Mechanism:
-    """Load a shipped preset by name (``"shang2009"``, ``"fivebar"``, ``"fourchain"``)
-    or a mechanism TOML file by path, validate it, and check it assembles at ``home``.
-
-    A preset is read once per process (later calls return the same immutable object);
-    a file given by path is read on every call."""
-    if (
-        name_or_path is None
-        or isinstance(name_or_path, bool)
-        or not isinstance(name_or_path, (str, Path))
-    ):
-        from .model.loading import preset_names
-
-        raise ParameterError(
-            "name_or_path", name_or_path, f"must be a preset name ({preset_names()}) or a path"
-        )
-    preset = _preset_name(name_or_path)
-    if preset is not None and preset in _PRESETS:
-        return _PRESETS[preset]
-    m = _load_mechanism(name_or_path)
-    if preset is not None:
-        _PRESETS[preset] = m
-    return m
-
-
-def _load_mechanism(name_or_path: str | Path) -> Mechanism:
-    m = Mechanism(load_parameters(name_or_path))
-    home = m.home
-    qa, phi, bad = _chain.inverse_kinematics(m.P, home)
-    where = str(name_or_path)
-    if bad >= 0:
-        raise MechanismFileError(
-            where,
-            f"[mechanism].home = {list(m.params.home)}: chain {bad + 1} cannot reach it; "
-            "the mechanism cannot be assembled there (set home to a point every chain reaches)",
-        )
-    t = _chain.transmission(m.P, qa, phi)
-    if np.min(t) < 1e-3:
-        raise MechanismFileError(
-            where,
-            f"[mechanism].home = {list(m.params.home)}: chain {int(np.argmin(t)) + 1} is "
-            "singular there (links aligned); choose another home",
-        )
-    return m

@@ -1,0 +1,251 @@
+"""The mechanism interface: what every machine class (point, platform) provides.
+
+A consumer (controller, plant, study, command) talks to a machine through this
+interface only; the task dimension ``m = task_dim`` comes from the machine (2 for the
+point machine, ``qe = [x, y]``; 3 for a platform, ``qe = [px, py, phi]``), the chain
+count ``n`` from its file. The kernels behind each class are its own business: the
+point machine keeps its compiled kernels on the packed array ``m.P``
+(:mod:`rapm.mechanism.point`), a platform has NumPy kernels
+(:mod:`rapm.mechanism.platform`).
+
+Vocabulary and units (SI, radians): ``qe, dqe, ddqe`` task position, velocity and
+acceleration (m, and rad for a platform's angle ``phi``); ``qa, dqa`` the actuated
+coordinates (rad for a revolute actuator, m for a prismatic one) and their rates;
+``tau`` actuator efforts (N m, or N); ``S`` (n, m) with ``dqa = S dqe``; ``Me, Ce``
+(m, m) with
+
+    Me ddqe + Ce dqe + g(qe) + S^T f_a = S^T tau
+
+(``g`` is zero on a horizontal machine, and always for the point machine).
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import NamedTuple
+
+import numpy as np
+
+from ..errors import ParameterError
+
+#: A chain whose transmission (``|sin(phi - qa)|`` for an RR/RRR chain) falls below this
+#: is reported as singular.
+DEFAULT_MIN_TRANSMISSION = 1e-6
+
+
+class ForwardKinematicsSolution(NamedTuple):
+    """Result of :meth:`BaseMechanism.forward_kinematics_lsq`.
+
+    ``qe`` (m,) the task position (m, and rad for a platform's angle); ``inconsistency``
+    (n,) = ``qa - IK(qe)`` in the actuated coordinates' units, the encoder readings the
+    best-fitting pose cannot explain (zero for consistent encoders, and always zero
+    for n = m); ``iterations`` of Gauss-Newton.
+    """
+
+    qe: np.ndarray
+    inconsistency: np.ndarray
+    iterations: int
+
+
+def _vec(name: str, value, size: int) -> np.ndarray:
+    """``value`` as a float array of shape ``(size,)``, or a :class:`ParameterError` for
+    strings, mappings, ragged or nested sequences, complex, boolean or non-finite
+    entries."""
+    return _array(name, value, (size,))
+
+
+def _array(name: str, value, shape: tuple) -> np.ndarray:
+    want = f"must be {len(shape)}-D real numbers of shape {shape}"
+    if isinstance(value, (str, bytes, dict, set)) or value is None:
+        raise ParameterError(name, value, want)
+    try:
+        a = np.asarray(value)
+    except (ValueError, TypeError):
+        raise ParameterError(name, value, want + " (a ragged sequence?)") from None
+    if a.dtype.kind in "c":
+        raise ParameterError(name, value, want + ", not complex")
+    if a.dtype.kind not in "iuf":
+        raise ParameterError(name, value, want + f", not {a.dtype.kind!r}-type values")
+    if a.shape != shape:
+        raise ParameterError(name, value, f"{want}, got shape {a.shape}")
+    a = a.astype(float)
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(name, value, "must be finite")
+    return a
+
+
+def _transmission_floor(value) -> float:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not (0.0 <= float(value) <= 1.0)
+    ):
+        raise ParameterError(
+            "min_transmission", value, "must be a number in [0, 1] (a floor on |sin(phi - qa)|)"
+        )
+    return float(value)
+
+
+def _max_condition(value) -> float:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not value >= 1
+    ):
+        raise ParameterError("max_condition", value, "must be a number >= 1")
+    return float(value)
+
+
+class BaseMechanism(abc.ABC):
+    """The interface of a planar parallel machine (see the module docstring).
+
+    Implementations are immutable (frozen dataclasses over validated parameters).
+    ``task`` names the class (``"point"`` or ``"platform"``), ``task_dim`` is m,
+    ``angular`` (m,) marks the task coordinates that are angles (wrapped by
+    :meth:`task_difference`).
+    """
+
+    #: ``"point"`` or ``"platform"``.
+    task: str
+    #: Task dimension m.
+    task_dim: int
+
+    # ------------------------------------------------------------------ basics
+    @property
+    @abc.abstractmethod
+    def n(self) -> int:
+        """Number of chains = number of actuators."""
+
+    @property
+    @abc.abstractmethod
+    def name(self) -> str:
+        """The machine's name (its file's ``[mechanism].name``)."""
+
+    @property
+    @abc.abstractmethod
+    def home(self) -> np.ndarray:
+        """An assembled configuration (m,)."""
+
+    @property
+    def angular(self) -> np.ndarray:
+        """(m,) bool: which task coordinates are angles [rad] (none for a point)."""
+        return np.zeros(self.task_dim, dtype=bool)
+
+    @property
+    def redundancy(self) -> int:
+        """Degrees of actuation redundancy ``n - m`` (the null space of ``S^T``)."""
+        return self.n - self.task_dim
+
+    def task_difference(self, a, b) -> np.ndarray:
+        """``a - b`` (m,) for two task positions, angular entries wrapped to (-pi, pi]
+        (an orientation error of 2 pi - 0.1 rad is -0.1 rad)."""
+        d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+        ang = self.angular
+        if np.any(ang):
+            d = d.copy()
+            d[ang] = np.arctan2(np.sin(d[ang]), np.cos(d[ang]))
+        return d
+
+    def characteristic_length(self) -> float:
+        """The length L [m] that scales a rotation into a distance in
+        :meth:`scaled_condition_number` (1 for a point machine: no rotation)."""
+        return 1.0
+
+    # -------------------------------------------------------------- kinematics
+    @abc.abstractmethod
+    def inverse_kinematics(self, qe) -> np.ndarray:
+        """Actuated coordinates ``qa`` (n,) of the task position ``qe`` (m,)."""
+
+    @abc.abstractmethod
+    def forward_kinematics_lsq(self, qa, guess=None, tol: float = 1e-14, max_iter: int = 50):
+        """:class:`ForwardKinematicsSolution` from all ``n`` encoders (least squares)."""
+
+    @abc.abstractmethod
+    def forward_kinematics(self, qa, guess=None) -> np.ndarray:
+        """Task position ``qe`` (m,) from all actuated coordinates ``qa`` (n,)."""
+
+    @abc.abstractmethod
+    def jacobian(self, qe, min_transmission: float = DEFAULT_MIN_TRANSMISSION) -> np.ndarray:
+        """``S`` (n, m) at ``qe``: ``dqa = S dqe``."""
+
+    @abc.abstractmethod
+    def jacobian_rate(self, qe, dqe) -> np.ndarray:
+        """``S'(qe, dqe) dqe`` (n,), so that ``ddqa = S ddqe + S' dqe``."""
+
+    @abc.abstractmethod
+    def transmission(self, qe) -> np.ndarray:
+        """Per chain transmission quality in [0, 1] (n,): 1 best, 0 at the chain's
+        own (serial) singularity."""
+
+    @abc.abstractmethod
+    def condition_number(self, qe) -> float:
+        """Raw ``cond(S)`` at ``qe``."""
+
+    def scaled_condition_number(self, qe) -> float:
+        """``cond(S diag(1, .., 1, 1/L))``: the rotation's column scaled by the
+        :meth:`characteristic_length` L, so that every column maps a velocity in m/s
+        (``L phi'`` is the speed of a point at distance L from the origin). Equal to
+        :meth:`condition_number` for a point machine."""
+        return self.condition_number(qe)
+
+    @abc.abstractmethod
+    def in_workspace(self, qe, min_transmission: float = 0.05, max_condition: float = 100.0):
+        """Whether every chain reaches ``qe`` with transmission >= ``min_transmission``
+        and the (scale-aware) condition number <= ``max_condition``."""
+
+    def active_velocity(self, qe, dqe) -> np.ndarray:
+        """``dqa = S dqe`` (n,)."""
+        return self.jacobian(qe) @ _vec("dqe", dqe, self.task_dim)
+
+    def active_acceleration(self, qe, dqe, ddqe) -> np.ndarray:
+        """``ddqa = S ddqe + S' dqe`` (n,)."""
+        return self.jacobian(qe) @ _vec("ddqe", ddqe, self.task_dim) + self.jacobian_rate(qe, dqe)
+
+    # ---------------------------------------------------------------- dynamics
+    @abc.abstractmethod
+    def task_dynamics(self, qe, dqe) -> tuple[np.ndarray, np.ndarray]:
+        """``(Me, Ce)`` (m, m) at ``(qe, dqe)``."""
+
+    def task_gravity(self, qe) -> np.ndarray:
+        """``g(qe)`` (m,): the generalised gravity force (zero on a horizontal machine)."""
+        return np.zeros(self.task_dim)
+
+    @abc.abstractmethod
+    def friction(self, dqa, smoothing: float = 0.0) -> np.ndarray:
+        """Actuator friction ``f_a`` (n,) at the rates ``dqa`` (n,)."""
+
+    @abc.abstractmethod
+    def forward_dynamics(self, qe, dqe, tau, friction: bool = True, smoothing: float = 0.0):
+        """Task acceleration ``ddqe`` (m,) under the actuator efforts ``tau`` (n,)."""
+
+    @abc.abstractmethod
+    def inverse_dynamics(
+        self, qe, dqe, ddqe, friction=True, weights=None, preload=None, smoothing=0.0
+    ):
+        """Actuator efforts ``tau`` (n,) that produce ``ddqe`` at ``(qe, dqe)``."""
+
+    @abc.abstractmethod
+    def distribute(self, S, tau_e, weights=None, preload=None) -> np.ndarray:
+        """``tau`` (n,) with ``S^T tau = tau_e`` (m,): minimum (weighted) norm, plus the
+        null-space part of ``preload``."""
+
+    @abc.abstractmethod
+    def kinetic_energy(self, qe, dqe) -> float:
+        """``1/2 dqe^T Me dqe`` [J]."""
+
+    def potential_energy(self, qe) -> float:
+        """Gravitational potential energy [J] (0 on a horizontal machine)."""
+        return 0.0
+
+    @abc.abstractmethod
+    def actuator_power(self, qe, dqe, tau) -> float:
+        """``tau^T dqa`` [W]."""
+
+    def friction_power(self, qe, dqe, smoothing: float = 0.0) -> float:
+        """``f_a^T dqa`` [W] (>= 0)."""
+        dqa = self.active_velocity(qe, dqe)
+        return float(self.friction(dqa, smoothing) @ dqa)
+
+    @abc.abstractmethod
+    def summary(self) -> str:
+        """One line describing the machine."""

@@ -1,0 +1,383 @@
+"""The :class:`PlatformMechanism`: n RRR, PRR or RPR chains carrying a rigid platform.
+
+Task ``qe = [px, py, phi]`` (m, m, rad): the platform frame's origin and its angle,
+counter-clockwise from +x; ``dqe = [px', py', phi']``. The actuated coordinates ``qa``
+are angles [rad] for RRR chains and lengths [m] for PRR (slider position) and RPR (leg
+length) chains; ``tau`` is in N m or N accordingly. The model
+(:mod:`rapm.kinematics.platform`, :mod:`rapm.dynamics.platform`, docs/model.md):
+
+    Me ddqe + Ce dqe + g(qe) + S^T f_a = S^T tau,   dqa = S dqe,  S (n, 3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..dynamics import friction as _fric
+from ..dynamics import platform as _dyn
+from ..errors import MechanismFileError, ParameterError, SingularityError, WorkspaceError
+from ..kinematics import platform as _kin
+from ..model.platform import PlatformMechanismParameters
+from .base import (
+    DEFAULT_MIN_TRANSMISSION,
+    BaseMechanism,
+    ForwardKinematicsSolution,
+    _array,
+    _max_condition,
+    _transmission_floor,
+    _vec,
+)
+
+#: A pose whose scale-aware condition number exceeds this is reported as singular
+#: (a parallel singularity: the platform moves with the actuators locked).
+SINGULAR_CONDITION = 1e8
+
+_UNITS = {"RRR": ("rad", "N m"), "PRR": ("m", "N"), "RPR": ("m", "N")}
+
+
+def _pose_text(qe) -> str:
+    return f"qe = ({qe[0]:.6g} m, {qe[1]:.6g} m, {qe[2]:.6g} rad)"
+
+
+@dataclass(frozen=True)
+class PlatformMechanism(BaseMechanism):
+    """A planar machine of ``n >= 3`` chains carrying a moving platform (3 task DOF)."""
+
+    params: PlatformMechanismParameters
+
+    task = "platform"
+    task_dim = 3
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.params, PlatformMechanismParameters):
+            raise ParameterError(
+                "params", type(self.params).__name__, "must be a PlatformMechanismParameters"
+            )
+        object.__setattr__(self, "_friction_P", _dyn.friction_table(self.params))
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def n(self) -> int:
+        return self.params.n
+
+    @property
+    def name(self) -> str:
+        return self.params.name
+
+    @property
+    def home(self) -> np.ndarray:
+        """The assembled pose of the file (3,) [m, m, rad]."""
+        return np.array(self.params.home)
+
+    @property
+    def angular(self) -> np.ndarray:
+        return np.array([False, False, True])
+
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        return self.params.kinds
+
+    @property
+    def P(self):
+        """Not available: the packed array ``P`` belongs to the point machine's kernels."""
+        raise ParameterError(
+            "mechanism",
+            self.name,
+            'is a platform machine (task = "platform"); this part of rapm takes point '
+            'machines only (task = "point") so far',
+        )
+
+    @property
+    def me(self):
+        """Not available (a point machine's end-effector mass): see :attr:`P`."""
+        return self.P
+
+    def with_params(self, params: PlatformMechanismParameters) -> PlatformMechanism:
+        return PlatformMechanism(params)
+
+    def characteristic_length(self) -> float:
+        """RMS distance [m] of the attachments from their centroid (platform frame)."""
+        return self.params.characteristic_length()
+
+    # -------------------------------------------------------------- kinematics
+    def _kinematics(self, qe) -> _kin.PlatformKinematics:
+        qe = _vec("qe", qe, 3)
+        try:
+            return _kin.kinematics(self.params, qe)
+        except _kin.PlatformReachError as exc:
+            i = exc.chain
+            c = self.params.chains[i]
+            C = _kin.attachment_points(self.params, qe)[i]
+            where = f"chain {i + 1} ({c.kind}) cannot reach {_pose_text(qe)}"
+            if exc.reason == "stroke":
+                what = "slider position" if c.kind == "PRR" else "leg length"
+                raise WorkspaceError(
+                    f"{where}: its {what} would be {exc.value:.6g} m, outside its stroke "
+                    f"[{c.stroke[0]:.6g}, {c.stroke[1]:.6g}] m",
+                    chain=i,
+                ) from None
+            raise WorkspaceError(
+                f"{where}: its attachment at ({C[0]:.6g}, {C[1]:.6g}) m is outside the "
+                "chain's reach",
+                chain=i,
+            ) from None
+
+    def _check_singular(self, qe, kin, min_transmission: float) -> None:
+        i = int(np.argmin(kin.transmission))
+        if kin.transmission[i] < min_transmission:
+            raise SingularityError(
+                f"chain {i + 1} ({self.params.chains[i].kind}) is singular at "
+                f"{_pose_text(qe)}: transmission {kin.transmission[i]:.3g} < "
+                f"{min_transmission:.3g}",
+                chain=i,
+            )
+        sv = _kin.scaled_singular_values(kin.S, self.characteristic_length())
+        if not sv[-1] > sv[0] / SINGULAR_CONDITION:
+            raise SingularityError(
+                f"the platform is at a parallel singularity at {_pose_text(qe)}: S has "
+                "rank < 3 (it can move with every actuator locked)"
+            )
+
+    def inverse_kinematics(self, qe) -> np.ndarray:
+        """Actuated coordinates ``qa`` (n,) [rad or m] of the pose ``qe`` (3,).
+
+        Raises :class:`WorkspaceError` naming the chain that cannot reach ``qe`` (out
+        of reach, or a slider or leg beyond its stroke)."""
+        return self._kinematics(qe).qa
+
+    def chain_coordinates(self, qe) -> np.ndarray:
+        """The open chains' coordinates ``theta`` (n, 2) at ``qe`` (the actuated one
+        first; see :mod:`rapm.kinematics.platform`)."""
+        return self._kinematics(qe).theta
+
+    def attachment_points(self, qe) -> np.ndarray:
+        """The attachments ``C_i = p + R(phi) c_i`` (n, 2) [m] in the world."""
+        return _kin.attachment_points(self.params, _vec("qe", qe, 3))
+
+    def forward_kinematics_lsq(
+        self, qa, guess=None, tol: float = 1e-14, max_iter: int = 50
+    ) -> ForwardKinematicsSolution:
+        """Pose from all ``n`` encoders, least squares in the actuated coordinates.
+
+        Minimises ``|qa - IK(qe)|^2`` by Gauss-Newton from ``guess`` (3,) (default
+        ``home``), on every chain's branch; ``phi`` stays continuous from the guess (not
+        wrapped). Raises :class:`WorkspaceError` if no assembled pose explains ``qa``.
+        """
+        qa = _vec("qa", qa, self.n)
+        g = self.home if guess is None else _vec("guess", guess, 3)
+        qe, r, it, status = _kin.forward_kinematics(self.params, qa, g, tol, max_iter)
+        if status == 1:
+            raise WorkspaceError(
+                f"forward kinematics failed: the actuated coordinates qa = "
+                f"{np.round(qa, 6).tolist()} do not assemble from the guess "
+                f"{np.round(g, 6).tolist()} (an iterate left a chain's reach or stroke)"
+            )
+        if status == 2:
+            raise SingularityError(
+                f"forward kinematics did not converge in {max_iter} iterations for qa = "
+                f"{np.round(qa, 6).tolist()} (near a singularity?)"
+            )
+        return ForwardKinematicsSolution(qe, r, int(it))
+
+    def forward_kinematics(self, qa, guess=None) -> np.ndarray:
+        """Pose ``qe`` (3,) from all actuated coordinates ``qa`` (n,)."""
+        return self.forward_kinematics_lsq(qa, guess).qe
+
+    def jacobian(self, qe, min_transmission: float = DEFAULT_MIN_TRANSMISSION) -> np.ndarray:
+        """``S`` (n, 3) at ``qe``: ``dqa = S dqe`` (rows in rad or m per [m, m, rad])."""
+        min_transmission = _transmission_floor(min_transmission)
+        kin = self._kinematics(qe)
+        self._check_singular(qe, kin, min_transmission)
+        return kin.S
+
+    def jacobian_rate(self, qe, dqe) -> np.ndarray:
+        """``S'(qe, dqe) dqe`` (n,), so that ``ddqa = S ddqe + S' dqe``."""
+        kin = self._kinematics(qe)
+        self._check_singular(qe, kin, DEFAULT_MIN_TRANSMISSION)
+        return _kin.jacobian_rate(self.params, kin, _vec("dqe", dqe, 3))
+
+    def transmission(self, qe) -> np.ndarray:
+        """Per chain transmission in [0, 1]
+        (:func:`rapm.kinematics.platform.chain_transmission`)."""
+        return self._kinematics(qe).transmission
+
+    def condition_number(self, qe) -> float:
+        """Raw ``cond(S)`` (mixes 1/m with rad/rad: about 10 for a lab-size platform)."""
+        sv = np.linalg.svd(self.jacobian(qe), compute_uv=False)
+        return float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+
+    def scaled_condition_number(self, qe) -> float:
+        """``cond(S diag(1, 1, 1/L))``, L = :meth:`characteristic_length`: the
+        conditioning with the rotation measured as the speed ``L phi'`` of a point at
+        distance L (docs/model.md, "Conditioning")."""
+        sv = _kin.scaled_singular_values(self.jacobian(qe), self.characteristic_length())
+        return float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+
+    def in_workspace(self, qe, min_transmission: float = 0.05, max_condition: float = 100.0):
+        """Whether every chain reaches ``qe`` (within its stroke) with transmission >=
+        ``min_transmission`` and the scale-aware condition number <= ``max_condition``."""
+        min_transmission = _transmission_floor(min_transmission)
+        max_condition = _max_condition(max_condition)
+        qe = _vec("qe", qe, 3)
+        try:
+            kin = _kin.kinematics(self.params, qe)
+        except _kin.PlatformReachError:
+            return False
+        if np.min(kin.transmission) < min_transmission:
+            return False
+        sv = _kin.scaled_singular_values(kin.S, self.characteristic_length())
+        return bool(sv[-1] > 0 and sv[0] / sv[-1] <= max_condition)
+
+    # ---------------------------------------------------------------- dynamics
+    def _terms(self, qe, dqe):
+        qe = _vec("qe", qe, 3)
+        dqe = _vec("dqe", dqe, 3)
+        kin = self._kinematics(qe)
+        self._check_singular(qe, kin, DEFAULT_MIN_TRANSMISSION)
+        Me, Ce, g = _dyn.task_terms(self.params, qe, kin, dqe)
+        return kin, Me, Ce, g
+
+    def task_dynamics(self, qe, dqe) -> tuple[np.ndarray, np.ndarray]:
+        """``(Me, Ce)`` (3, 3): task inertia [kg, kg m, kg m^2 blocks] and Coriolis matrix."""
+        _, Me, Ce, _ = self._terms(qe, dqe)
+        return Me, Ce
+
+    def task_gravity(self, qe) -> np.ndarray:
+        """``g(qe)`` (3,) [N, N, N m]: the generalised gravity force (zero when the
+        file has no ``gravity``)."""
+        return self._terms(qe, np.zeros(3))[3]
+
+    def open_chain_dynamics(self, i: int, theta, dtheta) -> tuple[np.ndarray, np.ndarray]:
+        """``(M_i, C_i)`` (2, 2) of open chain ``i`` (0-based) at ``theta`` (2,)."""
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.n:
+            raise ParameterError("i", i, f"chain index must be in 0..{self.n - 1}")
+        M, dM = _dyn.chain_inertia(self.params.chains[i], _vec("theta", theta, 2))
+        return M, _dyn.christoffel(dM, _vec("dtheta", dtheta, 2))
+
+    def friction(self, dqa, smoothing: float = 0.0) -> np.ndarray:
+        """Actuator friction ``f_a`` (n,) [N m or N] at the rates ``dqa`` (n,) [rad/s or
+        m/s]; ``smoothing`` > 0 replaces ``sgn(v)`` by ``tanh(v / smoothing)``."""
+        if (
+            isinstance(smoothing, bool)
+            or not isinstance(smoothing, (int, float, np.integer, np.floating))
+            or not np.isfinite(smoothing)
+            or smoothing < 0
+        ):
+            raise ParameterError("smoothing", smoothing, "must be a finite number >= 0")
+        return _fric.friction(self._friction_P, _vec("dqa", dqa, self.n), float(smoothing))
+
+    def forward_dynamics(
+        self, qe, dqe, tau, friction: bool = True, smoothing: float = 0.0
+    ) -> np.ndarray:
+        """``ddqe`` (3,) [m/s^2, m/s^2, rad/s^2] under the actuator efforts ``tau`` (n,)."""
+        kin, Me, Ce, g = self._terms(qe, dqe)
+        dqe = _vec("dqe", dqe, 3)
+        f = _vec("tau", tau, self.n)
+        if friction:
+            f = f - self.friction(kin.S @ dqe, smoothing)
+        return np.linalg.solve(Me, kin.S.T @ f - Ce @ dqe - g)
+
+    def inverse_dynamics(
+        self,
+        qe,
+        dqe,
+        ddqe,
+        friction: bool = True,
+        weights=None,
+        preload=None,
+        smoothing: float = 0.0,
+    ) -> np.ndarray:
+        """Actuator efforts ``tau`` (n,) that produce ``ddqe`` at ``(qe, dqe)``:
+        ``S^T (tau - f_a) = Me ddqe + Ce dqe + g``, distributed as :meth:`distribute`."""
+        kin, Me, Ce, g = self._terms(qe, dqe)
+        dqe = _vec("dqe", dqe, 3)
+        tau_e = Me @ _vec("ddqe", ddqe, 3) + Ce @ dqe + g
+        tau = self.distribute(kin.S, tau_e, weights=weights, preload=preload)
+        if friction:
+            tau = tau + self.friction(kin.S @ dqe, smoothing)
+        return tau
+
+    def distribute(self, S, tau_e, weights=None, preload=None) -> np.ndarray:
+        """``tau`` (n,) with ``S^T tau = tau_e`` (3,): minimum norm ``S (S^T S)^-1 tau_e``,
+        or minimum ``sum w_i tau_i^2`` with ``weights`` (n,) > 0, plus the null-space
+        part ``(I - S (S^T S)^-1 S^T) preload`` of ``preload`` (n,) (the internal load;
+        zero when n = 3)."""
+        S = _array("S", S, (self.n, 3))
+        if np.linalg.matrix_rank(S) < 3:
+            raise ParameterError(
+                "S", S.tolist(), "must have rank 3 (the mechanism is singular there)"
+            )
+        tau_e = _vec("tau_e", tau_e, 3)
+        if weights is None:
+            tau = S @ np.linalg.solve(S.T @ S, tau_e)
+        else:
+            w = _vec("weights", weights, self.n)
+            if np.any(w <= 0):
+                raise ParameterError("weights", weights, "must all be > 0")
+            Sw = S / w[:, None]
+            tau = Sw @ np.linalg.solve(S.T @ Sw, tau_e)
+        if preload is not None:
+            t0 = _vec("preload", preload, self.n)
+            tau = tau + t0 - S @ np.linalg.solve(S.T @ S, S.T @ t0)
+        return tau
+
+    def kinetic_energy(self, qe, dqe) -> float:
+        """``1/2 dqe^T Me dqe`` [J]."""
+        Me, _ = self.task_dynamics(qe, dqe)
+        dqe = np.asarray(dqe, dtype=float)
+        return float(0.5 * dqe @ Me @ dqe)
+
+    def potential_energy(self, qe) -> float:
+        """Gravitational potential energy [J] (0 without ``gravity``)."""
+        qe = _vec("qe", qe, 3)
+        return _dyn.potential_energy(self.params, qe, self._kinematics(qe))
+
+    def actuator_power(self, qe, dqe, tau) -> float:
+        """``tau^T dqa`` [W]."""
+        return float(_vec("tau", tau, self.n) @ self.active_velocity(qe, dqe))
+
+    def summary(self) -> str:
+        p = self.params
+        kinds = "/".join(sorted(set(p.kinds)))
+        units = ", ".join(
+            sorted({f"{k}: qa [{_UNITS[k][0]}], tau [{_UNITS[k][1]}]" for k in p.kinds})
+        )
+        return (
+            f"{p.name}: platform on {p.n} {kinds} chains, {p.n - 3} degree(s) of actuation "
+            f"redundancy; home = {tuple(round(v, 4) for v in p.home)} (m, m, rad); "
+            f"{units}; L = {self.characteristic_length():.4g} m; "
+            f"gravity = {list(p.gravity)} m/s^2; source: {p.source or 'n/a'}"
+        )
+
+
+def load_platform(params: PlatformMechanismParameters, where: str) -> PlatformMechanism:
+    """A :class:`PlatformMechanism` of ``params``, refused (:class:`MechanismFileError`
+    naming ``[mechanism].home``) unless it assembles at ``home`` away from singularities."""
+    m = PlatformMechanism(params)
+    home = list(params.home)
+    try:
+        kin = m._kinematics(m.home)
+    except WorkspaceError as exc:
+        raise MechanismFileError(
+            where,
+            f"[mechanism].home = {home}: {exc}; the machine cannot be assembled there "
+            "(set home to a pose every chain reaches)",
+        ) from None
+    i = int(np.argmin(kin.transmission))
+    if kin.transmission[i] < 1e-3:
+        raise MechanismFileError(
+            where,
+            f"[mechanism].home = {home}: chain {i + 1} is singular there (transmission "
+            f"{kin.transmission[i]:.3g}); choose another home",
+        )
+    sv = _kin.scaled_singular_values(kin.S, m.characteristic_length())
+    if not sv[-1] > sv[0] / SINGULAR_CONDITION:
+        raise MechanismFileError(
+            where,
+            f"[mechanism].home = {home}: the platform is at a parallel singularity there "
+            "(S has rank < 3: phi or the position is uncontrollable); move home or the "
+            "attachments",
+        )
+    return m
