@@ -31,16 +31,38 @@ def _preset_name(name_or_path) -> str | None:
     return name_or_path
 
 
-def load_mechanism(name_or_path: str | Path) -> BaseMechanism:
+#: What ``load_mechanism(..., task=)`` accepts.
+TASK_FILTERS = ("point", "platform", "any")
+
+
+def load_mechanism(name_or_path: str | Path, task: str = "point") -> BaseMechanism:
     """Load a shipped preset by name (point machines ``"shang2009"``, ``"fivebar"``,
     ``"fourchain"``; platforms, see :func:`rapm.model.loading.platform_preset_names`) or a
     mechanism TOML file by path, validate it, and check it assembles at ``home``.
 
-    Returns a :class:`~.point.Mechanism` for a point machine (``task`` absent or
-    ``"point"``) and a :class:`~.platform.PlatformMechanism` for ``task = "platform"``.
+    Returns a :class:`~.point.Mechanism` for a point machine (the file's ``task``
+    absent or ``"point"``) and a :class:`~.platform.PlatformMechanism` for ``task =
+    "platform"``. ``task`` says which the caller takes: ``"point"`` (the default, for
+    the layers above the model that take point machines only so far: a platform is
+    refused in one line naming ``mechanism``), ``"platform"``, or ``"any"``.
 
     A preset is read once per process (later calls return the same immutable object);
     a file given by path is read on every call."""
+    if task not in TASK_FILTERS:
+        raise ParameterError("task", task, f"must be one of {', '.join(TASK_FILTERS)}")
+    m = _cached(name_or_path)
+    if task != "any" and m.task != task:
+        hint = "; `rapm model` loads and checks it" if m.task == "platform" else ""
+        raise ParameterError(
+            "mechanism",
+            str(name_or_path),
+            f'is a {m.task} machine (task = "{m.task}"); this takes {task} machines only '
+            f"so far{hint}",
+        )
+    return m
+
+
+def _cached(name_or_path) -> BaseMechanism:
     if (
         name_or_path is None
         or isinstance(name_or_path, bool)
