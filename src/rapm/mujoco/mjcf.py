@@ -1,4 +1,6 @@
-"""MJCF generation: any :class:`~rapm.Mechanism` as a MuJoCo model.
+"""MJCF generation: any :class:`~rapm.Mechanism` as a MuJoCo model (a platform machine,
+:class:`~rapm.mechanism.PlatformMechanism`, is written by :mod:`.mjcf_platform`, to
+which :func:`mechanism_to_mjcf` and :func:`compile_mechanism` hand it).
 
 The model (names in brackets; ``i`` counts chains from 1):
 
@@ -230,6 +232,14 @@ def mechanism_to_mjcf(
     options = MjcfOptions() if options is None else options
     if joint_friction not in JOINT_FRICTION:
         raise ParameterError("joint_friction", joint_friction, f"must be one of {JOINT_FRICTION}")
+    if getattr(mechanism, "task", "point") == "platform":
+        if joint_friction != "none":
+            raise ParameterError(
+                "joint_friction", joint_friction, "a platform's export has 'none' only so far"
+            )
+        from .mjcf_platform import platform_to_mjcf
+
+        return platform_to_mjcf(mechanism, options, qe=qe)
     qe, qa, qb = assembled_angles(mechanism, qe)
     p = mechanism.params
 
@@ -443,6 +453,14 @@ def compile_mechanism(
     """``(model, xml)``: the compiled ``mujoco.MjModel`` of ``mechanism`` and its MJCF
     text, checked to be assembled at its keyframe."""
     require_mujoco()
+    if getattr(mechanism, "task", "point") == "platform":
+        from .mjcf_platform import compile_platform
+
+        if joint_friction != "none":
+            raise ParameterError(
+                "joint_friction", joint_friction, "a platform's export has 'none' only so far"
+            )
+        return compile_platform(mechanism, options, qe=qe)
     xml = mechanism_to_mjcf(mechanism, options, qe=qe, joint_friction=joint_friction)
     model = compile_mjcf(xml)
     check_assembled(model, mechanism.n, f"mechanism '{mechanism.name}'")
