@@ -270,3 +270,20 @@ def test_presets_label_their_estimates():
     for name in PLATFORMS:
         text = preset_path(name).read_text()
         assert "REFERENCE DESIGN" in text and "ENGINEERING ESTIMATE" in text
+
+
+# ------------------------------------------------------------------------ paths
+def test_path_check_names_the_first_bad_instant_and_chain():
+    from rapm.errors import TrajectoryError
+
+    m = _load("4rpr")
+    t = np.linspace(0.0, 1.0, 11)
+    ok = m.home + 0.04 * np.column_stack([np.cos(t), np.sin(t), 0.2 * t])
+    m.check_path(t, ok)  # inside: no error
+    bad = ok.copy()
+    bad[7:, 0] += 0.3  # beyond the legs' stroke from t = 0.7 s on
+    with pytest.raises(TrajectoryError, match=r"t = 0\.7000 s.*chain \d \(RPR\).*stroke") as e:
+        m.check_path(t, bad)
+    assert e.value.time == pytest.approx(0.7)
+    with pytest.raises(TrajectoryError, match="parallel singularity"):
+        m.check_path(t, ok, max_condition=1.0 + 1e-9)

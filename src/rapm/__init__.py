@@ -23,6 +23,7 @@ from .errors import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "BaseMechanism",
     "ChainParameters",
     "ForwardKinematicsSolution",
     "Mechanism",
@@ -30,6 +31,7 @@ __all__ = [
     "MechanismFileError",
     "MechanismParameters",
     "ParameterError",
+    "PlatformMechanism",
     "RapmError",
     "SingularityError",
     "TrajectoryError",
@@ -37,6 +39,7 @@ __all__ = [
     "__version__",
     "check_mechanism",
     "load_mechanism",
+    "platform_preset_names",
     "preset_names",
     "preset_path",
 ]
@@ -45,6 +48,9 @@ __all__ = [
 _LAZY = {
     "ForwardKinematicsSolution": ".mechanism",
     "Mechanism": ".mechanism",
+    "BaseMechanism": ".mechanism",
+    "PlatformMechanism": ".mechanism",
+    "platform_preset_names": ".model.loading",
     "load_mechanism": ".mechanism",
     "ChainParameters": ".model",
     "MechanismParameters": ".model",

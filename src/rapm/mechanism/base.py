@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import ParameterError, RapmError, TrajectoryError
 
 #: A chain whose transmission (``|sin(phi - qa)|`` for an RR/RRR chain) falls below this
 #: is reported as singular.
@@ -192,6 +192,48 @@ class BaseMechanism(abc.ABC):
     def in_workspace(self, qe, min_transmission: float = 0.05, max_condition: float = 100.0):
         """Whether every chain reaches ``qe`` with transmission >= ``min_transmission``
         and the (scale-aware) condition number <= ``max_condition``."""
+
+    def check_path(self, t, qe, min_transmission: float = 0.2, max_condition: float = 20.0) -> None:
+        """Refuse a sampled path: raise :class:`TrajectoryError` at the first instant
+        ``t[k]`` [s] whose position ``qe[k]`` (m,) some chain cannot reach (or reaches
+        beyond a stroke), or where a chain's transmission is below ``min_transmission``
+        or the scale-aware condition number above ``max_condition``; the message names
+        the instant, the position and the chain.
+
+        A plain loop over the interface (the point machine's trajectory check keeps
+        its compiled kernel, :func:`rapm.trajectories.check_trajectory`)."""
+        min_transmission = _transmission_floor(min_transmission)
+        max_condition = _max_condition(max_condition)
+        t = np.asarray(t, dtype=float).reshape(-1)
+        qe = _array("qe", qe, (t.size, self.task_dim))
+        for k in range(t.size):
+            where = f"at t = {t[k]:.4f} s the desired position {np.round(qe[k], 6).tolist()}"
+            try:
+                tr = self.transmission(qe[k])
+            except RapmError as exc:
+                raise TrajectoryError(
+                    f"{where} is outside the workspace: {exc}",
+                    time=float(t[k]),
+                    chain=getattr(exc, "chain", None),
+                ) from None
+            i = int(np.argmin(tr))
+            if tr[i] < min_transmission:
+                raise TrajectoryError(
+                    f"{where} brings chain {i + 1} near its singularity (transmission "
+                    f"{tr[i]:.3g} < {min_transmission:g})",
+                    time=float(t[k]),
+                    chain=i,
+                )
+            try:
+                c = self.scaled_condition_number(qe[k])
+            except RapmError:
+                c = float("inf")
+            if not c <= max_condition:
+                raise TrajectoryError(
+                    f"{where} is near a parallel singularity (scale-aware cond(S) = {c:.4g} > "
+                    f"{max_condition:g})",
+                    time=float(t[k]),
+                )
 
     def active_velocity(self, qe, dqe) -> np.ndarray:
         """``dqa = S dqe`` (n,)."""
