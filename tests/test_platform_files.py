@@ -6,6 +6,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
+
 from rapm.cli.main import main
 from rapm.model.loading import preset_path
 
@@ -128,3 +130,16 @@ def test_a_consumer_refuses_a_platform_in_one_line(capsys, tmp_path):
     extra = ("-o", str(out))
     _refused(capsys, tmp_path, RRR4, "mechanism", "platform", command=("export-mjcf",), extra=extra)
     assert not out.exists()
+
+
+# ----------------------------------------------------------- rapm model on a platform
+@pytest.mark.parametrize("name", ["4rrr", "3prr"])
+def test_model_command_checks_and_tabulates_a_platform(capsys, name):
+    rc = main(["model", name, "--points", "3", "--center", "0.3", "0.3", "0.1"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert f"check_mechanism({name})" in out and "energy_conservation" in out
+    assert "phi = 0.1 rad" in out and "cond_L(S)" in out
+    rows = [ln for ln in out.splitlines() if ln.strip().startswith(("0 ", "120 ", "240 "))]
+    assert len(rows) == 3
+    assert all(" 0.1000 " in r for r in rows)  # constant phi along the circle
