@@ -287,3 +287,31 @@ def test_path_check_names_the_first_bad_instant_and_chain():
     assert e.value.time == pytest.approx(0.7)
     with pytest.raises(TrajectoryError, match="parallel singularity"):
         m.check_path(t, ok, max_condition=1.0 + 1e-9)
+
+
+def test_S_rows_have_the_closed_forms_of_the_notes():
+    """wave3's derivation, checked: an RRR row is ``[d^T, d^T E R c] / (d^T E l1 u(t))``
+    with ``d`` the passive link's direction; an RPR row ``[e^T, e^T E R c]`` with ``e``
+    the leg's direction; a PRR row ``[d^T, d^T E R c] / cos(psi - alpha)``."""
+    E = np.array([[0.0, -1.0], [1.0, 0.0]])
+    for name in PLATFORMS:
+        m = _load(name)
+        for qe in _poses(m, 3, 21):
+            S = m.jacobian(qe)
+            theta = m.chain_coordinates(qe)
+            c, s = math.cos(qe[2]), math.sin(qe[2])
+            R = np.array([[c, -s], [s, c]])
+            for i, ch in enumerate(m.params.chains):
+                a, b = theta[i]
+                lever = E @ R @ np.asarray(ch.attachment)
+                if ch.kind == "RRR":
+                    d = np.array([math.cos(b), math.sin(b)])
+                    ut = np.array([math.cos(a), math.sin(a)])
+                    row = np.array([*d, d @ lever]) / (d @ E @ (ch.active_length * ut))
+                elif ch.kind == "PRR":
+                    d = np.array([math.cos(b), math.sin(b)])
+                    row = np.array([*d, d @ lever]) / math.cos(b - ch.axis_angle)
+                else:
+                    e = np.array([math.cos(b), math.sin(b)])
+                    row = np.array([*e, e @ lever])
+                np.testing.assert_allclose(S[i], row, rtol=1e-12, atol=1e-14)
