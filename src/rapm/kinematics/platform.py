@@ -121,14 +121,22 @@ def chain_tip(c, theta) -> np.ndarray:
     return A + a * _u(b)
 
 
+def jacobian_entries(c, a: float, b: float) -> tuple[float, float, float, float]:
+    """``(J00, J01, J10, J11)`` of :func:`chain_jacobian` at ``theta = (a, b)``."""
+    if c.kind == "RRR":
+        l1, l2 = c.active_length, c.passive_length
+        return -l1 * math.sin(a), -l2 * math.sin(b), l1 * math.cos(a), l2 * math.cos(b)
+    if c.kind == "PRR":
+        l = c.passive_length
+        return math.cos(c.axis_angle), -l * math.sin(b), math.sin(c.axis_angle), l * math.cos(b)
+    cb, sb = math.cos(b), math.sin(b)
+    return cb, -a * sb, sb, a * cb
+
+
 def chain_jacobian(c, theta) -> np.ndarray:
     """``J`` (2, 2) with ``dC = J dtheta``."""
-    a, b = theta
-    if c.kind == "RRR":
-        return np.column_stack([c.active_length * _n(a), c.passive_length * _n(b)])
-    if c.kind == "PRR":
-        return np.column_stack([_u(c.axis_angle), c.passive_length * _n(b)])
-    return np.column_stack([_u(b), a * _n(b)])
+    j00, j01, j10, j11 = jacobian_entries(c, float(theta[0]), float(theta[1]))
+    return np.array([[j00, j01], [j10, j11]])
 
 
 def chain_jacobian_dot(c, theta, dtheta) -> np.ndarray:
@@ -146,8 +154,8 @@ def chain_transmission(c, theta) -> float:
     """The chain's transmission in [0, 1]: ``|det J| / (product of the columns' norms)``
     -- ``|sin(psi - t)|`` (RRR), ``|cos(psi - alpha)|`` (PRR), 1 (RPR: no serial
     singularity inside a stroke with ``rho_min > 0``)."""
-    J = chain_jacobian(c, theta)
-    return float(abs(np.linalg.det(J)) / (np.linalg.norm(J[:, 0]) * np.linalg.norm(J[:, 1])))
+    j00, j01, j10, j11 = jacobian_entries(c, float(theta[0]), float(theta[1]))
+    return abs(j00 * j11 - j01 * j10) / (math.hypot(j00, j10) * math.hypot(j01, j11))
 
 
 class PlatformKinematics(NamedTuple):
@@ -196,22 +204,20 @@ def kinematics(params, qe) -> PlatformKinematics:
     """:class:`PlatformKinematics` at ``qe`` (3,) (raises :class:`PlatformReachError`)."""
     qa, theta = inverse_kinematics(params, qe)
     n = params.n
-    R = rotation(qe[2])
-    J = np.empty((n, 2, 2))
-    Jinv = np.empty((n, 2, 2))
-    K = np.empty((n, 2, 3))
-    H = np.empty((n, 2, 3))
-    Rc = np.empty((n, 2))
-    tr = np.empty(n)
-    for i, c in enumerate(params.chains):
-        J[i] = chain_jacobian(c, theta[i])
-        det = J[i, 0, 0] * J[i, 1, 1] - J[i, 0, 1] * J[i, 1, 0]
-        Jinv[i] = np.array([[J[i, 1, 1], -J[i, 0, 1]], [-J[i, 1, 0], J[i, 0, 0]]]) / det
-        Rc[i] = R @ np.asarray(c.attachment)
-        K[i, :, :2] = np.eye(2)
-        K[i, :, 2] = E @ Rc[i]
-        H[i] = Jinv[i] @ K[i]
-        tr[i] = chain_transmission(c, theta[i])
+    j = np.array(
+        [jacobian_entries(c, theta[i, 0], theta[i, 1]) for i, c in enumerate(params.chains)]
+    )
+    J = j.reshape(n, 2, 2)
+    det = j[:, 0] * j[:, 3] - j[:, 1] * j[:, 2]
+    Jinv = np.stack([j[:, 3], -j[:, 1], -j[:, 2], j[:, 0]], axis=1).reshape(n, 2, 2)
+    Jinv /= det[:, None, None]
+    Rc = np.array([c.attachment for c in params.chains]) @ rotation(qe[2]).T
+    K = np.zeros((n, 2, 3))
+    K[:, 0, 0] = K[:, 1, 1] = 1.0
+    K[:, 0, 2] = -Rc[:, 1]  # E R c
+    K[:, 1, 2] = Rc[:, 0]
+    H = Jinv @ K
+    tr = np.abs(det) / (np.hypot(j[:, 0], j[:, 2]) * np.hypot(j[:, 1], j[:, 3]))
     return PlatformKinematics(qa, theta, J, Jinv, K, H, H[:, 0, :].copy(), Rc, tr)
 
 
@@ -257,25 +263,33 @@ def forward_kinematics(params, qa, guess, tol: float = 1e-14, max_iter: int = 50
     reach or stroke. Returns ``(qe, residual, iterations, status)``: status 0 converged,
     1 no assembled pose along the step, 2 no convergence in ``max_iter``."""
     x = np.array(guess, dtype=float)
+    qa = np.asarray(qa, dtype=float)
+    rrr = np.array([c.kind == "RRR" for c in params.chains])
+
+    def at(pose):
+        kin = kinematics(params, pose)
+        r = qa - kin.qa
+        r[rrr] = np.arctan2(np.sin(r[rrr]), np.cos(r[rrr]))
+        return kin.S, r
+
     try:
-        r = residual(params, x, qa)
+        S, r = at(x)
     except PlatformReachError:
         return x, np.full(params.n, np.nan), 0, 1
     step_norm = math.inf
     for it in range(1, max_iter + 1):
-        S = kinematics(params, x).S
-        dx = np.linalg.lstsq(S, r, rcond=None)[0]
+        dx = np.linalg.solve(S.T @ S, S.T @ r)
         lam = 1.0
         for _ in range(40):
             try:
-                r_new = residual(params, x + lam * dx, qa)
+                S_new, r_new = at(x + lam * dx)
                 break
             except PlatformReachError:
                 lam *= 0.5
         else:
             return x, r, it, 1
         x = x + lam * dx
-        r = r_new
+        S, r = S_new, r_new
         step_norm = float(np.max(np.abs(lam * dx)))
         if step_norm <= tol * max(1.0, float(np.max(np.abs(x)))):
             return x, r, it, 0

@@ -125,6 +125,7 @@ class PlatformMechanism(BaseMechanism):
             ) from None
 
     def _check_singular(self, qe, kin, min_transmission: float) -> None:
+        """A chain's own singularity (as the point machine checks in every call)."""
         i = int(np.argmin(kin.transmission))
         if kin.transmission[i] < min_transmission:
             raise SingularityError(
@@ -133,6 +134,10 @@ class PlatformMechanism(BaseMechanism):
                 f"{min_transmission:.3g}",
                 chain=i,
             )
+
+    def _check_parallel(self, qe, kin) -> None:
+        """A parallel singularity (S of rank < 3): ``Me`` stays regular there, so the
+        dynamics need no such check; ``jacobian`` and ``distribute`` refuse it."""
         sv = _kin.scaled_singular_values(kin.S, self.characteristic_length())
         if not sv[-1] > sv[0] / SINGULAR_CONDITION:
             raise SingularityError(
@@ -190,6 +195,7 @@ class PlatformMechanism(BaseMechanism):
         min_transmission = _transmission_floor(min_transmission)
         kin = self._kinematics(qe)
         self._check_singular(qe, kin, min_transmission)
+        self._check_parallel(qe, kin)
         return kin.S
 
     def jacobian_rate(self, qe, dqe) -> np.ndarray:
