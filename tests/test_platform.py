@@ -315,3 +315,19 @@ def test_S_rows_have_the_closed_forms_of_the_notes():
                     e = np.array([math.cos(b), math.sin(b)])
                     row = np.array([*e, e @ lever])
                 np.testing.assert_allclose(S[i], row, rtol=1e-12, atol=1e-14)
+
+
+def test_friction_acts_on_the_actuated_coordinate_in_its_units():
+    """PRR/RPR friction is in N (Coulomb) and N s/m (viscous) on the slider or leg rate
+    [m/s]; RRR in N m and N m s/rad -- the law of rapm.dynamics.friction."""
+    for name in PLATFORMS:
+        m = _load(name)
+        v = np.linspace(-0.3, 0.3, m.n) + 0.01
+        want = [
+            c.coulomb_friction * np.sign(x) + c.viscous_friction * x
+            for c, x in zip(m.params.chains, v, strict=True)
+        ]
+        np.testing.assert_allclose(m.friction(v), want, rtol=1e-14)
+        # and it dissipates: f^T dqa >= 0 for any motion
+        for qe in _poses(m, 2, 8):
+            assert m.friction_power(qe, np.array([0.05, -0.03, 0.2])) >= 0.0
