@@ -52,7 +52,11 @@ def load_mechanism(name_or_path: str | Path, task: str = "point") -> BaseMechani
         raise ParameterError("task", task, f"must be one of {', '.join(TASK_FILTERS)}")
     m = _cached(name_or_path)
     if task != "any" and m.task != task:
-        hint = "; `rapm model` loads and checks it" if m.task == "platform" else ""
+        hint = (
+            "; `rapm model` loads and checks it (from Python: load_mechanism(..., task='any'))"
+            if m.task == "platform"
+            else ""
+        )
         raise ParameterError(
             "mechanism",
             str(name_or_path),
