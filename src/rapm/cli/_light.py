@@ -52,6 +52,10 @@ COMMAND_HELP = {
         "tune APD, coordination (both maps) and computed torque under one budget; "
         "compare them on held-out draws",
     ),
+    "learn": (
+        "learn",
+        "iterative learning: repeat one experiment N trials, learning a feed-forward",
+    ),
     "faults": (
         "faults",
         "fault study: thresholds, detection delays, reconfiguration, controllability map",

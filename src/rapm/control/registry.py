@@ -3,7 +3,8 @@ installed package's entry point, and the check that a class meets the interface.
 
 ``kind`` in an experiment file's ``[controller]`` table (or ``Experiment.controller``):
 
-* a built-in's short name: ``"apd"``, ``"coordination"``, ``"computed_torque"``, ``"pd"``;
+* a built-in's short name: ``"apd"``, ``"coordination"``, ``"computed_torque"``, ``"pd"``,
+  ``"adaptive"``, ``"nonlinear_ct"``, ``"smc"`` (sliding mode), ``"ilc"``;
 * an import path ``"package.module:ClassName"``;
 * the name of an entry point in the group ``rapm.controllers`` of an installed
   package (``[project.entry-points."rapm.controllers"] mylaw = "pkg.mod:MyLaw"``).
@@ -28,6 +29,10 @@ BUILTINS = {
     "coordination": "rapm.control.coordination:Coordination",
     "computed_torque": "rapm.control.computed_torque:ComputedTorque",
     "pd": "rapm.control.pd:JointPD",
+    "adaptive": "rapm.control.adaptive:Adaptive",
+    "nonlinear_ct": "rapm.control.nonlinear_ct:NonlinearComputedTorque",
+    "smc": "rapm.control.sliding_mode:SlidingMode",
+    "ilc": "rapm.control.ilc:ILC",
 }
 
 #: The entry-point group installed packages register their laws in.

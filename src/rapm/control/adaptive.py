@@ -1,0 +1,275 @@
+"""Task-space adaptive control with friction compensation, in the manner of Shang &
+Cong ("Nonlinear adaptive task space control for a 2-DOF redundantly actuated parallel
+manipulator", Nonlinear Dynamics 59, 2010): a Slotine-Li law on the regressor of the
+model's inertial and friction parameters.
+
+    e = qe_d - qe,   s = e' + Lambda e,   qe_r' = qe_d' + Lambda e,   qe_r'' = qe_d'' + Lambda e'
+    tau_e = Y(qe, qe', qe_r', qe_r'', qa') theta_hat + K s,        tau = (S^T)^+ tau_e
+    theta_hat' = Gamma Y^T s,     then projected onto the box  lo <= theta_hat <= hi
+
+The regressor ``Y`` (m, 5n+1) is linear in
+``theta = [J1_1, J2_1, h_1, ..., J1_n, J2_n, h_n, me, Fc_1..Fc_n, Fv_1..Fv_n]`` (the
+inertial constants of :mod:`rapm.dynamics.open_chain` and the order of
+:func:`rapm.identify.regressor.inertial_vector`, then the Coulomb [N m] and viscous
+[N m s/rad] friction of each active joint) with
+
+    Y theta = Me(qe) qe_r'' + Ce(qe, qe') qe_r' + S^T f_a(qa'),
+    f_a,i = Fc_i sgn(qa'_i) + Fv_i qa'_i.
+
+Its inertial columns are the model's own projection (:func:`rapm.dynamics.task.
+chain_task_core`) evaluated with one unit constant at a time -- ``Me`` and ``Ce`` are
+linear in ``(J1, J2, h, me)`` -- so ``Y theta`` is the model's ``Me, Ce`` term for term
+(checked at random states by the tests).
+
+With ``V = 1/2 s^T Me s + 1/2 theta_err^T Gamma^-1 theta_err`` and the skew symmetry of
+``Me' - 2 Ce``, ``V' = -s^T K s`` on the exact model (continuous time, exact state).
+``Gamma`` is diagonal: ``gamma_inertia theta_model,k^2`` for the inertial parameters
+(a relative rate, [1/J]), ``gamma_coulomb``, ``gamma_viscous`` for the friction. For a
+diagonal ``Gamma`` clipping each estimate to its interval is the projection in the
+``Gamma^-1`` metric, which does not increase ``V``'s parameter term when the true
+parameters lie in the box. The box: inertial parameters within ``[inertia_min,
+inertia_max]`` times the model's (so positive: the estimated masses and inertias stay
+physical), friction within ``[0, coulomb_max]``, ``[0, viscous_max]``. The update is
+explicit Euler over one sample, after the torque of the sample is computed. The
+estimates start from the model's (friction times ``friction0_scale``) and are
+**estimates**, logged as the signals ``J1_hat, J2_hat, h_hat, me_hat, Fc_hat, Fv_hat``.
+
+``friction_velocity`` chooses the joint rates of the friction columns: the measured
+(estimated) ones or the desired ones. Written for any task dimension ``m = S.shape[1]``
+and chain count ``n``; the regressor is the point machine's (today's model layer).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import ClassVar, Literal, NamedTuple
+
+import numpy as np
+
+from .._jit import inline_kernel, kernel
+from ..dynamics.task import chain_task_core
+from ..kinematics.chain import chain_directions
+from ..model.layout import FC, FV, L1, L2
+from .law import Law, Signal
+from .params import Gain, ObserverParams, gain_array
+from .task_space import TaskScratch, distribute_into, task_dim, task_scratch
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class AdaptiveParams(ObserverParams):
+    """Gains, adaptation rates and the projection box (SI units)."""
+
+    Lambda: Gain = 60.0  # [1/s]
+    K: Gain = 200.0  # [N s/m]
+    gamma_inertia: float = 100.0  # [1/J] relative rate of the inertial parameters
+    gamma_coulomb: float = 20.0  # [N m / (N m/s) / s] = [1/s^2 ... ] rate of F_c
+    gamma_viscous: float = 5.0  # rate of F_v
+    inertia_min: float = 0.2  # x the model's value
+    inertia_max: float = dataclasses.field(default=5.0, metadata={"min": 1.0})
+    coulomb_max: float = 5.0  # [N m]
+    viscous_max: float = 5.0  # [N m s/rad]
+    friction0_scale: float = 1.0  # initial friction estimates = scale x the model's
+    friction_velocity: Literal["measured", "desired"] = "measured"
+
+    def check(self):
+        if self.inertia_min > 1.0:
+            from ..errors import ParameterError
+
+            raise ParameterError(
+                "inertia_min", self.inertia_min, "must be in [0, 1] (x the model's value)"
+            )
+
+
+class AdaptiveGains(NamedTuple):
+    L: np.ndarray  # (m, m) [1/s]
+    K: np.ndarray  # (m, m) [N s/m]
+    gamma: np.ndarray  # (p,) diagonal of Gamma
+    lo: np.ndarray  # (p,) projection box
+    hi: np.ndarray  # (p,)
+    dt: float  # [s]
+    desired_rates: bool
+
+
+class AdaptiveState(NamedTuple):
+    work: TaskScratch
+    theta: np.ndarray  # (5n + 1,) the estimates
+    Y: np.ndarray  # (m, 5n + 1) scratch: the regressor
+    s: np.ndarray  # (m,) [m/s]
+    vr: np.ndarray  # (m,) [m/s]
+    ar: np.ndarray  # (m,) [m/s^2]
+
+
+def parameter_count(n: int) -> int:
+    """Length of ``theta`` for ``n`` chains: 3 inertial constants per chain, ``me``,
+    Coulomb and viscous friction per joint."""
+    return 5 * n + 1
+
+
+def model_theta(model) -> np.ndarray:
+    """``theta`` of the nominal ``model`` (see the module)."""
+    from ..identify.regressor import inertial_vector
+
+    P = model.P
+    return np.concatenate([inertial_vector(P, model.me), P[:, FC], P[:, FV]])
+
+
+@kernel
+def regressor_into(P, qe, dqe, vr, ar, dqa, Y, S):
+    """The regressor ``Y`` (m, 5n+1) with ``Y theta = Me(qe) ar + Ce(qe, dqe) vr + S^T
+    f_a(dqa)`` (see the module) and ``S`` (n, m) [rad/m] into the buffers; ``qe`` [m],
+    ``dqe, vr`` [m/s], ``ar`` [m/s^2], ``dqa`` (n,) [rad/s]. Returns -1, or the first
+    chain that cannot reach ``qe`` (then ``Y`` and ``S`` are NaN)."""
+    n = P.shape[0]
+    m = S.shape[1]
+    for i in range(n):
+        ok, ca, sa, cp, sp, sd, cd = chain_directions(P, i, qe[0], qe[1])
+        if not ok:
+            for a in range(m):
+                for j in range(Y.shape[1]):
+                    Y[a, j] = np.nan
+                for j in range(n):
+                    S[j, a] = np.nan
+            return i
+        l1 = P[i, L1]
+        l2 = P[i, L2]
+        for p in range(3):  # one unit inertial constant at a time: J1, J2, h
+            g00, g01, _, _, e00, e01, e10, e11, f00, f01, f10, f11 = chain_task_core(
+                l1,
+                l2,
+                1.0 if p == 0 else 0.0,
+                1.0 if p == 1 else 0.0,
+                1.0 if p == 2 else 0.0,
+                ca,
+                sa,
+                cp,
+                sp,
+                sd,
+                cd,
+                dqe[0],
+                dqe[1],
+            )
+            Y[0, 3 * i + p] = e00 * ar[0] + e01 * ar[1] + f00 * vr[0] + f01 * vr[1]
+            Y[1, 3 * i + p] = e10 * ar[0] + e11 * ar[1] + f10 * vr[0] + f11 * vr[1]
+        S[i, 0] = g00
+        S[i, 1] = g01
+    for a in range(m):
+        Y[a, 3 * n] = ar[a]  # the end-effector mass
+        for i in range(n):
+            v = dqa[i]
+            sg = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+            Y[a, 3 * n + 1 + i] = S[i, a] * sg
+            Y[a, 4 * n + 1 + i] = S[i, a] * v
+    return -1
+
+
+@inline_kernel
+def adaptive_step(model, g, state, est, ref, tau, sig):
+    """The adaptive step; signals ``s`` (m), then the estimates ``J1_hat, J2_hat,
+    h_hat`` (n each), ``me_hat`` (1), ``Fc_hat, Fv_hat`` (n each)."""
+    w = state.work
+    theta, Y, s, vr, ar, tau_e = state.theta, state.Y, state.s, state.vr, state.ar, w.tau_e
+    S = model.S
+    n, m = S.shape
+    L = g.L
+    for a in range(m):
+        le = 0.0
+        lde = 0.0
+        for b in range(m):
+            le += L[a, b] * (ref.qe[b] - est.qe[b])
+            lde += L[a, b] * (ref.dqe[b] - est.dqe[b])
+        s[a] = ref.dqe[a] - est.dqe[a] + le
+        vr[a] = ref.dqe[a] + le
+        ar[a] = ref.ddqe[a] + lde
+    regressor_into(model.P, est.qe, est.dqe, vr, ar, ref.dqa if g.desired_rates else est.dqa, Y, S)
+    p = theta.shape[0]
+    for a in range(m):
+        acc = 0.0
+        for j in range(p):
+            acc += Y[a, j] * theta[j]
+        for b in range(m):
+            acc += g.K[a, b] * s[b]
+        tau_e[a] = acc
+    distribute_into(S, tau_e, w.A, w.y, tau)
+    for j in range(p):  # theta' = Gamma Y^T s, one explicit Euler step, projected
+        ys = 0.0
+        for a in range(m):
+            ys += Y[a, j] * s[a]
+        x = theta[j] + g.dt * g.gamma[j] * ys
+        theta[j] = g.lo[j] if x < g.lo[j] else (g.hi[j] if x > g.hi[j] else x)
+    for a in range(m):
+        sig[a] = s[a]
+    for i in range(n):
+        sig[m + i] = theta[3 * i]
+        sig[m + n + i] = theta[3 * i + 1]
+        sig[m + 2 * n + i] = theta[3 * i + 2]
+    sig[m + 3 * n] = theta[3 * n]
+    for j in range(2 * n):
+        sig[m + 3 * n + 1 + j] = theta[3 * n + 1 + j]
+
+
+class Adaptive(Law):
+    """Slotine-Li adaptive task-space control of the inertial and friction parameters."""
+
+    name = "adaptive"
+    label = "adaptive (Shang & Cong 2010)"
+    color = "#17becf"
+    linestyle = "--"
+    Params = AdaptiveParams
+    kernel = adaptive_step
+    fair_gains = ("K",)
+    signals_spec = (
+        Signal("s", "m", "m/s", "the sliding variable s = e' + Lambda e"),
+        Signal("J1_hat", "n", "kg m^2", "estimated active-side inertia constant J1 (estimate)"),
+        Signal("J2_hat", "n", "kg m^2", "estimated passive-link inertia constant J2 (estimate)"),
+        Signal("h_hat", "n", "kg m^2", "estimated coupling constant h = m2 l1 c2 (estimate)"),
+        Signal("me_hat", 1, "kg", "estimated end-effector mass (estimate)"),
+        Signal("Fc_hat", "n", "N m", "estimated Coulomb friction (estimate)"),
+        Signal("Fv_hat", "n", "N m s/rad", "estimated viscous friction (estimate)"),
+    )
+    search_space: ClassVar[dict] = {
+        "Lambda": (5.0, 200.0),
+        "K": (10.0, 2000.0),
+        "gamma_inertia": (0.0, 1000.0),
+        "gamma_coulomb": (0.0, 200.0),
+        "gamma_viscous": (0.0, 50.0),
+    }
+    references: ClassVar[dict] = {"friction_only": {"gamma_inertia": 0.0}}
+    variants: ClassVar[dict] = {
+        "no_adaptation": {"gamma_inertia": 0.0, "gamma_coulomb": 0.0, "gamma_viscous": 0.0}
+    }
+
+    def kernel_params(self):
+        p = self.params
+        n = self.model.n
+        t0 = model_theta(self.model)
+        ni = 3 * n + 1
+        gamma = np.concatenate(
+            [
+                p.gamma_inertia * t0[:ni] ** 2,
+                np.full(n, p.gamma_coulomb),
+                np.full(n, p.gamma_viscous),
+            ]
+        )
+        lo = np.concatenate([p.inertia_min * np.abs(t0[:ni]), np.zeros(2 * n)])
+        hi = np.concatenate(
+            [p.inertia_max * np.abs(t0[:ni]), np.full(n, p.coulomb_max), np.full(n, p.viscous_max)]
+        )
+        return AdaptiveGains(
+            gain_array(p.Lambda),
+            gain_array(p.K),
+            gamma,
+            lo,
+            hi,
+            self.sample_time,
+            p.friction_velocity == "desired",
+        )
+
+    def initial_state(self):
+        n = self.model.n
+        m = task_dim(self.model)
+        theta = model_theta(self.model)
+        theta[3 * n + 1 :] *= self.params.friction0_scale
+        g = self._kparams
+        theta = np.minimum(np.maximum(theta, g.lo), g.hi)
+        z = np.zeros
+        return AdaptiveState(task_scratch(m), theta, z((m, parameter_count(n))), z(m), z(m), z(m))
