@@ -133,24 +133,24 @@ def ilc_update(
 ) -> np.ndarray:
     """The next trial's feed-forward ``Q[ff + gamma_p e(. + lead) + gamma_d e'(. +
     lead)]`` (N, n) [N m] from this trial's ``ff`` (N, n) [N m] and measured joint error
-    ``e`` (K, n) [rad], K <= N samples (a shorter trial: the rest is held at its last
-    value); ``proj`` (N, n, n): projectors applied to ``e`` first (see ``project``). A
-    pure function (see the module)."""
+    ``e`` (K, n) [rad], K <= N samples (a shorter trial learns nothing past its end;
+    the last ``lead`` samples of the shifted error hold its last value); ``proj``
+    (N, n, n): projectors applied to ``e`` first (see ``project``). A pure function
+    (see the module)."""
     from scipy.signal import butter, filtfilt
 
     N = ff.shape[0]
-    if len(e) == 0:
-        return ff.copy()
-    full = np.empty_like(ff)
     K = min(len(e), N)
-    full[:K] = e[:K] if proj is None else np.einsum("kij,kj->ki", proj[:K], e[:K])
-    full[K:] = e[K - 1]
-    shifted = np.concatenate([full[p.lead :], np.repeat(full[-1:], min(p.lead, N), axis=0)])[:N]
+    if K == 0:
+        return ff.copy()
+    full = e[:K] if proj is None else np.einsum("kij,kj->ki", proj[:K], e[:K])
+    lead = min(p.lead, K)
+    shifted = np.concatenate([full[lead:], np.repeat(full[-1:], lead, axis=0)])
     step = np.zeros_like(ff)
     if p.update in ("p", "pd"):
-        step += p.gamma_p * shifted
-    if p.update in ("d", "pd") and N > 1:
-        step += p.gamma_d * np.gradient(shifted, sample_time, axis=0)
+        step[:K] += p.gamma_p * shifted
+    if p.update in ("d", "pd") and K > 1:
+        step[:K] += p.gamma_d * np.gradient(shifted, sample_time, axis=0)
     x = ff + step
     wn = p.q_cutoff_hz * 2.0 * sample_time  # of the Nyquist frequency
     if wn >= 1.0:

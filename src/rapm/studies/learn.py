@@ -33,7 +33,7 @@ class LearningResult:
     max_task_error_m: list
     peak_torque_Nm: list
     stable: list
-    feedforward: np.ndarray  # (N, n) [N m] learned after the last trial
+    feedforward: np.ndarray  # (K, n) [N m] learned after the last trial, K samples run
     sample_time: float
     converged: bool
     settings: dict = field(default_factory=dict)
@@ -96,7 +96,7 @@ def learn(exp, trials: int, progress=None, **ilc_options) -> LearningResult:
         ilc.end_trial()
         if progress is not None:
             progress(1)
-    out.feedforward = ilc.feedforward
+    out.feedforward = ilc.feedforward[: len(out.runs[-1].t)]  # the samples a trial runs
     rms = out.rms_joint_error_rad
     out.converged = bool(
         trials >= 2
