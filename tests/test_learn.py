@@ -92,3 +92,15 @@ def test_a_bad_learning_option_names_its_field(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "update" in err[0] and err[0].startswith("rapm learn: error:")
     assert not out.exists()
+
+
+def test_ilc_wraps_a_python_law_through_its_law_method():
+    """A law without a kernel (the installed example's sliding mode) is wrapped too: the
+    ILC runs it from Python, adds the feed-forward, and keeps the law's signals."""
+    pytest.importorskip("rapm_sliding_mode")
+    res = learn(Experiment(controller="sliding_mode", scenario=IDEAL, duration=0.4), 3)
+    r = res.runs[-1]
+    assert {"s", "u_ff"} <= set(r.signals) and all(res.stable)
+    assert res.rms_joint_error_rad[2] < res.rms_joint_error_rad[0]
+    np.testing.assert_array_equal(res.runs[0].signals["u_ff"], 0.0)
+    assert np.abs(r.signals["u_ff"]).max() > 0  # trial 3 applied what trials 1-2 learned
