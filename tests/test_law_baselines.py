@@ -339,3 +339,18 @@ def test_ilc_on_the_realistic_paper_circle_five_trials():
     assert rng_part[4] < 0.8 * rng_part[0]
     assert rms[4] < rms[0]
     assert not rms[4] <= 0.5 * rms[0]  # the issue's criterion, honestly not met
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_defaults_pass_the_verdicts_on_realistic_draws(name):
+    """As the shipped laws do (the thresholds were measured on them): on the realistic
+    plant, four seeds, no bad verdict -- in particular no chatter."""
+    kind, opts = CASES[name]
+    for seed in range(4):
+        r = run(
+            Experiment(
+                controller=kind, controller_options=dict(opts), scenario=REALISTIC, seed=seed
+            )
+        )
+        v = verdicts(r)
+        assert v["ok"], (seed, v["bad"])
