@@ -62,8 +62,8 @@ class AdaptiveParams(ObserverParams):
     Lambda: Gain = 60.0  # [1/s]
     K: Gain = 200.0  # [N s/m]
     gamma_inertia: float = 100.0  # [1/J] relative rate of the inertial parameters
-    gamma_coulomb: float = 20.0  # [N m / (N m/s) / s] = [1/s^2 ... ] rate of F_c
-    gamma_viscous: float = 5.0  # rate of F_v
+    gamma_coulomb: float = 20.0  # [N m/rad] rate of F_c
+    gamma_viscous: float = 5.0  # [N m s^2/rad^3] rate of F_v
     inertia_min: float = 0.2  # x the model's value
     inertia_max: float = dataclasses.field(default=5.0, metadata={"min": 1.0})
     coulomb_max: float = 5.0  # [N m]
