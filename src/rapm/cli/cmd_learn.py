@@ -114,6 +114,7 @@ def _figure(res, title):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     trials = range(1, len(res.stable) + 1)
     fig, ax = plt.subplots(figsize=(6, 3.5))
@@ -122,6 +123,7 @@ def _figure(res, title):
     ax.semilogy(
         trials, [v * 1e3 for v in res.rms_range_error_rad], "^-", label="RMS e_a in range(S)"
     )
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("trial")
     ax.set_ylabel("joint error [mrad]")
     ax.set_title(title, fontsize=8)
