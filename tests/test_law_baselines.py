@@ -354,3 +354,27 @@ def test_defaults_pass_the_verdicts_on_realistic_draws(name):
         )
         v = verdicts(r)
         assert v["ok"], (seed, v["bad"])
+
+
+def test_adaptive_projection_keeps_every_estimate_in_its_box(shang):
+    """With adaptation far too fast the estimates are driven to the box's walls and stay
+    on them: never below 0 (friction) or ``inertia_min`` x the model's, never above the
+    maxima."""
+    opts = {"gamma_coulomb": 1e5, "gamma_viscous": 1e5, "gamma_inertia": 1e6}
+    opts.update(coulomb_max=0.5, viscous_max=0.4, inertia_min=0.5, inertia_max=2.0)
+    r = run(Experiment(controller="adaptive", controller_options=opts, duration=0.6))
+    theta0 = model_theta(shang)
+    n = shang.n
+    sig = r.signals
+    for key, lo, hi in (
+        ("J1_hat", 0.5 * theta0[0 : 3 * n : 3], 2.0 * theta0[0 : 3 * n : 3]),
+        ("J2_hat", 0.5 * theta0[1 : 3 * n : 3], 2.0 * theta0[1 : 3 * n : 3]),
+        ("h_hat", 0.5 * theta0[2 : 3 * n : 3], 2.0 * theta0[2 : 3 * n : 3]),
+        ("me_hat", 0.5 * theta0[3 * n], 2.0 * theta0[3 * n]),
+        ("Fc_hat", 0.0, 0.5),
+        ("Fv_hat", 0.0, 0.4),
+    ):
+        x = sig[key][np.all(np.isfinite(sig[key]), axis=1)]
+        assert np.all(x >= lo) and np.all(x <= hi), key
+    walls = np.concatenate([sig["Fc_hat"].ravel(), sig["Fv_hat"].ravel()])
+    assert np.any(np.isin(walls, [0.0, 0.5, 0.4]))  # some estimate sits on a wall
