@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RapmError
+from ..identify.logs import ANNOTATION_PREFIX
 from .estimate import Points
 
 #: A pose is kept from a log when some encoder moved at least this far [rad] since the
@@ -129,11 +130,12 @@ def read_encoder_log(path: str | Path, n: int) -> EncoderLog:
             f"{where}: missing column '{missing[0]}'; a {n}-joint log needs the columns "
             f"{','.join(need)} (tau1..tau{n} may follow and are ignored)"
         )
-    extra = sorted(set(cols) - allowed)
+    # `rapm run --log` annotates its samples with rt_* timing columns: ignored here too
+    extra = sorted(c for c in set(cols) - allowed if not c.startswith(ANNOTATION_PREFIX))
     if extra:
         raise CalibrationDataError(
             f"{where}: column '{extra[0]}' does not belong to a {n}-joint log (allowed: "
-            f"{','.join(need)},tau1..tau{n})"
+            f"{','.join(need)},tau1..tau{n} and {ANNOTATION_PREFIX}* annotations)"
         )
     _finite(where, cols, need)
     t = cols["t"]

@@ -62,6 +62,67 @@ def with_faults(scenario, texts, n: int):
     return replace(scenario, faults=(*scenario.faults, *faults)) if faults else scenario
 
 
+def check_args(args) -> None:
+    """Every number of ``rapm virtual-robot`` finite and in its range (before anything
+    is built or bound)."""
+    import math
+    import os
+
+    from ..errors import ParameterError
+
+    def number(field, v, lo, hi, what, lo_open=False, hi_open=False):
+        ok = isinstance(v, (int, float)) and math.isfinite(v)
+        ok = ok and (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
+        if not ok:
+            raise ParameterError(field, v, what)
+
+    if not 0 <= args.port <= 65535:
+        raise ParameterError("--port", args.port, "must be in 0..65535 (0: any free port)")
+    for field, v in (("--seed", args.seed), ("--fault-seed", args.fault_seed)):
+        if v < 0:
+            raise ParameterError(field, v, "must be an integer >= 0")
+    number("--period", args.period, 1e-4, 0.1, "must be in [0.0001, 0.1] [s]")
+    number("--command-window", args.command_window, 0, 1, "must be in (0, 1)", True, True)
+    number("--command-timeout", args.command_timeout, 0, 60_000,
+           "must be a time in (0, 60000] [ms]", lo_open=True)  # fmt: skip
+    if args.substeps is not None and not 1 <= args.substeps <= 1000:
+        raise ParameterError("--substeps", args.substeps, "must be an integer in 1..1000")
+    if args.max_idle is not None:
+        number("--max-idle", args.max_idle, 0, 1e6, "must be a time in (0, 1e6] [s]", True)
+    if args.die_after is not None:
+        number("--die-after", args.die_after, 0, 1e6, "must be a time in [0, 1e6] [s]")
+    for field in ("drop", "duplicate", "reorder"):
+        number("--" + field, getattr(args, field), 0, 1, "must be a probability in [0, 1]")
+    for field in ("delay", "jitter"):
+        number("--" + field, getattr(args, field), 0, 1000, "must be in [0, 1000] [ms]")
+    number("--clock-ppm", args.clock_ppm, -1e5, 1e5, "must be in [-100000, 100000] [ppm]")
+    number("--tick-fault-at", args.tick_fault_at, 0, 1e6, "must be a time >= 0 [s]")
+    number("--phase-step", args.phase_step, 0, 10, "must be in [0, 10) [T_s]", hi_open=True)
+    if not -(2**31) < args.seq_jump < 2**31:
+        raise ParameterError("--seq-jump", args.seq_jump, "must be a 32-bit tick count")
+    if args.freeze is not None:
+        number("--freeze", args.freeze[1], 0, 1e6, "time must be in [0, 1e6] [s]")
+    if args.offset is not None:
+        number("--offset", args.offset[1], -math.pi, math.pi, "angle must be in [-pi, pi] [rad]")
+    if args.port:  # in use? (checked again when it binds)
+        import socket
+
+        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            probe.bind(("127.0.0.1", args.port))
+        except OSError as exc:
+            raise ParameterError(
+                "--port", args.port, f"cannot serve on 127.0.0.1: {exc.strerror} (in use by "
+                "another program? 0 picks a free port)",
+            ) from None  # fmt: skip
+        finally:
+            probe.close()
+    if args.cpu is not None:
+        allowed = sorted(os.sched_getaffinity(0))
+        if args.cpu not in allowed:
+            raise ParameterError("--cpu", args.cpu, f"must be one of the CPUs allowed: {allowed}")
+
+
 def register(sub) -> None:
     p = command_parser(
         sub,
@@ -115,9 +176,23 @@ def register(sub) -> None:
     )
     f.add_argument("--clock-ppm", type=float, default=0.0,
                    help="its clock runs this many ppm slow (a crystal error)")  # fmt: skip
+    f.add_argument("--tick-fault-at", type=float, default=0.0, metavar="T",
+                   help="when the tick faults below start, s after enabling (0)")  # fmt: skip
+    f.add_argument("--seq-jump", type=int, default=0, metavar="TICKS",
+                   help="from --tick-fault-at, STATE seq jumps ahead by TICKS")  # fmt: skip
+    f.add_argument("--clock-fault", choices=("freeze", "back"),
+                   help="from --tick-fault-at, its time stamps freeze or step 10 periods "
+                   "back")  # fmt: skip
+    f.add_argument("--phase-step", type=float, default=0.0, metavar="FRACTION",
+                   help="at --tick-fault-at, its tick grid moves FRACTION of T_s later once "
+                   "(a robot re-basing its timer after a stall)")  # fmt: skip
     p.add_argument("--once", action="store_true", help="exit after the first session ends")
     p.add_argument("--max-idle", type=float, metavar="S", help="exit after S s without a runner")
     p.add_argument("--cpu", type=int, help="pin the robot process to this CPU")
+    p.add_argument("--key", metavar="FILE",
+                   help="shared key file: authenticate every datagram (HMAC-SHA256, "
+                   "docs/hardware.md); the runner needs `rapm run --key` with the same "
+                   "file")  # fmt: skip
     p.add_argument("--no-truth", action="store_true",
                    help="do not send the true task state (behave like hardware)")  # fmt: skip
     p.set_defaults(func=run_cmd)
@@ -132,20 +207,19 @@ def run_cmd(args) -> int:
     from ..errors import ParameterError
     from ..experiments.run import make_plant
     from ..hardware.faults import LinkFaults, RobotFaults
+    from ..hardware.protocol import load_key
     from ..hardware.realtime import realtime
-    from ..hardware.virtual import VirtualRobot
+    from ..hardware.virtual import TickFaults, VirtualRobot
     from ..mechanism import load_mechanism
     from ..simulation.scenario import from_spec
 
+    check_args(args)
     nominal = load_mechanism(args.mechanism)
     sc = with_faults(from_spec(args.scenario), args.fault, nominal.n)
-    if not (0 < args.period <= 0.1):
-        raise ParameterError("--period", args.period, "must be in (0, 0.1] [s]")
-    if not (0 < args.command_window < 1):
-        raise ParameterError("--command-window", args.command_window, "must be in (0, 1)")
     for name, v in (("--freeze", args.freeze), ("--offset", args.offset)):
         if v is not None and not (1 <= v[0] <= nominal.n):
             raise ParameterError(name, v[0], f"joint must be in 1..{nominal.n}")
+    key = load_key(args.key) if args.key is not None else None
     true = sc.true_mechanism(nominal, args.seed)
     opts = (
         {"substeps": args.substeps, "integrator": args.integrator} if args.plant == "rigid" else {}
@@ -178,7 +252,11 @@ def run_cmd(args) -> int:
         once=args.once,
         max_idle=args.max_idle,
         clock_ppm=args.clock_ppm,
-    )
+        key=key,
+        tick_faults=TickFaults(at=args.tick_fault_at, seq_jump=args.seq_jump,
+                               clock=args.clock_fault, phase_step=args.phase_step),
+        port_field="--port",
+    )  # fmt: skip
     stop = {"sig": None}
 
     def on_signal(signum, frame):

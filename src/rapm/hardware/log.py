@@ -44,18 +44,38 @@ def log_columns(n: int) -> list[str]:
 
 
 class SampleLog:
-    """``SampleLog(path, n)``: a CSV log; ``row(...)`` writes and flushes one sample."""
+    """``SampleLog(path, n)``: a CSV log; ``row(...)`` writes and flushes one sample.
+
+    The file is created by :meth:`start` (the runner calls it once the robot has passed
+    the checks before ENABLE, just before enabling), or by the first :meth:`row`: a run
+    refused before enabling leaves no log behind. :meth:`discard` removes a log that
+    holds no sample (the robot never confirmed ENABLE)."""
 
     def __init__(self, path, n: int):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self.n = n
-        self._fh = open(self.path, "w", buffering=1 << 16)
-        self._fh.write(",".join(log_columns(n)) + "\n")
-        self._fh.flush()
+        self._fh = None
         self.rows = 0
 
+    def start(self) -> None:
+        """Create the file and write the header (once)."""
+        if self._fh is not None:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(self.path, "w", buffering=1 << 16)
+        self._fh.write(",".join(log_columns(self.n)) + "\n")
+        self._fh.flush()
+
+    def discard(self) -> None:
+        """Close and remove the file if it holds no sample (nothing happened to log)."""
+        if self._fh is not None and self.rows == 0:
+            self._fh.close()
+            self.path.unlink(missing_ok=True)
+            self._fh = None
+
     def row(self, t, qa, tau, k, seq, fresh, missed, wake_us, arrival_us, latency_us, robot_us):
+        if self._fh is None:
+            self.start()
         f = self._fh
         vals = [f"{t:.9g}"]
         vals += [f"{float(x):.17g}" for x in qa]
@@ -67,7 +87,7 @@ class SampleLog:
         self.rows += 1
 
     def close(self) -> None:
-        if not self._fh.closed:
+        if self._fh is not None and not self._fh.closed:
             self._fh.flush()
             self._fh.close()
 

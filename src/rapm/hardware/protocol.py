@@ -22,6 +22,8 @@ Sequence numbers are compared with serial arithmetic (``int32(a - b) > 0`` means
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import struct
 from dataclasses import dataclass
 
@@ -68,6 +70,12 @@ FAULT_NAMES = {
 }
 
 FLAG_TRUTH = 0x01
+#: Header flag of an authenticated datagram: a 16-byte tag follows the message,
+#: ``HMAC-SHA256(key, datagram without the tag)[:16]`` (the flag set before signing).
+FLAG_AUTH = 0x80
+TAG_SIZE = 16
+#: Largest datagram either side reads (a longer one is refused by its size).
+MAX_DATAGRAM = 2048
 
 HELLO_BODY = struct.Struct("<I")  # requested period [ns], 0 = any
 WELCOME_BODY = struct.Struct("<BxxxII32s")  # status, period_ns, command_timeout_ns, name
@@ -118,8 +126,10 @@ def _floats(data: bytes, offset: int, count: int) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ messages
-def hello(period_ns: int) -> bytes:
-    return _header(HELLO, 0, 0, 0) + HELLO_BODY.pack(period_ns)
+def hello(period_ns: int, nonce: int = 0) -> bytes:
+    """HELLO requesting ``period_ns`` (0: any); ``nonce`` in the seq field, echoed by the
+    WELCOME."""
+    return _header(HELLO, 0, 0, nonce) + HELLO_BODY.pack(period_ns)
 
 
 def parse_hello(data: bytes) -> int:
@@ -139,12 +149,13 @@ class Welcome:
     torque_limit: tuple  # (n,) [N m]; inf = none
 
 
-def welcome(w: Welcome) -> bytes:
+def welcome(w: Welcome, nonce: int = 0) -> bytes:
+    """WELCOME ``w``, echoing the HELLO's ``nonce`` in the seq field."""
     lim = np.asarray(w.torque_limit, dtype="<f8").reshape(w.n)
     body = WELCOME_BODY.pack(
         w.status, w.period_ns, w.command_timeout_ns, w.name.encode()[:32].ljust(32, b"\0")
     )
-    return _header(WELCOME, w.n, w.session, 0) + body + lim.tobytes()
+    return _header(WELCOME, w.n, w.session, nonce) + body + lim.tobytes()
 
 
 def parse_welcome(data: bytes) -> Welcome:
@@ -227,3 +238,69 @@ def simple(kind: int, session: int, seq: int = 0) -> bytes:
 
 def period_ns(period: float) -> int:
     return round(period * 1e9)
+
+
+def expected_size(h: Header) -> int:
+    """The exact size of a message with header ``h`` (without an authentication tag)."""
+    n = h.n
+    return {
+        HELLO: HEADER.size + HELLO_BODY.size,
+        WELCOME: HEADER.size + WELCOME_BODY.size + 8 * n,
+        STATE: HEADER.size + STATE_BODY.size + 8 * n + (32 if h.flags & FLAG_TRUTH else 0),
+        COMMAND: HEADER.size + COMMAND_BODY.size + 8 * n,
+    }.get(h.type, HEADER.size)
+
+
+def check_size(data: bytes, h: Header) -> None:
+    """Refuse a datagram shorter or longer than its header says (``n``, flags)."""
+    want = expected_size(h)
+    if len(data) != want:
+        raise ProtocolError(
+            f"{TYPE_NAMES[h.type]} of {len(data)} bytes, expected {want} "
+            f"(n = {h.n}, flags 0x{h.flags:02x})"
+        )
+
+
+def _tag(key: bytes, body: bytes) -> bytes:
+    return hmac.new(key, body, hashlib.sha256).digest()[:TAG_SIZE]
+
+
+def sign(data: bytes, key: bytes | None) -> bytes:
+    """``data`` with :data:`FLAG_AUTH` set and its tag appended (unchanged without a key)."""
+    if key is None:
+        return data
+    b = bytearray(data)
+    b[7] |= FLAG_AUTH
+    return bytes(b) + _tag(key, bytes(b))
+
+
+def verify(data: bytes, key: bytes | None) -> bytes:
+    """The message of an authenticated datagram, tag removed and flag cleared; a
+    :class:`ProtocolError` if it is not authentic (no key: refuses a signed one)."""
+    if len(data) < HEADER.size:
+        raise ProtocolError(f"datagram of {len(data)} bytes is shorter than the header")
+    signed = bool(data[7] & FLAG_AUTH)
+    if key is None:
+        if signed:
+            raise ProtocolError("an authenticated datagram, and this side has no key")
+        return data
+    if not signed or len(data) < HEADER.size + TAG_SIZE:
+        raise ProtocolError("datagram not authenticated (a key is configured)")
+    body, tag = data[:-TAG_SIZE], data[-TAG_SIZE:]
+    if not hmac.compare_digest(tag, _tag(key, body)):
+        raise ProtocolError("datagram with a wrong authentication tag")
+    b = bytearray(body)
+    b[7] &= ~FLAG_AUTH & 0xFF
+    return bytes(b)
+
+
+def load_key(path, field: str = "--key") -> bytes:
+    """The shared key: the bytes of the file ``path`` as they are (at least 16), e.g.
+    ``head -c 32 /dev/urandom > link.key``; never given on a command line."""
+    from ..errors import ParameterError
+    from ..files import read_bytes
+
+    key = read_bytes(path, field, max_bytes=4096)
+    if len(key) < 16:
+        raise ParameterError(field, str(path), f"holds {len(key)} bytes; a key needs at least 16")
+    return key

@@ -42,9 +42,14 @@ from ..mechanism import Mechanism
 from ..simulation.result import RunResult
 from ..trajectories import Trajectory
 from . import protocol as P
+from .link import TickTracker, check_info, check_link, precheck_readings
 from .realtime import DEFAULT_SPIN_NS, now_ns, realtime, wait_until
-from .robot import RobotError
+from .robot import RefusedToEnable, RobotError
 from .safety import SafetyLayer, SafetyLimits, SafetyTrip
+
+#: Commands in a row the robot measured later than ``max_link_latency`` that trip the
+#: run (a slower first sample or a stall is not a late link; 10 is 20 ms at 2 ms).
+LATE_LINK_SAMPLES = 10
 
 #: How long the runner waits for the robot to confirm ENABLE [s] (no torque is sent
 #: before): generous, since a robot may still be starting up when the runner connects.
@@ -80,6 +85,49 @@ class HardwareRun:
     realtime: dict
     truth: bool
     link: dict = field(default_factory=dict)
+    options: RunnerOptions | None = None
+
+    def timing_report(self) -> dict:
+        """The JSON-ready timing summary (:func:`~rapm.hardware.timing.timing_report`)
+        with the link's counts, as ``rapm run`` writes it into ``timing.json``."""
+        from .timing import timing_report
+
+        o = self.options or RunnerOptions()
+        Ts = self.result.sample_time
+        rep = timing_report(self.timing, Ts, o.miss_budget, o.max_link_latency)
+        rep["robot_ticks_missing"] = int(self.link.get("ticks_missing", 0))
+        rep["readings_ignored_old"] = int(self.link.get("stale_or_duplicate", 0)) + int(
+            self.link.get("ignored_old", 0)
+        )
+        rep["datagrams_foreign"] = int(self.link.get("foreign", 0))
+        rep["datagrams_unauthenticated"] = int(self.link.get("unauthenticated", 0))
+        return rep
+
+    def verdict(self) -> dict:
+        """``{"within_bounds", "exceeded"}`` of the timing against ``options.bounds``."""
+        from .timing import timing_verdict
+
+        return timing_verdict(self.timing_report(), (self.options or RunnerOptions()).bounds)
+
+
+@dataclass(frozen=True)
+class TimingBounds:
+    """The documented bounds of a run's timing verdict (docs/hardware.md, "Verdicts"):
+    a run that completes beyond one of them is *completed, timing out of bounds*
+    (``rapm run`` exit 4). Fractions of the run's samples, and a count of slips."""
+
+    missed_fraction: float = 0.001  # missed deadlines
+    stale_fraction: float = 0.01  # samples without the reading of their tick
+    late_link_fraction: float = 0.01  # commands the robot saw later than max_link_latency
+    slips: int = 0  # re-alignments of the runner's phase to the robot's tick
+
+    def __post_init__(self):
+        for f in ("missed_fraction", "stale_fraction", "late_link_fraction"):
+            v = getattr(self, f)
+            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
+                raise ParameterError(f"bounds.{f}", v, "must be a fraction in [0, 1]")
+        if isinstance(self.slips, bool) or not isinstance(self.slips, int) or self.slips < 0:
+            raise ParameterError("bounds.slips", self.slips, "must be an integer >= 0")
 
 
 @dataclass(frozen=True)
@@ -88,7 +136,19 @@ class RunnerOptions:
     readings are checked before enabling; ``cpu``: pin the runner to this CPU;
     ``fifo``: try SCHED_FIFO; ``spin`` [s] before each deadline; ``track_phase``: follow
     a robot clock that drifts against the runner's (off by default: on one host there is
-    no drift, and the estimator is newer than the measurements in BENCHMARKS.md)."""
+    no drift, and the estimator is newer than the measurements in BENCHMARKS.md).
+
+    The link's plausibility (docs/hardware.md, "Freshness and plausibility"):
+    ``max_link_latency`` [T_s]: the largest latency the robot may report from a STATE's
+    tick to the arrival of the command answering it in a run within its timing bounds
+    (beyond it the command acts at least a sample late: counted, a timing verdict);
+    ``trip_link_latency`` [T_s]: a median PING round trip above it before ENABLE is
+    refused, and ``LATE_LINK_SAMPLES`` commands in a row above it trip the run;
+    ``clock_tolerance`` [T_s]: how far the robot's time stamps may differ from its tick
+    count times T_s; ``max_early`` [T_s]: a reading arriving earlier than its tick is due
+    by more than this is a sequence jump; ``realign_early`` [T_s]: readings waiting this
+    long before the runner's deadline for 3 samples re-align the phase earlier.
+    ``bounds``: the run's :class:`TimingBounds`."""
 
     state_wait: float = 0.4
     miss_budget: float = 0.5
@@ -97,12 +157,25 @@ class RunnerOptions:
     fifo: bool = True
     spin: float = DEFAULT_SPIN_NS * 1e-9
     track_phase: bool = False
+    max_link_latency: float = 1.0
+    trip_link_latency: float = 2.5
+    clock_tolerance: float = 0.25
+    max_early: float = 2.0
+    realign_early: float = 0.25
+    bounds: TimingBounds = field(default_factory=lambda: TimingBounds())
 
     def __post_init__(self):
-        for f in ("state_wait", "miss_budget"):
+        for f in ("state_wait", "miss_budget", "clock_tolerance", "realign_early"):
             v = getattr(self, f)
-            if not (0 < v <= 1):
+            if not (isinstance(v, (int, float)) and 0 < v <= 1):
                 raise ParameterError(f"runner.{f}", v, "must be in (0, 1] (a fraction of T_s)")
+        for f in ("max_link_latency", "trip_link_latency", "max_early"):
+            v = getattr(self, f)
+            if not (isinstance(v, (int, float)) and 0 < v <= 100):
+                raise ParameterError(f"runner.{f}", v, "must be in (0, 100] (periods T_s)")
+        v = self.precheck_samples
+        if isinstance(v, bool) or not isinstance(v, int) or not 5 <= v <= 10000:
+            raise ParameterError("runner.precheck_samples", v, "must be an integer in 5..10000")
 
 
 def run_on_robot(
@@ -146,31 +219,13 @@ def run_on_robot(
 
     info = robot.connect()
     try:
-        if info.n != n:
-            raise RobotError(f"the robot has {info.n} joints, the model {model.name!r} has {n}")
-        if abs(info.period - Ts) > 1e-9:
-            raise RobotError(
-                f"the robot runs at T_s = {info.period * 1e3:g} ms, the experiment at "
-                f"{Ts * 1e3:g} ms"
-            )
+        check_info(info, n, Ts, model.name)
         safety.limit_torque(np.asarray(info.torque_limit, float))  # the drives' own, if lower
 
-        # ---- before enabling: the readings must match the mechanism file
-        got = []
-        deadline = now_ns() + int(max(0.2, 4 * options.precheck_samples * Ts) * 1e9)
-        while len(got) < options.precheck_samples and now_ns() < deadline:
-            r = robot.read(min(deadline, now_ns() + int(10 * Ts * 1e9)))
-            if r is not None:
-                got.append(r)
-            robot.ping()  # keep the ownership lease
-        if len(got) < options.precheck_samples:
-            raise RobotError(
-                f"the robot sent {len(got)} readings in 0.2 s, expected "
-                f"{options.precheck_samples} (one every {Ts * 1e3:g} ms)"
-            )
-        if got[-1].mode == P.FAULT:
-            raise RobotError(f"robot in fault: {P.FAULT_NAMES.get(got[-1].fault)}")
+        # ---- before enabling: the readings must match the mechanism file, the link fast
+        got = precheck_readings(robot, options, Ts_ns, n)
         pre = safety.precheck([r.qa for r in got])
+        pre["link"] = check_link(got, options, Ts_ns)
         truth = got[-1].qe is not None
         why = stop()
         if why:
@@ -188,8 +243,9 @@ def run_on_robot(
     inc = np.full((N + 1, n), np.nan)
     tm = {
         k: np.full(N + 1, np.nan)
-        for k in ("wake", "arrival", "latency", "robot_latency", "fresh", "missed", "seq", "behind")
-    }
+        for k in ("wake", "arrival", "latency", "robot_latency", "fresh", "missed", "seq",
+                  "behind", "age", "slip")
+    }  # fmt: skip
     t_grid = np.arange(N + 1) * Ts
     zeros = np.zeros(n)
     status, reason = COMPLETED, ""
@@ -198,58 +254,105 @@ def run_on_robot(
     wait_ns = int(options.state_wait * Ts_ns)
     budget_ns = int(options.miss_budget * Ts_ns)
     track_ns = Ts_ns // 20 if options.track_phase else 0
+    link_ns = options.max_link_latency * Ts_ns
+    trip_link_ns = options.trip_link_latency * Ts_ns
+    early_ns = int(options.realign_early * Ts_ns)
+    counts = {"slips": 0, "ignored_old": 0, "late_link": 0}
 
-    last = None
+    last = ticks = None
+    if log is not None and hasattr(log, "start"):
+        log.start()  # the log exists from here: the robot passed every check before ENABLE
     rt = realtime(cpu=options.cpu, fifo=options.fifo)
     with rt as setup:
         try:
             # the reading that confirmed ENABLE is the anchor (sample 0): the law's first
             # command goes out now (the drive's watchdog counts from its ENABLE), not a
             # sample later
-            anchor = robot.enable(timeout=ENABLE_TIMEOUT_S)
-            # phase: the anchor's arrival (then followed, below)
-            t0 = anchor.received_ns
-            s0 = anchor.seq
+            try:
+                anchor = robot.enable(timeout=ENABLE_TIMEOUT_S)
+            except RobotError as exc:
+                robot.write(zeros, 0)
+                robot.disable(timeout=0.05)
+                raise RefusedToEnable(f"{exc} (no torque was sent)") from None
+            if anchor is None or anchor.mode != P.ENABLED:
+                raise RefusedToEnable("the robot did not confirm ENABLE (no torque was sent)")
+            ticks = TickTracker(Ts_ns, anchor, options)
             safety.reset(anchor.qa)
             safety.prepare()  # the law's first step costs what the others do
             last, prev = anchor, None
-            misses = 0
+            misses = late_link = 0
+            used_early = 0  # samples in a row whose reading waited > realign_early
             for k in range(N + 1):
-                D = t0 + k * Ts_ns
                 t = t_grid[k]
                 why = stop()
                 if why:
                     status, reason = INTERRUPTED, f"interrupted by {why}"
                     break
-                if k == 0:
-                    wake, r = now_ns(), anchor
-                else:
+                target = ticks.s0 + k
+                slip = 0
+                while True:
+                    D = ticks.deadline(k)
+                    if k == 0:
+                        wake = now_ns()
+                        break
                     wake = wait_until(D, spin_ns)
-                    r = robot.read(D + wait_ns)
-                if r is not None:
-                    prev, last = last, r
-                    if r.mode != P.ENABLED:
-                        raise RobotError(
-                            f"the robot is {'in fault' if r.mode == P.FAULT else 'disabled'}"
-                            + (f": {P.FAULT_NAMES.get(r.fault)}" if r.mode == P.FAULT else "")
-                            + f" (sample {k}, t = {t:.4f} s)"
-                        )
+                    # the newest reading, waiting (up to state_wait past D) for this tick's
+                    while _signed(target - last.seq) > 0:
+                        r = robot.read(D + wait_ns)
+                        if r is None:
+                            break
+                        if not ticks.accept(r, k, t):
+                            counts["ignored_old"] += 1
+                            continue
+                        prev, last = last, r
+                        if r.mode != P.ENABLED:
+                            raise RobotError(
+                                f"the robot is {'in fault' if r.mode == P.FAULT else 'disabled'}"
+                                + (f": {P.FAULT_NAMES.get(r.fault)}" if r.mode == P.FAULT else "")
+                                + f" (sample {k}, t = {t:.4f} s)"
+                            )
+                    # the phase lock: two ticks in a row arrived after the window -> the
+                    # runner's deadlines are early against the robot's tick: move them
+                    # to the arrivals and wait again for this tick's reading
+                    shift = ticks.late_shift(wait_ns)
+                    if shift and not slip and _signed(target - last.seq) > 0:
+                        ticks.shifted(shift)
+                        slip = shift
+                        counts["slips"] += 1
+                        continue
+                    break
                 # the reading for this sample's tick s0 + k, from the last two readings:
                 # extrapolated if it has not come (a repeated reading would look like a
                 # sudden stop to a law's velocity estimate), interpolated if the runner is
                 # catching up after a stall (the law sees every sample, in order)
-                off = _signed(s0 + k - last.seq)
-                if track_ns and r is not None and off == 0:
-                    # phase tracking (opt-in): a reading the runner had to wait for
-                    # arrived (received_ns - D) late: move t0 by a fifth of that (clipped
-                    # to T_s / 20); one already waiting at the wake-up arrived at an
-                    # unknown earlier time: move t0 earlier by T_s / 500
-                    if r.received_ns - wake > 20_000:
-                        t0 += int(0.2 * min(track_ns, r.received_ns - D))
-                    else:
-                        t0 -= Ts_ns // 500
-                fresh = r is not None or off <= 0
+                off = _signed(target - last.seq)
+                a = last.received_ns - ticks.due(last.seq)  # its arrival vs its tick's deadline
+                if off == 0:
+                    if track_ns:
+                        # phase tracking (opt-in): follow a drifting clock by a fifth of the
+                        # (true, time-stamped) arrival error, clipped to T_s / 20
+                        ticks.t0 += int(0.2 * max(-track_ns, min(track_ns, a)))
+                    used_early = used_early + 1 if a < -early_ns else 0
+                    if used_early >= 3:  # readings waited in the buffer: deadlines late
+                        ticks.shifted(a)
+                        slip = a
+                        counts["slips"] += 1
+                        used_early = 0
+                fresh = off <= 0
                 safety.watch(fresh, k, t)
+                lat = last.cmd_latency * 1e9
+                # nan (unknown) is never late
+                late_link = late_link + 1 if lat > trip_link_ns else 0
+                if lat > link_ns:
+                    counts["late_link"] += 1
+                if late_link >= LATE_LINK_SAMPLES:
+                    raise SafetyTrip(
+                        f"late link: the robot measured {late_link} commands in a row arriving "
+                        f"{lat / 1e6:.3g} ms after their reading's tick (> trip_link_latency "
+                        f"{options.trip_link_latency:g} T_s = {trip_link_ns / 1e6:.3g} ms)",
+                        k,
+                        t,
+                    )
                 if off == 0 or prev is None or prev.seq == last.seq:
                     q_use = last.qa
                 else:
@@ -269,16 +372,18 @@ def run_on_robot(
                 tm["wake"][k] = wake - D
                 tm["arrival"][k] = last.received_ns - D
                 tm["latency"][k] = sent - D
-                tm["robot_latency"][k] = last.cmd_latency * 1e9
+                tm["robot_latency"][k] = lat
                 tm["fresh"][k] = fresh
                 tm["missed"][k] = missed
                 tm["seq"][k] = last.seq
                 tm["behind"][k] = off  # ticks the reading used was older than this sample
+                tm["age"][k] = sent - last.received_ns  # the reading's age when its torque left
+                tm["slip"][k] = slip
                 last_k = k
                 if log is not None:
                     log.row(t, q_use, u, k, last.seq, fresh, missed, (wake - D) / 1e3,
                             (last.received_ns - D) / 1e3, (sent - D) / 1e3,
-                            last.cmd_latency * 1e6)  # fmt: skip
+                            lat / 1e3)  # fmt: skip
                 if misses >= limits.max_missed:
                     raise SafetyTrip(f"missed {misses} deadlines in a row", k, t)
                 if progress is not None:
@@ -286,6 +391,11 @@ def run_on_robot(
         except SafetyTrip as trip:
             robot.write(zeros, last.seq if last is not None else 0)
             status, reason = TRIPPED, f"safety trip: {trip}"
+        except RefusedToEnable:
+            if log is not None and hasattr(log, "discard"):
+                log.discard()
+            robot.close()
+            raise
         except RobotError as exc:
             robot.write(zeros, 0)
             status, reason = TRIPPED, f"robot: {exc}"
@@ -296,7 +406,7 @@ def run_on_robot(
             raise
         robot.write(zeros, 0)
         final = robot.disable(timeout=0.05)
-    link = dict(getattr(robot, "counts", {}))
+    link = {**getattr(robot, "counts", {}), **counts, **(ticks.counts if ticks else {})}
     robot.close()
     keep = slice(0, last_k + 1)
     if not truth:
@@ -337,4 +447,5 @@ def run_on_robot(
         realtime=setup.as_dict(),
         truth=truth,
         link=link,
+        options=options,
     )

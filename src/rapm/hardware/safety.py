@@ -81,8 +81,16 @@ class SafetyLimits:
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in ("joint_min", "joint_max"):
-                if v is not None and not all(isinstance(x, (int, float)) for x in v):
-                    raise ParameterError(f"safety.{f.name}", v, "must be a list of angles [rad]")
+                if v is not None and not (
+                    isinstance(v, (tuple, list))
+                    and all(
+                        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                        for x in v
+                    )
+                ):
+                    raise ParameterError(
+                        f"safety.{f.name}", v, "must be a list of finite angles [rad]"
+                    )
                 continue
             if f.name in ("stale_samples", "max_missed", "frozen_samples"):
                 if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -91,6 +99,19 @@ class SafetyLimits:
             ok = isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0
             if not ok or math.isnan(v) or (f.name != "max_condition" and math.isinf(v)):
                 raise ParameterError(f"safety.{f.name}", v, "must be a finite number >= 0")
+        if not self.torque_limit > 0:
+            raise ParameterError("safety.torque_limit", self.torque_limit, "must be > 0 [N m]")
+        lo, hi = self.joint_min, self.joint_max
+        if lo is not None and hi is not None:
+            if len(lo) != len(hi):
+                raise ParameterError(
+                    "safety.joint_max", hi, f"must have as many angles as joint_min ({len(lo)})"
+                )
+            for j, (a, b) in enumerate(zip(lo, hi, strict=True)):
+                if not a < b:
+                    raise ParameterError(
+                        f"safety.joint_min[{j + 1}]", a, f"must be < joint_max[{j + 1}] = {b} [rad]"
+                    )
 
     def settings(self) -> dict:
         return asdict(self)
@@ -99,19 +120,28 @@ class SafetyLimits:
 def load_limits(path, **overrides) -> SafetyLimits:
     """A ``[safety]`` table from a TOML file (unknown keys refused), with overrides."""
     import tomllib
-    from pathlib import Path
 
     from ..errors import MechanismFileError
+    from ..files import read_text
 
     data = {}
     if path is not None:
-        try:
-            doc = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise MechanismFileError(str(path), "file not found") from None
+        try:  # refuses a missing, binary, non-UTF-8 or non-regular file, naming it
+            doc = tomllib.loads(read_text(path, "--safety"))
         except tomllib.TOMLDecodeError as exc:
             raise MechanismFileError(str(path), f"not valid TOML: {exc}") from None
-        data = dict(doc.get("safety", {}))
+        other = sorted(set(doc) - {"safety"})
+        if other:
+            raise MechanismFileError(
+                str(path),
+                f"unknown table or key '{other[0]}'; a safety file has one [safety] table",
+            )
+        if not isinstance(doc.get("safety"), dict) or not doc["safety"]:
+            raise MechanismFileError(
+                str(path),
+                "has no [safety] table with limits (an empty safety file protects nothing)",
+            )
+        data = dict(doc["safety"])
         known = {f.name for f in fields(SafetyLimits)}
         bad = sorted(set(data) - known)
         if bad:
@@ -119,7 +149,7 @@ def load_limits(path, **overrides) -> SafetyLimits:
                 str(path), f"[safety]: unknown key '{bad[0]}'; allowed: {', '.join(sorted(known))}"
             )
         for k in ("joint_min", "joint_max"):
-            if k in data:
+            if isinstance(data.get(k), list):
                 data[k] = tuple(data[k])
     data.update({k: v for k, v in overrides.items() if v is not None})
     return SafetyLimits(**data)
@@ -157,6 +187,10 @@ class SafetyLayer:
         self.qa_d = np.array([model.inverse_kinematics(p) for p in qe_d])
         L = self.limits
         self._tau_lim = np.broadcast_to(np.asarray(L.torque_limit, float), (self.n,)).copy()
+        for f in ("joint_min", "joint_max"):
+            v = getattr(L, f)
+            if v is not None and len(v) != self.n:
+                raise ParameterError(f"safety.{f}", v, f"must have one angle per joint ({self.n})")
         self._jmin = None if L.joint_min is None else np.asarray(L.joint_min, float)
         self._jmax = None if L.joint_max is None else np.asarray(L.joint_max, float)
         self.last_check: dict = {}
@@ -186,6 +220,14 @@ class SafetyLayer:
                 f"(> rest_tolerance {L.rest_tolerance:g} rad) while disabled"
             )
         q = qa[-1]
+        for j in range(self.n):
+            lo = -np.inf if self._jmin is None else self._jmin[j]
+            hi = np.inf if self._jmax is None else self._jmax[j]
+            if not lo <= q[j] <= hi:
+                raise RefusedToEnable(
+                    f"joint {j + 1} reads {q[j]:.4f} rad, outside joint_min..joint_max "
+                    f"[{lo:g}, {hi:g}] rad"
+                )
         try:
             sol = self.model.forward_kinematics_lsq(q, self.qe_d[0])
         except RapmError as exc:

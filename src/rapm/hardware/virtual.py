@@ -27,9 +27,11 @@ import os
 import secrets
 import select
 import socket
+from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..simulation.base import PlantFailure
 from . import protocol as P
 from .faults import Link, LinkFaults, RobotFaults
@@ -37,6 +39,36 @@ from .realtime import now_ns, wait_until
 
 NO_LINK_FAULTS = LinkFaults()
 NO_ROBOT_FAULTS = RobotFaults()
+
+
+@dataclass(frozen=True)
+class TickFaults:
+    """Faults of the robot's tick and clock, from ``at`` [s] after enabling (for tests
+    of the runner's plausibility checks and phase lock): ``seq_jump`` ticks added to
+    every STATE's seq; ``clock`` ``"freeze"`` (every STATE stamped with the same
+    time) or ``"back"`` (stamps 10 periods back); ``phase_step`` [fraction of T_s]:
+    the tick grid moves that much later once (a robot that stalled and re-based its
+    timer)."""
+
+    at: float = 0.0
+    seq_jump: int = 0
+    clock: str | None = None
+    phase_step: float = 0.0
+
+    def __post_init__(self):
+        if not (math.isfinite(self.at) and self.at >= 0):
+            raise ParameterError("tick_faults.at", self.at, "must be a time >= 0 [s]")
+        if self.clock not in (None, "freeze", "back"):
+            raise ParameterError("tick_faults.clock", self.clock, "must be freeze or back")
+        if not (math.isfinite(self.phase_step) and 0 <= self.phase_step < 10):
+            raise ParameterError("tick_faults.phase_step", self.phase_step, "must be in [0, 10)")
+
+    @property
+    def active(self) -> bool:
+        return bool(self.seq_jump or self.clock or self.phase_step)
+
+
+NO_TICK_FAULTS = TickFaults()
 
 
 class VirtualRobot:
@@ -65,6 +97,9 @@ class VirtualRobot:
         max_idle: float | None = None,
         reset_on_session: bool = True,
         clock_ppm: float = 0.0,
+        key: bytes | None = None,
+        tick_faults: TickFaults = NO_TICK_FAULTS,
+        port_field: str = "port",
     ):
         self.plant = plant
         self.n = plant.n
@@ -87,8 +122,20 @@ class VirtualRobot:
         self.reset_on_session = reset_on_session
         # its crystal: ticks every Ts of its own clock, (1 + ppm 1e-6) Ts of real time
         self.tick_ns = self.Ts_ns * (1.0 + clock_ppm * 1e-6)
+        self.key = key
+        self.tick_faults = tick_faults
+        self._phase_ns = 0  # added to the tick grid by a phase_step fault
+        self._tf_on = None  # robot time at which the tick faults started
+        self._late_sum = self._late_n = self._late_max = 0
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind((host, port))
+        try:
+            self.sock.bind((host, port))
+        except OSError as exc:
+            self.sock.close()
+            raise ParameterError(
+                port_field, port, f"cannot serve on {host}: {exc.strerror} (in use by another "
+                "program? 0 picks a free port)",
+            ) from None  # fmt: skip
         self.sock.setblocking(False)
         self.port = self.sock.getsockname()[1]
         self.owner = None
@@ -113,6 +160,8 @@ class VirtualRobot:
                 "timeouts",
                 "overruns",
                 "ticks",
+                "bad_datagrams",
+                "bad_version",
             ),
             0,
         )
@@ -137,7 +186,7 @@ class VirtualRobot:
     # ------------------------------------------------------------- messages
     def _sendto(self, data: bytes, addr) -> None:
         try:
-            self.sock.sendto(data, addr)
+            self.sock.sendto(P.sign(data, self.key), addr)
         except OSError:
             pass
 
@@ -149,7 +198,7 @@ class VirtualRobot:
     def _receive(self, now: int) -> None:
         while True:
             try:
-                data, addr = self.sock.recvfrom(2048)
+                data, addr = self.sock.recvfrom(P.MAX_DATAGRAM + 1)
             except (BlockingIOError, InterruptedError, ConnectionRefusedError):
                 break
             self.link_in.put((data, addr), now)
@@ -170,8 +219,17 @@ class VirtualRobot:
 
     def _handle(self, data: bytes, addr, now: int) -> None:
         try:
+            data = P.verify(data, self.key)
             h = P.parse_header(data)
+            P.check_size(data, h)
         except P.ProtocolError:
+            self.stats["bad_datagrams"] += 1
+            if len(data) >= 8 and data[:4] == P.HEADER.pack(P.MAGIC, 0, 0, 0, 0, 0, 0)[:4]:
+                if data[4] != P.VERSION and data[5] == P.HELLO:  # answered, as specified
+                    self.stats["bad_version"] += 1
+                    w = P.Welcome(P.BAD_VERSION, 0, self.n, self.Ts_ns, 0, self.name,
+                                  tuple(self.torque_limit.tolist()))  # fmt: skip
+                    self._sendto(P.welcome(w, int.from_bytes(data[12:16], "little")), addr)
             return
         if h.type == P.HELLO:
             self._hello(data, addr, now)
@@ -186,12 +244,19 @@ class VirtualRobot:
                 self._last_cmd_tick = self._tick
                 self._enabled_tick = self._tick
                 self._frozen = None
+                self.cmd_latency_ns = -1  # the PINGs' latency no longer
                 self.stats["enabled"] += 1
         elif h.type == P.DISABLE:
             if self.mode == P.ENABLED:
                 self.mode = P.DISABLED
-            self.tau = np.zeros(self.n)
+            self.tau = np.zeros(self.n)  # in FAULT too: it stays FAULT, torques zero
             self._pending = None
+        elif h.type == P.PING:
+            if self.mode != P.ENABLED and h.seq:
+                # the latency of the PING answering STATE h.seq (its tick to this arrival):
+                # the round trip a runner measures before ENABLE
+                sent = self._r0 + self._phase_ns + round(h.seq * self.tick_ns)
+                self.cmd_latency_ns = now - sent if 0 <= now - sent < 2**31 else -1
         elif h.type == P.BYE:
             self._release()
         elif h.type == P.COMMAND:
@@ -222,6 +287,7 @@ class VirtualRobot:
             want = P.parse_hello(data)
         except P.ProtocolError:
             return
+        h_seq = P.parse_header(data).seq  # the runner's nonce, echoed
         status, session = P.OK, 0
         if self.owner is not None and addr != self.owner:
             status = P.BUSY
@@ -247,7 +313,7 @@ class VirtualRobot:
             status, session, self.n, self.Ts_ns, self.command_timeout * self.Ts_ns,
             self.name, tuple(self.torque_limit.tolist()),
         )  # fmt: skip
-        self._sendto(P.welcome(w), addr)
+        self._sendto(P.welcome(w, h_seq), addr)
 
     def _fault(self, code: int) -> None:
         self.mode = P.FAULT
@@ -304,7 +370,8 @@ class VirtualRobot:
         self._pending = None
         self.tau = tau
         self.applied_seq = seq
-        sent = self._r0 + round(state_seq * self.tick_ns)  # when the state it answers went out
+        # when the state it answers went out (its tick)
+        sent = self._r0 + self._phase_ns + round(state_seq * self.tick_ns)
         self.cmd_latency_ns = arrival - sent if 0 <= arrival - sent < 2**31 else -1
         self._last_cmd_tick = self._tick
 
@@ -333,9 +400,24 @@ class VirtualRobot:
             if self.truth:
                 qe, dqe = self.plant.state()
             stamp = self._r0 + j * self.Ts_ns  # its own clock
-            s = P.State(j, stamp, self.mode, self.fault, self.applied_seq, int(self.cmd_latency_ns),
-                        qa, qe, dqe)  # fmt: skip
-            self._send_out(P.state(self.session, s), now_ns())
+            seq = j
+            tf = self.tick_faults
+            if tf.active and self.mode == P.ENABLED and (j - self._enabled_tick) * self.Ts >= tf.at:
+                if self._tf_on is None:  # the fault starts now
+                    self._tf_on = stamp
+                    self._phase_ns += round(tf.phase_step * self.Ts_ns)
+                seq = j + tf.seq_jump
+                if tf.clock == "freeze":
+                    stamp = self._tf_on
+                elif tf.clock == "back":
+                    stamp -= 10 * self.Ts_ns
+            s = P.State(seq, stamp, self.mode, self.fault, self.applied_seq,
+                        int(self.cmd_latency_ns), qa, qe, dqe)  # fmt: skip
+            sent = now_ns()
+            self._send_out(P.state(self.session, s), sent)
+            self._late_sum += sent - R  # how late after its nominal tick a STATE leaves
+            self._late_n += 1
+            self._late_max = max(self._late_max, sent - R)
         if self.delay_samples == 1 or self.mode != P.ENABLED:
             self._advance(self.tau, self.Ts_ns)
             return
@@ -359,11 +441,11 @@ class VirtualRobot:
         idle_since = r0
         j = 0
         while not (stop() or self._done):
-            R = r0 + round(j * self.tick_ns)
+            R = r0 + self._phase_ns + round(j * self.tick_ns)
             self._service(R)
             self.tick(j, R)
             j += 1
-            late = now_ns() - (r0 + round(j * self.tick_ns))
+            late = now_ns() - (r0 + self._phase_ns + round(j * self.tick_ns))
             if late > self.Ts_ns:  # fell behind by whole samples: keep the plant in real time
                 skip = late // self.Ts_ns
                 self.stats["overruns"] += 1
@@ -374,4 +456,8 @@ class VirtualRobot:
             elif self.max_idle_ns is not None and now_ns() - idle_since > self.max_idle_ns:
                 break
         self.sock.close()
-        return dict(self.stats, link_in=self.link_in.counts, link_out=self.link_out.counts)
+        late = {
+            "state_late_mean_us": self._late_sum / max(self._late_n, 1) / 1e3,
+            "state_late_max_us": self._late_max / 1e3,
+        }
+        return dict(self.stats, **late, link_in=self.link_in.counts, link_out=self.link_out.counts)
