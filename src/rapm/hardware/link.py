@@ -41,7 +41,7 @@ def check_info(info, n: int, Ts: float, model_name: str) -> None:
     lim = np.asarray(info.torque_limit, dtype=float).reshape(-1)
     if lim.shape != (n,):
         raise RefusedToEnable(f"the robot declares {lim.size} torque limits for {n} joints")
-    for j, v in enumerate(lim):
+    for j, v in enumerate(lim.tolist()):
         if not v > 0:  # NaN, 0, negative (inf: none declared)
             raise RefusedToEnable(
                 f"the robot declares torque limit {v!r} N m on joint {j + 1}: must be > 0 "
