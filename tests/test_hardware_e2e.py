@@ -112,15 +112,14 @@ def model():
     return load_mechanism("shang2009")
 
 
-def drive(url, model, duration=0.3, limits=None, log=None, options=None):
+def drive(url, model, duration=0.3, limits=None, log=None, options=None, robot=None):
     options = options or RunnerOptions()
     if options.cpu is None:
         options = replace(options, cpu=RUNNER_CPU_ID)
     traj = Circle(duration=duration)
     law = make_controller("coordination", model, traj, TS, map="pinv")
-    return run_on_robot(
-        UdpRobot(url, TS), law, model, traj, TS, duration, limits, log=log, options=options
-    )
+    robot = robot if robot is not None else UdpRobot(url, TS)
+    return run_on_robot(robot, law, model, traj, TS, duration, limits, log=log, options=options)
 
 
 #: This shared 2-core VM stalls processes for 2-10 ms now and then, also under

@@ -102,6 +102,12 @@ class TickTracker:
         if len(r.qa) != self.n:
             self._fail(f"the robot sent {len(r.qa)} joint readings at tick {r.seq}, it declared "
                        f"{self.n}", k, t)  # fmt: skip
+        a = r.received_ns - self.due(r.seq)
+        if a < -self.early_ns:
+            self._fail(
+                f"sequence jump: tick {r.seq} (after {last.seq}) arrived {-a / self.Ts_ns:.3g} "
+                f"periods before it was due: the robot's tick counter jumped", k, t,
+            )  # fmt: skip
         if r.t_ns and last.t_ns:
             dt = r.t_ns - last.t_ns
             expect = gap * self.Ts_ns
@@ -116,12 +122,6 @@ class TickTracker:
                     f"{expect / 1e6:.4g} ms) are stamped {dt / 1e6:.4g} ms apart (tolerance "
                     f"{self.clock_ns / 1e6:.3g} ms)", k, t,
                 )  # fmt: skip
-        a = r.received_ns - self.due(r.seq)
-        if a < -self.early_ns:
-            self._fail(
-                f"sequence jump: tick {r.seq} (after {last.seq}) arrived {-a / self.Ts_ns:.3g} "
-                f"periods before it was due: the robot's tick counter jumped", k, t,
-            )  # fmt: skip
         self.counts["ticks_missing"] += gap - 1
         self.counts["readings"] += 1
         self._late = [*self._late[-1:], (r.seq, a)]
