@@ -200,3 +200,24 @@ def test_safety_limits_refuse_an_empty_joint_range():
     with pytest.raises(ParameterError, match="joint_min"):
         SafetyLimits(joint_min=(0.0, math.inf, 0.0))
     SafetyLimits(joint_min=(0.0, 0.0, 0.0), joint_max=(1.0, 1.0, 1.0))  # a valid range
+
+
+class _Exploding:
+    """An adapter with every Robot method whose constructor fails (no card present)."""
+
+    def __init__(self, period):
+        raise OSError("no fieldbus card")
+
+    def connect(self): ...
+    def read(self, until_ns): ...
+    def write(self, tau, state_seq): ...
+    def enable(self, timeout): ...
+    def disable(self, timeout): ...
+    def ping(self): ...
+    def close(self): ...
+
+
+def test_run_reports_an_adapter_that_cannot_be_built_in_one_line(files, listener, capsys):
+    assert _run(files, listener, url=f"{__name__}:_Exploding") == 2
+    _one_line_error(capsys, "run", "--robot", "no fieldbus card")
+    assert not (files[0] / "out").exists()

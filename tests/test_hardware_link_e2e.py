@@ -274,3 +274,38 @@ def test_run_cli_reports_the_timing_verdict(robot_factory, tmp_path):  # noqa: F
     assert m["run"]["timing_within_bounds"] is False
     assert m["timing"]["slips"] >= 1
     assert (tmp_path / "log.csv").exists()
+
+
+def test_a_python_adapter_runs_from_the_cli_and_the_python_path_writes_the_same(tmp_path):
+    """`--robot rapm.hardware.mock:MockRobot` (the documented mock robot), and the same
+    run from Python: run_on_robot, then write_run, the function `rapm run` writes with."""
+    from rapm.cli.cmd_run import write_run
+    from rapm.cli.main import main
+    from rapm.control import make_controller
+    from rapm.experiments.run import load_experiment
+    from rapm.hardware.mock import MockRobot
+    from rapm.hardware.runner import run_on_robot
+    from rapm.hardware.safety import load_limits
+
+    exp_path = tmp_path / "exp.toml"
+    exp_path.write_text(EXPERIMENT.format(duration=0.3))
+    (tmp_path / "safety.toml").write_text(TOLERANT)
+    code = main(["run", str(exp_path), "--robot", "rapm.hardware.mock:MockRobot", "--out",
+                 str(tmp_path / "cli"), "--no-figures", "--safety", str(tmp_path / "safety.toml"),
+                 "--log", str(tmp_path / "log.csv"), *RUNNER_CPU])  # fmt: skip
+    assert code in (0, 4)
+    cli = json.loads((tmp_path / "cli" / "metrics.json").read_text())
+    assert cli["run"]["status"] == "completed"
+
+    exp = load_experiment(exp_path)
+    model = load_mechanism("shang2009")
+    law = make_controller(exp.controller, model, exp.trajectory, TS, **exp.controller_options)
+    hr = run_on_robot(MockRobot(period=TS), law, model, exp.trajectory, TS, 0.3,
+                      load_limits(tmp_path / "safety.toml"))  # fmt: skip
+    assert hr.status == COMPLETED, hr.reason
+    write_run(tmp_path / "py", exp, model, hr, "exp.toml", "mock", figures=False)
+    py = json.loads((tmp_path / "py" / "metrics.json").read_text())
+    assert py.keys() == cli.keys() and py["timing"].keys() == cli["timing"].keys()
+    assert (tmp_path / "py" / "timing.json").is_file()
+    # tracking on the mock's rigid plant, ideal: the same machine the law was designed for
+    assert np.max(np.linalg.norm(hr.result.e_task, axis=1)) < 5e-3

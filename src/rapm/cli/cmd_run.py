@@ -142,6 +142,7 @@ def check_duration(T: float, sample_time: float, n: int, field: str) -> None:
 def run_cmd(args) -> int:
     import signal
     import sys
+    from pathlib import Path
 
     from ..control import make_controller
     from ..experiments.run import load_experiment
@@ -231,7 +232,9 @@ def run_cmd(args) -> int:
         file=sys.stderr,
         flush=True,
     )
-    _write(args, exp, model, hr, rep, verdict)
+    text = write_run(args.out, exp, model, hr, Path(args.experiment).name, args.robot,
+                     figures=not args.no_figures)  # fmt: skip
+    print(text)
     if hr.status == COMPLETED:
         return 0 if verdict["within_bounds"] else EXIT_TIMING
     if hr.status == INTERRUPTED:
@@ -239,21 +242,37 @@ def run_cmd(args) -> int:
     return EXIT_TRIPPED
 
 
-def _write(args, exp, model, hr, rep, verdict) -> None:
-    from pathlib import Path
-
+def write_run(
+    out,
+    exp,
+    model,
+    hr,
+    experiment_name: str = "experiment",
+    robot_name: str = "robot",
+    figures: bool = True,
+) -> str:
+    """Write the result set of a hardware run ``hr`` (from
+    :func:`~rapm.hardware.runner.run_on_robot`) into the folder ``out``, as ``rapm run``
+    does: ``metrics.json``, ``metrics.md``, ``timing.json`` and, with ``figures``,
+    ``fig3-5.png``, ``timing.png`` and ``results.npz``. ``exp`` is the
+    :class:`~rapm.experiments.run.Experiment` record (its settings are recorded),
+    ``model`` the nominal mechanism. Returns the text of ``metrics.md``."""
+    from ..results.outpaths import check_output_dir
     from ..results.output import write_json
     from ..results.report import metrics_table
     from ..results.writing import claim_output, write_result_set
     from ..simulation.result import metrics
 
+    check_output_dir(out)
+    rep = hr.timing_report()
+    verdict = hr.verdict()
     r = hr.result
     name = r.controller
     m = metrics(r, model.P)
     ms = metrics(r, model.P, after=STEADY_AFTER)
     src = "the virtual robot's true plant state" if hr.truth else "least-squares FK of the encoders"
     title = (
-        f"{Path(args.experiment).name} on {args.robot}: {name}, T_s = "
+        f"{experiment_name} on {robot_name}: {name}, T_s = "
         f"{exp.sample_time * 1e3:g} ms, {hr.status}"
     )
     L = rep["latency_us"]
@@ -303,14 +322,14 @@ def _write(args, exp, model, hr, rep, verdict) -> None:
         "realtime": hr.realtime,
         "link": hr.link,
     }
-    experiment = {**exp.settings(), "title": title, "robot": args.robot,
+    experiment = {**exp.settings(), "title": title, "robot": robot_name,
                   "controller_settings": r.settings}  # fmt: skip
-    with claim_output(args.out) as rd:  # one whole result set, timing included
+    with claim_output(out) as rd:  # one whole result set, timing included
         write_json(
             rd.path("timing.json"),
             {"experiment": experiment, "timing": rep, "realtime": hr.realtime},
         )
-        if args.no_figures or len(r.t) < 2:
+        if not figures or len(r.t) < 2:
             write_json(rd.path("metrics.json"), {"experiment": experiment, **body})
             rd.path("metrics.md").write_text(text)
             rd.commit()
@@ -319,4 +338,4 @@ def _write(args, exp, model, hr, rep, verdict) -> None:
 
             timing_figure(hr.timing, rep, rd.path("timing.png"), title)
             write_result_set(rd, {name: r}, experiment, body, text)
-    print(text)
+    return text
