@@ -12,7 +12,7 @@ is the nominal sample instant ``k T_s`` [s], ``qa`` the readings the law used [r
 ``rt_fresh``           1 if a new reading arrived for this sample, else 0 (reused)
 ``rt_missed``          1 if the command left later than the miss budget
 ``rt_wake_us``         wake-up minus deadline [us] (scheduling jitter)
-``rt_arrival_us``      reading arrival minus deadline [us] (negative: before it)
+``rt_arrival_us``      reading arrival (receive time stamp) minus deadline [us]
 ``rt_latency_us``      command sent minus deadline [us]
 ``rt_robot_latency_us`` command latency the robot measured (tick to arrival) [us]
 =====================  ========================================================

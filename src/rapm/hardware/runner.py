@@ -1,22 +1,25 @@
 """The real-time runner: any controller against any robot at ``T_s``, on absolute
 deadlines, through the safety layer.
 
-Sample ``k`` has the deadline ``D_k = t0 + k T_s`` (``perf_counter_ns``): ``t0`` is
-the arrival of the first reading after ENABLE, so the runner wakes as the reading of
-its tick arrives. With ``RunnerOptions(track_phase=True)`` it then follows a robot
-clock that drifts: a reading it had to wait for moves ``t0`` later by a fifth of its
-lateness (clipped to ``T_s / 20``), one already waiting at the wake-up moves it
-earlier by ``T_s / 500``. At ``D_k`` the runner
+Sample ``k`` has the deadline ``D_k = t0 + k T_s`` (``perf_counter_ns``) and belongs to
+the robot's tick ``s0 + k``: ``t0`` is the arrival (kernel receive time stamp) of the
+reading that confirmed ENABLE, tick ``s0``. At ``D_k`` the runner
 
-1. takes the newest reading, waiting up to ``state_wait * T_s`` past ``D_k`` for one;
-   if none came, or it is older than the tick this sample expects (``seq = s0 + k``),
-   the law gets the last two readings extrapolated at constant rate to that tick (a
-   repeated reading would look like a sudden stop to a law's velocity estimate), and
-   the sample counts as stale; the safety layer's watchdog trips after
-   ``stale_samples`` stale samples in a row;
+1. takes the newest reading and waits (up to ``state_wait * T_s`` past ``D_k``) for the
+   reading of this sample's tick if only older ones came; each new reading is checked for
+   plausibility (:class:`~rapm.hardware.link.TickTracker`: sequence jumps, robot clock,
+   joint count). If the tick's reading did not come, the law gets the last two readings
+   extrapolated at constant rate to that tick (a repeated reading would look like a
+   sudden stop to a law's velocity estimate), and the sample counts as stale; the
+   safety layer's watchdog trips after ``stale_samples`` stale samples in a row;
 2. runs :class:`~rapm.hardware.safety.SafetyLayer` (which runs the law) and sends the
    torques;
 3. logs the sample (after sending, off the critical path).
+
+**Phase lock.** Two consecutive ticks' readings arriving after the window move ``t0``
+later to their arrival; readings waiting more than ``realign_early * T_s`` before the
+deadline for 3 samples move it earlier: each move is a *slip*, counted and judged by
+the timing verdict. ``track_phase`` (opt-in) also follows a drifting clock smoothly.
 
 **Miss policy.** A sample whose command leaves later than ``miss_budget * T_s`` after
 its deadline is a *missed deadline*: the robot holds the previous torque until the late
