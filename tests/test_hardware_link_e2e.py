@@ -309,3 +309,56 @@ def test_a_python_adapter_runs_from_the_cli_and_the_python_path_writes_the_same(
     assert (tmp_path / "py" / "timing.json").is_file()
     # tracking on the mock's rigid plant, ideal: the same machine the law was designed for
     assert np.max(np.linalg.norm(hr.result.e_task, axis=1)) < 5e-3
+
+
+def _wait_drive(robot, want, timeout=0.5):
+    seen = []
+    deadline = time.perf_counter_ns() + int(timeout * 1e9)
+    while time.perf_counter_ns() < deadline:
+        r = robot.read(time.perf_counter_ns() + 4_000_000)
+        if r is not None:
+            seen.append(r.drive)
+            if r.drive == want:
+                return r
+        robot.ping()
+    raise AssertionError(f"no {P.DRIVE_NAMES[want]}: saw {[P.DRIVE_NAMES[d] for d in seen]}")
+
+
+def test_the_virtual_robots_drive_state_machine(robot_factory):  # noqa: F811
+    """CiA 402-style bring-up, a command the state does not allow (ignored), the
+    watchdog's fault, fault reset, quick stop: driven message by message."""
+    vr = robot_factory()
+    u = UdpRobot(vr.url, TS)
+    try:
+        u.connect()
+        r = _wait_drive(u, P.SWITCH_ON_DISABLED)
+        assert r.mode == P.DISABLED
+        u._send(P.control(u.session, P.ENABLE_OPERATION))  # not allowed from here
+        time.sleep(0.02)
+        assert _wait_drive(u, P.SWITCH_ON_DISABLED).mode == P.DISABLED
+        for cmd, want in ((P.SHUTDOWN, P.READY_TO_SWITCH_ON), (P.SWITCH_ON, P.SWITCHED_ON),
+                          (P.ENABLE_OPERATION, P.OPERATION_ENABLED)):  # fmt: skip
+            u._send(P.control(u.session, cmd))
+            r = _wait_drive(u, want)
+        assert r.mode == P.ENABLED
+        r = _wait_drive(u, P.FAULT_STATE)  # no command: the watchdog
+        assert r.fault == P.COMMAND_TIMEOUT and r.mode == P.FAULT
+        assert u.fault_reset() is not None  # back to switch on disabled, fault cleared
+        assert _wait_drive(u, P.SWITCH_ON_DISABLED).fault == P.NO_FAULT
+        u.enable(1.0)
+        assert u.bring_up[-3:] == ["ready to switch on", "switched on", "operation enabled"]
+        u.quick_stop()
+        assert _wait_drive(u, P.SWITCH_ON_DISABLED).mode == P.DISABLED
+    finally:
+        u.close()
+    st = vr.stats()
+    assert st["controls_ignored"] >= 1 and st["timeouts"] == 1 and st["enabled"] == 2
+
+
+def test_the_runner_brings_the_drives_up_through_the_state_machine(robot_factory, model):  # noqa: F811
+    robot = robot_factory()
+    hr = drive(robot.url, model, duration=0.1, limits=TOLERANT_LIMITS)
+    assert hr.status == COMPLETED, hr.reason
+    b = hr.robot["bring_up"]
+    assert b[-3:] == ["ready to switch on", "switched on", "operation enabled"], b
+    assert robot.stats()["timeouts"] == 0

@@ -34,8 +34,9 @@ VERSION = 1
 HEADER = struct.Struct("<IBBBBII")  # 16 bytes
 
 # message types
-HELLO, WELCOME, STATE, ENABLE, DISABLE, COMMAND, BYE, PING = 1, 2, 3, 4, 5, 6, 7, 8
+HELLO, WELCOME, STATE, ENABLE, DISABLE, COMMAND, BYE, PING, CONTROL = 1, 2, 3, 4, 5, 6, 7, 8, 9
 TYPE_NAMES = {
+    CONTROL: "CONTROL",
     HELLO: "HELLO",
     WELCOME: "WELCOME",
     STATE: "STATE",
@@ -79,7 +80,72 @@ MAX_DATAGRAM = 2048
 
 HELLO_BODY = struct.Struct("<I")  # requested period [ns], 0 = any
 WELCOME_BODY = struct.Struct("<BxxxII32s")  # status, period_ns, command_timeout_ns, name
-STATE_BODY = struct.Struct("<QBBxxIi")  # t_ns, mode, fault, applied_cmd_seq, cmd_latency_ns
+# t_ns, mode, fault, drive state, applied_cmd_seq, cmd_latency_ns
+STATE_BODY = struct.Struct("<QBBBxIi")
+CONTROL_BODY = struct.Struct("<Bxxx")  # a CiA 402 command
+
+# CiA 402-style drive states (STATE byte 26; 0: the robot does not report one)
+(NOT_REPORTED, SWITCH_ON_DISABLED, READY_TO_SWITCH_ON, SWITCHED_ON, OPERATION_ENABLED,
+ QUICK_STOP_ACTIVE, FAULT_STATE) = range(7)  # fmt: skip
+DRIVE_NAMES = {
+    NOT_REPORTED: "not reported",
+    SWITCH_ON_DISABLED: "switch on disabled",
+    READY_TO_SWITCH_ON: "ready to switch on",
+    SWITCHED_ON: "switched on",
+    OPERATION_ENABLED: "operation enabled",
+    QUICK_STOP_ACTIVE: "quick stop active",
+    FAULT_STATE: "fault",
+}
+# CiA 402-style commands (CONTROL body byte 16)
+SHUTDOWN, SWITCH_ON, ENABLE_OPERATION, DISABLE_OPERATION, DISABLE_VOLTAGE, QUICK_STOP, \
+    FAULT_RESET = range(1, 8)  # fmt: skip
+COMMAND_NAMES = {
+    SHUTDOWN: "shutdown",
+    SWITCH_ON: "switch on",
+    ENABLE_OPERATION: "enable operation",
+    DISABLE_OPERATION: "disable operation",
+    DISABLE_VOLTAGE: "disable voltage",
+    QUICK_STOP: "quick stop",
+    FAULT_RESET: "fault reset",
+}
+#: The drive state machine: (state, command) -> next state; any other pair is ignored.
+#: ENABLE and DISABLE are the shortcuts (-> operation enabled, -> switch on disabled).
+TRANSITIONS = {
+    (SWITCH_ON_DISABLED, SHUTDOWN): READY_TO_SWITCH_ON,
+    (READY_TO_SWITCH_ON, SWITCH_ON): SWITCHED_ON,
+    (SWITCHED_ON, ENABLE_OPERATION): OPERATION_ENABLED,
+    (OPERATION_ENABLED, DISABLE_OPERATION): SWITCHED_ON,
+    (SWITCHED_ON, SHUTDOWN): READY_TO_SWITCH_ON,
+    (OPERATION_ENABLED, SHUTDOWN): READY_TO_SWITCH_ON,
+    (READY_TO_SWITCH_ON, DISABLE_VOLTAGE): SWITCH_ON_DISABLED,
+    (SWITCHED_ON, DISABLE_VOLTAGE): SWITCH_ON_DISABLED,
+    (OPERATION_ENABLED, DISABLE_VOLTAGE): SWITCH_ON_DISABLED,
+    (QUICK_STOP_ACTIVE, DISABLE_VOLTAGE): SWITCH_ON_DISABLED,
+    (READY_TO_SWITCH_ON, QUICK_STOP): SWITCH_ON_DISABLED,
+    (SWITCHED_ON, QUICK_STOP): SWITCH_ON_DISABLED,
+    (OPERATION_ENABLED, QUICK_STOP): QUICK_STOP_ACTIVE,
+    (FAULT_STATE, FAULT_RESET): SWITCH_ON_DISABLED,
+}
+
+
+def mode_of(drive: int) -> int:
+    """The STATE mode byte of a drive state."""
+    if drive == OPERATION_ENABLED:
+        return ENABLED
+    return FAULT if drive == FAULT_STATE else DISABLED
+
+
+def control(session: int, command: int, seq: int = 0) -> bytes:
+    """CONTROL: a CiA 402-style ``command`` to the drive state machine."""
+    return _header(CONTROL, 0, session, seq) + CONTROL_BODY.pack(command)
+
+
+def parse_control(data: bytes) -> int:
+    if len(data) < HEADER.size + CONTROL_BODY.size:
+        raise ProtocolError("CONTROL too short")
+    return CONTROL_BODY.unpack_from(data, HEADER.size)[0]
+
+
 COMMAND_BODY = struct.Struct("<II")  # state_seq, reserved
 
 
@@ -186,6 +252,7 @@ class State:
     qa: np.ndarray
     qe: np.ndarray | None = None
     dqe: np.ndarray | None = None
+    drive: int = NOT_REPORTED
 
 
 def state(session: int, s: State) -> bytes:
@@ -193,7 +260,9 @@ def state(session: int, s: State) -> bytes:
     n = len(s.qa)
     out = (
         _header(STATE, n, session, s.seq, flags)
-        + STATE_BODY.pack(s.t_ns, s.mode, s.fault, s.applied_seq & 0xFFFFFFFF, s.cmd_latency_ns)
+        + STATE_BODY.pack(
+            s.t_ns, s.mode, s.fault, s.drive, s.applied_seq & 0xFFFFFFFF, s.cmd_latency_ns
+        )
         + np.asarray(s.qa, dtype="<f8").tobytes()
     )
     if flags & FLAG_TRUTH:
@@ -205,13 +274,13 @@ def parse_state(data: bytes, h: Header) -> State:
     off = HEADER.size + STATE_BODY.size
     if len(data) < off + 8 * h.n:
         raise ProtocolError("STATE too short")
-    t_ns, mode, fault, applied, lat = STATE_BODY.unpack_from(data, HEADER.size)
+    t_ns, mode, fault, drive, applied, lat = STATE_BODY.unpack_from(data, HEADER.size)
     qa = _floats(data, off, h.n)
     qe = dqe = None
     if h.flags & FLAG_TRUTH:
         x = _floats(data, off + 8 * h.n, 4)
         qe, dqe = x[:2], x[2:]
-    return State(h.seq, t_ns, mode, fault, applied, lat, qa, qe, dqe)
+    return State(h.seq, t_ns, mode, fault, applied, lat, qa, qe, dqe, drive)
 
 
 def command(session: int, seq: int, state_seq: int, tau) -> bytes:
@@ -248,6 +317,7 @@ def expected_size(h: Header) -> int:
         WELCOME: HEADER.size + WELCOME_BODY.size + 8 * n,
         STATE: HEADER.size + STATE_BODY.size + 8 * n + (32 if h.flags & FLAG_TRUTH else 0),
         COMMAND: HEADER.size + COMMAND_BODY.size + 8 * n,
+        CONTROL: HEADER.size + CONTROL_BODY.size,
     }.get(h.type, HEADER.size)
 
 

@@ -44,7 +44,8 @@ class Reading:
     the command the robot applies (``applied_seq``) and that command's latency
     ``cmd_latency`` [s] as the robot measured it (nan if unknown); ``received_ns``
     the runner's ``perf_counter_ns`` at arrival; ``qe, dqe`` the true task state if the
-    robot is simulated (None on hardware); ``t_ns`` the robot clock in integer ns."""
+    robot is simulated (None on hardware); ``t_ns`` the robot clock in integer ns;
+    ``drive`` its CiA 402-style drive state if it reports one."""
 
     seq: int
     t_robot: float
@@ -57,6 +58,7 @@ class Reading:
     t_ns: int = 0
     qe: np.ndarray | None = None
     dqe: np.ndarray | None = None
+    drive: int = 0  # CiA 402-style drive state (protocol.DRIVE_NAMES); 0: not reported
 
 
 @runtime_checkable

@@ -393,6 +393,8 @@ def run_on_robot(
                     progress(1)
         except SafetyTrip as trip:
             robot.write(zeros, last.seq if last is not None else 0)
+            if hasattr(robot, "quick_stop"):
+                robot.quick_stop()  # a drive's quick-stop reaction, where it has one
             status, reason = TRIPPED, f"safety trip: {trip}"
         except RefusedToEnable:
             if log is not None and hasattr(log, "discard"):
@@ -446,6 +448,7 @@ def run_on_robot(
             "torque_limit_Nm": list(info.torque_limit),
             "command_timeout_s": info.command_timeout,
             "disabled_at_end": final is not None,
+            "bring_up": list(getattr(robot, "bring_up", [])),
         },
         realtime=setup.as_dict(),
         truth=truth,

@@ -81,6 +81,8 @@ class UdpRobot:
         self._last_seq: int | None = None
         self._cmd_seq = 0
         self._nonce = secrets.randbits(32) or 1
+        self.drive_reported = False  # the robot's STATEs carry a CiA 402-style state
+        self.bring_up: list[str] = []  # the drive states seen while enabling
         self.counts = {
             "states": 0, "stale_or_duplicate": 0, "bad": 0, "commands": 0, "foreign": 0,
             "unauthenticated": 0,
@@ -240,7 +242,10 @@ class UdpRobot:
                 t_ns=s.t_ns,
                 qe=s.qe,
                 dqe=s.dqe,
+                drive=s.drive,
             )
+            if s.drive:
+                self.drive_reported = True
 
     def write(self, tau, state_seq: int) -> None:
         self._cmd_seq += 1
@@ -264,14 +269,68 @@ class UdpRobot:
                     )
         return None
 
+    def _until_drive(self, cmd: int, want: int, deadline: int, record=False) -> Reading | None:
+        """Send CONTROL ``cmd`` every 4 periods until a STATE shows drive state ``want``
+        (a fault raises) or ``deadline`` passes."""
+        while now_ns() < deadline:
+            self._send(P.control(self.session, cmd))
+            until = min(deadline, now_ns() + int(4 * self.period * 1e9))
+            while now_ns() < until:
+                r = self.read(until)
+                if r is None:
+                    break
+                name = P.DRIVE_NAMES.get(r.drive, str(r.drive))
+                if record and (not self.bring_up or self.bring_up[-1] != name):
+                    self.bring_up.append(name)
+                if r.drive == want:
+                    return r
+                if r.drive == P.FAULT_STATE:
+                    if cmd == P.DISABLE_VOLTAGE:
+                        return r  # torques are off in fault too
+                    raise RobotError(
+                        f"robot reports a fault: {P.FAULT_NAMES.get(r.fault, r.fault)}"
+                    )
+        return None
+
     def enable(self, timeout: float = 1.0) -> Reading:
-        r = self._until_mode(P.ENABLE, P.ENABLED, timeout)
-        if r is None:
-            raise RobotError(f"robot did not confirm ENABLE within {timeout:g} s")
+        """ENABLE; with a robot that reports CiA 402-style drive states, the bring-up
+        sequence shutdown -> ready to switch on, switch on -> switched on, enable
+        operation -> operation enabled, each confirmed by a STATE (:attr:`bring_up`)."""
+        if not self.drive_reported:
+            r = self._until_mode(P.ENABLE, P.ENABLED, timeout)
+            if r is None:
+                raise RobotError(f"robot did not confirm ENABLE within {timeout:g} s")
+            return r
+        deadline = now_ns() + int(timeout * 1e9)
+        r = None
+        for cmd, want in ((P.SHUTDOWN, P.READY_TO_SWITCH_ON), (P.SWITCH_ON, P.SWITCHED_ON),
+                          (P.ENABLE_OPERATION, P.OPERATION_ENABLED)):  # fmt: skip
+            r = self._until_drive(cmd, want, deadline, record=True)
+            if r is None:
+                raise RobotError(
+                    f"robot did not confirm ENABLE within {timeout:g} s: no "
+                    f"'{P.DRIVE_NAMES[want]}' after '{P.COMMAND_NAMES[cmd]}' (drive states "
+                    f"seen: {', '.join(self.bring_up) or 'none'})"
+                )
         return r
 
     def disable(self, timeout: float = 0.05) -> Reading | None:
+        if self.drive_reported:
+            return self._until_drive(
+                P.DISABLE_VOLTAGE, P.SWITCH_ON_DISABLED, now_ns() + int(timeout * 1e9)
+            )
         return self._until_mode(P.DISABLE, P.DISABLED, timeout)
+
+    def quick_stop(self) -> None:
+        """CONTROL quick stop (sent at once, not confirmed): a robot that reports drive
+        states stops with its quick-stop reaction, then disables."""
+        if self.drive_reported:
+            self._send(P.control(self.session, P.QUICK_STOP))
+
+    def fault_reset(self, timeout: float = 0.2) -> Reading | None:
+        """CONTROL fault reset: a robot in fault returns to switch on disabled (the
+        reading that shows it, or None)."""
+        return self._until_drive(P.FAULT_RESET, P.SWITCH_ON_DISABLED, now_ns() + int(timeout * 1e9))
 
     def ping(self) -> None:
         """PING naming the newest STATE read (its seq): a robot that measures it reports

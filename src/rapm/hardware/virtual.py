@@ -141,6 +141,7 @@ class VirtualRobot:
         self.owner = None
         self.session = 0
         self.mode = P.DISABLED
+        self.drive = P.SWITCH_ON_DISABLED
         self.fault = P.NO_FAULT
         self.tau = np.zeros(self.n)
         self.applied_seq = 0
@@ -162,6 +163,8 @@ class VirtualRobot:
                 "ticks",
                 "bad_datagrams",
                 "bad_version",
+                "controls_ignored",
+                "drive_transitions",
             ),
             0,
         )
@@ -211,7 +214,7 @@ class VirtualRobot:
     def _release(self) -> None:
         self.owner = None
         self.session = 0
-        self.mode = P.DISABLED
+        self.mode, self.drive = P.DISABLED, P.SWITCH_ON_DISABLED
         self.tau = np.zeros(self.n)
         self._pending = None
         if self.once:
@@ -237,20 +240,23 @@ class VirtualRobot:
         if addr != self.owner or h.session != self.session or self.session == 0:
             return
         self._heard = now
-        if h.type == P.ENABLE:
-            if self.mode == P.DISABLED:
-                self.mode = P.ENABLED
-                self.tau = np.zeros(self.n)
-                self._last_cmd_tick = self._tick
-                self._enabled_tick = self._tick
-                self._frozen = None
-                self.cmd_latency_ns = -1  # the PINGs' latency no longer
-                self.stats["enabled"] += 1
-        elif h.type == P.DISABLE:
-            if self.mode == P.ENABLED:
-                self.mode = P.DISABLED
+        if h.type == P.ENABLE:  # the shortcut to operation enabled
+            if self.drive in (P.SWITCH_ON_DISABLED, P.READY_TO_SWITCH_ON, P.SWITCHED_ON):
+                self._to(P.OPERATION_ENABLED)
+        elif h.type == P.DISABLE:  # the shortcut to switch on disabled (disable voltage)
+            if self.drive != P.FAULT_STATE:
+                self._to(P.SWITCH_ON_DISABLED)
             self.tau = np.zeros(self.n)  # in FAULT too: it stays FAULT, torques zero
             self._pending = None
+        elif h.type == P.CONTROL:
+            cmd = P.parse_control(data)
+            nxt = P.TRANSITIONS.get((self.drive, cmd))
+            if nxt is None:
+                self.stats["controls_ignored"] += 1
+            else:
+                if cmd == P.FAULT_RESET:
+                    self.fault = P.NO_FAULT
+                self._to(nxt)
         elif h.type == P.PING:
             if self.mode != P.ENABLED and h.seq:
                 # the latency of the PING answering STATE h.seq (its tick to this arrival):
@@ -296,7 +302,7 @@ class VirtualRobot:
         elif self.owner is None:
             self.owner = addr
             self.session = secrets.randbits(31) + 1
-            self.mode, self.fault = P.DISABLED, P.NO_FAULT
+            self.mode, self.drive, self.fault = P.DISABLED, P.SWITCH_ON_DISABLED, P.NO_FAULT
             self.tau = np.zeros(self.n)
             self._newest_seq = None
             self._pending = None
@@ -316,10 +322,25 @@ class VirtualRobot:
         self._sendto(P.welcome(w, h_seq), addr)
 
     def _fault(self, code: int) -> None:
-        self.mode = P.FAULT
+        self.drive, self.mode = P.FAULT_STATE, P.FAULT
         self.fault = code
         self.tau = np.zeros(self.n)
         self._pending = None
+
+    def _to(self, drive: int) -> None:
+        """Enter the CiA 402-style state ``drive``: torques zero outside operation
+        enabled; entering it starts the command watchdog and the fault clocks."""
+        if drive == P.OPERATION_ENABLED and self.drive != P.OPERATION_ENABLED:
+            self._last_cmd_tick = self._tick
+            self._enabled_tick = self._tick
+            self._frozen = None
+            self.cmd_latency_ns = -1  # the PINGs' latency no longer
+            self.stats["enabled"] += 1
+        if drive != P.OPERATION_ENABLED:
+            self._pending = None
+        self.tau = np.zeros(self.n)
+        self.drive, self.mode = drive, P.mode_of(drive)
+        self.stats["drive_transitions"] += 1
 
     # ------------------------------------------------------------- the clock
     def _service(self, until: int, stop_on_pending: bool = False) -> None:
@@ -412,7 +433,9 @@ class VirtualRobot:
                 elif tf.clock == "back":
                     stamp -= 10 * self.Ts_ns
             s = P.State(seq, stamp, self.mode, self.fault, self.applied_seq,
-                        int(self.cmd_latency_ns), qa, qe, dqe)  # fmt: skip
+                        int(self.cmd_latency_ns), qa, qe, dqe, self.drive)  # fmt: skip
+            if self.drive == P.QUICK_STOP_ACTIVE:  # torques were zeroed: the stop is done
+                self._to(P.SWITCH_ON_DISABLED)
             sent = now_ns()
             self._send_out(P.state(self.session, s), sent)
             self._late_sum += sent - R  # how late after its nominal tick a STATE leaves
