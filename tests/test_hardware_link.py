@@ -184,3 +184,17 @@ def test_calibration_reads_the_run_log_as_written(tmp_path):
     enc = read_encoder_log(path, 3)
     assert enc.qa.shape == (5, 3) and np.allclose(np.diff(enc.t), 0.002)
     assert enc.qa[4, 0] == pytest.approx(1.004)
+
+
+def test_state_carries_the_drive_state_and_the_robots_overruns():
+    s = P.State(seq=7, t_ns=1, mode=P.ENABLED, fault=0, applied_seq=3, cmd_latency_ns=5,
+                qa=np.zeros(3), drive=P.OPERATION_ENABLED, overruns=300 % 256)  # fmt: skip
+    data = P.state(1, s)
+    assert data[26] == P.OPERATION_ENABLED and data[27] == 44  # the documented offsets
+    back = P.parse_state(data, P.parse_header(data))
+    assert (back.drive, back.overruns, back.applied_seq, back.cmd_latency_ns) == (4, 44, 3, 5)
+    assert P.mode_of(P.QUICK_STOP_ACTIVE) == P.DISABLED and P.mode_of(P.FAULT_STATE) == P.FAULT
+    c = P.control(9, P.FAULT_RESET)
+    P.check_size(c, P.parse_header(c))
+    assert P.parse_control(c) == P.FAULT_RESET
+    assert P.TRANSITIONS[(P.FAULT_STATE, P.FAULT_RESET)] == P.SWITCH_ON_DISABLED

@@ -227,8 +227,8 @@ def run_cmd(args) -> int:
         f"rapm run: {status}{': ' + hr.reason if hr.reason else ''}; "
         f"{len(hr.result.t)} samples, missed deadlines {rep['missed_deadlines']}, stale "
         f"{rep['stale_samples']}, slips {rep['slips']}, late link {rep['late_link_samples']}, "
-        f"robot ticks missing {rep['robot_ticks_missing']}"
-        + (f", log {args.log}" if args.log else ""),
+        f"robot ticks missing {rep['robot_ticks_missing']}, robot overruns "
+        f"{rep['robot_overruns']}" + (f", log {args.log}" if args.log else ""),
         file=sys.stderr,
         flush=True,
     )
@@ -291,7 +291,7 @@ def write_run(
             f"Timing: {rep['samples']} samples, missed deadlines {rep['missed_deadlines']} "
             f"({100 * rep['missed_fraction']:.3f} %), stale {rep['stale_samples']}, slips "
             f"{rep['slips']}, late link {rep['late_link_samples']}, robot ticks missing "
-            f"{rep['robot_ticks_missing']}; timing "
+            f"{rep['robot_ticks_missing']}, robot overruns {rep['robot_overruns']}; timing "
             + (
                 "within its bounds"
                 if verdict["within_bounds"]

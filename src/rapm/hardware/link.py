@@ -72,6 +72,7 @@ class TickTracker:
         self.s0 = anchor.seq
         self.t0 = anchor.received_ns
         self.last = anchor
+        self.s0_overruns = getattr(anchor, "overruns", 0)
         self.n = len(anchor.qa) if n is None else n
         self.clock_ns = options.clock_tolerance * Ts_ns
         self.early_ns = options.max_early * Ts_ns

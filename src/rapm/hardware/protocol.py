@@ -80,8 +80,8 @@ MAX_DATAGRAM = 2048
 
 HELLO_BODY = struct.Struct("<I")  # requested period [ns], 0 = any
 WELCOME_BODY = struct.Struct("<BxxxII32s")  # status, period_ns, command_timeout_ns, name
-# t_ns, mode, fault, drive state, applied_cmd_seq, cmd_latency_ns
-STATE_BODY = struct.Struct("<QBBBxIi")
+# t_ns, mode, fault, drive state, overruns (mod 256), applied_cmd_seq, cmd_latency_ns
+STATE_BODY = struct.Struct("<QBBBBIi")
 CONTROL_BODY = struct.Struct("<Bxxx")  # a CiA 402 command
 
 # CiA 402-style drive states (STATE byte 26; 0: the robot does not report one)
@@ -253,6 +253,7 @@ class State:
     qe: np.ndarray | None = None
     dqe: np.ndarray | None = None
     drive: int = NOT_REPORTED
+    overruns: int = 0  # the robot's own overruns so far, mod 256
 
 
 def state(session: int, s: State) -> bytes:
@@ -261,7 +262,13 @@ def state(session: int, s: State) -> bytes:
     out = (
         _header(STATE, n, session, s.seq, flags)
         + STATE_BODY.pack(
-            s.t_ns, s.mode, s.fault, s.drive, s.applied_seq & 0xFFFFFFFF, s.cmd_latency_ns
+            s.t_ns,
+            s.mode,
+            s.fault,
+            s.drive,
+            s.overruns & 0xFF,
+            s.applied_seq & 0xFFFFFFFF,
+            s.cmd_latency_ns,
         )
         + np.asarray(s.qa, dtype="<f8").tobytes()
     )
@@ -274,13 +281,13 @@ def parse_state(data: bytes, h: Header) -> State:
     off = HEADER.size + STATE_BODY.size
     if len(data) < off + 8 * h.n:
         raise ProtocolError("STATE too short")
-    t_ns, mode, fault, drive, applied, lat = STATE_BODY.unpack_from(data, HEADER.size)
+    t_ns, mode, fault, drive, over, applied, lat = STATE_BODY.unpack_from(data, HEADER.size)
     qa = _floats(data, off, h.n)
     qe = dqe = None
     if h.flags & FLAG_TRUTH:
         x = _floats(data, off + 8 * h.n, 4)
         qe, dqe = x[:2], x[2:]
-    return State(h.seq, t_ns, mode, fault, applied, lat, qa, qe, dqe, drive)
+    return State(h.seq, t_ns, mode, fault, applied, lat, qa, qe, dqe, drive, over)
 
 
 def command(session: int, seq: int, state_seq: int, tau) -> bytes:

@@ -59,6 +59,7 @@ class Reading:
     qe: np.ndarray | None = None
     dqe: np.ndarray | None = None
     drive: int = 0  # CiA 402-style drive state (protocol.DRIVE_NAMES); 0: not reported
+    overruns: int = 0  # the robot's own overruns (ticks it ran a period late), mod 256
 
 
 @runtime_checkable

@@ -99,6 +99,7 @@ class HardwareRun:
         Ts = self.result.sample_time
         rep = timing_report(self.timing, Ts, o.miss_budget, o.max_link_latency)
         rep["robot_ticks_missing"] = int(self.link.get("ticks_missing", 0))
+        rep["robot_overruns"] = int(self.link.get("robot_overruns", 0))
         rep["readings_ignored_old"] = int(self.link.get("stale_or_duplicate", 0)) + int(
             self.link.get("ignored_old", 0)
         )
@@ -411,6 +412,8 @@ def run_on_robot(
             raise
         robot.write(zeros, 0)
         final = robot.disable(timeout=0.05)
+    if ticks is not None:  # the robot's own overruns during the run (its counter, mod 256)
+        counts["robot_overruns"] = (ticks.last.overruns - ticks.s0_overruns) % 256
     link = {**getattr(robot, "counts", {}), **counts, **(ticks.counts if ticks else {})}
     robot.close()
     keep = slice(0, last_k + 1)

@@ -243,6 +243,7 @@ class UdpRobot:
                 qe=s.qe,
                 dqe=s.dqe,
                 drive=s.drive,
+                overruns=s.overruns,
             )
             if s.drive:
                 self.drive_reported = True

@@ -433,7 +433,8 @@ class VirtualRobot:
                 elif tf.clock == "back":
                     stamp -= 10 * self.Ts_ns
             s = P.State(seq, stamp, self.mode, self.fault, self.applied_seq,
-                        int(self.cmd_latency_ns), qa, qe, dqe, self.drive)  # fmt: skip
+                        int(self.cmd_latency_ns), qa, qe, dqe, self.drive,
+                        self.stats["overruns"] & 0xFF)  # fmt: skip
             if self.drive == P.QUICK_STOP_ACTIVE:  # torques were zeroed: the stop is done
                 self._to(P.SWITCH_ON_DISABLED)
             sent = now_ns()
