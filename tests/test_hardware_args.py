@@ -173,6 +173,7 @@ def busy_port():
         (("--drop", 1.5), "--drop"),
         (("--cpu", 99), "--cpu"),
         (("--phase-step", -1), "--phase-step"),
+        (("--at", "nan,0.29"), "--at"),
     ],
 )
 def test_virtual_robot_refuses_bad_numbers(capsys, extra, field):

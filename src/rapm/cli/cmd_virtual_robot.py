@@ -102,6 +102,9 @@ def check_args(args) -> None:
         raise ParameterError("--seq-jump", args.seq_jump, "must be a 32-bit tick count")
     if args.freeze is not None:
         number("--freeze", args.freeze[1], 0, 1e6, "time must be in [0, 1e6] [s]")
+    if args.at is not None and not all(math.isfinite(v) for v in args.at):
+        at = ",".join(map(str, args.at))
+        raise ParameterError("--at", at, "must be two finite numbers X,Y [m]")
     if args.offset is not None:
         number("--offset", args.offset[1], -math.pi, math.pi, "angle must be in [-pi, pi] [rad]")
     if args.port:  # in use? (checked again when it binds)

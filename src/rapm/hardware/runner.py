@@ -285,6 +285,7 @@ def run_on_robot(
             safety.prepare()  # the law's first step costs what the others do
             last, prev = anchor, None
             misses = late_link = 0
+            judged = None  # the reading whose robot-measured latency was judged last
             used_early = 0  # samples in a row whose reading waited > realign_early
             for k in range(N + 1):
                 t = t_grid[k]
@@ -345,10 +346,11 @@ def run_on_robot(
                 fresh = off <= 0
                 safety.watch(fresh, k, t)
                 lat = last.cmd_latency * 1e9
-                # nan (unknown) is never late
-                late_link = late_link + 1 if lat > trip_link_ns else 0
-                if lat > link_ns:
-                    counts["late_link"] += 1
+                if last.seq != judged:  # each reading's report once (nan, unknown: not late)
+                    judged = last.seq
+                    late_link = late_link + 1 if lat > trip_link_ns else 0
+                    if lat > link_ns:
+                        counts["late_link"] += 1
                 if late_link >= LATE_LINK_SAMPLES:
                     raise SafetyTrip(
                         f"late link: the robot measured {late_link} commands in a row arriving "

@@ -47,8 +47,12 @@ def timing_report(
         "overran_period": int(np.sum(np.asarray(lat) > sample_time * 1e9)),
         "slips": int(np.sum(np.nan_to_num(timing.get("slip", np.zeros(n))) != 0)),
         "max_link_latency_us": max_link_latency * sample_time * 1e6,
+        # samples that used a new reading reporting a command later than the bound
         "late_link_samples": int(
-            np.sum(np.nan_to_num(timing["robot_latency"]) > max_link_latency * sample_time * 1e9)
+            np.sum(
+                (np.nan_to_num(timing["robot_latency"]) > max_link_latency * sample_time * 1e9)
+                & (np.nan_to_num(timing.get("behind", np.zeros(n))) <= 0)
+            )
         ),
         "reading_age_us": _stats_us(timing["age"]) if "age" in timing else {"count": 0},
         "wake_us": _stats_us(timing["wake"]),
