@@ -296,6 +296,10 @@ def test_a_python_adapter_runs_from_the_cli_and_the_python_path_writes_the_same(
     assert code in (0, 4)
     cli = json.loads((tmp_path / "cli" / "metrics.json").read_text())
     assert cli["run"]["status"] == "completed"
+    # the run log as written is a calibration log (issue 24.8: refused for its rt_ columns)
+    assert main(["calibrate", "--log", str(tmp_path / "log.csv"), "--mechanism", "shang2009",
+                 "--out", str(tmp_path / "cal")]) == 0  # fmt: skip
+    assert (tmp_path / "cal" / "calibration.json").is_file()
 
     exp = load_experiment(exp_path)
     model = load_mechanism("shang2009")
