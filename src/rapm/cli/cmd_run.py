@@ -21,8 +21,9 @@ def register(sub) -> None:
         "the mechanism file, enables the drives and runs the law every T_s through the safety "
         "layer. Every sample is logged (--log: the CSV `rapm identify --log` reads, plus rt_ "
         "timing columns). Writes the simulation's figures and metrics plus timing.json and "
-        "timing.png into DIR. Exit: 0 completed, 2 refused (nothing enabled), 3 safety trip or "
-        "robot fault, 130/143 on SIGINT/SIGTERM (torques zero, drives disabled, log complete).",
+        "timing.png into DIR. Exit: 0 completed, 4 completed with its timing beyond a documented "
+        "bound, 2 refused (nothing enabled), 3 safety trip or robot fault, 130/143 on "
+        "SIGINT/SIGTERM (torques zero, drives disabled, log complete).",
     )
     p.add_argument("experiment", help="experiment TOML file (see examples/)")
     p.add_argument("--robot", required=True, metavar="ROBOT",
