@@ -173,6 +173,7 @@ def busy_port():
         (("--drop", 1.5), "--drop"),
         (("--cpu", 99), "--cpu"),
         (("--phase-step", -1), "--phase-step"),
+        (("--late", "nan"), "--late"),
         (("--at", "nan,0.29"), "--at"),
     ],
 )

@@ -366,3 +366,16 @@ def test_the_runner_brings_the_drives_up_through_the_state_machine(robot_factory
     b = hr.robot["bring_up"]
     assert b[-3:] == ["ready to switch on", "switched on", "operation enabled"], b
     assert robot.stats()["timeouts"] == 0
+
+
+def test_a_link_that_becomes_late_during_the_run_stops_it(robot_factory, model):  # noqa: F811
+    """From 0.1 s every STATE leaves 6 ms (3 periods) after its tick: the readings are
+    old however new their sequence. Either the stale watchdog or, after the runner
+    re-aligned to the late arrivals, the robot-measured latency of the commands (> 2.5
+    T_s, 10 in a row) stops the run, within 0.1 s of the change."""
+    robot = robot_factory("--tick-fault-at", 0.1, "--late", 6)
+    hr = drive(robot.url, model, duration=0.6, limits=TOLERANT_LIMITS)
+    assert hr.status == TRIPPED, hr.reason
+    assert "stale encoders" in hr.reason or "late link" in hr.reason, hr.reason
+    assert hr.result.t[-1] < 0.2
+    assert robot.stats()["timeouts"] == 0  # stopped by the runner, not the robot's watchdog

@@ -98,6 +98,7 @@ def check_args(args) -> None:
     number("--clock-ppm", args.clock_ppm, -1e5, 1e5, "must be in [-100000, 100000] [ppm]")
     number("--tick-fault-at", args.tick_fault_at, 0, 1e6, "must be a time >= 0 [s]")
     number("--phase-step", args.phase_step, 0, 10, "must be in [0, 10) [T_s]", hi_open=True)
+    number("--late", args.late, 0, 1000, "must be in [0, 1000] [ms]")
     if not -(2**31) < args.seq_jump < 2**31:
         raise ParameterError("--seq-jump", args.seq_jump, "must be a 32-bit tick count")
     if args.freeze is not None:
@@ -186,6 +187,8 @@ def register(sub) -> None:
     f.add_argument("--clock-fault", choices=("freeze", "back"),
                    help="from --tick-fault-at, its time stamps freeze or step 10 periods "
                    "back")  # fmt: skip
+    f.add_argument("--late", type=float, default=0.0, metavar="MS",
+                   help="from --tick-fault-at, every STATE leaves MS after its tick")  # fmt: skip
     f.add_argument("--phase-step", type=float, default=0.0, metavar="FRACTION",
                    help="at --tick-fault-at, its tick grid moves FRACTION of T_s later once "
                    "(a robot re-basing its timer after a stall)")  # fmt: skip
@@ -257,7 +260,8 @@ def run_cmd(args) -> int:
         clock_ppm=args.clock_ppm,
         key=key,
         tick_faults=TickFaults(at=args.tick_fault_at, seq_jump=args.seq_jump,
-                               clock=args.clock_fault, phase_step=args.phase_step),
+                               clock=args.clock_fault, phase_step=args.phase_step,
+                               late=args.late * 1e-3),
         port_field="--port",
     )  # fmt: skip
     stop = {"sig": None}

@@ -48,12 +48,14 @@ class TickFaults:
     every STATE's seq; ``clock`` ``"freeze"`` (every STATE stamped with the same
     time) or ``"back"`` (stamps 10 periods back); ``phase_step`` [fraction of T_s]:
     the tick grid moves that much later once (a robot that stalled and re-based its
-    timer)."""
+    timer); ``late`` [s]: every STATE leaves that much after its tick (a link that
+    became slow)."""
 
     at: float = 0.0
     seq_jump: int = 0
     clock: str | None = None
     phase_step: float = 0.0
+    late: float = 0.0
 
     def __post_init__(self):
         if not (math.isfinite(self.at) and self.at >= 0):
@@ -62,10 +64,12 @@ class TickFaults:
             raise ParameterError("tick_faults.clock", self.clock, "must be freeze or back")
         if not (math.isfinite(self.phase_step) and 0 <= self.phase_step < 10):
             raise ParameterError("tick_faults.phase_step", self.phase_step, "must be in [0, 10)")
+        if not (math.isfinite(self.late) and 0 <= self.late <= 1):
+            raise ParameterError("tick_faults.late", self.late, "must be in [0, 1] [s]")
 
     @property
     def active(self) -> bool:
-        return bool(self.seq_jump or self.clock or self.phase_step)
+        return bool(self.seq_jump or self.clock or self.phase_step or self.late)
 
 
 NO_TICK_FAULTS = TickFaults()
@@ -193,8 +197,9 @@ class VirtualRobot:
         except OSError:
             pass
 
-    def _send_out(self, data: bytes, now: int) -> None:
-        self.link_out.put(data, now)
+    def _send_out(self, data: bytes, now: int, at: int | None = None) -> None:
+        """Send ``data`` through the impaired link (held until ``at`` if given)."""
+        self.link_out.put(data, now if at is None else at)
         for d in self.link_out.due(now):
             self._sendto(d, self.owner)
 
@@ -438,7 +443,8 @@ class VirtualRobot:
             if self.drive == P.QUICK_STOP_ACTIVE:  # torques were zeroed: the stop is done
                 self._to(P.SWITCH_ON_DISABLED)
             sent = now_ns()
-            self._send_out(P.state(self.session, s), sent)
+            late = round(tf.late * 1e9) if self._tf_on is not None else 0
+            self._send_out(P.state(self.session, s), sent, sent + late)
             self._late_sum += sent - R  # how late after its nominal tick a STATE leaves
             self._late_n += 1
             self._late_max = max(self._late_max, sent - R)
