@@ -22,6 +22,8 @@ Sequence numbers are compared with serial arithmetic (``int32(a - b) > 0`` means
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import struct
 from dataclasses import dataclass
 
@@ -32,8 +34,9 @@ VERSION = 1
 HEADER = struct.Struct("<IBBBBII")  # 16 bytes
 
 # message types
-HELLO, WELCOME, STATE, ENABLE, DISABLE, COMMAND, BYE, PING = 1, 2, 3, 4, 5, 6, 7, 8
+HELLO, WELCOME, STATE, ENABLE, DISABLE, COMMAND, BYE, PING, CONTROL = 1, 2, 3, 4, 5, 6, 7, 8, 9
 TYPE_NAMES = {
+    CONTROL: "CONTROL",
     HELLO: "HELLO",
     WELCOME: "WELCOME",
     STATE: "STATE",
@@ -68,10 +71,81 @@ FAULT_NAMES = {
 }
 
 FLAG_TRUTH = 0x01
+#: Header flag of an authenticated datagram: a 16-byte tag follows the message,
+#: ``HMAC-SHA256(key, datagram without the tag)[:16]`` (the flag set before signing).
+FLAG_AUTH = 0x80
+TAG_SIZE = 16
+#: Largest datagram either side reads (a longer one is refused by its size).
+MAX_DATAGRAM = 2048
 
 HELLO_BODY = struct.Struct("<I")  # requested period [ns], 0 = any
 WELCOME_BODY = struct.Struct("<BxxxII32s")  # status, period_ns, command_timeout_ns, name
-STATE_BODY = struct.Struct("<QBBxxIi")  # t_ns, mode, fault, applied_cmd_seq, cmd_latency_ns
+# t_ns, mode, fault, drive state, overruns (mod 256), applied_cmd_seq, cmd_latency_ns
+STATE_BODY = struct.Struct("<QBBBBIi")
+CONTROL_BODY = struct.Struct("<Bxxx")  # a CiA 402 command
+
+# CiA 402-style drive states (STATE byte 26; 0: the robot does not report one)
+(NOT_REPORTED, SWITCH_ON_DISABLED, READY_TO_SWITCH_ON, SWITCHED_ON, OPERATION_ENABLED,
+ QUICK_STOP_ACTIVE, FAULT_STATE) = range(7)  # fmt: skip
+DRIVE_NAMES = {
+    NOT_REPORTED: "not reported",
+    SWITCH_ON_DISABLED: "switch on disabled",
+    READY_TO_SWITCH_ON: "ready to switch on",
+    SWITCHED_ON: "switched on",
+    OPERATION_ENABLED: "operation enabled",
+    QUICK_STOP_ACTIVE: "quick stop active",
+    FAULT_STATE: "fault",
+}
+# CiA 402-style commands (CONTROL body byte 16)
+SHUTDOWN, SWITCH_ON, ENABLE_OPERATION, DISABLE_OPERATION, DISABLE_VOLTAGE, QUICK_STOP, \
+    FAULT_RESET = range(1, 8)  # fmt: skip
+COMMAND_NAMES = {
+    SHUTDOWN: "shutdown",
+    SWITCH_ON: "switch on",
+    ENABLE_OPERATION: "enable operation",
+    DISABLE_OPERATION: "disable operation",
+    DISABLE_VOLTAGE: "disable voltage",
+    QUICK_STOP: "quick stop",
+    FAULT_RESET: "fault reset",
+}
+#: The drive state machine: (state, command) -> next state; any other pair is ignored.
+#: ENABLE and DISABLE are the shortcuts (-> operation enabled, -> switch on disabled).
+TRANSITIONS = {
+    (SWITCH_ON_DISABLED, SHUTDOWN): READY_TO_SWITCH_ON,
+    (READY_TO_SWITCH_ON, SWITCH_ON): SWITCHED_ON,
+    (SWITCHED_ON, ENABLE_OPERATION): OPERATION_ENABLED,
+    (OPERATION_ENABLED, DISABLE_OPERATION): SWITCHED_ON,
+    (SWITCHED_ON, SHUTDOWN): READY_TO_SWITCH_ON,
+    (OPERATION_ENABLED, SHUTDOWN): READY_TO_SWITCH_ON,
+    (READY_TO_SWITCH_ON, DISABLE_VOLTAGE): SWITCH_ON_DISABLED,
+    (SWITCHED_ON, DISABLE_VOLTAGE): SWITCH_ON_DISABLED,
+    (OPERATION_ENABLED, DISABLE_VOLTAGE): SWITCH_ON_DISABLED,
+    (QUICK_STOP_ACTIVE, DISABLE_VOLTAGE): SWITCH_ON_DISABLED,
+    (READY_TO_SWITCH_ON, QUICK_STOP): SWITCH_ON_DISABLED,
+    (SWITCHED_ON, QUICK_STOP): SWITCH_ON_DISABLED,
+    (OPERATION_ENABLED, QUICK_STOP): QUICK_STOP_ACTIVE,
+    (FAULT_STATE, FAULT_RESET): SWITCH_ON_DISABLED,
+}
+
+
+def mode_of(drive: int) -> int:
+    """The STATE mode byte of a drive state."""
+    if drive == OPERATION_ENABLED:
+        return ENABLED
+    return FAULT if drive == FAULT_STATE else DISABLED
+
+
+def control(session: int, command: int, seq: int = 0) -> bytes:
+    """CONTROL: a CiA 402-style ``command`` to the drive state machine."""
+    return _header(CONTROL, 0, session, seq) + CONTROL_BODY.pack(command)
+
+
+def parse_control(data: bytes) -> int:
+    if len(data) < HEADER.size + CONTROL_BODY.size:
+        raise ProtocolError("CONTROL too short")
+    return CONTROL_BODY.unpack_from(data, HEADER.size)[0]
+
+
 COMMAND_BODY = struct.Struct("<II")  # state_seq, reserved
 
 
@@ -118,8 +192,10 @@ def _floats(data: bytes, offset: int, count: int) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ messages
-def hello(period_ns: int) -> bytes:
-    return _header(HELLO, 0, 0, 0) + HELLO_BODY.pack(period_ns)
+def hello(period_ns: int, nonce: int = 0) -> bytes:
+    """HELLO requesting ``period_ns`` (0: any); ``nonce`` in the seq field, echoed by the
+    WELCOME."""
+    return _header(HELLO, 0, 0, nonce) + HELLO_BODY.pack(period_ns)
 
 
 def parse_hello(data: bytes) -> int:
@@ -139,12 +215,13 @@ class Welcome:
     torque_limit: tuple  # (n,) [N m]; inf = none
 
 
-def welcome(w: Welcome) -> bytes:
+def welcome(w: Welcome, nonce: int = 0) -> bytes:
+    """WELCOME ``w``, echoing the HELLO's ``nonce`` in the seq field."""
     lim = np.asarray(w.torque_limit, dtype="<f8").reshape(w.n)
     body = WELCOME_BODY.pack(
         w.status, w.period_ns, w.command_timeout_ns, w.name.encode()[:32].ljust(32, b"\0")
     )
-    return _header(WELCOME, w.n, w.session, 0) + body + lim.tobytes()
+    return _header(WELCOME, w.n, w.session, nonce) + body + lim.tobytes()
 
 
 def parse_welcome(data: bytes) -> Welcome:
@@ -175,6 +252,8 @@ class State:
     qa: np.ndarray
     qe: np.ndarray | None = None
     dqe: np.ndarray | None = None
+    drive: int = NOT_REPORTED
+    overruns: int = 0  # the robot's own overruns so far, mod 256
 
 
 def state(session: int, s: State) -> bytes:
@@ -182,7 +261,15 @@ def state(session: int, s: State) -> bytes:
     n = len(s.qa)
     out = (
         _header(STATE, n, session, s.seq, flags)
-        + STATE_BODY.pack(s.t_ns, s.mode, s.fault, s.applied_seq & 0xFFFFFFFF, s.cmd_latency_ns)
+        + STATE_BODY.pack(
+            s.t_ns,
+            s.mode,
+            s.fault,
+            s.drive,
+            s.overruns & 0xFF,
+            s.applied_seq & 0xFFFFFFFF,
+            s.cmd_latency_ns,
+        )
         + np.asarray(s.qa, dtype="<f8").tobytes()
     )
     if flags & FLAG_TRUTH:
@@ -194,13 +281,13 @@ def parse_state(data: bytes, h: Header) -> State:
     off = HEADER.size + STATE_BODY.size
     if len(data) < off + 8 * h.n:
         raise ProtocolError("STATE too short")
-    t_ns, mode, fault, applied, lat = STATE_BODY.unpack_from(data, HEADER.size)
+    t_ns, mode, fault, drive, over, applied, lat = STATE_BODY.unpack_from(data, HEADER.size)
     qa = _floats(data, off, h.n)
     qe = dqe = None
     if h.flags & FLAG_TRUTH:
         x = _floats(data, off + 8 * h.n, 4)
         qe, dqe = x[:2], x[2:]
-    return State(h.seq, t_ns, mode, fault, applied, lat, qa, qe, dqe)
+    return State(h.seq, t_ns, mode, fault, applied, lat, qa, qe, dqe, drive, over)
 
 
 def command(session: int, seq: int, state_seq: int, tau) -> bytes:
@@ -227,3 +314,70 @@ def simple(kind: int, session: int, seq: int = 0) -> bytes:
 
 def period_ns(period: float) -> int:
     return round(period * 1e9)
+
+
+def expected_size(h: Header) -> int:
+    """The exact size of a message with header ``h`` (without an authentication tag)."""
+    n = h.n
+    return {
+        HELLO: HEADER.size + HELLO_BODY.size,
+        WELCOME: HEADER.size + WELCOME_BODY.size + 8 * n,
+        STATE: HEADER.size + STATE_BODY.size + 8 * n + (32 if h.flags & FLAG_TRUTH else 0),
+        COMMAND: HEADER.size + COMMAND_BODY.size + 8 * n,
+        CONTROL: HEADER.size + CONTROL_BODY.size,
+    }.get(h.type, HEADER.size)
+
+
+def check_size(data: bytes, h: Header) -> None:
+    """Refuse a datagram shorter or longer than its header says (``n``, flags)."""
+    want = expected_size(h)
+    if len(data) != want:
+        raise ProtocolError(
+            f"{TYPE_NAMES[h.type]} of {len(data)} bytes, expected {want} "
+            f"(n = {h.n}, flags 0x{h.flags:02x})"
+        )
+
+
+def _tag(key: bytes, body: bytes) -> bytes:
+    return hmac.new(key, body, hashlib.sha256).digest()[:TAG_SIZE]
+
+
+def sign(data: bytes, key: bytes | None) -> bytes:
+    """``data`` with :data:`FLAG_AUTH` set and its tag appended (unchanged without a key)."""
+    if key is None:
+        return data
+    b = bytearray(data)
+    b[7] |= FLAG_AUTH
+    return bytes(b) + _tag(key, bytes(b))
+
+
+def verify(data: bytes, key: bytes | None) -> bytes:
+    """The message of an authenticated datagram, tag removed and flag cleared; a
+    :class:`ProtocolError` if it is not authentic (no key: refuses a signed one)."""
+    if len(data) < HEADER.size:
+        raise ProtocolError(f"datagram of {len(data)} bytes is shorter than the header")
+    signed = bool(data[7] & FLAG_AUTH)
+    if key is None:
+        if signed:
+            raise ProtocolError("an authenticated datagram, and this side has no key")
+        return data
+    if not signed or len(data) < HEADER.size + TAG_SIZE:
+        raise ProtocolError("datagram not authenticated (a key is configured)")
+    body, tag = data[:-TAG_SIZE], data[-TAG_SIZE:]
+    if not hmac.compare_digest(tag, _tag(key, body)):
+        raise ProtocolError("datagram with a wrong authentication tag")
+    b = bytearray(body)
+    b[7] &= ~FLAG_AUTH & 0xFF
+    return bytes(b)
+
+
+def load_key(path, field: str = "--key") -> bytes:
+    """The shared key: the bytes of the file ``path`` as they are (at least 16), e.g.
+    ``head -c 32 /dev/urandom > link.key``; never given on a command line."""
+    from ..errors import ParameterError
+    from ..files import read_bytes
+
+    key = read_bytes(path, field, max_bytes=4096)
+    if len(key) < 16:
+        raise ParameterError(field, str(path), f"holds {len(key)} bytes; a key needs at least 16")
+    return key
