@@ -9,7 +9,7 @@ import pytest
 from rapm.cli.main import main
 from rapm.errors import ParameterError
 from rapm.plots.save import parse_formats
-from rapm.plots.style import BUILTIN, controller_style, register_style, wrap_title
+from rapm.plots.style import builtin_colors, controller_style, register_style, wrap_title
 
 
 def test_controller_styles_are_stable_and_distinct():
@@ -18,10 +18,9 @@ def test_controller_styles_are_stable_and_distinct():
     a, b = controller_style("my_law"), controller_style("other_law")
     assert a == controller_style("my_law")  # deterministic
     assert a[0] != b[0] and a[1] == "my law"
-    builtin_colors = {c for c, _, _ in BUILTIN.values()}
     names = [f"law{i}" for i in range(40)]
     colors = [controller_style(n)[0] for n in names]
-    assert not builtin_colors & set(colors) and len(set(colors)) == len(colors)
+    assert not set(builtin_colors()) & set(colors) and len(set(colors)) == len(colors)
     register_style("my_law", color="tab:pink", label="My law")
     assert controller_style("my_law") == ("#e377c2", "My law")
     with pytest.raises(ParameterError):

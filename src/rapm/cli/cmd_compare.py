@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 from pathlib import Path
@@ -34,13 +33,17 @@ def register(sub) -> None:
     p.add_argument(
         "--laws",
         default=None,
-        help="comma list (default: apd,coordination_pinv,coordination_transpose,computed_torque)",
+        help="comma list of laws: registered names or module:Class (a law with variants "
+        "gives one row each; NAME_VARIANT one), each tuned over its search_space "
+        "(default: every built-in law that declares one)",
     )
     p.add_argument(
         "--budget",
-        default="peak_torque<=apd-paper",
+        default=None,
         metavar="METRIC<=REF",
-        help="default peak_torque<=apd-paper; 'none' for no budget",
+        help="METRIC<=a number, base or a law's named reference NAME-REFERENCE (default: "
+        "the study's, the peak torque of the paper's baseline at its gains); 'none' for "
+        "no budget",
     )
     p.add_argument(
         "--experiment",
@@ -57,20 +60,25 @@ def register(sub) -> None:
 def run_cmd(args) -> int:
     from tqdm import tqdm
 
+    from ..errors import ParameterError
     from ..experiments.run import Experiment, load_experiment
-    from ..studies.compare import LAWS, CompareSpec, run_compare
+    from ..results.compare_report import compare_md
+    from ..studies.compare import DEFAULT_BUDGET, CompareSpec, run_compare
     from ..studies.tuning import Budget
     from .cmd_tune import _float, _int, runner_for
 
     base = Experiment() if args.experiment is None else load_experiment(args.experiment)
-    laws = tuple(LAWS) if args.laws is None else tuple(x.strip() for x in args.laws.split(","))
+    laws = () if args.laws is None else tuple(x.strip() for x in args.laws.split(","))
+    if args.laws is not None and not all(laws):
+        raise ParameterError("--laws", args.laws, "must be a comma list of law names")
+    budget = DEFAULT_BUDGET if args.budget is None else args.budget
     spec = CompareSpec(
         base=base,
         scenarios=tuple(args.scenario) or ("ideal", "realistic"),
         laws=laws,
         objective=args.objective,
         statistic=args.statistic,
-        budget=None if args.budget == "none" else Budget.parse(args.budget),
+        budget=None if budget == "none" else Budget.parse(budget),
         seeds=_int("--seeds", args.seeds, 1),
         heldout=_int("--heldout", args.heldout, 2),
         trials=_int("--trials", args.trials, 1),
@@ -82,6 +90,7 @@ def run_cmd(args) -> int:
     from ..results.writing import claim_output
 
     workers = None if args.workers is None else _int("--workers", args.workers, 1)
+    spec.check_work()  # bounded work: refused before anything is written
     out = Path(args.out)
     with (
         claim_output(args.out) as rd,
@@ -106,208 +115,23 @@ def run_cmd(args) -> int:
     return 0
 
 
-def _ci(v, scale) -> str:
-    m, lo, hi = v
-    if not math.isfinite(m):
-        return "—"
-    if not math.isfinite(lo):
-        return f"{m * scale:.4g}"
-    return f"{m * scale:.4g} [{lo * scale:.4g}, {hi * scale:.4g}]"
-
-
-def compare_md(res, cmd: str) -> str:
-    from ..studies.compare import COMPARED, paired_difference, unit
-    from ..studies.tune import TuneResult
-
-    s = res.spec
-    L = [
-        "# Tuned comparison: every law at its best under the same budget",
-        "",
-        f"`{cmd}`",
-        "",
-        f"- each law tuned by `{s.optimiser}` for {s.trials} trials × {s.seeds} training draws "
-        f"(the same draws for every law): minimise the {s.statistic} of `{s.objective}` "
-        f"(t ≥ {s.after:g} s) subject to "
-        + (
-            "no budget"
-            if s.budget is None
-            else f"`{s.budget.text()}` (the same statistic of "
-            "the whole-run figure, on the same draws)"
-        )
-        + (
-            f", its limit tightened by {100 * s.margin:g} % on the training draws"
-            if s.margin
-            else ""
-        )
-        + "; an unstable run makes a candidate infeasible",
-        f"- compared on {s.heldout} held-out draws (disjoint from the training draws, the same "
-        "for every law); per metric: mean over the acceptable held-out draws [95 % CI of the "
-        "mean, Student t]",
-        f"- {res.runs} runs in {res.wall_s:.0f} s by this invocation"
-        + (f" ({res.resumed} study entries resumed from DIR/studies/)" if res.resumed else "")
-        + " on this machine's cores",
-        "",
-    ]
-    for sc in s.scenarios:
-        name = sc.name
-        n_train, n_held = s.draws(sc)
-        note = (
-            [
-                f"Scenario `{name}` draws nothing (every seed gives the same plant): one "
-                "training and one held-out draw, no confidence intervals; a 'fraction of draws' "
-                "is 0 or 100 %.",
-                "",
-            ]
-            if (n_train, n_held) == (1, 1)
-            else [f"{n_train} training draws, {n_held} held-out draws.", ""]
-        )
-        L += [f"## Scenario `{name}`", "", *note]
-        L += [
-            "### Tuned gains",
-            "",
-            "| law | tuned gains | training objective | trials feasible |",
-            "|---|---|---|---|",
-        ]
-        scale_o, unit_o = unit(s.objective)
-        for law in s.laws:
-            tr = res.tuned[name][law]
-            if isinstance(tr, TuneResult):
-                g = ", ".join(f"{k} = {v:.4g}" for k, v in tr.best.params.items())
-                L.append(
-                    f"| {law} | {g} | {tr.best.objective * scale_o:.4g} {unit_o} | "
-                    f"{sum(c.feasible for c in tr.history)}/{len(tr.history)} |"
-                )
-            else:
-                L.append(f"| {law} | **none feasible**: {tr} | — | 0 |")
-        lim = res.limits.get(name)
-        L += ["", "### Held-out draws", ""]
-        if lim is not None:
-            L += [
-                f"Budget limit on the held-out draws: {s.budget.metric} {s.statistic} ≤ {lim:.4g}.",
-                "",
-            ]
-        head = ["row", "acceptable", *[f"{m} ({unit(m)[1]})" for m in COMPARED], "budget holds"]
-        L += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        tab = res.table(name)
-        for row, d in tab.items():
-            holds = res.budget_holds(name, row)
-            L.append(
-                "| "
-                + " | ".join(
-                    [
-                        row,
-                        f"{d['n_ok']}/{d['n']}",
-                        *[_ci(d[m], unit(m)[0]) for m in COMPARED],
-                        "—" if holds is None else ("yes" if holds else "**no**"),
-                    ]
-                )
-                + " |"
-            )
-        tuned_rows = [r for r in tab if r.endswith("tuned")]
-        ref_row = "apd tuned" if "apd tuned" in tab else (tuned_rows[0] if tuned_rows else None)
-        if ref_row is not None:
-            L += [
-                "",
-                f"### Paired difference to `{ref_row}` on the same held-out draws "
-                "(row − it; mean [95 % CI]; negative: the row is lower)",
-                "",
-                "| row | draws | " + " | ".join(f"{m} ({unit(m)[1]})" for m in COMPARED) + " |",
-                "|" + "---|" * (len(COMPARED) + 2),
-            ]
-            for row in tab:
-                if row == ref_row:
-                    continue
-                cells = []
-                n = 0
-                for m in COMPARED:
-                    *v, n = paired_difference(res.heldout[name][row], res.heldout[name][ref_row], m)
-                    cells.append(_ci(tuple(v), unit(m)[0]))
-                L.append(f"| {row} | {n} | " + " | ".join(cells) + " |")
-        L += [
-            "",
-            "### Fraction of held-out draws on which the row beats the column (tuned laws)",
-            "",
-        ]
-        for m in COMPARED:
-            w = res.wins(name, m)
-            if not tuned_rows:
-                break
-            L += [
-                f"`{m}`:",
-                "",
-                "| | " + " | ".join(tuned_rows) + " |",
-                "|" + "---|" * (len(tuned_rows) + 1),
-            ]
-            for a in tuned_rows:
-                cells = ["—" if a == b else f"{100 * w[(a, b)]:.0f} %" for b in tuned_rows]
-                L.append(f"| {a} | " + " | ".join(cells) + " |")
-            L.append("")
-    L += ["![comparison](comparison.png)", "", "![paired](paired.png)", "", "![wins](wins.png)"]
-    return "\n".join(L) + "\n"
-
-
-def write_compare(rd: Path, res, cmd: str, workers) -> list[str]:
+def write_compare(rd, res, cmd: str, workers) -> list[str]:
+    """Write the comparison into the result set ``rd``: ``compare.md``, ``compare.json``
+    (:mod:`rapm.results.compare_report`), the tuned experiment files and the figures;
+    returns the files committed."""
     from dataclasses import replace
 
     from .. import __version__
     from ..plots.tuning import comparison_figure, paired_figure, wins_figure
+    from ..results.compare_report import compare_md, compare_summary, figure_tables
     from ..results.output import provenance, write_json
-    from ..studies.compare import COMPARED, paired_difference, unit
+    from ..studies.compare import COMPARED
     from ..studies.tune import TuneResult, experiment_toml
 
     s = res.spec
-    table = {}
-    wins = {}
-    summary = {}
-    for sc in s.scenarios:
-        name = sc.name
-        tab = res.table(name)
-        table[name] = {
-            row: {m: (*d[m], *unit(m)) if math.isfinite(d[m][0]) else None for m in COMPARED}
-            for row, d in tab.items()
-        }
-        wins[name] = res.wins(name, s.objective)
-        summary[name] = {
-            "tuned": {
-                law: (tr.summary() if isinstance(tr, TuneResult) else {"infeasible": tr})
-                for law, tr in res.tuned[name].items()
-            },
-            "heldout": {
-                row: {
-                    "n_ok": d["n_ok"],
-                    "n": d["n"],
-                    **{
-                        m: dict(zip(("mean", "ci_lo", "ci_hi"), d[m], strict=True))
-                        for m in COMPARED
-                    },
-                    "budget_holds": res.budget_holds(name, row),
-                }
-                for row, d in tab.items()
-            },
-            "heldout_budget_limit": res.limits.get(name),
-            "wins": {
-                m: {f"{a} vs {b}": v for (a, b), v in res.wins(name, m).items()} for m in COMPARED
-            },
-        }
-    laws_tuned = [
-        f"{law} tuned"
-        for law in s.laws
-        if all(isinstance(res.tuned[sc.name][law], TuneResult) for sc in s.scenarios)
-    ]
-    diffs = {}
-    ref_row = "apd tuned"
-    for sc in s.scenarios:
-        rows = res.heldout[sc.name]
-        if ref_row not in rows:
-            continue
-        diffs[sc.name] = {}
-        for row in rows:
-            if row == ref_row:
-                continue
-            diffs[sc.name][row] = {}
-            for m in COMPARED:
-                mean, lo, hi, n = paired_difference(rows[row], rows[ref_row], m)
-                diffs[sc.name][row][m] = (mean, lo, hi, *unit(m)) if n else None
+    figs = figure_tables(res)
+    table, wins, diffs, ref_row = figs["table"], figs["wins"], figs["diffs"], figs["ref_row"]
+    laws_tuned = figs["laws_tuned"]
     for sc in s.scenarios:
         for law, tr in res.tuned[sc.name].items():
             if isinstance(tr, TuneResult):
@@ -319,7 +143,8 @@ def write_compare(rd: Path, res, cmd: str, workers) -> list[str]:
         table,
         list(COMPARED),
         rd.path("comparison.png"),
-        f"held-out draws, mean and 95 % CI; budget {s.budget.text() if s.budget else 'none'}",
+        "held-out draws, mean and 95 % bootstrap interval; budget "
+        + (s.budget.text() if s.budget else "none"),
     )
     if diffs:
         paired_figure(
@@ -327,7 +152,7 @@ def write_compare(rd: Path, res, cmd: str, workers) -> list[str]:
             list(COMPARED),
             rd.path("paired.png"),
             ref_row,
-            "held-out draws: paired difference to tuned APD, mean and 95 % CI",
+            f"held-out draws: paired difference to {ref_row}, mean and 95 % CI (Student t)",
         )
     wins_figure(wins, laws_tuned, rd.path("wins.png"), f"fraction of held-out draws, {s.objective}")
     rd.path("compare.md").write_text(compare_md(res, cmd))
@@ -341,7 +166,7 @@ def write_compare(rd: Path, res, cmd: str, workers) -> list[str]:
             "runs": res.runs,
             "resumed": res.resumed,
             "wall_s": res.wall_s,
-            "scenarios": summary,
+            "scenarios": compare_summary(res),
         },
     )
     return rd.commit()

@@ -42,10 +42,15 @@ def parse_bounds(items: list[str]) -> dict:
 
 
 def default_bounds(kind: str, options: dict, name: str):
-    """A decade either side of the file's value (or the law's default) of ``name``."""
+    """The law's own bounds of ``name`` (its ``search_space``), else a decade either
+    side of the file's value (or the law's default)."""
+    from ..control.registry import resolve
     from ..errors import ParameterError
     from ..studies.tuning import law_default
 
+    space = getattr(resolve(kind), "search_space", None) or {}
+    if name in space:
+        return tuple(float(x) for x in space[name])
     v = options.get(name)
     if v is None:
         v = law_default(kind, name)
@@ -129,8 +134,8 @@ def register(sub) -> None:
         "tune",
         description="Minimises the --statistic of --objective over --seeds plant draws (the "
         "same draws for every candidate) subject to the same statistic of the --budget "
-        "metric (whole run) being <= REF (a number or a named run on the same draws: "
-        "apd-paper, coordination-paper, computed-torque-default, base), with unstable or "
+        "metric (whole run) being <= REF (a number, base, or a law's named reference run "
+        "NAME-REFERENCE on the same draws, e.g. apd-paper), with unstable or "
         "badly rated runs infeasible. Writes tuned.toml, the study (study.jsonl: an "
         "interrupted tuning continues from it), history.csv, sensitivity.csv, report.md, "
         "figures and tune.json into DIR.",
@@ -142,8 +147,8 @@ def register(sub) -> None:
         action="append",
         default=[],
         metavar="NAME=LO:HI,...",
-        help="search box (LO > 0: log-uniform; LO = 0: linear); default a decade "
-        "either side of the file's value",
+        help="search box (LO > 0: log-uniform; LO = 0: linear); default the law's "
+        "search_space, else a decade either side of the file's value",
     )
     p.add_argument(
         "--budget",
@@ -274,7 +279,9 @@ def short_summary(res) -> str:
     if s.budget is not None:
         line += f"; {s.budget.metric} {res.best.budget:.4g} <= {res.limit:.4g}"
         if res.heldout is not None and math.isfinite(res.heldout_limit):
-            ok = res.heldout.budget <= res.heldout_limit
+            from ..studies.tuning import within_budget
+
+            ok = within_budget(res.heldout.budget, res.heldout_limit)
             line += f" (held-out {res.heldout.budget:.4g} vs {res.heldout_limit:.4g}: " + (
                 "holds)" if ok else "EXCEEDED)"
             )

@@ -11,7 +11,7 @@ Friction is compensated in joint space, at the measured joint rates by default
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -102,6 +102,11 @@ class APD(Law):
 
     name = "apd"
     label = "APD"
+    color = "#1f77b4"
+    linestyle = "--"
+    #: A decade or more either side of the paper's gains.
+    search_space: ClassVar = {"Kp": (1e3, 1e6), "Kv": (10.0, 3000.0)}
+    references: ClassVar = {"paper": {"Kp": 35000.0, "Kv": 300.0}}
     Params = APDParams
     kernel = apd_step
     fair_gains = ("Kp", "Kv")

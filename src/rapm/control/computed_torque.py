@@ -12,6 +12,7 @@ bandwidth of the paper's APD gains with the estimated inertia ``Me ~ 1.8 kg``).
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 import numpy as np
 
@@ -100,7 +101,11 @@ class ComputedTorque(Law):
     """Task-space computed torque on encoder-only feedback."""
 
     name = "computed_torque"
-    label = "computed torque"
+    label = "Computed torque"
+    color = "#ff7f0e"
+    linestyle = ":"
+    search_space: ClassVar = {"Kp": (1e3, 1e6), "Kv": (10.0, 3000.0)}
+    references: ClassVar = {"default": {}}
     Params = ComputedTorqueParams
     kernel = computed_torque_step
     fair_gains = ("Kp", "Kv")

@@ -28,7 +28,7 @@ Choices the paper leaves open, each explicit and switchable:
 from __future__ import annotations
 
 import dataclasses
-from typing import Literal, NamedTuple
+from typing import ClassVar, Literal, NamedTuple
 
 import numpy as np
 
@@ -222,6 +222,19 @@ class Coordination(Law):
 
     name = "coordination"
     label = "coordination"
+    #: The same box for both maps, a decade or more either side of the paper's gains.
+    search_space: ClassVar = {"R": (0.1, 300.0), "P": (10.0, 1000.0), "Kd": (20.0, 2000.0)}
+    variants: ClassVar = {"pinv": {"map": "pinv"}, "transpose": {"map": "transpose"}}
+    references: ClassVar = {"paper": {"R": 30.0, "P": 100.0, "Kd": 210.0, "map": "pinv"}}
+    variant_looks: ClassVar = {
+        "transpose": {"color": "#d62728", "label": "Coordination (Sᵀ, eq. 8)"},
+        "pinv": {"color": "#2ca02c", "label": "Coordination (S⁺)"},
+        "pinv_fair": {
+            "color": "#9467bd",
+            "label": "Coordination (S⁺), torque ≤ APD's",
+            "linestyle": "-.",
+        },
+    }
     Params = CoordinationParams
     kernel = coordination_step
     fair_gains = ("P", "Kd")

@@ -2,7 +2,22 @@
 
 A law is one class deriving from :class:`Law`, in one file, with
 
-* ``name`` -- its short name (``"apd"``); optional ``label`` and ``color`` for figures;
+* ``name`` -- its short name (``"apd"``);
+* optionally its metadata, class attributes read by figures, tuning and ``rapm compare``
+  (checked by :func:`check_metadata` when the law is resolved):
+
+  - ``label``, ``color``, ``linestyle`` -- its look in every figure (``None``: derived
+    from the name);
+  - ``search_space`` -- tunable parameter -> ``(low, high)`` bounds in the parameter's
+    unit, searched log-uniformly when ``low > 0`` (what ``rapm compare`` tunes);
+  - ``variants`` -- named fixed-option variants, ``{"pinv": {"map": "pinv"}}``: the row
+    ``<name>_pinv`` of ``rapm compare`` and of the figures;
+  - ``references`` -- named reference parameter sets, ``{"paper": {"Kp": 35000.0}}``:
+    the budget reference ``<name>-paper`` (the first one is the law's context row in
+    ``rapm compare``);
+  - ``variant_looks`` -- the look of a named row derived from the law (a variant, or
+    another row such as the reproduction's fairness-scaled one): suffix ->
+    ``{"label", "color", "linestyle"}``;
 * ``Params`` -- its parameter record, a frozen :class:`~.params.LawParams` dataclass
   (derive from :class:`~.params.ObserverParams` to get the shared estimator options
   ``velocity`` and ``cutoff_hz``);
@@ -33,6 +48,9 @@ encoder angles read at ``t_k``; the returned torques are held until ``t_{k+1}``.
 from __future__ import annotations
 
 import difflib
+import math
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import ClassVar, NamedTuple
 
 import numpy as np
@@ -222,6 +240,64 @@ def check_parameters(parameters: dict, allowed, who: str) -> None:
             )
 
 
+#: The keys of a look (``variant_looks`` entries).
+LOOK_KEYS = ("label", "color", "linestyle")
+
+
+def _meta_error(cls, attr: str, value, allowed: str):
+    return ParameterError(f"{cls.__qualname__}.{attr}", value, allowed)
+
+
+def check_metadata(cls) -> None:
+    """Raise :class:`~rapm.errors.ParameterError` naming the first of ``cls``'s metadata
+    attributes (see the module docstring) that is malformed: a look that is not a
+    string, bounds that are not finite ``low < high`` pairs of a parameter the law has, a
+    variant or reference that is not a mapping of the law's parameters. ``cls`` need not
+    derive from :class:`Law` (missing attributes are the defaults); the parameter names
+    are checked only where ``cls.Params`` says what they are."""
+    params = getattr(cls, "Params", None)
+    fields = params.fields() if isinstance(params, type) and hasattr(params, "fields") else None
+    for attr in ("label", "color"):
+        v = getattr(cls, attr, None)
+        if v is not None and not isinstance(v, str):
+            raise _meta_error(cls, attr, v, "must be a string or None")
+    ls = getattr(cls, "linestyle", "-")
+    if not isinstance(ls, (str, tuple)):
+        raise _meta_error(cls, "linestyle", ls, "must be a matplotlib line style ('-', '--', ...)")
+
+    def mapping(attr, value):
+        if not isinstance(value, Mapping) or not all(isinstance(k, str) and k for k in value):
+            raise _meta_error(cls, attr, value, "must be a mapping with non-empty string keys")
+
+    def parameter(attr, key):
+        if fields is not None and key not in fields:
+            raise _meta_error(
+                cls, attr, key, f"not a parameter of the law; its parameters: {', '.join(fields)}"
+            )
+
+    space = getattr(cls, "search_space", {})
+    mapping("search_space", space)
+    for key, b in space.items():
+        parameter("search_space", key)
+        ok = isinstance(b, (tuple, list)) and len(b) == 2
+        ok = ok and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in b)
+        if not ok or not (math.isfinite(b[0]) and math.isfinite(b[1]) and b[0] < b[1]):
+            raise _meta_error(
+                cls, f"search_space[{key!r}]", b, "must be (low, high), finite, low < high"
+            )
+    for attr in ("variants", "references", "variant_looks"):
+        table = getattr(cls, attr, {})
+        mapping(attr, table)
+        for key, opts in table.items():
+            where = f"{attr}[{key!r}]"
+            mapping(where, opts)
+            for k in opts:
+                if attr != "variant_looks":
+                    parameter(where, k)
+                elif k not in LOOK_KEYS:
+                    raise _meta_error(cls, where, k, f"must be one of {', '.join(LOOK_KEYS)}")
+
+
 class Law:
     """Base of every encoder-feedback controller law (see the module docstring).
 
@@ -232,8 +308,20 @@ class Law:
     """
 
     name: ClassVar[str] = "law"
+    #: Figures: the law's label, colour (any matplotlib colour) and line style; None:
+    #: derived from ``name``.
     label: ClassVar[str | None] = None
     color: ClassVar[str | None] = None
+    linestyle: ClassVar[str] = "-"
+    #: Tuning: tunable parameter -> ``(low, high)`` [the parameter's unit], searched
+    #: log-uniformly when ``low > 0`` (``rapm compare`` tunes exactly these).
+    search_space: ClassVar[Mapping[str, tuple[float, float]]] = MappingProxyType({})
+    #: Named fixed-option variants (``{"pinv": {"map": "pinv"}}`` -> ``<name>_pinv``).
+    variants: ClassVar[Mapping[str, Mapping[str, object]]] = MappingProxyType({})
+    #: Named reference parameter sets (``{"paper": {...}}`` -> budget ``<name>-paper``).
+    references: ClassVar[Mapping[str, Mapping[str, object]]] = MappingProxyType({})
+    #: The look of rows derived from the law: suffix -> ``{"label", "color", "linestyle"}``.
+    variant_looks: ClassVar[Mapping[str, Mapping[str, object]]] = MappingProxyType({})
     Params: ClassVar[type[LawParams]] = ObserverParams
     signals_spec: ClassVar[tuple[Signal, ...]] = ()
     kernel: ClassVar = None

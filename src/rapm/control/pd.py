@@ -65,7 +65,9 @@ class JointPD(Law):
     """Decentralised joint PD on encoder feedback."""
 
     name = "pd"
-    label = "joint PD"
+    label = "Joint PD"
+    color = "#8c564b"
+    linestyle = "-."
     Params = JointPDParams
     kernel = joint_pd_step
     fair_gains = ("Kp", "Kd")

@@ -11,16 +11,31 @@ installed package's entry point, and the check that a class meets the interface.
 The class is constructed as ``ClassName(model, trajectory, sample_time, **parameters)``
 and must have ``name``, ``reset(qa)``, ``step(k, t, qa)`` and ``signals()``; ``n`` is
 read from the instance. Everything else is optional (see docs/controllers.md).
+
+A law's metadata (:mod:`.law`: ``label``, ``color``, ``linestyle``, ``search_space``,
+``variants``, ``references``, ``variant_looks``) is read here, so that nothing outside
+``control/`` names a law:
+
+* :func:`entries` -- the rows a name stands for in ``rapm compare`` and ``rapm sweep``:
+  a kind (one row per variant of a law that has variants, else one), or a variant's row
+  name ``<name>_<variant>`` (``coordination_pinv``);
+* :func:`comparable` -- the built-ins that declare a search space (``rapm compare``'s
+  default);
+* :func:`reference` -- a named reference parameter set, ``<name>-<reference>``
+  (``apd-paper``; ``_`` in the name may be written ``-``);
+* :func:`look` -- ``(color, label, linestyle)`` of a built-in row name, for figures.
 """
 
 from __future__ import annotations
 
 import importlib
 import inspect
+from collections.abc import Mapping
 from importlib.metadata import entry_points
+from typing import NamedTuple
 
 from ..errors import ParameterError, RapmError
-from .law import Law, check_parameters, did_you_mean
+from .law import Law, check_metadata, check_parameters, did_you_mean
 
 #: The shipped laws: short name -> import path.
 BUILTINS = {
@@ -127,6 +142,10 @@ def check_interface(cls, kind: str = "") -> None:
             f"missing {', '.join(missing)} (needs name, n, reset(qa), step(k, t, qa) -> tau, "
             "signals())"
         )
+    try:
+        check_metadata(cls)
+    except ParameterError as exc:
+        raise ControllerError(f"{where}{exc}") from None
     if issubclass(cls, Law):
         return
     try:
@@ -195,3 +214,118 @@ def make_controller(kind, model, trajectory, sample_time: float, /, **params):
             f"number of chains, {model.n}"
         )
     return ctl
+
+
+# ----------------------------------------------------------------- metadata
+class Entry(NamedTuple):
+    """One row of a comparison or a sweep: ``name`` the row's name (``coordination_pinv``),
+    ``kind`` what :func:`resolve` takes, ``options`` the variant's fixed options (empty
+    for a law without variants), ``cls`` the law's class."""
+
+    name: str
+    kind: str
+    options: Mapping
+    cls: type
+
+    def search_space(self) -> dict[str, tuple[float, float]]:
+        """The law's tunable parameters and bounds (those a variant fixes left out)."""
+        space = getattr(self.cls, "search_space", {}) or {}
+        return {k: tuple(float(x) for x in b) for k, b in space.items() if k not in self.options}
+
+    def reference(self) -> tuple[str, dict]:
+        """``(name, options)`` of the law's first named reference with the variant's
+        options on top (the row's context run): ``("default", variant options)`` for a
+        law that names none."""
+        refs = getattr(self.cls, "references", {}) or {}
+        name = next(iter(refs), "default")
+        return name, {**dict(refs.get(name, {})), **dict(self.options)}
+
+
+def _law_name(cls, kind: str) -> str:
+    name = getattr(cls, "name", None)
+    return name if isinstance(name, str) and name else kind
+
+
+def _split(text: str, sep: str):
+    """``(head, tail)`` splits of ``text`` at each ``sep``, the longest head first."""
+    i = len(text)
+    while (i := text.rfind(sep, 0, i)) > 0:
+        yield text[:i], text[i + 1 :]
+
+
+def _named(head: str) -> bool:
+    return head in BUILTINS or ":" in head or head in _entry_points()
+
+
+def entries(name: str) -> list[Entry]:
+    """The rows ``name`` stands for (see the module docstring): a kind gives one row
+    per variant of its law (``coordination`` -> ``coordination_pinv``,
+    ``coordination_transpose``), or one; ``<kind>_<variant>`` gives that variant."""
+    if not isinstance(name, str) or not name.strip():
+        raise ParameterError("laws", name, "must be a controller name or 'module:Class'")
+    name = name.strip()
+    if _named(name):
+        cls = resolve(name)
+        base = _law_name(cls, name)
+        variants = getattr(cls, "variants", {}) or {}
+        if variants:
+            return [Entry(f"{base}_{v}", name, dict(o), cls) for v, o in variants.items()]
+        return [Entry(base, name, {}, cls)]
+    for head, tail in _split(name, "_"):
+        if _named(head):
+            cls = resolve(head)
+            variants = getattr(cls, "variants", {}) or {}
+            if tail in variants:
+                return [Entry(f"{_law_name(cls, head)}_{tail}", head, dict(variants[tail]), cls)]
+    resolve(name)  # raises the unknown-controller message (with a did-you-mean)
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def comparable() -> list[str]:
+    """The built-in laws that declare a search space, in :data:`BUILTINS` order."""
+    return [k for k in BUILTINS if getattr(resolve(k), "search_space", None)]
+
+
+def references() -> list[str]:
+    """The named references of the built-in laws (``apd-paper``...)."""
+    return [f"{_law_name(resolve(k), k)}-{r}" for k in BUILTINS for r in resolve(k).references]
+
+
+def reference(text: str, field: str = "budget") -> tuple[str, dict]:
+    """``(kind, options)`` of the named reference ``<name>-<reference>`` (``apd-paper``,
+    ``mypkg.laws:MyLaw-paper``; ``-`` may stand for ``_`` in the name, as in
+    ``computed-torque-default``)."""
+    if isinstance(text, str):
+        for head, tail in _split(text, "-"):
+            for kind in dict.fromkeys((head, head.replace("-", "_"))):
+                if _named(kind):
+                    refs = getattr(resolve(kind), "references", {}) or {}
+                    if tail in refs:
+                        return kind, dict(refs[tail])
+    raise ParameterError(
+        field,
+        text,
+        "reference must be a number > 0, base, or a law's named reference "
+        f"NAME-REFERENCE ({', '.join(references())})",
+    )
+
+
+def look(name: str) -> tuple[str | None, str | None, object] | None:
+    """``(color, label, linestyle)`` of the built-in row ``name`` (a built-in law's
+    ``name``, or ``<name>_<suffix>`` with a suffix in its ``variant_looks``), from the
+    law's metadata; None for any other name."""
+    for kind in BUILTINS:
+        cls = resolve(kind)
+        base = _law_name(cls, kind)
+        own = (cls.color, cls.label, cls.linestyle)
+        if name == base:
+            return own
+        if name.startswith(base + "_"):
+            extra = (getattr(cls, "variant_looks", {}) or {}).get(name[len(base) + 1 :])
+            if extra is not None:
+                return (
+                    extra.get("color", own[0]),
+                    extra.get("label", own[1]),
+                    extra.get("linestyle", own[2]),
+                )
+    return None

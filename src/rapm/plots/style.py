@@ -1,11 +1,12 @@
 """One colour and one label per controller, the same in every figure; titles that wrap.
 
 :func:`controller_style` gives ``(color, label)`` for a controller's name (its
-``name`` attribute, the key of a run in a results folder): fixed for the built-in
-laws, and for any other name (a law you registered) a colour derived from the name
-alone, so it is the same in every figure, every run and every session, and kept away
-from the built-ins' hues. :func:`register_style` lets a law declare its own (call it
-where the law is defined)::
+``name`` attribute, the key of a run in a results folder): a built-in law's own
+``color``/``label``/``linestyle`` (its class attributes, :func:`rapm.control.registry.look`),
+a run's recorded ones (any law's class attributes, recorded by the loop), and for any
+other name a colour derived from the name alone, so it is the same in every figure,
+every run and every session, and kept away from the built-ins' hues.
+:func:`register_style` overrides any of them (call it where the law is defined)::
 
     from rapm.plots.style import register_style
     register_style("my_sliding_mode", color="#e377c2", label="Sliding mode")
@@ -18,18 +19,33 @@ from __future__ import annotations
 import colorsys
 import hashlib
 import textwrap
+from functools import cache
 
 from ..errors import ParameterError
 
-#: The built-in laws: name -> (color, label, line style).
-BUILTIN = {
-    "apd": ("#1f77b4", "APD", "--"),
-    "coordination_transpose": ("#d62728", "Coordination (Sᵀ, eq. 8)", "-"),
-    "coordination_pinv": ("#2ca02c", "Coordination (S⁺)", "-"),
-    "coordination_pinv_fair": ("#9467bd", "Coordination (S⁺), torque ≤ APD's", "-."),
-    "computed_torque": ("#ff7f0e", "Computed torque", ":"),
-    "pd": ("#8c564b", "Joint PD", (0, (5, 1, 1, 1))),
-}
+
+def builtin_look(name: str):
+    """``(color, label, linestyle)`` of a built-in law's row ``name``, or None (read from
+    the law's class attributes through the registry: importing it loads the laws)."""
+    from ..control.registry import look
+
+    return look(name)
+
+
+@cache
+def builtin_colors() -> tuple[str, ...]:
+    """Every colour the built-in laws (and their rows) declare, as hex."""
+    from matplotlib.colors import to_hex
+
+    from ..control.registry import BUILTINS, resolve
+
+    out = []
+    for kind in BUILTINS:
+        cls = resolve(kind)
+        looks = [cls.color, *(v.get("color") for v in cls.variant_looks.values())]
+        out += [to_hex(c) for c in looks if c]
+    return tuple(dict.fromkeys(out))
+
 
 _registered: dict[str, tuple[str | None, str | None]] = {}
 
@@ -53,15 +69,13 @@ def _hue(hex_color: str) -> float:
     return colorsys.rgb_to_hsv(r, g, b)[0]
 
 
-_BUILTIN_HUES = [_hue(c) for c, _, _ in BUILTIN.values()]
-
-
 def _derived_color(name: str) -> str:
     """A colour from the name's SHA-256: a hue at least 0.04 from every built-in's."""
+    hues = [_hue(c) for c in builtin_colors()]
     d = hashlib.sha256(name.encode()).digest()
     h = int.from_bytes(d[:8], "big") / 2**64
     for _ in range(50):
-        if all(min(abs(h - b), 1 - abs(h - b)) >= 0.04 for b in _BUILTIN_HUES):
+        if all(min(abs(h - b), 1 - abs(h - b)) >= 0.04 for b in hues):
             break
         h = (h + 0.618033988749895) % 1.0
     s = 0.55 + 0.35 * d[8] / 255
@@ -74,12 +88,14 @@ def controller_style(name: str, color=None, label=None) -> tuple[str, str]:
     """``(color, label)`` of the controller ``name`` (see the module docstring); a run's
     own ``color``/``label`` (a law's class attributes, recorded by the loop) come first
     for a name that is not built in."""
-    bcolor, blabel, _ = BUILTIN.get(name, (None, None, "-"))
     rc, rl = _registered.get(name, (None, None))
-    if name in BUILTIN:
-        color, label = None, None
-    color = rc or color or bcolor or _derived_color(name)
-    return color, rl or label or blabel or name.replace("_", " ")
+    if rc and rl:
+        return rc, rl
+    found = builtin_look(name)
+    if found is not None:
+        color, label = found[0] or color, found[1] or label
+    color = rc or color or _derived_color(name)
+    return color, rl or label or name.replace("_", " ")
 
 
 def line_kwargs(
@@ -87,7 +103,7 @@ def line_kwargs(
 ) -> dict:
     """Keyword arguments of ``Axes.plot`` for the controller ``name``'s curve."""
     color, label = controller_style(name, color, label)
-    ls = BUILTIN.get(name, (None, None, "-"))[2]
+    ls = (builtin_look(name) or (None, None, "-"))[2]
     kw = {"color": color, "ls": ls, "label": label}
     if not stable:
         kw["label"] = f"{label} — unstable" + (

@@ -93,18 +93,13 @@ def heldout_figure(res, path, scale: float, unit: str) -> None:
     plt.close(fig)
 
 
-SHORT = {
-    "apd": "APD",
-    "coordination_pinv": "coord S+",
-    "coordination_transpose": "coord S^T",
-    "computed_torque": "CT",
-}
-
-
 def short_label(row: str) -> str:
-    """``"coordination_pinv tuned"`` -> ``"S⁺ tuned"``."""
+    """``"coordination_pinv tuned"`` -> ``"Coordination (S⁺) tuned"``: the law's figure
+    label (:func:`.style.controller_style`) and what the row is."""
+    from .style import controller_style
+
     law, _, what = row.partition(" ")
-    return f"{SHORT.get(law, law)} {what}".strip()
+    return f"{controller_style(law)[1]} {what}".strip()
 
 
 def comparison_figure(table: dict, metrics: list, path, title: str = "") -> None:

@@ -1,16 +1,23 @@
 """The tuned comparison: every law tuned under the same budget on the same draws,
 then compared on held-out draws.
 
-For each scenario and each law of :data:`LAWS` (APD, the coordination controller with
-both maps, computed torque), :func:`.tune.run_tuning` tunes the law's gains with the
-same objective, statistic, budget, training draws, optimiser and trial budget. Every
-tuned law, and every law at its paper (or default) gains for context, then runs on the
-same held-out draws, and :func:`compare_laws` reports per metric the mean over the
-acceptable held-out draws with a 95 % confidence interval of the mean (Student t), the
+The laws are named as controllers are (:func:`rapm.control.registry.entries`): a
+registered name or ``module:Class`` gives one row per variant of its law (its
+``variants`` class attribute), ``<name>_<variant>`` one; by default every built-in law
+that declares a ``search_space`` (:func:`rapm.control.registry.comparable`). For each
+scenario and each row, :func:`.tune.run_tuning` tunes the law's ``search_space`` with
+the same objective, statistic, budget, training draws, optimiser and trial budget.
+Every tuned law, and every law at its first named reference (``references``; its
+defaults if it names none) for context, then runs on the same held-out draws, and
+:class:`CompareResult` reports per metric the mean over the acceptable held-out draws
+with a 95 % bootstrap percentile interval of that mean (:func:`mean_ci_positive`: it
+lies within the draws' range, so it is never negative for a non-negative figure), the
 paired fraction of held-out draws on which each tuned law beats each other (an
-unacceptable run loses to an acceptable one; two unacceptable runs tie), and whether the
-budget holds on the held-out draws. A law for which no candidate met the budget is
-reported as such, never dropped silently.
+unacceptable run loses to an acceptable one; two unacceptable runs tie), the paired
+difference to a reference row (Student t, :func:`mean_ci`: a difference may be
+negative), and whether the budget holds on the held-out draws (up to the budget's
+relative tolerance, :func:`.tuning.within_budget`). A law for which no candidate met the
+budget is reported as such (:meth:`CompareResult.infeasible`), never dropped silently.
 
 Pure: no printing; the studies go where ``study_dir`` says (``rapm compare``).
 """
@@ -25,7 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.registry import Entry, comparable, entries
+from ..errors import ParameterError
 from ..experiments.batch import run_batch
+from ..experiments.budget import Estimate, check, runs_estimate, samples
 from ..experiments.run import Experiment
 from ..simulation.scenario import Scenario, from_spec
 from .tune import TuneResult, run_tuning
@@ -35,37 +45,22 @@ from .tuning import (
     TuneSpec,
     TuningError,
     acceptable,
+    parse_statistic,
     run_draws,
     scalar,
     statistic,
+    within_budget,
 )
 
-#: name -> (kind, paper/default options, tuned params, bounds). The box is the same for
-#: both coordination maps, a decade or more either side of the paper's gains.
-LAWS = {
-    "apd": ("apd", {"Kp": 35000.0, "Kv": 300.0}, ("Kp", "Kv"), ((1e3, 1e6), (10.0, 3000.0))),
-    "coordination_pinv": (
-        "coordination",
-        {"R": 30.0, "P": 100.0, "Kd": 210.0, "map": "pinv"},
-        ("R", "P", "Kd"),
-        ((0.1, 300.0), (10.0, 1000.0), (20.0, 2000.0)),
-    ),
-    "coordination_transpose": (
-        "coordination",
-        {"R": 30.0, "P": 100.0, "Kd": 210.0, "map": "transpose"},
-        ("R", "P", "Kd"),
-        ((0.1, 300.0), (10.0, 1000.0), (20.0, 2000.0)),
-    ),
-    "computed_torque": (
-        "computed_torque",
-        {},
-        ("Kp", "Kv"),
-        ((1e3, 1e6), (10.0, 3000.0)),
-    ),
-}
+#: The default budget: the peak torque of the paper's baseline law at the paper's gains.
+DEFAULT_BUDGET = "peak_torque<=apd-paper"
 
-#: The metrics compared on the held-out draws.
+#: The metrics compared on the held-out draws (all non-negative).
 COMPARED = ("rms_e_a", "rms_eps_a", "rms_task_error", "max_task_error", "peak_torque", "energy")
+
+#: Resamples of the bootstrap interval (:func:`mean_ci_positive`) and its seed.
+BOOTSTRAP_RESAMPLES = 4000
+BOOTSTRAP_SEED = 20090612
 
 
 def deterministic(scenario: Scenario) -> bool:
@@ -77,14 +72,47 @@ def deterministic(scenario: Scenario) -> bool:
     )
 
 
+def law_entries(names: Sequence[str] = ()) -> tuple[Entry, ...]:
+    """The rows of a comparison of ``names`` (empty: :func:`comparable`), each with a
+    search space; a row named twice, or a law with nothing to tune, is refused."""
+    names = tuple(names) or tuple(comparable())
+    if not names:
+        raise ParameterError("laws", "", "name at least one law")
+    out: dict[str, Entry] = {}
+    for name in names:
+        try:
+            found = entries(name)
+        except ParameterError as exc:
+            if exc.field == "laws":
+                raise
+            raise ParameterError("laws", name, exc.allowed) from None
+        for e in found:
+            if e.name in out:
+                raise ParameterError(
+                    "laws", ",".join(names), f"names the law {e.name!r} twice; name each once"
+                )
+            if not e.search_space():
+                raise ParameterError(
+                    "laws",
+                    name,
+                    f"{e.cls.__qualname__} declares no search_space (a class attribute: "
+                    "parameter -> (low, high)), so there is nothing to tune",
+                )
+            out[e.name] = e
+    return tuple(out.values())
+
+
 @dataclass(frozen=True)
 class CompareSpec:
+    """Every setting of one comparison; validated on construction. ``laws``: names as
+    :func:`law_entries` takes them, stored as the row names (``coordination_pinv``)."""
+
     base: Experiment = field(default_factory=Experiment)
     scenarios: tuple = ("ideal", "realistic")
-    laws: tuple = tuple(LAWS)
+    laws: tuple = ()
     objective: str = "rms_e_a"
     statistic: str = "mean"
-    budget: Budget | None = field(default_factory=lambda: Budget("peak_torque", "apd-paper"))
+    budget: Budget | None = field(default_factory=lambda: Budget.parse(DEFAULT_BUDGET))
     seeds: int = 10
     heldout: int = 30
     trials: int = 90
@@ -92,17 +120,36 @@ class CompareSpec:
     root_seed: int = 0
     after: float = 0.3
     margin: float = 0.0
+    _entries: tuple = field(default=(), init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        from ..errors import ParameterError
-
-        bad = [law for law in self.laws if law not in LAWS]
-        if bad or not self.laws:
-            raise ParameterError("laws", bad[0] if bad else "", f"must be among {list(LAWS)}")
-        scs = tuple(s if isinstance(s, Scenario) else from_spec(s) for s in self.scenarios)
+        if isinstance(self.laws, str):
+            raise ParameterError("laws", self.laws, "must be a sequence of law names")
+        ents = law_entries(self.laws)
+        object.__setattr__(self, "_entries", ents)
+        object.__setattr__(self, "laws", tuple(e.name for e in ents))
+        specs = (self.scenarios,) if isinstance(self.scenarios, (str, Scenario)) else self.scenarios
+        scs = tuple(s if isinstance(s, Scenario) else from_spec(s) for s in specs)
+        if not scs:
+            raise ParameterError("scenarios", "", "name at least one scenario")
+        names = [s.name for s in scs]
+        dup = next((n for n in names if names.count(n) > 1), None)
+        if dup is not None:
+            raise ParameterError("scenarios", names, f"scenario {dup!r} is given twice")
         object.__setattr__(self, "scenarios", scs)
         for law in self.laws:  # validates everything once, before any run
             self.tune_spec(law, scs[0])
+
+    def entry(self, law: str) -> Entry:
+        """The registry :class:`~rapm.control.registry.Entry` of the row ``law``."""
+        return next(e for e in self._entries if e.name == law)
+
+    def context(self, law: str) -> tuple[str, str, dict]:
+        """``(row name, kind, options)`` of the law's context run (its first named
+        reference, or its defaults), e.g. ``("apd paper", "apd", {...})``."""
+        e = self.entry(law)
+        ref, opts = e.reference()
+        return f"{law} {ref}", e.kind, opts
 
     def draws(self, scenario: Scenario) -> tuple[int, int]:
         """``(training, held-out)`` draws on ``scenario``: one each where the scenario
@@ -110,13 +157,15 @@ class CompareSpec:
         return (1, 1) if deterministic(scenario) else (self.seeds, self.heldout)
 
     def tune_spec(self, law: str, scenario: Scenario) -> TuneSpec:
-        kind, opts, params, bounds = LAWS[law]
-        base = replace(self.base, controller=kind, controller_options=dict(opts), scenario=scenario)
+        e = self.entry(law)
+        _, kind, opts = self.context(law)
+        space = e.search_space()
+        base = replace(self.base, controller=kind, controller_options=opts, scenario=scenario)
         seeds, heldout = self.draws(scenario)
         return TuneSpec(
             base,
-            params,
-            bounds,
+            tuple(space),
+            tuple(space.values()),
             objective=self.objective,
             statistic=self.statistic,
             budget=self.budget,
@@ -129,19 +178,50 @@ class CompareSpec:
             margin=self.margin,
         )
 
+    def n_runs(self) -> int:
+        """An upper bound of the runs of the comparison: per scenario and law the trials
+        on the training draws and the budget reference on the training and held-out
+        draws, then two rows per law and the reference on the held-out draws."""
+        total = 0
+        for sc in self.scenarios:
+            train, held = self.draws(sc)
+            per_law = (self.trials + 1) * train + held
+            total += len(self.laws) * per_law + (2 * len(self.laws) + 1) * held
+        return total
+
+    def work(self) -> Estimate:
+        """The comparison's estimated time and memory (:mod:`rapm.experiments.budget`)."""
+        b = self.base
+        T = b.duration if b.duration is not None else b.trajectory.duration
+        return runs_estimate(self.n_runs(), samples(T, b.sample_time), records=self.trials)
+
+    def check_work(self) -> Estimate:
+        """:meth:`work`, refused with :class:`~rapm.errors.WorkLimitError` above the
+        limits in force (before any run)."""
+        return check(
+            "--seeds x --heldout x --trials x --laws",
+            f"{self.seeds} x {self.heldout} x {self.trials} x {len(self.laws)}",
+            self.work(),
+        )
+
     def settings(self) -> dict:
+        laws = {}
+        for law in self.laws:
+            e = self.entry(law)
+            row, kind, opts = self.context(law)
+            space = e.search_space()
+            laws[law] = {
+                "kind": kind,
+                "variant_options": dict(e.options),
+                "context_row": row,
+                "context_options": opts,
+                "params": list(space),
+                "bounds": [list(b) for b in space.values()],
+            }
         return {
             "base_experiment": self.base.settings(),
             "scenarios": [s.name for s in self.scenarios],
-            "laws": {
-                law: {
-                    "kind": LAWS[law][0],
-                    "paper_options": LAWS[law][1],
-                    "params": list(LAWS[law][2]),
-                    "bounds": [list(b) for b in LAWS[law][3]],
-                }
-                for law in self.laws
-            },
+            "laws": laws,
             "objective": self.objective,
             "statistic": self.statistic,
             "budget": None if self.budget is None else self.budget.text(),
@@ -152,6 +232,8 @@ class CompareSpec:
             "root_seed": self.root_seed,
             "after_s": self.after,
             "margin": self.margin,
+            "ci": f"mean: {BOOTSTRAP_RESAMPLES}-resample bootstrap percentile interval "
+            f"(seed {BOOTSTRAP_SEED}); paired differences: Student t",
         }
 
 
@@ -186,6 +268,27 @@ def mean_ci(values: Sequence[float], level: float = 0.95):
     return (m, m - h, m + h)
 
 
+def mean_ci_positive(values: Sequence[float], level: float = 0.95):
+    """``(mean, lo, hi)``: the mean and a bootstrap percentile interval of it
+    (:data:`BOOTSTRAP_RESAMPLES` resamples with replacement, seeded by
+    :data:`BOOTSTRAP_SEED`, so the same values give the same interval). Every resampled
+    mean lies within ``[min, max]`` of the values, so the interval of a non-negative
+    figure (an RMS, a peak, an energy) is never negative, unlike a Student-t interval
+    on a few skewed draws. No interval (NaN) below 2 finite values or when they are all
+    equal."""
+    a = np.asarray([v for v in values if math.isfinite(v)], dtype=float)
+    if a.size == 0:
+        return (math.nan, math.nan, math.nan)
+    m = float(np.mean(a))
+    if a.size < 2:
+        return (m, math.nan, math.nan)
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    idx = rng.integers(0, a.size, size=(BOOTSTRAP_RESAMPLES, a.size))
+    means = a[idx].mean(axis=1)
+    lo, hi = np.quantile(means, [0.5 - level / 2, 0.5 + level / 2])
+    return (m, float(lo), float(hi))
+
+
 def beats(a: LawRows, b: LawRows, metric: str) -> float:
     """Fraction of draws on which ``a`` is better (lower) than ``b`` on ``metric``."""
     x = np.where(a.ok, a.values[metric], np.inf)
@@ -215,15 +318,37 @@ class CompareResult:
     wall_s: float = 0.0
 
     def table(self, scenario: str) -> dict:
-        """row -> metric -> (mean, lo, hi) over the acceptable held-out draws, and
-        ``"n_ok"``."""
+        """row -> metric -> (mean, lo, hi) over the acceptable held-out draws
+        (:func:`mean_ci_positive`), and ``"n_ok"``, ``"n"``."""
         out = {}
         for row, lr in self.heldout[scenario].items():
             d = {"n_ok": sum(lr.ok), "n": len(lr.ok)}
             for m in COMPARED:
-                d[m] = mean_ci([v for v, g in zip(lr.values[m], lr.ok, strict=True) if g])
+                d[m] = mean_ci_positive([v for v, g in zip(lr.values[m], lr.ok, strict=True) if g])
             out[row] = d
         return out
+
+    def infeasible(self, scenario: str) -> dict[str, str]:
+        """law -> why no candidate was kept, for every law whose tuning failed on
+        ``scenario`` (it has no tuned row: reported, not dropped)."""
+        return {law: tr for law, tr in self.tuned[scenario].items() if isinstance(tr, str)}
+
+    def reference_row(self, scenario: str) -> str | None:
+        """The tuned row the paired differences are taken to: the budget reference's
+        law tuned (the row whose context run is the reference, else the first of that
+        kind), else the first tuned row; None when no law was tuned."""
+        tuned = [r for r in self.heldout.get(scenario, {}) if r.endswith(" tuned")]
+        b = self.spec.budget
+        if b is not None and isinstance(b.ref, str) and b.ref != "base":
+            from ..control.registry import reference
+
+            kind, opts = reference(b.ref)
+            same = [law for law in self.spec.laws if self.spec.entry(law).kind == kind]
+            exact = [law for law in same if self.spec.context(law)[2] == opts]
+            for law in exact + same:
+                if f"{law} tuned" in tuned:
+                    return f"{law} tuned"
+        return tuned[0] if tuned else None
 
     def wins(self, scenario: str, metric: str) -> dict:
         rows = {k: v for k, v in self.heldout[scenario].items() if k.endswith("tuned")}
@@ -237,12 +362,10 @@ class CompareResult:
         lr = self.heldout[scenario][row]
         if not all(lr.ok):
             return False
-        return statistic(lr.values[b.metric], parse_q(self.spec.statistic)) <= lim
+        return within_budget(statistic(lr.values[b.metric], parse_q(self.spec.statistic)), lim)
 
 
 def parse_q(text):
-    from .tuning import parse_statistic
-
     return parse_statistic(text)
 
 
@@ -279,19 +402,16 @@ def run_compare(
         first = spec.tune_spec(spec.laws[0], sc)
         seeds = first.heldout_values
         jobs = []
+        contexts = {}
         for law in spec.laws:
-            kind, opts, _, _ = LAWS[law]
+            row, kind, opts = spec.context(law)
+            contexts[row] = (kind, opts)
             tr = res.tuned[sc.name][law]
             if isinstance(tr, TuneResult):
                 jobs.append(
                     (f"{law} tuned", replace(tr.spec.base, controller_options=tr.tuned_options))
                 )
-            jobs.append(
-                (
-                    f"{law} paper",
-                    replace(first.base, controller=kind, controller_options=dict(opts)),
-                )
-            )
+            jobs.append((row, replace(first.base, controller=kind, controller_options=opts)))
         exps = [replace(e, seed=s) for _, e in jobs for s in seeds]
         rows = run_draws(exps, spec.after, counting, progress)
         n = len(seeds)
@@ -302,22 +422,30 @@ def run_compare(
             if isinstance(b.ref, float):
                 lim = b.ref
             else:
-                ref = _reference_rows(first, b, seeds, spec.after, counting, progress, res)
+                ref = _reference_rows(
+                    first, b, seeds, spec.after, counting, progress, res, contexts
+                )
                 lim = statistic(ref.values[b.metric], parse_q(spec.statistic))
             res.limits[sc.name] = lim
     res.wall_s = time.perf_counter() - t0
     return res
 
 
-def _reference_rows(ts: TuneSpec, b: Budget, seeds, after, runner, progress, res) -> LawRows:
-    from .tuning import REFERENCES
+def _reference_rows(
+    ts: TuneSpec, b: Budget, seeds, after, runner, progress, res, contexts
+) -> LawRows:
+    """The held-out rows of the budget's reference: a context row already run with the
+    same kind and options, else run now."""
+    from ..control.registry import reference
 
-    kind, opts = (
-        REFERENCES[b.ref] if b.ref != "base" else (ts.base.controller, ts.base.controller_options)
-    )
-    for law, (k, o, _, _) in LAWS.items():  # already run among the paper rows?
-        if k == kind and o == opts and f"{law} paper" in res.heldout[ts.base.scenario.name]:
-            return res.heldout[ts.base.scenario.name][f"{law} paper"]
+    if b.ref == "base":
+        kind, opts = ts.base.controller, dict(ts.base.controller_options)
+    else:
+        kind, opts = reference(b.ref)
+    held = res.heldout[ts.base.scenario.name]
+    for row, (k, o) in contexts.items():
+        if k == kind and o == opts and row in held:
+            return held[row]
     base = replace(ts.base, controller=kind, controller_options=dict(opts))
     rows = run_draws([replace(base, seed=s) for s in seeds], after, runner, progress)
     return _rows_of(rows)

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..experiments.run import Experiment
 from .optimisers import optimise
-from .tuning import Candidate, Evaluator, Study, TuneSpec, TuningError
+from .tuning import Candidate, Evaluator, Study, TuneSpec, TuningError, within_budget
 
 #: Sensitivity probes: multiplicative factors for log-scaled parameters, offsets as a
 #: fraction of the range for linear ones.
@@ -83,7 +83,7 @@ class TuneResult:
             "heldout_budget_holds": (
                 None
                 if self.heldout is None or not math.isfinite(self.heldout_limit)
-                else bool(self.heldout.budget <= self.heldout_limit)
+                else within_budget(self.heldout.budget, self.heldout_limit)
             ),
             "heldout_fraction_beating_reference": self.beats(),
             "n_trials": len(self.history),

@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from ..control.law import Law
-from ..control.registry import make_controller, parameters, resolve
+from ..control.registry import make_controller, parameters, reference, resolve
 from ..errors import ParameterError, RapmError
 from ..experiments.batch import run_batch, seeded
 from ..experiments.run import Experiment
@@ -110,17 +110,20 @@ SCALARS = {
 #: The metrics keys accepted as well, as the scalar they name.
 _ALIASES = {key: name for name, (key, *_) in SCALARS.items()}
 
-#: Named reference runs for a budget: name -> (controller kind, options).
-REFERENCES = {
-    "apd-paper": ("apd", {"Kp": 35000.0, "Kv": 300.0}),
-    "coordination-paper": ("coordination", {"R": 30.0, "P": 100.0, "Kd": 210.0, "map": "pinv"}),
-    "computed-torque-default": ("computed_torque", {}),
-}
-
 PENALTY = 1000.0
 #: Relative tolerance of the budget: the reference itself (whose gains come back from the
 #: log-scaled search space with rounding errors of ~1e-15) meets its own budget.
 BUDGET_RTOL = 1e-9
+
+
+def within_budget(value: float, limit: float) -> bool:
+    """Whether ``value <= limit`` up to the relative tolerance :data:`BUDGET_RTOL`
+    (``value <= limit (1 + BUDGET_RTOL)``): a run with the reference's own gains, whose
+    figure differs from the reference's by rounding (3e-15 N m on a 3 N m peak), holds
+    the budget it defines. False for a NaN value."""
+    return bool(value <= limit * (1.0 + BUDGET_RTOL)) if limit >= 0 else bool(value <= limit)
+
+
 DEFAULT_AFTER = 0.3
 
 
@@ -169,8 +172,10 @@ def statistic(values, q: float | None) -> float:
 
 @dataclass(frozen=True)
 class Budget:
-    """``metric <= ref``: ``ref`` a number (the metric's SI unit) or a name of
-    :data:`REFERENCES` (``"base"``: the base experiment's own options)."""
+    """``metric <= ref``: ``ref`` a number (the metric's SI unit), a law's named
+    reference ``NAME-REFERENCE`` (its ``references`` class attribute, e.g.
+    ``apd-paper``: :func:`rapm.control.registry.reference`), or ``"base"`` (the base
+    experiment's own options)."""
 
     metric: str
     ref: float | str
@@ -179,12 +184,8 @@ class Budget:
         object.__setattr__(self, "metric", scalar_name(self.metric, "budget"))
         r = self.ref
         if isinstance(r, str):
-            if r != "base" and r not in REFERENCES:
-                raise ParameterError(
-                    "budget",
-                    r,
-                    f"reference must be a number > 0 or one of base, {', '.join(REFERENCES)}",
-                )
+            if r != "base":
+                reference(r)  # raises naming the known references
         elif (
             isinstance(r, bool)
             or not isinstance(r, (int, float))
@@ -391,7 +392,7 @@ class Candidate:
         v = (self.n - self.n_ok) / self.n
         if math.isfinite(self.limit) and math.isfinite(self.budget):
             excess = self.budget / self.limit - 1.0
-            v += excess if excess > BUDGET_RTOL else 0.0
+            v += 0.0 if within_budget(self.budget, self.limit) else excess
         return v
 
     @property
@@ -595,7 +596,7 @@ class Evaluator:
         if b.ref == "base":
             kind, opts = self.spec.base.controller, dict(self.spec.base.controller_options)
         else:
-            kind, opts = REFERENCES[b.ref]
+            kind, opts = reference(b.ref)
         ref_phase = "reference" if phase == "search" else "heldout-reference"
         seeds = self._draws(ref_phase)
         key_params = {"__ref__": 0.0}
