@@ -92,7 +92,10 @@ def register(sub) -> None:
         default=[],
         metavar="NAME=v1,v2,...",
         help="a controller option and its values (repeatable); numbers are floats, "
-        "anything else a string, e.g. --grid R=0,10,30 --grid map=transpose,pinv",
+        "anything else a string, e.g. --grid R=0,10,30 --grid map=transpose,pinv; "
+        "kind=NAME,... varies the controller itself (registered names, module:Class or "
+        "a variant such as coordination_pinv; a kind other than the file's starts from "
+        "its own defaults)",
     )
     p.add_argument(
         "--scenario",
@@ -284,7 +287,9 @@ def _run(args, rd) -> int:
         " ".join(f"{n}={','.join(_label(v) for v in vs)}" for n, vs in sweep.grid) or "(none)"
     )
     title = (
-        f"{Path(args.experiment).name}: {exp.controller}, grid {grid_text}, "
+        f"{Path(args.experiment).name}: "
+        + ("" if "kind" in sweep.parameters else f"{exp.controller}, ")
+        + f"grid {grid_text}, "
         f"{sweep.seeds} seeds per cell (root seed {sweep.root_seed}), metrics after "
         f"{sweep.after:g} s"
     )
@@ -301,10 +306,19 @@ def _run(args, rd) -> int:
         "address": args.address,
         "retries": retries,
     }
+    layout = sweep.cells()
+
+    def kind_column(c):  # a grid over the kind: the value as given (e.g. a variant's name)
+        opts = layout[c][0]
+        return {"controller.kind": opts["kind"]} if "kind" in opts else {}
+
     df = runs_frame(
         [e.settings() for _, e in runs],
         rows,
-        [{"cell": c, **run_scalars(m)} for (c, _), m in zip(runs, rows, strict=True)],
+        [
+            {"cell": c, **kind_column(c), **run_scalars(m)}
+            for (c, _), m in zip(runs, rows, strict=True)
+        ],
     )
     rd.path("sweep.csv").write_text(_csv(res.columns, res.cells))
     if res.runs is not None:

@@ -19,6 +19,8 @@ A law's metadata (:mod:`.law`: ``label``, ``color``, ``linestyle``, ``search_spa
 * :func:`entries` -- the rows a name stands for in ``rapm compare`` and ``rapm sweep``:
   a kind (one row per variant of a law that has variants, else one), or a variant's row
   name ``<name>_<variant>`` (``coordination_pinv``);
+* :func:`variant` -- ``(kind, options)`` of a kind or a variant's row name (what a
+  sweep's ``kind`` grid takes);
 * :func:`comparable` -- the built-ins that declare a search space (``rapm compare``'s
   default);
 * :func:`reference` -- a named reference parameter set, ``<name>-<reference>``
@@ -228,9 +230,16 @@ class Entry(NamedTuple):
     cls: type
 
     def search_space(self) -> dict[str, tuple[float, float]]:
-        """The law's tunable parameters and bounds (those a variant fixes left out)."""
-        space = getattr(self.cls, "search_space", {}) or {}
+        """The law's tunable parameters and bounds, those a variant fixes left out: its
+        ``search_space``; for a law that declares none, its ``fair_gains`` a decade
+        either side of their defaults (as ``rapm tune`` bounds an option by default),
+        where those defaults are positive numbers; else empty (nothing to tune)."""
+        space = getattr(self.cls, "search_space", {}) or derived_search_space(self.cls)
         return {k: tuple(float(x) for x in b) for k, b in space.items() if k not in self.options}
+
+    def declared(self) -> bool:
+        """Whether the law declares its search space (else it is derived)."""
+        return bool(getattr(self.cls, "search_space", {}))
 
     def reference(self) -> tuple[str, dict]:
         """``(name, options)`` of the law's first named reference with the variant's
@@ -239,6 +248,18 @@ class Entry(NamedTuple):
         refs = getattr(self.cls, "references", {}) or {}
         name = next(iter(refs), "default")
         return name, {**dict(refs.get(name, {})), **dict(self.options)}
+
+
+def derived_search_space(cls) -> dict[str, tuple[float, float]]:
+    """A decade either side of the default of each of ``cls.fair_gains`` that is a
+    positive number (the fallback of :meth:`Entry.search_space`)."""
+    defaults = parameters(cls) if inspect.isclass(cls) else None
+    out = {}
+    for name in getattr(cls, "fair_gains", ()) or ():
+        v = (defaults or {}).get(name)
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0:
+            out[name] = (v / 10.0, v * 10.0)
+    return out
 
 
 def _law_name(cls, kind: str) -> str:
@@ -279,6 +300,17 @@ def entries(name: str) -> list[Entry]:
                 return [Entry(f"{_law_name(cls, head)}_{tail}", head, dict(variants[tail]), cls)]
     resolve(name)  # raises the unknown-controller message (with a did-you-mean)
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+def variant(name: str) -> tuple[str, dict]:
+    """``(kind, options)`` of ``name``: a kind itself with no options, or a variant's row
+    name ``<kind>_<variant>`` with the variant's fixed options (``coordination_pinv`` ->
+    ``("coordination", {"map": "pinv"})``)."""
+    if isinstance(name, str) and _named(name.strip()):
+        resolve(name.strip())
+        return name.strip(), {}
+    (e,) = entries(name)
+    return e.kind, dict(e.options)
 
 
 def comparable() -> list[str]:

@@ -52,8 +52,8 @@ def compare_md(res: CompareResult, cmd: str) -> str:
         )
         + "; an unstable run makes a candidate infeasible",
         f"- compared on {s.heldout} held-out draws (disjoint from the training draws, the same "
-        "for every law); per metric: mean over the acceptable held-out draws [95 % bootstrap "
-        "percentile interval of the mean, within the draws' range]; paired differences: "
+        "for every law); per metric: mean over the acceptable held-out draws [95 % expanded "
+        "percentile bootstrap interval of the mean, within the draws' range]; paired differences: "
         "mean [95 % CI, Student t]",
         f"- {res.runs} runs in {res.wall_s:.0f} s by this invocation"
         + (f" ({res.resumed} study entries resumed from DIR/studies/)" if res.resumed else "")

@@ -5,13 +5,16 @@ The laws are named as controllers are (:func:`rapm.control.registry.entries`): a
 registered name or ``module:Class`` gives one row per variant of its law (its
 ``variants`` class attribute), ``<name>_<variant>`` one; by default every built-in law
 that declares a ``search_space`` (:func:`rapm.control.registry.comparable`). For each
-scenario and each row, :func:`.tune.run_tuning` tunes the law's ``search_space`` with
+scenario and each row, :func:`.tune.run_tuning` tunes the law's ``search_space`` (for a
+law that declares none, its ``fair_gains`` a decade either side of their defaults:
+:meth:`~rapm.control.registry.Entry.search_space`) with
 the same objective, statistic, budget, training draws, optimiser and trial budget.
 Every tuned law, and every law at its first named reference (``references``; its
 defaults if it names none) for context, then runs on the same held-out draws, and
 :class:`CompareResult` reports per metric the mean over the acceptable held-out draws
-with a 95 % bootstrap percentile interval of that mean (:func:`mean_ci_positive`: it
-lies within the draws' range, so it is never negative for a non-negative figure), the
+with a 95 % expanded-percentile bootstrap interval of that mean
+(:func:`mean_ci_positive`: it lies within the draws' range, so it is never negative for
+a non-negative figure, and covers about as often as a Student-t interval), the
 paired fraction of held-out draws on which each tuned law beats each other (an
 unacceptable run loses to an acceptable one; two unacceptable runs tie), the paired
 difference to a reference row (Student t, :func:`mean_ci`: a difference may be
@@ -96,7 +99,8 @@ def law_entries(names: Sequence[str] = ()) -> tuple[Entry, ...]:
                     "laws",
                     name,
                     f"{e.cls.__qualname__} declares no search_space (a class attribute: "
-                    "parameter -> (low, high)), so there is nothing to tune",
+                    "parameter -> (low, high)) and no fair_gains with positive defaults, "
+                    "so there is nothing to tune",
                 )
             out[e.name] = e
     return tuple(out.values())
@@ -216,6 +220,7 @@ class CompareSpec:
                 "context_row": row,
                 "context_options": opts,
                 "params": list(space),
+                "search_space": "declared" if e.declared() else "fair_gains, a decade either side",
                 "bounds": [list(b) for b in space.values()],
             }
         return {
@@ -232,8 +237,8 @@ class CompareSpec:
             "root_seed": self.root_seed,
             "after_s": self.after,
             "margin": self.margin,
-            "ci": f"mean: {BOOTSTRAP_RESAMPLES}-resample bootstrap percentile interval "
-            f"(seed {BOOTSTRAP_SEED}); paired differences: Student t",
+            "ci": f"mean: {BOOTSTRAP_RESAMPLES}-resample expanded percentile bootstrap "
+            f"interval (seed {BOOTSTRAP_SEED}); paired differences: Student t",
         }
 
 
@@ -269,24 +274,31 @@ def mean_ci(values: Sequence[float], level: float = 0.95):
 
 
 def mean_ci_positive(values: Sequence[float], level: float = 0.95):
-    """``(mean, lo, hi)``: the mean and a bootstrap percentile interval of it
-    (:data:`BOOTSTRAP_RESAMPLES` resamples with replacement, seeded by
-    :data:`BOOTSTRAP_SEED`, so the same values give the same interval). Every resampled
-    mean lies within ``[min, max]`` of the values, so the interval of a non-negative
-    figure (an RMS, a peak, an energy) is never negative, unlike a Student-t interval
-    on a few skewed draws. No interval (NaN) below 2 finite values or when they are all
-    equal."""
+    """``(mean, lo, hi)``: the mean and an *expanded percentile bootstrap* interval of
+    it (Hesterberg, "What teachers should know about the bootstrap", The American
+    Statistician 69, 2015): the percentiles ``alpha'`` and ``1 - alpha'`` of
+    :data:`BOOTSTRAP_RESAMPLES` resampled means (seeded by :data:`BOOTSTRAP_SEED`, so the
+    same values give the same interval), with ``alpha' = Phi(-sqrt(n / (n - 1))
+    t_{n-1, 1 - alpha/2})`` widening the plain percentile interval, which under-covers
+    on few draws, to about the coverage of the Student-t interval. Every resampled mean
+    lies within ``[min, max]`` of the values, so the interval of a non-negative figure
+    (an RMS, a peak, an energy) is never negative, unlike a Student-t interval on a few
+    skewed draws. No interval (NaN) below 2 finite values."""
+    from scipy import stats
+
     a = np.asarray([v for v in values if math.isfinite(v)], dtype=float)
     if a.size == 0:
         return (math.nan, math.nan, math.nan)
     m = float(np.mean(a))
-    if a.size < 2:
+    n = a.size
+    if n < 2:
         return (m, math.nan, math.nan)
     rng = np.random.default_rng(BOOTSTRAP_SEED)
-    idx = rng.integers(0, a.size, size=(BOOTSTRAP_RESAMPLES, a.size))
-    means = a[idx].mean(axis=1)
-    lo, hi = np.quantile(means, [0.5 - level / 2, 0.5 + level / 2])
-    return (m, float(lo), float(hi))
+    means = a[rng.integers(0, n, size=(BOOTSTRAP_RESAMPLES, n))].mean(axis=1)
+    t = stats.t.ppf(0.5 + level / 2, n - 1)
+    alpha = float(stats.norm.cdf(-math.sqrt(n / (n - 1)) * t))
+    lo, hi = np.quantile(means, [alpha, 1.0 - alpha])
+    return (m, float(min(lo, m)), float(max(hi, m)))
 
 
 def beats(a: LawRows, b: LawRows, metric: str) -> float:

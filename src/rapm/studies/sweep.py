@@ -4,7 +4,13 @@ A :class:`Sweep` is the frozen record of one sweep: a base :class:`~.run.Experim
 (mechanism, trajectory, controller kind, fixed options, sample time...), a grid of
 controller options whose Cartesian product gives the *combinations*
 (``{"R": [0, 10, 30], "Kd": [105, 210]}`` -> 6), a list of scenarios and a number of
-seeds. A *cell* is one combination on one scenario; it runs ``seeds`` experiments
+seeds. The grid may also vary the controller itself: the name ``kind`` takes controller
+kinds (``kind=apd,mypkg.laws:MyLaw``: any registered name, ``module:Class`` or a
+variant's row name such as ``coordination_pinv``, :func:`rapm.control.registry.variant`);
+a cell whose kind is not the base experiment's starts from that law's defaults (the
+base's ``controller_options`` belong to its own law), and the other grid options apply
+to every kind (each combination is checked by building its controller). A *cell* is
+one combination on one scenario; it runs ``seeds`` experiments
 whose plant draws come from :func:`.batch.seeded` with the sweep's ``root_seed``. Every
 cell uses the same seeds (common random numbers: the cells differ in the gains and the
 scenario, not in the draw of the plant), so a difference between two cells is not
@@ -43,12 +49,15 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..control.registry import make_controller
+from ..control.registry import make_controller, variant
 from ..errors import ParameterError
 from ..experiments.batch import run_batch, seeded
 from ..experiments.run import Experiment
 from ..mechanism import load_mechanism
 from ..simulation.scenario import Scenario, from_spec
+
+#: The grid name that varies the controller kind instead of an option.
+KIND = "kind"
 
 #: Per-run scalars a sweep aggregates (all over ``t >= after``): the mean over joints of
 #: the RMS joint tracking and coordination errors, the RMS and max task error, the
@@ -230,12 +239,16 @@ class Sweep:
         if isinstance(a, bool) or not isinstance(a, (int, float)) or not (0 <= a < T):
             raise ParameterError("after", a, f"must be a number in [0, {T:g}) [s] (the duration)")
         set_(self, "after", float(a))
+        for name, vals in self.grid:
+            if name == KIND and not all(isinstance(v, str) for v in vals):
+                raise ParameterError(
+                    f"grid.{KIND}", list(vals), "must be controller names or 'module:Class'"
+                )
         b = self.base
         model = load_mechanism(b.model or b.mechanism)
         for opts in self.combinations():
-            make_controller(
-                b.controller, model, b.trajectory, b.sample_time, **{**b.controller_options, **opts}
-            )
+            kind, options = self.controller_of(opts)
+            make_controller(kind, model, b.trajectory, b.sample_time, **options)
         set_(self, "_seeds", tuple(e.seed for e in seeded(b, self.seeds, self.root_seed)))
 
     # ------------------------------------------------------------------ layout
@@ -275,9 +288,21 @@ class Sweep:
     def n_runs(self) -> int:
         return sum(len(self.cell_seeds(sc)) for _, sc in self.cells())
 
-    def cell_experiment(self, options: dict, scenario: Scenario) -> Experiment:
+    def controller_of(self, options: dict) -> tuple[str, dict]:
+        """``(kind, controller options)`` of the combination ``options``: the grid's
+        ``kind`` (a variant adds its options) or the base's, and the base's options only
+        for the base's own kind, the other grid options on top."""
         b = self.base
-        return replace(b, scenario=scenario, controller_options={**b.controller_options, **options})
+        opts = {k: v for k, v in options.items() if k != KIND}
+        if KIND not in options:
+            return b.controller, {**b.controller_options, **opts}
+        kind, fixed = variant(options[KIND])
+        own = dict(b.controller_options) if kind == b.controller else {}
+        return kind, {**own, **fixed, **opts}
+
+    def cell_experiment(self, options: dict, scenario: Scenario) -> Experiment:
+        kind, opts = self.controller_of(options)
+        return replace(self.base, scenario=scenario, controller=kind, controller_options=opts)
 
     def experiments(self) -> list[tuple[int, Experiment]]:
         """Every run as ``(cell index, Experiment)``, cell by cell, seeds within."""

@@ -19,6 +19,7 @@ It runs in rapm's closed loop through the loop's Python path.
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 import numpy as np
 
@@ -45,6 +46,8 @@ class SlidingMode(Law):
     color = "#8c564b"
     Params = SlidingModeParams
     fair_gains = ("K", "Ks")
+    #: What ``rapm compare`` tunes: a decade either side of the defaults.
+    search_space: ClassVar = {"Lambda": (6.0, 600.0), "K": (20.0, 2000.0)}
     signals_spec = (Signal("s", "m", "m/s", "the sliding variable s = e' + Lambda e"),)
 
     def __init__(self, model, trajectory, sample_time=0.002, **parameters):
