@@ -6,14 +6,20 @@ Intervals as the study computes them: a held-out mean with its bootstrap percent
 interval (never negative for these non-negative figures), a paired difference with its
 Student-t interval; a budget holds up to the budget's relative tolerance; a law with no
 feasible candidate is listed as such in every table, never left out silently.
+
+It reads a :class:`rapm.studies.compare.CompareResult` through its own methods
+(``res.COMPARED``, ``unit``, ``paired_difference`` are attributes of it), so this module
+imports nothing from ``studies/`` (which writes its files through this room).
 """
 
 from __future__ import annotations
 
 import math
 
-from ..studies.compare import COMPARED, CompareResult, paired_difference, unit
-from ..studies.tune import TuneResult
+
+def _tuned(tr) -> bool:
+    """A law's tuning succeeded (a failed one is the reason, a string)."""
+    return not isinstance(tr, str)
 
 
 def _ci(v, scale) -> str:
@@ -25,7 +31,7 @@ def _ci(v, scale) -> str:
     return f"{m * scale:.4g} [{lo * scale:.4g}, {hi * scale:.4g}]"
 
 
-def compare_md(res: CompareResult, cmd: str) -> str:
+def compare_md(res, cmd: str) -> str:
     """The comparison's Markdown report (``compare.md``): the settings, per scenario the
     tuned gains (a law with no feasible candidate says so), the held-out table, the
     paired differences to :meth:`~.CompareResult.reference_row` and the win fractions.
@@ -80,10 +86,10 @@ def compare_md(res: CompareResult, cmd: str) -> str:
             "| law | tuned gains | training objective | trials feasible |",
             "|---|---|---|---|",
         ]
-        scale_o, unit_o = unit(s.objective)
+        scale_o, unit_o = res.unit(s.objective)
         for law in s.laws:
             tr = res.tuned[name][law]
-            if isinstance(tr, TuneResult):
+            if _tuned(tr):
                 g = ", ".join(f"{k} = {v:.4g}" for k, v in tr.best.params.items())
                 L.append(
                     f"| {law} | {g} | {tr.best.objective * scale_o:.4g} {unit_o} | "
@@ -98,7 +104,12 @@ def compare_md(res: CompareResult, cmd: str) -> str:
                 f"Budget limit on the held-out draws: {s.budget.metric} {s.statistic} ≤ {lim:.4g}.",
                 "",
             ]
-        head = ["row", "acceptable", *[f"{m} ({unit(m)[1]})" for m in COMPARED], "budget holds"]
+        head = [
+            "row",
+            "acceptable",
+            *[f"{m} ({res.unit(m)[1]})" for m in res.COMPARED],
+            "budget holds",
+        ]
         L += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         tab = res.table(name)
         for row, d in tab.items():
@@ -109,14 +120,14 @@ def compare_md(res: CompareResult, cmd: str) -> str:
                     [
                         row,
                         f"{d['n_ok']}/{d['n']}",
-                        *[_ci(d[m], unit(m)[0]) for m in COMPARED],
+                        *[_ci(d[m], res.unit(m)[0]) for m in res.COMPARED],
                         "—" if holds is None else ("yes" if holds else "**no**"),
                     ]
                 )
                 + " |"
             )
         for law in res.infeasible(name):
-            cells = ["—"] * len(COMPARED)
+            cells = ["—"] * len(res.COMPARED)
             L.append(f"| {law} tuned | **none feasible** | " + " | ".join(cells) + " | — |")
         tuned_rows = [r for r in tab if r.endswith("tuned")]
         ref_row = res.reference_row(name)
@@ -126,17 +137,21 @@ def compare_md(res: CompareResult, cmd: str) -> str:
                 f"### Paired difference to `{ref_row}` on the same held-out draws "
                 "(row − it; mean [95 % CI]; negative: the row is lower)",
                 "",
-                "| row | draws | " + " | ".join(f"{m} ({unit(m)[1]})" for m in COMPARED) + " |",
-                "|" + "---|" * (len(COMPARED) + 2),
+                "| row | draws | "
+                + " | ".join(f"{m} ({res.unit(m)[1]})" for m in res.COMPARED)
+                + " |",
+                "|" + "---|" * (len(res.COMPARED) + 2),
             ]
             for row in tab:
                 if row == ref_row:
                     continue
                 cells = []
                 n = 0
-                for m in COMPARED:
-                    *v, n = paired_difference(res.heldout[name][row], res.heldout[name][ref_row], m)
-                    cells.append(_ci(tuple(v), unit(m)[0]))
+                for m in res.COMPARED:
+                    *v, n = res.paired_difference(
+                        res.heldout[name][row], res.heldout[name][ref_row], m
+                    )
+                    cells.append(_ci(tuple(v), res.unit(m)[0]))
                 L.append(f"| {row} | {n} | " + " | ".join(cells) + " |")
         L += [
             "",
@@ -150,7 +165,7 @@ def compare_md(res: CompareResult, cmd: str) -> str:
                 + "; ".join(f"`{law}`: {why}" for law, why in infeasible.items()),
                 "",
             ]
-        for m in COMPARED:
+        for m in res.COMPARED:
             w = res.wins(name, m)
             if not tuned_rows:
                 break
@@ -168,7 +183,7 @@ def compare_md(res: CompareResult, cmd: str) -> str:
     return "\n".join(L) + "\n"
 
 
-def compare_summary(res: CompareResult) -> dict:
+def compare_summary(res) -> dict:
     """The comparison as JSON-ready data: per scenario the tunings (a failed one as
     ``{"infeasible": why}``), the held-out rows (a failed law's tuned row as
     ``{"infeasible": why}``), the budget limit and the win fractions."""
@@ -179,7 +194,7 @@ def compare_summary(res: CompareResult) -> dict:
         tab = res.table(name)
         summary[name] = {
             "tuned": {
-                law: (tr.summary() if isinstance(tr, TuneResult) else {"infeasible": tr})
+                law: (tr.summary() if _tuned(tr) else {"infeasible": tr})
                 for law, tr in res.tuned[name].items()
             },
             "heldout": {
@@ -189,7 +204,7 @@ def compare_summary(res: CompareResult) -> dict:
                         "n": d["n"],
                         **{
                             m: dict(zip(("mean", "ci_lo", "ci_hi"), d[m], strict=True))
-                            for m in COMPARED
+                            for m in res.COMPARED
                         },
                         "budget_holds": res.budget_holds(name, row),
                     }
@@ -202,13 +217,14 @@ def compare_summary(res: CompareResult) -> dict:
             "heldout_budget_limit": res.limits.get(name),
             "reference_row": res.reference_row(name),
             "wins": {
-                m: {f"{a} vs {b}": v for (a, b), v in res.wins(name, m).items()} for m in COMPARED
+                m: {f"{a} vs {b}": v for (a, b), v in res.wins(name, m).items()}
+                for m in res.COMPARED
             },
         }
     return summary
 
 
-def figure_tables(res: CompareResult) -> dict:
+def figure_tables(res) -> dict:
     """What the comparison's figures draw: ``table[scenario][row][metric] = (mean, lo,
     hi, scale, unit)`` (None without an acceptable draw), ``wins[scenario]`` on the
     objective, ``laws_tuned`` (the laws tuned on every scenario), ``diffs`` the paired
@@ -219,14 +235,16 @@ def figure_tables(res: CompareResult) -> dict:
     for sc in s.scenarios:
         name = sc.name
         table[name] = {
-            row: {m: (*d[m], *unit(m)) if math.isfinite(d[m][0]) else None for m in COMPARED}
+            row: {
+                m: (*d[m], *res.unit(m)) if math.isfinite(d[m][0]) else None for m in res.COMPARED
+            }
             for row, d in res.table(name).items()
         }
         wins[name] = res.wins(name, s.objective)
     laws_tuned = [
         f"{law} tuned"
         for law in s.laws
-        if all(isinstance(res.tuned[sc.name][law], TuneResult) for sc in s.scenarios)
+        if all(_tuned(res.tuned[sc.name][law]) for sc in s.scenarios)
     ]
     diffs = {}
     refs = {sc.name: res.reference_row(sc.name) for sc in s.scenarios}
@@ -240,9 +258,9 @@ def figure_tables(res: CompareResult) -> dict:
             if row == ref_row:
                 continue
             diffs[sc.name][row] = {}
-            for m in COMPARED:
-                mean, lo, hi, n = paired_difference(rows[row], rows[ref_row], m)
-                diffs[sc.name][row][m] = (mean, lo, hi, *unit(m)) if n else None
+            for m in res.COMPARED:
+                mean, lo, hi, n = res.paired_difference(rows[row], rows[ref_row], m)
+                diffs[sc.name][row][m] = (mean, lo, hi, *res.unit(m)) if n else None
     return {
         "table": table,
         "wins": wins,

@@ -329,6 +329,18 @@ class CompareResult:
     resumed: int = 0  # study entries answered from existing studies
     wall_s: float = 0.0
 
+    #: The compared metrics, their display scale and unit, the paired difference: what
+    #: a report builder (:mod:`rapm.results.compare_report`) reads from the result.
+    COMPARED = COMPARED
+
+    @staticmethod
+    def unit(metric: str):
+        return unit(metric)
+
+    @staticmethod
+    def paired_difference(a, b, metric: str):
+        return paired_difference(a, b, metric)
+
     def table(self, scenario: str) -> dict:
         """row -> metric -> (mean, lo, hi) over the acceptable held-out draws
         (:func:`mean_ci_positive`), and ``"n_ok"``, ``"n"``."""
