@@ -7,6 +7,31 @@ cost on the paper run are measured in docs/performance.md.
 State ``x = [qe, dqe]`` (4,) [m, m/s]. The right-hand side is
 :func:`rapm.dynamics.task.forward_dynamics_k`; the actuator torques are held constant
 over a step (zero-order hold).
+
+**The contract of an integrator** (what the plant and the compiled loop rely on; a new
+method implements exactly this):
+
+* ``advance(P, me, x, tau, dt, substeps, use_friction, smoothing) -> (x_next, status)``
+  (:data:`INTEGRATORS`): ``P`` (n, k) chain data, ``me`` [kg], ``x`` (4,), ``tau`` (n,)
+  [N m] held over ``dt`` [s]; ``substeps`` fixed steps per call for a fixed-step method
+  (a step budget hint for an adaptive one); ``x`` is not modified. ``status`` is -1 on
+  success, else the 0-based index of a chain a stage left the reach of, with
+  ``x_next`` all NaN; an adaptive method that cannot meet its tolerance within
+  :data:`ERK_MAX_STEPS` steps returns NaN too.
+* ``advance_into(K, me, x, tau, dt, substeps, use_friction, smoothing, out, work) ->
+  status`` (:data:`INTEGRATORS_INTO`): the same numbers, on the derived constants ``K``
+  (:func:`rapm.model.derived.chain_constants`), written into ``out`` (4,), with ``work``
+  (8, 4) as its only scratch: it allocates nothing (the compiled loop's plant).
+* Deterministic: the same inputs give the same bits (the engine baselines of
+  tests/test_engine.py are kept bit for bit).
+
+An explicit Runge-Kutta method is its Butcher tableau (``A`` whose last row is ``b``,
+``E = b - b_hat``) run by the one generic kernel :func:`erk_advance`/:func:`erk_into`
+(Dormand-Prince 5(4): :data:`DP5_A`). Bogacki-Shampine 3(2), the default, is kept
+written out on scalars as well (:func:`bs3_into`), behind the same contract: the
+paper run spends a quarter of its time in the plant, and the unrolled form performs the
+tableau's operations in the same order without arrays; tests/test_integrators.py checks
+that it and :func:`erk_advance` with :data:`BS3_A` give the same numbers.
 """
 
 from __future__ import annotations
