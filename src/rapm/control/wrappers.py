@@ -43,8 +43,16 @@ def saturate(u, limit):
 
 
 class ControllerWrapper:
-    """Base of the controller wrappers: forwards ``reset``, ``prepare``, ``signals``,
-    ``settings`` and the identity attributes (``n``, ``name``, ``sample_time``) to ``inner``."""
+    """Base of every controller wrapper (the drive models here, the fault-tolerant
+    controller of :mod:`rapm.faults.tolerant`, the hardware safety layer): forwards
+    ``reset``, ``prepare``, ``signals``, ``settings`` and the identity attributes (``n``,
+    ``name``, ``sample_time``) to ``inner``, written once here.
+
+    A wrapper defines ``step(k, t, qa)`` and overrides only what it adds: a ``reset``
+    that also clears its own state calls ``super().reset(qa)``; ``settings`` and
+    ``signals`` that add entries start from ``super()``'s. :meth:`drive` tells the
+    closed loop whether it may apply the wrapper itself (the drive models) or must call
+    its ``step`` (None, the default)."""
 
     def __init__(self, inner):
         self.inner = inner

@@ -1,8 +1,9 @@
 """Fault records: what fails, which chain, from when (frozen, self-validating).
 
-A :class:`Fault` is a plain record; :func:`rapm.faults.plant.apply_faults` turns a tuple
-of them into plant wrappers, so a scenario, an experiment file, a sweep, the batch API
-or a virtual robot can all carry the same records.
+A :class:`Fault` is a plain record of a kind of the registry (:mod:`.kinds`: side,
+effect, magnitude check, random stream); :func:`rapm.simulation.plant_faults.apply_faults`
+turns a tuple of them into plant wrappers, so a scenario, an experiment file, a sweep,
+the batch API or a virtual robot can all carry the same records.
 
 ==================  ===================================================  ====================
 kind                effect from ``start`` [s] on chain ``chain``         ``magnitude``
@@ -19,6 +20,8 @@ kind                effect from ``start`` [s] on chain ``chain``         ``magni
                     spike of 20 std (seeded by ``seed``)
 ``dropped_samples`` the encoder repeats its previous reading with         drop probability
                     probability ``magnitude`` per sample (seeded)         in (0, 1]
+``robot_dies``      (a robot's, not a simulation's) the robot process     (unused)
+                    exits ``start`` [s] after enabling
 ==================  ===================================================  ====================
 
 ``duration`` [s] (``inf``: to the end of the run) ends a transient fault. Chains are
@@ -31,23 +34,26 @@ import math
 from dataclasses import asdict, dataclass
 
 from ..errors import ParameterError
+from .kinds import KINDS, SEIZED_STIFFNESS, kind, kinds
 
-FAULT_KINDS = (
-    "actuator_lost",
-    "actuator_seized",
-    "derating",
-    "encoder_frozen",
-    "encoder_bias",
-    "encoder_noise",
-    "dropped_samples",
-)
-#: Kinds that act on the drives (torques) and on the sensors (readings).
-ACTUATOR_KINDS = ("actuator_lost", "actuator_seized", "derating")
-ENCODER_KINDS = ("encoder_frozen", "encoder_bias", "encoder_noise", "dropped_samples")
+#: The kinds a simulation applies (the plant's and the sensors'), and by side.
+FAULT_KINDS = kinds("plant", "sensor")
+ACTUATOR_KINDS = kinds("plant")
+ENCODER_KINDS = kinds("sensor")
+#: Kinds that act on a robot process (the virtual robot), not in a simulation.
+ROBOT_KINDS = kinds("robot")
 
-#: Torsional stiffness of a seized joint [N m/rad] when ``magnitude`` is 0: the order of a
-#: harmonic drive's (an **estimate**, no published value for the paper's machine).
-SEIZED_STIFFNESS = 1.0e4
+__all__ = [
+    "ACTUATOR_KINDS",
+    "ENCODER_KINDS",
+    "FAULT_KINDS",
+    "KINDS",
+    "ROBOT_KINDS",
+    "SEIZED_STIFFNESS",
+    "Fault",
+    "check_chains",
+    "fault_from_dict",
+]
 
 
 @dataclass(frozen=True)
@@ -64,8 +70,7 @@ class Fault:
     spike_rate: float = 0.0
 
     def __post_init__(self):
-        if self.kind not in FAULT_KINDS:
-            raise ParameterError("fault.kind", self.kind, f"must be one of {FAULT_KINDS}")
+        spec = kind(self.kind)
         if isinstance(self.chain, bool) or not isinstance(self.chain, int) or self.chain < 1:
             raise ParameterError("fault.chain", self.chain, "must be an integer >= 1 (1-based)")
         for f in ("start", "magnitude", "duration", "spike_rate"):
@@ -78,17 +83,7 @@ class Fault:
             raise ParameterError("fault.duration", self.duration, "must be > 0 [s] (inf: forever)")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError("fault.seed", self.seed, "must be an integer >= 0")
-        m = self.magnitude
-        if self.kind == "derating" and not (math.isfinite(m) and m > 0):
-            raise ParameterError("fault.magnitude", m, "derating needs a torque limit > 0 [N m]")
-        if self.kind == "actuator_seized" and not (math.isfinite(m) and m >= 0):
-            raise ParameterError("fault.magnitude", m, "a stiffness >= 0 [N m/rad] (0: default)")
-        if self.kind == "encoder_bias" and not math.isfinite(m):
-            raise ParameterError("fault.magnitude", m, "an encoder bias must be finite [rad]")
-        if self.kind == "encoder_noise" and not (math.isfinite(m) and m > 0):
-            raise ParameterError("fault.magnitude", m, "a noise std > 0 [rad]")
-        if self.kind == "dropped_samples" and not (0 < m <= 1):
-            raise ParameterError("fault.magnitude", m, "a drop probability in (0, 1]")
+        spec.validate(self.magnitude)
         if not 0 <= self.spike_rate <= 1:
             raise ParameterError("fault.spike_rate", self.spike_rate, "must be in [0, 1]")
 
@@ -119,6 +114,12 @@ def fault_from_dict(d: dict, where: str = "fault") -> Fault:
         raise ParameterError(f"{where}.{bad[0]}", d[bad[0]], f"unknown key; allowed: {FAULT_KEYS}")
     if "kind" not in d:
         raise ParameterError(f"{where}.kind", None, f"is required, one of {FAULT_KINDS}")
+    if d["kind"] in ROBOT_KINDS:
+        raise ParameterError(
+            f"{where}.kind",
+            d["kind"],
+            f"acts on a robot process, which a simulation has none of; one of {FAULT_KINDS}",
+        )
     d = dict(d)
     if d.get("duration") is None:
         d.pop("duration", None)

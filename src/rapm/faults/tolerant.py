@@ -36,7 +36,7 @@ from collections import deque
 
 import numpy as np
 
-from ..control.protocol import prepare
+from ..control.wrappers import ControllerWrapper
 from ..dynamics.task import task_terms
 from ..errors import ParameterError, RapmError
 from ..kinematics.chain import inverse_kinematics
@@ -83,8 +83,9 @@ class SafeStop(RapmError):
         super().__init__(f"stopped safely: {reason}")
 
 
-class FaultTolerant:
-    """Detection, isolation and reconfiguration around ``inner`` (see module).
+class FaultTolerant(ControllerWrapper):
+    """Detection, isolation and reconfiguration around ``inner`` (see module); a
+    :class:`~rapm.control.wrappers.ControllerWrapper` (the loop calls its ``step``).
 
     ``model`` (the nominal :class:`~rapm.mechanism.Mechanism`) and ``sample_time`` [s]
     default to the inner law's attributes of those names.
@@ -103,9 +104,7 @@ class FaultTolerant:
     ):
         if mode not in MODES:
             raise ParameterError("fault_tolerance", mode, f"must be one of {MODES}")
-        self.inner = inner
-        self.name = inner.name
-        self.n = inner.n
+        super().__init__(inner)
         self.model = model if model is not None else getattr(inner, "model", None)
         dt = sample_time if sample_time is not None else getattr(inner, "sample_time", None)
         if self.model is None or dt is None:
@@ -124,7 +123,7 @@ class FaultTolerant:
     # ------------------------------------------------------------------ protocol
     def reset(self, qa) -> None:
         qa = np.asarray(qa, dtype=float)
-        self.inner.reset(qa)
+        super().reset(qa)
         self.bad_encoders: list[int] = []
         self.lost: list[int] = []
         self.events: list[dict] = []
@@ -145,9 +144,6 @@ class FaultTolerant:
         self._r_base = None
         self.momentum.reset()
         self._sig: dict = {}
-
-    def prepare(self) -> None:
-        prepare(self.inner)
 
     def _event(self, t, event, what, chain, **detail) -> None:
         self.events.append(
@@ -309,12 +305,11 @@ class FaultTolerant:
         return tau
 
     def signals(self) -> dict:
-        return {**self.inner.signals(), **self._sig}
+        return {**super().signals(), **self._sig}
 
     def settings(self) -> dict:
-        inner = getattr(self.inner, "settings", dict)()
         return {
-            **inner,
+            **super().settings(),
             "fault_tolerance": {
                 "mode": self.mode,
                 "thresholds": self.thresholds.settings(),

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError
+from ..faults.records import Fault
 
 
 def _prob(field, v):
@@ -48,14 +49,42 @@ class LinkFaults:
 
 @dataclass(frozen=True)
 class RobotFaults:
-    """Faults of the machine itself. ``freeze = (joint, time)``: from ``time`` [s]
-    after enabling, encoder ``joint`` (1-based) repeats its reading; ``offset = (joint,
-    angle)``: encoder ``joint`` reads ``angle`` [rad] too much (a commissioning error);
-    ``die_after`` [s] after enabling the robot process exits without a word."""
+    """Faults of the machine itself, in the vocabulary of the fault registry
+    (:mod:`rapm.faults.kinds`; :meth:`faults` gives the records). ``freeze = (joint,
+    time)``: from ``time`` [s] after enabling, encoder ``joint`` (1-based) repeats its
+    reading (``encoder_frozen``); ``offset = (joint, angle)``: encoder ``joint`` reads
+    ``angle`` [rad] too much, a commissioning error (``encoder_bias`` from the start);
+    ``die_after`` [s] after enabling the robot process exits without a word
+    (``robot_dies``). Each is checked as its kind checks a fault (a finite bias, a time
+    >= 0, a joint >= 1), naming the field."""
 
     freeze: tuple | None = None
     offset: tuple | None = None
     die_after: float | None = None
+
+    def __post_init__(self):
+        self.faults()
+
+    def faults(self) -> tuple[Fault, ...]:
+        """The faults as registry records (:class:`~rapm.faults.records.Fault`)."""
+        out = []
+        for name, make in (
+            ("freeze", lambda v: Fault("encoder_frozen", chain=v[0], start=v[1])),
+            ("offset", lambda v: Fault("encoder_bias", chain=v[0], start=0.0, magnitude=v[1])),
+            ("die_after", lambda v: Fault("robot_dies", start=v)),
+        ):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            try:
+                if name != "die_after" and len(v) != 2:
+                    raise ValueError
+                out.append(make(v))
+            except ParameterError as exc:
+                raise ParameterError(name, v, f"{exc.field} {exc.allowed}") from None
+            except (TypeError, ValueError):
+                raise ParameterError(name, v, "must be a pair (joint, value)") from None
+        return tuple(out)
 
 
 class Link:

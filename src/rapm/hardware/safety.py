@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from ..control.protocol import prepare
+from ..control.wrappers import ControllerWrapper
 from ..errors import ParameterError, RapmError
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
@@ -129,11 +129,12 @@ def _wrap(d):
     return (d + np.pi) % (2 * np.pi) - np.pi
 
 
-class SafetyLayer:
+class SafetyLayer(ControllerWrapper):
     """``SafetyLayer(controller, model, trajectory, sample_time, limits)``: the law
     ``controller`` behind every check of :class:`SafetyLimits`, for samples
     ``0 .. n_samples - 1`` of ``trajectory`` (``qa_d = IK(qe_d)`` of the nominal
-    ``model``)."""
+    ``model``). A :class:`~rapm.control.wrappers.ControllerWrapper`: ``prepare`` and
+    ``signals`` are the inner law's."""
 
     def __init__(
         self,
@@ -144,9 +145,7 @@ class SafetyLayer:
         limits: SafetyLimits | None = None,
         n_samples: int | None = None,
     ):
-        self.inner = controller
-        self.n = controller.n
-        self.name = controller.name
+        super().__init__(controller)
         self.model = model
         self.limits = limits or SafetyLimits()
         self.Ts = float(sample_time)
@@ -221,7 +220,7 @@ class SafetyLayer:
     # ---------------------------------------------------------------- the protocol
     def reset(self, qa) -> None:
         qa = np.asarray(qa, dtype=float)
-        self.inner.reset(qa)
+        super().reset(qa)
         L = self.limits
         n = self.n
         self._prev_qa = qa.copy()
@@ -240,11 +239,6 @@ class SafetyLayer:
         )  # fmt: skip
         self._jmin_a = np.full(n, -np.inf) if self._jmin is None else self._jmin
         self._jmax_a = np.full(n, np.inf) if self._jmax is None else self._jmax
-
-    def prepare(self) -> None:
-        """The inner controller's :func:`~rapm.control.protocol.prepare`: after
-        :meth:`reset`, so that the first sample costs what the others do."""
-        prepare(self.inner)
 
     def warm_up(self) -> None:
         """Run the law and the compiled checks once on the nominal start, checking
@@ -359,14 +353,10 @@ class SafetyLayer:
             f"(limit {self.limits.torque_rate_limit:g} N m/s)"
         )
 
-    def signals(self) -> dict:
-        return self.inner.signals()
-
     def settings(self) -> dict:
-        inner = getattr(self.inner, "settings", dict)()
         lim = self.limits.settings()
         lim["torque_limit"] = self._tau_lim.tolist()
-        return {**inner, "safety": lim}
+        return {**super().settings(), "safety": lim}
 
     @property
     def qe_hat(self) -> np.ndarray:

@@ -36,10 +36,10 @@ import numpy as np
 
 from ..control.wrappers import OneSampleDelay, TorqueSaturation
 from ..errors import ParameterError
-from ..faults.plant import apply_actuator_faults, apply_encoder_faults
 from ..faults.tolerant import FaultTolerant
 from ..mechanism import Mechanism
 from ..model.parameters import MechanismParameters
+from .plant_faults import apply_actuator_faults, apply_encoder_faults
 from .wrappers import QuantizedEncoders
 
 PARTS = ("parameters", "friction", "quantization", "delay", "saturation", "calibration")
@@ -180,7 +180,7 @@ class Scenario:
 
     def wrap_plant(self, plant):
         """The plant as the controller sees it: actuator faults on the machine, encoder
-        quantization, then encoder faults (:mod:`rapm.faults.plant`)."""
+        quantization, then encoder faults (:mod:`rapm.simulation.plant_faults`)."""
         plant = apply_actuator_faults(plant, self.faults)
         if self.encoder_resolution > 0:
             plant = QuantizedEncoders(plant, self.encoder_resolution)

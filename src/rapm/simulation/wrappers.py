@@ -23,7 +23,13 @@ def quantize(qa, resolution):
 
 
 class PlantWrapper:
-    """Base of the plant wrappers: forwards the protocol to ``plant``."""
+    """Base of every plant wrapper (the sensor models here, the plant faults of
+    :mod:`rapm.simulation.plant_faults`): forwards the plant protocol (``reset``, ``advance``,
+    ``measure``, ``state``, ``closure_residual``), ``n`` and ``settings`` to ``plant``,
+    written once here. A wrapper overrides only what it changes (a fault: the torques
+    ``advance`` passes on, or what ``measure`` returns), calling ``super()``'s;
+    :meth:`sensor` tells the closed loop whether it may apply the wrapper itself
+    (None, the default: it calls the wrapper)."""
 
     def __init__(self, plant):
         self.plant = plant
