@@ -13,6 +13,7 @@ from .. import __version__
 from ..errors import ParameterError
 from ._light import SWEEP_AFTER as DEFAULT_AFTER
 from ._light import command_parser
+from .cmd_tune import _int
 
 if TYPE_CHECKING:
     pass
@@ -48,16 +49,6 @@ def parse_grid(items: list[str]) -> dict:
             vals.append(x)
         grid[name] = vals
     return grid
-
-
-def _int(name: str, text: str, lo: int) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise ParameterError(name, text, f"must be an integer >= {lo}") from None
-    if v < lo:
-        raise ParameterError(name, v, f"must be an integer >= {lo}")
-    return v
 
 
 def _float(name: str, text: str) -> float:
