@@ -344,3 +344,27 @@ def test_compare_runs_every_row_on_the_same_draws_with_a_users_law():
     last = seen[-3 * len(rows) :]
     assert {e.seed for e in last} == held
     assert {e.controller for e in last} == {"apd", SM}
+
+
+def test_an_installed_laws_look_comes_from_its_class(monkeypatch):
+    pytest.importorskip("rapm_sliding_mode")
+    from rapm.plots.style import controller_style, line_kwargs
+
+    cls = resolve("sliding_mode")
+    monkeypatch.setattr(cls, "linestyle", ":")
+    monkeypatch.setattr(cls, "color", "#123456")
+    kw = line_kwargs("sliding_mode")
+    assert (kw["ls"], kw["color"], kw["label"]) == (":", "#123456", cls.label)
+    # a run's recorded look comes first for a law that is not built in
+    assert controller_style("sliding_mode", "#abcdef", "mine") == ("#abcdef", "mine")
+    # a built-in's look is its class's whatever a run recorded
+    assert controller_style("apd", "#abcdef", "mine") == (APD.color, APD.label)
+    assert line_kwargs("apd")["ls"] == APD.linestyle
+
+
+def test_tunes_default_bounds_are_the_laws_search_space():
+    from rapm.cli.cmd_tune import default_bounds
+
+    assert default_bounds("apd", {}, "Kp") == APD.search_space["Kp"]
+    # an option outside the search space: a decade either side of the file's value
+    assert default_bounds("apd", {"cutoff_hz": 50.0}, "cutoff_hz") == (5.0, 500.0)

@@ -25,7 +25,8 @@ A law's metadata (:mod:`.law`: ``label``, ``color``, ``linestyle``, ``search_spa
   default);
 * :func:`reference` -- a named reference parameter set, ``<name>-<reference>``
   (``apd-paper``; ``_`` in the name may be written ``-``);
-* :func:`look` -- ``(color, label, linestyle)`` of a built-in row name, for figures.
+* :func:`look`, :func:`installed_look` -- ``(color, label, linestyle)`` of a built-in
+  row name or an installed law's, for figures.
 """
 
 from __future__ import annotations
@@ -342,14 +343,22 @@ def reference(text: str, field: str = "budget") -> tuple[str, dict]:
     )
 
 
+def _look_of(cls) -> tuple[str | None, str | None, object]:
+    return (
+        getattr(cls, "color", None),
+        getattr(cls, "label", None),
+        getattr(cls, "linestyle", "-"),
+    )
+
+
 def look(name: str) -> tuple[str | None, str | None, object] | None:
-    """``(color, label, linestyle)`` of the built-in row ``name`` (a built-in law's
-    ``name``, or ``<name>_<suffix>`` with a suffix in its ``variant_looks``), from the
-    law's metadata; None for any other name."""
+    """``(color, label, linestyle)`` of the built-in row ``name`` from its law's
+    metadata (a built-in law's ``name``, or ``<name>_<suffix>`` with a suffix in its
+    ``variant_looks``); None for any other name (see :func:`installed_look`)."""
     for kind in BUILTINS:
         cls = resolve(kind)
         base = _law_name(cls, kind)
-        own = (cls.color, cls.label, cls.linestyle)
+        own = _look_of(cls)
         if name == base:
             return own
         if name.startswith(base + "_"):
@@ -360,4 +369,16 @@ def look(name: str) -> tuple[str | None, str | None, object] | None:
                     extra.get("label", own[1]),
                     extra.get("linestyle", own[2]),
                 )
+    return None
+
+
+def installed_look(name: str) -> tuple[str | None, str | None, object] | None:
+    """``(color, label, linestyle)`` of the installed law whose entry-point name is
+    ``name`` (that one entry point is loaded; one that does not load has none), else
+    None."""
+    if isinstance(name, str) and name in _entry_points():
+        try:
+            return _look_of(resolve(name))
+        except RapmError:
+            return None
     return None

@@ -3,8 +3,9 @@
 :func:`controller_style` gives ``(color, label)`` for a controller's name (its
 ``name`` attribute, the key of a run in a results folder): a built-in law's own
 ``color``/``label``/``linestyle`` (its class attributes, :func:`rapm.control.registry.look`),
-a run's recorded ones (any law's class attributes, recorded by the loop), and for any
-other name a colour derived from the name alone, so it is the same in every figure,
+a run's recorded ones (any law's class attributes, recorded by the loop), an installed
+law's class attributes (by its entry-point name), and for any other name a colour
+derived from the name alone, so it is the same in every figure,
 every run and every session, and kept away from the built-ins' hues.
 :func:`register_style` overrides any of them (call it where the law is defined)::
 
@@ -25,9 +26,18 @@ from ..errors import ParameterError
 
 
 def builtin_look(name: str):
-    """``(color, label, linestyle)`` of a built-in law's row ``name``, or None (read from
-    the law's class attributes through the registry: importing it loads the laws)."""
+    """``(color, label, linestyle)`` of a built-in law's row ``name``, or None: read from
+    the law's class attributes through the registry (:func:`rapm.control.registry.look`;
+    importing it loads the laws)."""
     from ..control.registry import look
+
+    return look(name)
+
+
+def installed_look(name: str):
+    """``(color, label, linestyle)`` of an installed law (its entry-point name), or None
+    (:func:`rapm.control.registry.installed_look`)."""
+    from ..control.registry import installed_look as look
 
     return look(name)
 
@@ -94,6 +104,8 @@ def controller_style(name: str, color=None, label=None) -> tuple[str, str]:
     found = builtin_look(name)
     if found is not None:
         color, label = found[0] or color, found[1] or label
+    elif not (color and label) and (own := installed_look(name)) is not None:
+        color, label = color or own[0], label or own[1]
     color = rc or color or _derived_color(name)
     return color, rl or label or name.replace("_", " ")
 
@@ -103,7 +115,7 @@ def line_kwargs(
 ) -> dict:
     """Keyword arguments of ``Axes.plot`` for the controller ``name``'s curve."""
     color, label = controller_style(name, color, label)
-    ls = (builtin_look(name) or (None, None, "-"))[2]
+    ls = (builtin_look(name) or installed_look(name) or (None, None, "-"))[2]
     kw = {"color": color, "ls": ls, "label": label}
     if not stable:
         kw["label"] = f"{label} — unstable" + (
