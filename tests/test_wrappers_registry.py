@@ -152,3 +152,19 @@ def test_the_virtual_robots_faults_are_registry_records_checked_the_same_way():
         with pytest.raises(ParameterError) as exc:
             RobotFaults(**kw)
         assert exc.value.field == field
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [
+        (["--offset", "1=nan"], "offset"),
+        (["--offset", "2=inf"], "offset"),
+        (["--die-after", "-1"], "die_after"),
+    ],
+)
+def test_virtual_robot_refuses_a_fault_the_registry_refuses(args, field, capsys):
+    from rapm.cli.main import main
+
+    assert main(["virtual-robot", "shang2009", *args, "--once"]) == 2
+    err = [x for x in capsys.readouterr().err.strip().splitlines() if "compiling" not in x]
+    assert len(err) == 1 and err[0].startswith(f"rapm virtual-robot: error: {field} = "), err

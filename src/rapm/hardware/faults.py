@@ -68,10 +68,10 @@ class RobotFaults:
     def faults(self) -> tuple[Fault, ...]:
         """The faults as registry records (:class:`~rapm.faults.records.Fault`)."""
         out = []
-        for name, make in (
-            ("freeze", lambda v: Fault("encoder_frozen", chain=v[0], start=v[1])),
-            ("offset", lambda v: Fault("encoder_bias", chain=v[0], start=0.0, magnitude=v[1])),
-            ("die_after", lambda v: Fault("robot_dies", start=v)),
+        for name, kind, make in (
+            ("freeze", "encoder_frozen", lambda k, v: Fault(k, chain=v[0], start=v[1])),
+            ("offset", "encoder_bias", lambda k, v: Fault(k, chain=v[0], magnitude=v[1], start=0)),
+            ("die_after", "robot_dies", lambda k, v: Fault(k, start=v)),
         ):
             v = getattr(self, name)
             if v is None:
@@ -79,9 +79,12 @@ class RobotFaults:
             try:
                 if name != "die_after" and len(v) != 2:
                     raise ValueError
-                out.append(make(v))
+                out.append(make(kind, v))
             except ParameterError as exc:
-                raise ParameterError(name, v, f"{exc.field} {exc.allowed}") from None
+                what = exc.field.removeprefix("fault.").replace("chain", "joint")
+                raise ParameterError(
+                    name, v, f"as an {kind} fault, its {what} {exc.allowed}"
+                ) from None
             except (TypeError, ValueError):
                 raise ParameterError(name, v, "must be a pair (joint, value)") from None
         return tuple(out)
