@@ -1,6 +1,7 @@
 """Accuracy-cost curves of the plant integrators on the paper run (docs/performance.md).
 
     PYTHONPATH=src python scripts/integrator_accuracy.py [--quick] [--json FILE]
+    PYTHONPATH=src python scripts/integrator_accuracy.py --bs3-tableau
 
 For APD and coordination (map "pinv") at the paper gains, realistic scenario, seed 0:
 the reference (RK4, 200 substeps per sample), then for each integrator setting the
@@ -9,6 +10,10 @@ with the scenario's 17-bit encoders and with exact encoders, and the cost: the p
 time for the 700 samples of the run (its kernel called in a compiled loop along the
 reference states, single thread, median thread CPU time of repeats) and its forward-dynamics
 evaluations per run.
+
+``--bs3-tableau``: only the plant's time over each run's reference states for BS3 written
+out on scalars (the default) against the same tableau through the generic kernel
+(``erk_advance``), at the default tolerance: why the unrolled form is kept.
 """
 
 from __future__ import annotations
@@ -97,7 +102,10 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json")
     ap.add_argument("--closed-loop", action="store_true", help="also re-run whole runs")
+    ap.add_argument("--bs3-tableau", action="store_true", help="unrolled BS3 vs its tableau")
     a = ap.parse_args(argv)
+    if a.bs3_tableau:
+        return bs3_tableau()
     rows = []
     for name in ("apd", "coordination_pinv"):
         kind, opts = PAPER_CONTROLLERS[name]
@@ -158,6 +166,27 @@ def main(argv=None):
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(rows, fh, indent=1)
+    return 0
+
+
+def bs3_tableau() -> int:
+    from rapm.simulation.integrators import BS3_TOL
+
+    for name in ("apd", "coordination_pinv"):
+        kind, opts = PAPER_CONTROLLERS[name]
+        exp = paper_experiment(controller=kind, controller_options=dict(opts))
+        ref = reference(exp)
+        X, TAU = np.ascontiguousarray(ref.x), np.ascontiguousarray(ref.tau)
+        args = (ref.mechanism.P, ref.mechanism.me, X, TAU, exp.sample_time, 1, 1e-3)
+        args += (BS3_A, BS3_E, 2, BS3_TOL)
+        u = _plant_ms(functools.partial(_replay_bs3, *args), 9)
+        t = _plant_ms(functools.partial(_replay_tol, *args), 9)
+        ev = (_replay_bs3(*args), _replay_tol(*args))
+        print(
+            f"{name}: plant over the run's {len(X) - 1} samples: unrolled {u:.3f} ms, "
+            f"tableau {t:.3f} ms ({t / u - 1:+.0%}); evaluations {ev[0]}, {ev[1]}",
+            flush=True,
+        )
     return 0
 
 

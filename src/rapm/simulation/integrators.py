@@ -30,8 +30,13 @@ An explicit Runge-Kutta method is its Butcher tableau (``A`` whose last row is `
 (Dormand-Prince 5(4): :data:`DP5_A`). Bogacki-Shampine 3(2), the default, is kept
 written out on scalars as well (:func:`bs3_into`), behind the same contract: the
 paper run spends a quarter of its time in the plant, and the unrolled form performs the
-tableau's operations in the same order without arrays; tests/test_integrators.py checks
-that it and :func:`erk_advance` with :data:`BS3_A` give the same numbers.
+tableau's operations in the same order without arrays: measured over the paper run's
+reference states (``scripts/integrator_accuracy.py --bs3-tableau``; median thread CPU of
+9 on the shared 2-core VM under a load of 4, so an estimate) the generic kernel took
+7-11 % longer for the same evaluations in 7 of 8 measurements (APD 0.91-0.93 against
+0.98-1.02 ms per run, coordination 1.05-1.07 against 1.12-1.15 ms; one, under a load
+spike, went the other way). tests/test_integrators.py checks that both give the same
+numbers.
 """
 
 from __future__ import annotations
