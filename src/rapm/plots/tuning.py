@@ -102,41 +102,40 @@ def short_label(row: str) -> str:
     return f"{controller_style(law)[1]} {what}".strip()
 
 
-def comparison_figure(table: dict, metrics: list, path, title: str = "") -> None:
-    """Per metric, each row's held-out mean with its 95 % CI, per scenario; tuned rows
-    filled, paper-gain rows hollow; a row with no acceptable run is left out.
+def _law_color(row: str) -> str:
+    """The colour of the law a row (``"apd tuned"``) belongs to, as in every figure."""
+    from .style import controller_style
 
-    ``table[scenario][row][metric] = (mean, lo, hi, scale, unit)`` or None."""
-    scenarios = list(table)
+    return controller_style(row.partition(" ")[0])[0]
+
+
+def _interval_grid(data: dict, metrics: list, path, title, height, label, heading, zero=False):
+    """Per scenario (rows of axes) and metric (columns), each row's value with its
+    interval: ``data[scenario][row][metric] = (mean, lo, hi, scale, unit)`` or None (left
+    out). Tuned rows filled, others hollow, in their law's colour."""
+    scenarios = list(data)
     fig, axes = plt.subplots(
         len(scenarios),
         len(metrics),
-        figsize=(2.9 * len(metrics), 3.2 * len(scenarios)),
+        figsize=(2.9 * len(metrics), height * len(scenarios)),
         squeeze=False,
     )
     for i, sc in enumerate(scenarios):
-        rows = list(table[sc])
+        rows = list(data[sc])
         for j, m in enumerate(metrics):
             ax = axes[i, j]
+            if zero:
+                ax.axhline(0.0, color="k", lw=0.8)
             for k, row in enumerate(rows):
-                v = table[sc][row].get(m)
+                v = data[sc][row].get(m)
                 if v is None:
                     continue
                 mean, lo, hi, scale, unit = v
-                err = None
-                if math.isfinite(lo):
-                    err = [[(mean - lo) * scale], [(hi - mean) * scale]]
-                tuned = row.endswith("tuned")
-                ax.errorbar(
-                    [k],
-                    [mean * scale],
-                    yerr=err,
-                    fmt="o",
-                    color=f"C{k // 2}",
-                    mfc=f"C{k // 2}" if tuned else "none",
-                    capsize=3,
-                )
-                ax.set_ylabel(unit, fontsize=7)
+                err = [[(mean - lo) * scale], [(hi - mean) * scale]] if math.isfinite(lo) else None
+                c = _law_color(row)
+                mfc = c if row.endswith("tuned") else "none"
+                ax.errorbar([k], [mean * scale], yerr=err, fmt="o", color=c, mfc=mfc, capsize=3)
+                ax.set_ylabel(label(unit), fontsize=7)
             ax.set_xticks(
                 range(len(rows)),
                 [short_label(r) for r in rows],
@@ -145,50 +144,35 @@ def comparison_figure(table: dict, metrics: list, path, title: str = "") -> None
                 fontsize=6,
             )
             ax.tick_params(axis="y", labelsize=6)
-            ax.set_title(f"{sc}: {m}", fontsize=8)
+            ax.set_title(heading(sc, m), fontsize=7)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def comparison_figure(table: dict, metrics: list, path, title: str = "") -> None:
+    """Per metric, each row's held-out mean with its 95 % CI, per scenario; tuned rows
+    filled, paper-gain rows hollow; a row with no acceptable run is left out.
+
+    ``table[scenario][row][metric] = (mean, lo, hi, scale, unit)`` or None."""
+    _interval_grid(table, metrics, path, title, 3.2, str, lambda sc, m: f"{sc}: {m}")
 
 
 def paired_figure(diffs: dict, metrics: list, path, ref: str, title: str = "") -> None:
     """Per scenario and metric, each row's paired difference to ``ref`` (mean, 95 % CI).
 
     ``diffs[scenario][row][metric] = (mean, lo, hi, scale, unit)`` or None."""
-    scenarios = list(diffs)
-    fig, axes = plt.subplots(
-        len(scenarios),
-        len(metrics),
-        figsize=(2.9 * len(metrics), 3.0 * len(scenarios)),
-        squeeze=False,
+    _interval_grid(
+        diffs,
+        metrics,
+        path,
+        title,
+        3.0,
+        lambda unit: f"Δ {unit}",
+        lambda sc, m: f"{sc}: {m} − {short_label(ref)}",
+        zero=True,
     )
-    for i, sc in enumerate(scenarios):
-        rows = list(diffs[sc])
-        for j, m in enumerate(metrics):
-            ax = axes[i, j]
-            ax.axhline(0.0, color="k", lw=0.8)
-            for k, row in enumerate(rows):
-                v = diffs[sc][row].get(m)
-                if v is None:
-                    continue
-                mean, lo, hi, scale, unit = v
-                err = [[(mean - lo) * scale], [(hi - mean) * scale]] if math.isfinite(lo) else None
-                ax.errorbar([k], [mean * scale], yerr=err, fmt="o", color=f"C{k}", capsize=3)
-                ax.set_ylabel(f"Δ {unit}", fontsize=7)
-            ax.set_xticks(
-                range(len(rows)),
-                [short_label(r) for r in rows],
-                rotation=60,
-                ha="right",
-                fontsize=6,
-            )
-            ax.tick_params(axis="y", labelsize=6)
-            ax.set_title(f"{sc}: {m} − {short_label(ref)}", fontsize=7)
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def wins_figure(wins: dict, laws: list, path, title: str = "") -> None:
