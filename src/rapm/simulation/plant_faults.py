@@ -1,4 +1,7 @@
-"""Faults on the plant side: wrappers implementing :class:`rapm.simulation.base.Plant`.
+"""The effects of the plant and sensor fault kinds (:mod:`rapm.faults.kinds`): wrappers
+implementing :class:`rapm.simulation.base.Plant`, on the one
+:class:`~rapm.simulation.wrappers.PlantWrapper` base (:data:`WRAPPERS`: kind -> class,
+one for every kind of side ``"plant"`` or ``"sensor"``).
 
 Each wrapper keeps its own clock (the sum of ``advance`` durations since ``reset``),
 acts on one chain while its :class:`~.records.Fault` is active and otherwise passes
@@ -14,26 +17,34 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ParameterError
+from ..faults.kinds import stream
+from ..faults.records import (
+    ACTUATOR_KINDS,
+    ENCODER_KINDS,
+    FAULT_KINDS,
+    ROBOT_KINDS,
+    SEIZED_STIFFNESS,
+    Fault,
+)
 from ..kinematics.chain import wrap_angle
-from .records import ACTUATOR_KINDS, ENCODER_KINDS, FAULT_KINDS, SEIZED_STIFFNESS, Fault
+from .wrappers import PlantWrapper
 
 
-class _PlantFault:
-    """Pass-through base: ``self.t`` is the plant time [s] of the current sample."""
+class _PlantFault(PlantWrapper):
+    """A :class:`~rapm.simulation.wrappers.PlantWrapper` with its own clock: ``self.t``
+    is the plant time [s] of the current sample; ``_reset`` clears a fault's state."""
 
     def __init__(self, plant, fault: Fault):
-        self.plant = plant
+        super().__init__(plant)
         self.fault = fault
-        self.n = plant.n
         if fault.chain > plant.n:
-            from ..errors import ParameterError
-
             raise ParameterError("fault.chain", fault.chain, f"the plant has chains 1..{plant.n}")
         self.i = fault.index
         self.t = 0.0
 
     def reset(self, qe, dqe) -> None:
-        self.plant.reset(qe, dqe)
+        super().reset(qe, dqe)
         self.t = 0.0
         self._reset()
 
@@ -41,17 +52,8 @@ class _PlantFault:
         pass
 
     def advance(self, tau, duration: float) -> None:
-        self.plant.advance(tau, duration)
+        super().advance(tau, duration)
         self.t += float(duration)
-
-    def measure(self) -> np.ndarray:
-        return self.plant.measure()
-
-    def state(self):
-        return self.plant.state()
-
-    def closure_residual(self) -> float:
-        return self.plant.closure_residual()
 
     def settings(self) -> dict:
         inner = getattr(self.plant, "settings", None)
@@ -153,8 +155,8 @@ class EncoderBias(_EncoderFault):
 
 
 def _rng(fault: Fault) -> np.random.Generator:
-    ss = np.random.SeedSequence([fault.seed, fault.chain, FAULT_KINDS.index(fault.kind)])
-    return np.random.default_rng(ss)
+    """The fault's own stream, keyed by its kind's name (:func:`rapm.faults.kinds.stream`)."""
+    return stream(fault.kind, fault.seed, fault.chain)
 
 
 class EncoderNoise(_EncoderFault):
@@ -202,8 +204,12 @@ WRAPPERS = {
 
 
 def apply_faults(plant, faults, kinds=FAULT_KINDS):
-    """``plant`` wrapped in every fault of ``faults`` whose kind is in ``kinds``, in order."""
+    """``plant`` wrapped in every fault of ``faults`` whose kind is in ``kinds``, in order;
+    a robot's fault (:data:`~rapm.faults.records.ROBOT_KINDS`) is refused: a simulated
+    plant has no robot process to act on."""
     for f in faults:
+        if f.kind in ROBOT_KINDS:
+            raise ParameterError("fault.kind", f.kind, "acts on a robot process, not a plant")
         if f.kind in kinds:
             plant = WRAPPERS[f.kind](plant, f)
     return plant
