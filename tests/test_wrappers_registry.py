@@ -157,12 +157,13 @@ def test_the_virtual_robots_faults_are_registry_records_checked_the_same_way():
 @pytest.mark.parametrize(
     ("args", "field"),
     [
-        (["--offset", "1=nan"], "offset"),
-        (["--offset", "2=inf"], "offset"),
-        (["--die-after", "-1"], "die_after"),
+        (["--offset", "1=nan"], "--offset"),
+        (["--offset", "2=inf"], "--offset"),
+        (["--die-after", "-1"], "--die-after"),
     ],
 )
 def test_virtual_robot_refuses_a_fault_the_registry_refuses(args, field, capsys):
+    # the CLI names its flag; RobotFaults (the registry, above) names the record's field
     from rapm.cli.main import main
 
     assert main(["virtual-robot", "shang2009", *args, "--once"]) == 2

@@ -233,7 +233,7 @@ class Adaptive(Law):
         "gamma_coulomb": (0.0, 200.0),
         "gamma_viscous": (0.0, 50.0),
     }
-    references: ClassVar[dict] = {"friction_only": {"gamma_inertia": 0.0}}
+    references: ClassVar[dict] = {}
     variants: ClassVar[dict] = {
         "no_adaptation": {"gamma_inertia": 0.0, "gamma_coulomb": 0.0, "gamma_viscous": 0.0}
     }
