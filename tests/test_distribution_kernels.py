@@ -44,13 +44,15 @@ def test_limits_against_scipy(n, m):
     feasible_seen = infeasible_seen = 0
     for _, S, F, L in _problems(n, m, 40, 100 + 10 * n + m):
         tau, ok = D.distribute_limits(S, F, L)
-        lp = linprog(np.zeros(n), A_eq=S.T, b_eq=F, bounds=list(zip(-L, L)), method="highs")
+        lp = linprog(
+            np.zeros(n), A_eq=S.T, b_eq=F, bounds=list(zip(-L, L, strict=True)), method="highs"
+        )
         assert ok == (lp.status == 0)
         assert np.all(np.abs(tau) <= L * (1 + 1e-9))  # never beyond a limit
         if ok:
             feasible_seen += 1
             np.testing.assert_allclose(S.T @ tau, F, atol=1e-10)
-            best = _least_norm(S, F, lp.x, list(zip(-L, L)))
+            best = _least_norm(S, F, lp.x, list(zip(-L, L, strict=True)))
             assert tau @ tau <= best * (1 + 1e-6) + 1e-9
         else:
             infeasible_seen += 1
@@ -61,7 +63,7 @@ def test_limits_against_scipy(n, m):
                 c,
                 A_eq=np.hstack([S.T, -F[:, None]]),
                 b_eq=np.zeros(m),
-                bounds=[*zip(-L, L), (0.0, 1.0)],
+                bounds=[*zip(-L, L, strict=True), (0.0, 1.0)],
                 method="highs",
             )
             s = (S.T @ tau) @ F / (F @ F)
@@ -97,7 +99,7 @@ def test_flank_against_scipy(n, m):
         signs = np.where(rng.normal(size=n) > 0, 1.0, -1.0)
         margin = 0.2
         tau, st = D.distribute_flank(S, F, signs, margin, L)
-        bounds = [(margin, li) if s > 0 else (-li, -margin) for s, li in zip(signs, L)]
+        bounds = [(margin, li) if s > 0 else (-li, -margin) for s, li in zip(signs, L, strict=True)]
         lp = linprog(np.zeros(n), A_eq=S.T, b_eq=F, bounds=bounds, method="highs")
         assert (st == D.FEASIBLE) == (lp.status == 0)
         if st == D.FEASIBLE:
