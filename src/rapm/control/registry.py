@@ -20,6 +20,7 @@ import inspect
 from importlib.metadata import entry_points
 
 from ..errors import ParameterError, RapmError
+from .distribution import split_options, with_distribution
 from .law import Law, check_parameters, did_you_mean
 
 #: The shipped laws: short name -> import path.
@@ -177,6 +178,8 @@ def make_controller(kind, model, trajectory, sample_time: float, /, **params):
                 ),
             )
     allowed = parameters(cls)
+    # preload / distribution / torque_limit ...: the re-distribution wrapper's, for every law
+    params, options = split_options(params, allowed)
     if allowed is not None:
         check_parameters(params, list(allowed), kind)
     try:
@@ -194,4 +197,4 @@ def make_controller(kind, model, trajectory, sample_time: float, /, **params):
             f"controller.kind = {kind!r}: its n = {n!r} is not the mechanism's "
             f"number of chains, {model.n}"
         )
-    return ctl
+    return with_distribution(ctl, model, trajectory, **options)

@@ -716,3 +716,25 @@ def null_basis(S):
         raise ValueError("S is rank deficient")
     null_basis_into(S, work)
     return work.Z.copy()
+
+
+@kernel
+def internal_torque_norm(S, tau, work):
+    """``|N tau|`` [N m]: the norm of the part of ``tau`` (n,) in the null space of
+    ``S^T`` (n, m), ``N = I - S (S^T S)^{-1} S^T`` (NaN if ``S`` is rank deficient).
+    Uses ``work.y``, ``work.G``, ``work.v``, ``work.s``."""
+    n, m = S.shape
+    F = work.s[:m]
+    for a in range(m):
+        acc = 0.0
+        for i in range(n):
+            acc += S[i, a] * tau[i]
+        F[a] = acc
+    t_r = work.v
+    if not min_norm_into(S, F, work, t_r):
+        return np.nan
+    acc = 0.0
+    for i in range(n):
+        d = tau[i] - t_r[i]
+        acc += d * d
+    return np.sqrt(acc)

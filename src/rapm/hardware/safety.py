@@ -16,7 +16,10 @@ on the first violation:
 3. the workspace: every chain's reach margin above ``min_reach_margin``, transmission
    ``|sin(phi - qa)|`` above ``min_transmission``, ``cond(S)`` below ``max_condition``;
 4. the law's torques: finite, within ``torque_limit``, and (after the start ramp
-   scaling) changing by no more than ``torque_rate_limit * T_s`` per sample.
+   scaling) changing by no more than ``torque_rate_limit * T_s`` per sample;
+5. the internal (antagonistic) torque ``|N tau|``, the torques' part in the null space
+   of ``S^T`` at the estimate, below ``max_internal_torque`` (:func:`check_internal_torque`;
+   ``inf`` by default: no cap).
 
 The torques it passes on are the law's, scaled during the first ``ramp_time`` by
 ``t / ramp_time`` (motion starts with a ramp from rest). :meth:`SafetyLayer.precheck`
@@ -36,6 +39,7 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from ..control.protocol import prepare
+from ..dynamics import distribution as _dist
 from ..errors import ParameterError, RapmError
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
@@ -76,6 +80,7 @@ class SafetyLimits:
     start_tolerance: float = 0.002  # [m], robot vs trajectory start before enabling
     rest_tolerance: float = 2e-4  # [rad], reading spread before enabling
     max_missed: int = 3  # consecutive missed deadlines
+    max_internal_torque: float = math.inf  # [N m], |N tau| (inf: no cap)
 
     def __post_init__(self):
         for f in fields(self):
@@ -89,7 +94,8 @@ class SafetyLimits:
                     raise ParameterError(f"safety.{f.name}", v, "must be an integer >= 1")
                 continue
             ok = isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0
-            if not ok or math.isnan(v) or (f.name != "max_condition" and math.isinf(v)):
+            may_be_inf = f.name in ("max_condition", "max_internal_torque")
+            if not ok or math.isnan(v) or (not may_be_inf and math.isinf(v)):
                 raise ParameterError(f"safety.{f.name}", v, "must be a finite number >= 0")
 
     def settings(self) -> dict:
@@ -316,6 +322,7 @@ class SafetyLayer:
         )
         if code:
             raise SafetyTrip(self._torque_message(code, j, v, raw), k, t)
+        check_internal_torque(self.model, self._qe, tau, L.max_internal_torque, k, t)
         self._tau, self._prev_tau = self._prev_tau, tau
         return tau.copy()
 
@@ -371,6 +378,30 @@ class SafetyLayer:
     @property
     def qe_hat(self) -> np.ndarray:
         return self._qe
+
+
+def check_internal_torque(model: Mechanism, qe, tau, cap: float, k: int = -1, t=math.nan):
+    """Trip (:class:`SafetyTrip`) if the internal torque ``|N tau|`` [N m] -- the part of
+    ``tau`` (n,) in the null space of ``S^T``, ``S`` of ``model`` at the estimate ``qe``
+    (m,) -- exceeds ``cap`` [N m] (``inf``: never; nothing computed). Returns it (NaN
+    when not computed)."""
+    if not math.isfinite(cap):
+        return math.nan
+    try:
+        S = model.jacobian(qe)
+    except RapmError as exc:
+        raise SafetyTrip(f"internal torque: {exc}", k, t) from None
+    v = float(
+        _dist.internal_torque_norm(S, np.asarray(tau, float), _dist.distribution_work(*S.shape))
+    )
+    if not v <= cap:
+        raise SafetyTrip(
+            f"internal torque |N tau| = {v:.4g} N m > max_internal_torque {cap:g} N m "
+            "(the motors load each other)",
+            k,
+            t,
+        )
+    return v
 
 
 def _make(exc, msg, k, t):

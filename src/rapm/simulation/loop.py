@@ -467,6 +467,7 @@ class Grid(NamedTuple):
     dqe_d: np.ndarray
     qa_d: np.ndarray
     max_err: float
+    P: np.ndarray | None = None  # the nominal model's chain data
 
 
 def sample_grid(trajectory, model, sample_time, duration, max_task_error, pairs=()) -> Grid:
@@ -489,7 +490,7 @@ def sample_grid(trajectory, model, sample_time, duration, max_task_error, pairs=
     if 0 <= ref.bad <= N:
         model.inverse_kinematics(ref.qe[ref.bad])  # raises WorkspaceError naming the chain
     qe_d, dqe_d, qa_d = ref.qe[: N + 1], ref.dqe[: N + 1], ref.qa[: N + 1]
-    return Grid(Ts, N, t, qe_d, dqe_d, qa_d, float(max_task_error))
+    return Grid(Ts, N, t, qe_d, dqe_d, qa_d, float(max_task_error), model.P)
 
 
 def run_result(g: Grid, controller, inner_ctl, step, rec, ctl_h, last, failure) -> RunResult:
@@ -523,6 +524,7 @@ def run_result(g: Grid, controller, inner_ctl, step, rec, ctl_h, last, failure) 
         signal_units=units,
         label=str(_identity(controller, "label") or ""),
         color=str(_identity(controller, "color") or ""),
+        model_P=g.P,
     )
 
 

@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..dynamics.distribution import null_space_projector
-from ..kinematics.chain import inverse_kinematics
-from ..kinematics.parallel import jacobian_from_angles
+from .._jit import kernel
+from ..dynamics.distribution import distribution_work, internal_torque_norm
+from ..kinematics.parallel import jacobian_into
 
 SERIES = (
     "t",
@@ -67,6 +67,8 @@ class RunResult:
     #: The controller's own figure style (its ``label``/``color``; "" for the default).
     label: str = ""
     color: str = ""
+    #: The nominal model's chain data (rapm.model.layout), for the internal torque.
+    model_P: np.ndarray | None = None
 
     @property
     def e_a(self) -> np.ndarray:
@@ -98,6 +100,7 @@ METRIC_KEYS = (
     "control_energy",
     "rms_encoder_inconsistency_rad",
     "max_closure_residual_m",
+    "rms_internal_torque_Nm",
 )
 
 
@@ -105,17 +108,34 @@ def _rms(x, axis=0):
     return np.sqrt(np.mean(np.square(x), axis=axis)) if len(x) else np.full(x.shape[1:], np.nan)
 
 
+@kernel
+def internal_torque_into(P, qe, tau, work, out):
+    """Per sample ``k``, ``|N tau_k|`` [N m] into ``out`` (K,): the norm of the part of
+    ``tau`` (K, n) in the null space of ``S^T`` (the antagonistic load that moves
+    nothing), ``N = I - S (S^T S)^{-1} S^T`` with ``S`` of the chain data ``P`` at ``qe``
+    (K, m); NaN where ``S`` cannot be evaluated. ``work``: a
+    :class:`~rapm.dynamics.distribution.DistributionWork` for (n, m)."""
+    K, n = tau.shape
+    m = qe.shape[1]
+    S = np.empty((n, m))
+    for k in range(K):
+        bad, _ = jacobian_into(P, qe[k, 0], qe[k, 1], S)
+        out[k] = np.nan if bad >= 0 else internal_torque_norm(S, tau[k], work)
+
+
 def internal_torque(model_P, qe, tau) -> np.ndarray:
-    """Per sample, the norm of the part of ``tau`` in the null space of ``S^T`` (the
-    antagonistic load that moves nothing) [N m], with ``S`` of the nominal model."""
-    out = np.zeros(len(tau))
-    for k in range(len(tau)):
-        qa, phi, bad = inverse_kinematics(model_P, qe[k])
-        if bad >= 0:
-            out[k] = np.nan
-            continue
-        S, _ = jacobian_from_angles(model_P, qa, phi)
-        out[k] = float(np.linalg.norm(null_space_projector(S) @ tau[k]))
+    """Per sample, the norm of the part of ``tau`` (K, n) in the null space of ``S^T``
+    [N m], with ``S`` of the nominal model at ``qe`` (K, m) (:func:`internal_torque_into`)."""
+    tau = np.ascontiguousarray(tau, dtype=float)
+    out = np.empty(len(tau))
+    if len(tau):
+        internal_torque_into(
+            np.ascontiguousarray(model_P, dtype=float),
+            np.ascontiguousarray(qe, dtype=float),
+            tau,
+            distribution_work(tau.shape[1], np.shape(qe)[1]),
+            out,
+        )
     return out
 
 
@@ -124,7 +144,10 @@ def metrics(r: RunResult, model_P=None, after: float = 0.0) -> dict:
     (``"verdicts"``, ``"verdict"``, ``"ok"``: :mod:`.verdicts`).
 
     Lists are per joint. ``control_energy = int tau^T tau dt`` [N^2 m^2 s] (rectangle
-    rule on the held torques).
+    rule on the held torques). ``rms_internal_torque_Nm``: RMS over the samples of
+    ``|N tau|``, the torques' part in the null space of ``S^T`` of the nominal model at
+    the estimate ``qe_hat`` (``model_P``, or the run's own ``r.model_P``; 0 for n = m;
+    None without a model).
     """
     sel = r.t >= after - 1e-12
     if not np.any(sel):
@@ -165,9 +188,10 @@ def metrics(r: RunResult, model_P=None, after: float = 0.0) -> dict:
         "rms_encoder_inconsistency_rad": float(_rms(np.linalg.norm(r.inconsistency[k0:], axis=1))),
         "max_closure_residual_m": float(np.max(r.closure_residual[k0:])),
     }
-    if model_P is not None and r.tau.shape[1] > 2:
-        it = internal_torque(model_P, r.qe_hat[k0:], tau)
-        m["rms_internal_torque_Nm"] = float(_rms(it))
+    P = model_P if model_P is not None else r.model_P
+    it = internal_torque(P, r.qe_hat[k0:], tau) if P is not None else np.zeros(0)
+    it = it[np.isfinite(it)]  # samples where S is defined
+    m["rms_internal_torque_Nm"] = float(_rms(it)) if len(it) else None
     if not r.stable:
         m["note"] = "unstable run: metrics cover the partial data before it diverged"
     _add_verdicts(m, r, tau, et)

@@ -16,6 +16,11 @@
   ``detection_delay_s``: from the scenario's fault records and the fault-tolerant
   controller's events (:mod:`rapm.faults`), None when absent;
 * **stopped_safely**: the controller stopped the machine on purpose (the reason).
+* **infeasible_torque**: on ``infeasible_torque_samples`` samples the law's task force
+  had no distribution within the torque limits (a ``distribution = "limits"`` or
+  ``"flank"`` run, :mod:`rapm.control.distribution`: the largest feasible fraction of it
+  was applied instead, not a clipped one); ``flank_lost_samples`` counts the samples on
+  which a ``"flank"`` distribution could not keep every motor on its flank.
 
 ``ok`` holds only if none of the bad verdicts (bold) holds. The default thresholds are
 measured, not chosen by hand (docs/faults.md, "Verdict thresholds"): on the realistic
@@ -37,7 +42,14 @@ import numpy as np
 from ..errors import ParameterError
 
 #: Bad verdicts, in the order the summary names them.
-BAD = ("diverged", "stopped_safely", "saturated", "chattering", "poor_tracking")
+BAD = (
+    "diverged",
+    "stopped_safely",
+    "infeasible_torque",
+    "saturated",
+    "chattering",
+    "poor_tracking",
+)
 
 
 @dataclass(frozen=True)
@@ -116,6 +128,17 @@ def chatter(tau, sample_time, th: VerdictThresholds = DEFAULT_THRESHOLDS):
     return float(hf.max()), float(rate.max())
 
 
+def distribution_counts(r, window: int) -> tuple[int, int]:
+    """``(infeasible, flank lost)``: the samples of the last ``window`` of run ``r`` whose
+    ``distribution_status`` signal (:mod:`rapm.control.distribution`) is 1 and 2; zeros
+    for a run without one."""
+    st = (getattr(r, "signals", None) or {}).get("distribution_status")
+    if st is None or window <= 0:
+        return 0, 0
+    st = np.asarray(st, dtype=float).reshape(len(st), -1)[-window:, 0]
+    return int(np.sum(st == 1)), int(np.sum(st == 2))
+
+
 def verdicts(r, after: float = 0.0, th: VerdictThresholds = DEFAULT_THRESHOLDS) -> dict:
     """The verdicts of run ``r`` over ``t >= after`` [s] (see the module)."""
     sel = r.t >= after - 1e-12
@@ -143,6 +166,7 @@ def window_verdicts(r, tau, et, th: VerdictThresholds = DEFAULT_THRESHOLDS) -> d
     det = [e["t"] for e in events if e["event"] == "detected"]
     rec = [e["t"] for e in events if e["event"] == "reconfigured"]
     t_det = min(det) if det else None
+    infeasible, flank_lost = distribution_counts(r, len(tau))
     v = {
         "tracking": {
             "rms_task_error_m": rms,
@@ -157,6 +181,9 @@ def window_verdicts(r, tau, et, th: VerdictThresholds = DEFAULT_THRESHOLDS) -> d
         "diverged": bool(not r.stable and not stopped),
         "stopped_safely": stopped,
         "stop_reason": r.failure[len("stopped safely: ") :] if stopped else None,
+        "infeasible_torque": infeasible > 0,
+        "infeasible_torque_samples": infeasible,
+        "flank_lost_samples": flank_lost,
         "fault_injected_at_s": t_inj,
         "fault_detected_at_s": t_det,
         "detection_delay_s": (t_det - t_inj) if (t_det is not None and t_inj is not None) else None,
@@ -174,6 +201,10 @@ def summary(v: dict) -> str:
     words = ["ok"] if v["ok"] else [b.replace("_", " ") for b in v["bad"]]
     if v["saturated"]:
         words[words.index("saturated")] = f"saturated {100 * v['saturated_fraction']:.0f} %"
+    if v.get("infeasible_torque"):
+        words[words.index("infeasible torque")] = (
+            f"infeasible torque on {v['infeasible_torque_samples']} samples"
+        )
     if v["fault_detected_at_s"] is not None:
         words.append(f"fault detected {v['fault_detected_at_s']:.3f} s")
     if v["reconfigured_at_s"] is not None:
