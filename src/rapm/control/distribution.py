@@ -265,7 +265,7 @@ class Redistribute(ControllerWrapper):
         qe0 = None
         if trajectory is not None:
             qe0 = np.asarray(trajectory.evaluate(0.0)[0], dtype=float)
-        S0 = model.jacobian(qe0 if qe0 is not None else model.home())
+        S0 = model.jacobian(qe0 if qe0 is not None else model.home)
         m = S0.shape[1]
         r = n - m
         self.r = r
