@@ -60,6 +60,7 @@ RUN_METRICS = (
     "max_task_error_m",
     "max_peak_torque_Nm",
     "control_energy",
+    "rms_internal_torque_Nm",
 )
 
 #: Verdicts counted per cell (:mod:`rapm.simulation.verdicts`): ``n_ok``, ``n_diverged``...
@@ -70,6 +71,7 @@ VERDICT_COUNTS = (
     "saturated",
     "chattering",
     "poor_tracking",
+    "infeasible_torque",
     "fault_detected",
     "reconfigured",
 )
@@ -122,6 +124,7 @@ def run_scalars(m: dict) -> dict:
             float(np.max(m["peak_torque_Nm"])) if m.get("peak_torque_Nm") is not None else math.nan
         ),
         "control_energy": num(m.get("control_energy")),
+        "rms_internal_torque_Nm": num(m.get("rms_internal_torque_Nm")),
     }
 
 
