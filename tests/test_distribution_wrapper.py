@@ -262,3 +262,55 @@ def test_experiment_file_and_cli(tmp_path, capsys):
     assert len(err) == 1 and err[0].startswith("rapm simulate: error:")
     assert "controller.distribution = 'lmits'" in err[0] and "did you mean 'limits'" in err[0]
     assert not (tmp_path / "o").exists()
+
+
+def test_the_wrapped_compiled_loop_allocates_nothing_per_sample():
+    """As tests/test_no_allocation.py for the built-ins: the NRT allocations of a
+    wrapped law's compiled run (fresh process, ``NUMBA_NRT_STATS=1``) are the same for
+    50 and 400 samples, for every distribution."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from rapm._jit import JIT_ENABLED
+
+    if not JIT_ENABLED:
+        pytest.skip("counts compiled allocations")
+    tests = Path(__file__).resolve().parent
+    sys.path.insert(0, str(tests))
+    try:
+        from test_no_allocation import SCRIPT, SRC
+    finally:
+        sys.path.remove(str(tests))
+    laws = {
+        name: ("apd", OPTIONS[name]) for name in ("preload", "limits_tight", "minimax", "flank")
+    }
+    laws["coordination_schedule"] = ("coordination", {"map": "pinv", **OPTIONS["schedule"]})
+    env = dict(os.environ, NUMBA_NRT_STATS="1")
+    env["PYTHONPATH"] = SRC + os.pathsep + env.get("PYTHONPATH", "")
+    done = subprocess.run(
+        [sys.executable, "-c", SCRIPT, json.dumps([laws, ["rk4"], [0.1, 0.8]])],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=1800,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    counts = json.loads(done.stdout.strip().splitlines()[-1])
+    for name in laws:
+        short, long = counts[f"{name}/rk4/0.1"], counts[f"{name}/rk4/0.8"]
+        assert short["stable"] and long["stable"], (name, short, long)
+        assert (short["samples"], long["samples"]) == (51, 401)
+        assert long["alloc"] == short["alloc"], (name, short, long)
+
+
+def test_a_clone_runs_as_the_original(shang):
+    traj = paper_circle()
+    proto = make_controller("apd", shang, traj, TS, **OPTIONS["limits"])
+    twin = proto.clone()
+    assert twin._dist.work.Z is not proto._dist.work.Z and twin.inner is not proto.inner
+    a = simulate(RigidPlant(shang), REALISTIC.wrap_controller(proto), traj, shang, TS, 0.2)
+    b = simulate(RigidPlant(shang), REALISTIC.wrap_controller(twin), traj, shang, TS, 0.2)
+    np.testing.assert_array_equal(a.tau, b.tau)

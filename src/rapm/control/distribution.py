@@ -33,6 +33,7 @@ records the signals ``internal_torque`` (``Z^T tau``, N m) and ``distribution_st
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import NamedTuple
 
@@ -385,6 +386,27 @@ class Redistribute(ControllerWrapper):
             out["internal_torque"] = self._esig[:r]
         out["distribution_status"] = self._esig[r:]
         return out
+
+    def clone(self):
+        """A fresh wrapper with the same options around a clone of the law (its own
+        scratch: clones may run in parallel threads)."""
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        fn = getattr(self.inner, "clone", None)
+        other.inner = fn() if callable(fn) else copy.deepcopy(self.inner)
+        d = self._dist
+        n, m = d.S.shape
+        other._dist = d._replace(
+            S=np.zeros((n, m)),
+            F=np.zeros(m),
+            target=np.zeros(n - m),
+            out=np.zeros(n),
+            work=dist.distribution_work(n, m),
+        )
+        other._esig = np.full(self._esig.shape, np.nan)
+        other._data = None
+        other._boxed = None
+        return other
 
     # ------------------------------------------------------------------ steps
     def reset(self, qa) -> None:

@@ -7,8 +7,11 @@ refused naming the file), parses the TOML, and checks that each section is a tab
 and that every ``[experiment]`` key has the right type and a finite value. The
 values' ranges are checked by :class:`rapm.experiments.run.Experiment`, the
 trajectory's parameters by :mod:`rapm.trajectories`, the controller's options by the
-controller factory. Every refusal is a :class:`rapm.errors.MechanismFileError` whose
-one-line message names the file and the field (``experiment.duration = True: ...``).
+controller factory -- the law's own, and for every law the re-distribution keys
+``preload``, ``distribution``, ``torque_limit``, ``flank_margin``, ``flank_signs``
+(:data:`rapm.control.distribution.OPTION_KEYS`). Every refusal is a
+:class:`rapm.errors.MechanismFileError` whose one-line message names the file and the
+field (``experiment.duration = True: ...``).
 """
 
 from __future__ import annotations
