@@ -296,7 +296,7 @@ class Redistribute(ControllerWrapper):
             lambda x: x >= 0,
             ">= 0 [N m]",
         )
-        if np.any(margin >= limit):
+        if distribution == "flank" and np.any(margin >= limit):
             raise ParameterError(
                 "controller.flank_margin", flank_margin, "must be below the torque_limit"
             )
@@ -308,6 +308,12 @@ class Redistribute(ControllerWrapper):
                 "controller.flank_signs", flank_signs, n, lambda x: x in (1.0, -1.0), "+1 or -1"
             )
         times, values = preload_schedule(preload, r)
+        if len(times) > 1 and not hasattr(inner, "sample_time"):
+            raise ParameterError(
+                "controller.preload",
+                preload,
+                "a schedule needs a controller with a sample_time (the time of sample k)",
+            )
         self.options = {
             "distribution": distribution,
             "preload": preload,
