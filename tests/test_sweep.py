@@ -98,6 +98,7 @@ def test_aggregates_equal_a_direct_computation(base):
             "max_task_error_m": [m["max_task_error_m"] for m in ok],
             "max_peak_torque_Nm": [max(m["peak_torque_Nm"]) for m in ok],
             "control_energy": [m["control_energy"] for m in ok],
+            "rms_internal_torque_Nm": [m["rms_internal_torque_Nm"] for m in ok],
         }
         assert set(direct) == set(RUN_METRICS)
         for name, v in direct.items():
