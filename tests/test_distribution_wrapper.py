@@ -314,3 +314,28 @@ def test_a_clone_runs_as_the_original(shang):
     a = simulate(RigidPlant(shang), REALISTIC.wrap_controller(proto), traj, shang, TS, 0.2)
     b = simulate(RigidPlant(shang), REALISTIC.wrap_controller(twin), traj, shang, TS, 0.2)
     np.testing.assert_array_equal(a.tau, b.tau)
+
+
+def test_option_checks_that_depend_on_the_choice(shang):
+    traj = paper_circle()
+    # the flank margin is held against the limit only for flank
+    make_controller("apd", shang, traj, TS, distribution="limits", torque_limit=0.05)
+    with pytest.raises(ParameterError, match=r"^controller\.flank_margin = "):
+        make_controller("apd", shang, traj, TS, distribution="flank", torque_limit=0.05)
+
+    class NoSampleTime:
+        name = "bare"
+        n = 3
+
+        def reset(self, qa):
+            pass
+
+        def step(self, k, t, qa):
+            return np.zeros(3)
+
+        def signals(self):
+            return {}
+
+    with pytest.raises(ParameterError, match=r"^controller\.preload = .*sample_time"):
+        Redistribute(NoSampleTime(), shang, preload=OPTIONS["schedule"]["preload"])
+    Redistribute(NoSampleTime(), shang, preload=1.0)  # a constant needs no clock
