@@ -90,8 +90,9 @@ def run_batch(
     ``experiments`` is a sequence of :class:`Experiment` or a builder ``i -> Experiment``
     called for ``i in range(n)``. ``workers`` defaults to all cores
     (``os.cpu_count()``). ``keep_series`` adds each run's :class:`RunResult` under
-    ``"result"`` (memory grows with the batch); ``internal_torque`` adds
-    ``rms_internal_torque_Nm`` (a Python loop over samples: slower); ``after`` [s] is
+    ``"result"`` (memory grows with the batch); ``internal_torque`` passes the nominal
+    model to the metrics explicitly (``rms_internal_torque_Nm`` is in every run's metrics
+    anyway, from the run's own model: the same number); ``after`` [s] is
     the metrics window start. ``progress`` is called with the number of runs finished.
     ``executor`` ``"local"``/``"dask"``/``"ray"`` (with ``address``) runs them through
     :func:`.executors.map_runs` instead (retries, a record per failed run).
