@@ -69,6 +69,7 @@ RUN_METRICS = (
     "max_task_error_m",
     "max_peak_torque_Nm",
     "control_energy",
+    "rms_internal_torque_Nm",
 )
 
 #: Verdicts counted per cell (:mod:`rapm.simulation.verdicts`): ``n_ok``, ``n_diverged``...
@@ -79,6 +80,7 @@ VERDICT_COUNTS = (
     "saturated",
     "chattering",
     "poor_tracking",
+    "infeasible_torque",
     "fault_detected",
     "reconfigured",
 )
@@ -131,6 +133,7 @@ def run_scalars(m: dict) -> dict:
             float(np.max(m["peak_torque_Nm"])) if m.get("peak_torque_Nm") is not None else math.nan
         ),
         "control_energy": num(m.get("control_energy")),
+        "rms_internal_torque_Nm": num(m.get("rms_internal_torque_Nm")),
     }
 
 
