@@ -62,3 +62,48 @@ def test_two_controllers_side_by_side(results, tmp_path):
     assert main([*args, "--frames", "2", "--dpi", "40", "--out", str(tmp_path / "two.gif")]) == 0
     im = Image.open(tmp_path / "two.gif")
     assert im.n_frames == 2 and im.size == (320, 304)
+
+
+def test_a_blitted_frame_is_the_full_redraw_and_the_figure_is_drawn_once(results, tmp_path):
+    """Blitting: the figure is drawn in full once, whatever the number of frames (the
+    old writer redrew it every frame), and a frame's pixels are those a full redraw of
+    the same artists gives, to the bit."""
+    from io import BytesIO
+
+    import matplotlib.figure
+    import numpy as np
+
+    from rapm.mechanism import load_mechanism
+    from rapm.plots import animation as anim
+    from rapm.results.load import load_runs
+
+    runs, _ = load_runs(results)
+    mech = load_mechanism("shang2009")
+    fig, update, animated = anim._figure(runs, mech, "a title")
+    fig.set_dpi(40)
+    blit = anim._Blitter(fig, animated)
+    r = next(iter(runs.values()))
+    for t in (0.5 * float(r.t[-1]), float(r.t[-1])):
+        update(t)
+        blit.render()
+        frame = np.array(fig.canvas.buffer_rgba())
+        buf = BytesIO()
+        fig.savefig(buf, format="rgba", dpi=40)  # a full draw, the animated artists too
+        full = np.frombuffer(buf.getvalue(), dtype=np.uint8).reshape(frame.shape)
+        assert np.array_equal(frame, full)
+    anim.plt.close(fig)
+
+    draws = []
+    real = matplotlib.figure.Figure.draw
+
+    def counting(self, renderer):
+        draws.append(1)
+        return real(self, renderer)
+
+    matplotlib.figure.Figure.draw = counting
+    try:
+        args = ["animate", str(results), "--frames", "6", "--dpi", "30"]
+        assert main([*args, "--out", str(tmp_path / "run.gif")]) == 0
+    finally:
+        matplotlib.figure.Figure.draw = real
+    assert len(draws) == 1

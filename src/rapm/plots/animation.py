@@ -12,6 +12,7 @@ is the true ``qe``).
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -71,24 +72,106 @@ def animate(
         raise ParameterError("--frames", frames, "must be an integer >= 2")
     T = max(float(r.t[-1]) for r in runs.values())
     times = frame_times(T, fps, frames, speed)
-    fig, update = _figure(runs, mechanism, title)
+    fig, update, animated = _figure(runs, mechanism, title)
     fig.set_dpi(dpi)
-    anim = animation.FuncAnimation(fig, update, frames=times, blit=False, repeat=False)
     tmp = path.with_name(f".{path.stem}.partial{suffix}")
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
         if suffix == ".html":
-            tmp.write_text(anim.to_jshtml(fps=fps, embed_frames=True, default_mode="once"))
+            writer = _BlitHTML(fps=fps, embed_frames=True, default_mode="once")
         elif suffix == ".gif":
-            anim.save(tmp, writer=animation.PillowWriter(fps=fps), dpi=dpi)
+            writer = _BlitPillow(fps=fps)
         else:
-            anim.save(tmp, writer=_ffmpeg(fps), dpi=dpi)
+            writer = _ffmpeg(fps)
+        blit = _Blitter(fig, animated)
+        with writer.saving(fig, tmp, dpi):
+            for t in times:
+                update(t)
+                blit.render()
+                writer.grab_frame()
         os.replace(tmp, path)
     finally:
         plt.close(fig)
         if tmp.exists():
             tmp.unlink()
     return len(times)
+
+
+class _Blitter:
+    """Blitting onto the Agg canvas: the figure is drawn once without the ``animated``
+    artists (laid out once, then the layout is frozen) and kept as the background; a
+    frame restores it and draws only the animated artists, axes by axes in the order a
+    full draw uses (z-order, then insertion), so a frame's pixels are those a full
+    redraw of the same artists gives."""
+
+    def __init__(self, fig, animated):
+        for a in animated:
+            a.set_animated(True)
+        fig.canvas.draw()
+        fig.set_layout_engine("none")  # the positions of the first draw, for every frame
+        self.fig = fig
+        self.background = fig.canvas.copy_from_bbox(fig.bbox)
+        order = {}
+        for ax in fig.axes:
+            mine = [a for a in ax.get_children() if a.get_animated()]
+            order[ax] = sorted(mine, key=lambda a: a.get_zorder())
+        self.order = order
+
+    def render(self) -> None:
+        canvas = self.fig.canvas
+        canvas.restore_region(self.background)
+        for ax, artists in self.order.items():
+            for a in artists:
+                ax.draw_artist(a)
+
+
+def _rgba(fig) -> memoryview:
+    """The canvas' current pixels (RGBA, rows from the top), without a redraw."""
+    return fig.canvas.buffer_rgba()
+
+
+class _BlitPillow(animation.PillowWriter):
+    """matplotlib's GIF writer, taking the blitted canvas instead of a full redraw."""
+
+    def grab_frame(self, **savefig_kwargs):
+        from PIL import Image
+
+        im = Image.frombuffer("RGBA", self.frame_size, _rgba(self.fig), "raw", "RGBA", 0, 1)
+        self._frames.append(im.copy() if im.getextrema()[3][0] < 255 else im.convert("RGB"))
+
+
+class _BlitHTML(animation.HTMLWriter):
+    """matplotlib's JavaScript-player writer (frames embedded as PNG), taking the
+    blitted canvas instead of a full redraw."""
+
+    def grab_frame(self, **savefig_kwargs):
+        import base64
+        from io import BytesIO
+
+        from matplotlib import image
+
+        f = BytesIO()
+        image.imsave(f, np.asarray(_rgba(self.fig)), format="png", dpi=self.dpi)
+        data = base64.encodebytes(f.getvalue()).decode("ascii")
+        self._total_bytes += len(data)
+        if self._total_bytes >= self._bytes_limit:  # as matplotlib's writer: drop the rest
+            if not self._hit_limit:
+                warnings.warn(
+                    f"the HTML animation reached matplotlib's animation.embed_limit "
+                    f"({self._bytes_limit / 2**20:g} MB): later frames are dropped",
+                    stacklevel=2,
+                )
+            self._hit_limit = True
+            return
+        self._saved_frames.append(data)
+
+
+class _BlitFFMpeg(animation.FFMpegWriter):
+    """matplotlib's ffmpeg pipe writer (raw RGBA frames), taking the blitted canvas
+    instead of a full redraw."""
+
+    def grab_frame(self, **savefig_kwargs):
+        self._proc.stdin.write(_rgba(self.fig))
 
 
 def _ffmpeg(fps):
@@ -100,7 +183,7 @@ def _ffmpeg(fps):
             "(or write .gif or .html)"
         ) from None
     matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
-    return animation.FFMpegWriter(
+    return _BlitFFMpeg(
         fps=fps, codec="h264", extra_args=["-pix_fmt", "yuv420p"], metadata={"title": "rapm"}
     )
 
@@ -124,6 +207,7 @@ def _figure(runs, mechanism, title):
     )
     T = max(float(r.t[-1]) for r in runs.values())
     artists = []
+    animated = []
     for j, name in enumerate(names):
         r = runs[name]
         color, label = controller_style(
@@ -164,8 +248,10 @@ def _figure(runs, mechanism, title):
                 )
             )
             if j == 0:
-                a.legend(fontsize=6, loc="upper right", ncol=n)
+                animated.append(a.legend(fontsize=6, loc="upper right", ncol=n))
+            animated += [ln for ln in err_lines[-1][1]] + list(a.spines.values())
         artists.append((r, links, trail, tip, clock, err_lines))
+        animated += [*links, trail, tip, clock, *ax.spines.values()]
     if title:
         fig.suptitle(wrap_title(title, 4.0 * k), fontsize=9)
 
@@ -183,6 +269,5 @@ def _figure(runs, mechanism, title):
             for e, lines in err_lines:
                 for i, ln in enumerate(lines):
                     ln.set_data(r.t[: kk + 1], e[: kk + 1, i])
-        return []
 
-    return fig, update
+    return fig, update, animated
