@@ -79,19 +79,26 @@ def test_a_blitted_frame_is_the_full_redraw_and_the_figure_is_drawn_once(results
 
     runs, _ = load_runs(results)
     mech = load_mechanism("shang2009")
-    fig, update, animated = anim._figure(runs, mech, "a title")
-    fig.set_dpi(40)
-    blit = anim._Blitter(fig, animated)
-    r = next(iter(runs.values()))
-    for t in (0.5 * float(r.t[-1]), float(r.t[-1])):
-        update(t)
-        blit.render()
-        frame = np.array(fig.canvas.buffer_rgba())
-        buf = BytesIO()
-        fig.savefig(buf, format="rgba", dpi=40)  # a full draw, the animated artists too
-        full = np.frombuffer(buf.getvalue(), dtype=np.uint8).reshape(frame.shape)
-        assert np.array_equal(frame, full)
-    anim.plt.close(fig)
+    kept = []
+    for dpi in (40, 100):  # at 40 dpi the legends touch the axes' frame
+        fig, update, animated = anim._figure(runs, mech, "a title")
+        fig.set_dpi(dpi)
+        blit = anim._Blitter(fig, animated)
+        r = next(iter(runs.values()))
+        for t in (0.0, 0.5 * float(r.t[-1]), float(r.t[-1])):
+            update(t)
+            buf = BytesIO()
+            fig.savefig(buf, format="rgba", dpi=dpi)  # a full draw, the animated artists too
+            kept.append(blit._legends_clear())
+            for clear in (kept[-1], False):  # legends kept, or redrawn
+                blit._legends_clear = lambda clear=clear: clear
+                blit.render()
+                frame = np.array(fig.canvas.buffer_rgba())
+                full = np.frombuffer(buf.getvalue(), dtype=np.uint8).reshape(frame.shape)
+                assert np.array_equal(frame, full)
+            del blit._legends_clear
+        anim.plt.close(fig)
+    assert any(kept) and not all(kept)  # both ways were taken
 
     draws = []
     real = matplotlib.figure.Figure.draw

@@ -21,6 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib import animation
+from matplotlib.legend import Legend
 
 from ..errors import ParameterError, RapmError
 from .style import controller_style, wrap_title
@@ -102,7 +103,12 @@ class _Blitter:
     artists (laid out once, then the layout is frozen) and kept as the background; a
     frame restores it and draws only the animated artists, axes by axes in the order a
     full draw uses (z-order, then insertion), so a frame's pixels are those a full
-    redraw of the same artists gives."""
+    redraw of the same artists gives.
+
+    Legends (animated, as they sit above the error lines) cost most of a frame's
+    drawing (their layout); while no other animated artist of their axes reaches their
+    box, a second background with the legends already drawn is restored instead and
+    they are not redrawn (the pixels are the same: nothing under them changed)."""
 
     def __init__(self, fig, animated):
         for a in animated:
@@ -110,19 +116,40 @@ class _Blitter:
         fig.canvas.draw()
         fig.set_layout_engine("none")  # the positions of the first draw, for every frame
         self.fig = fig
-        self.background = fig.canvas.copy_from_bbox(fig.bbox)
-        order = {}
+        canvas = fig.canvas
+        self.background = canvas.copy_from_bbox(fig.bbox)
+        order, legends = {}, []
         for ax in fig.axes:
             mine = [a for a in ax.get_children() if a.get_animated()]
             order[ax] = sorted(mine, key=lambda a: a.get_zorder())
+            legends += [(ax, a) for a in mine if isinstance(a, Legend)]
         self.order = order
+        renderer = canvas.get_renderer()
+        # a legend's box, padded by its antialiased edge (2 px)
+        self.legends = [(ax, lg, lg.get_window_extent(renderer).padded(2)) for ax, lg in legends]
+        for ax, lg, _ in self.legends:
+            ax.draw_artist(lg)
+        self.with_legends = canvas.copy_from_bbox(fig.bbox)
+
+    def _legends_clear(self) -> bool:
+        """No animated artist (but the legends) reaches a legend's box (the spines
+        count: at a low dpi a legend can touch its axes' frame)."""
+        renderer = self.fig.canvas.get_renderer()
+        for ax, lg, box in self.legends:
+            for a in self.order[ax]:
+                if a is not lg:
+                    if a.get_window_extent(renderer).overlaps(box):
+                        return False
+        return True
 
     def render(self) -> None:
         canvas = self.fig.canvas
-        canvas.restore_region(self.background)
+        clear = self._legends_clear()
+        canvas.restore_region(self.with_legends if clear else self.background)
         for ax, artists in self.order.items():
             for a in artists:
-                ax.draw_artist(a)
+                if not (clear and isinstance(a, Legend)):
+                    ax.draw_artist(a)
 
 
 def _rgba(fig) -> memoryview:
