@@ -53,8 +53,25 @@ TARGETS = {
 
 #: Steps per 2 ms sample scanned for the MuJoCo comparison (RK4 and implicitfast), and
 #: rapm's RK4 substeps scanned for its cheapest setting meeting the contract.
-MUJOCO_SCAN = {"RK4": (5, 6, 8, 10), "implicitfast": (10, 100)}
+MUJOCO_SCAN = {"RK4": (5, 6, 7, 8, 10), "implicitfast": (10, 100)}
 RAPM_SCAN = (5, 6, 8, 10)
+#: MuJoCo with its step chosen per sample (:func:`.mujoco_baseline.sample_steps`): RK4,
+#: one step of T_s unless an active joint rate is below ``near_zero`` [rad/s] at the
+#: sample's start, then ``fine`` steps; the thresholds scanned.
+MUJOCO_SELECT_FINE = 8
+MUJOCO_SELECT_SCAN = (0.02, 0.05, 0.1, 0.2)
+
+#: What the MuJoCo ratio's range means (``mujoco_ratio_range``).
+MUJOCO_RATIO_DEFINITION = (
+    "CPU time of one paper run (coordination pinv, realistic, seed 0, 1.4 s) on a plain "
+    "MuJoCo loop (exported MJCF, controller from Python every 2 ms, mj_step between, "
+    "rapm's friction in a compiled passive callback) over rapm's (run(exp), fast engine, "
+    "set-up included), one thread each; low = MuJoCo at its cheapest setting meeting "
+    "one-sample max |dqa| <= 1e-6 rad, its per-sample step choice included, against rapm "
+    "at its cheapest meeting it; high = the largest of that and the fixed-step ratios "
+    "(same integrator RK4 at 0.2 ms both; each at its cheapest fixed step meeting the "
+    "contract)"
+)
 
 
 def paper_experiment(seed: int = 0, **changes) -> Experiment:
@@ -397,6 +414,36 @@ def mujoco_comparison(quick: bool, log=None) -> dict:
             row.update(cpu_ms=cpu * 1e3, wall_ms=wall * 1e3)
             mj_rows[f"{integ}/{n}"] = row
             log(f"  mujoco {integ}/{n}: {e:.2e} rad, {cpu * 1e3:.1f} ms")
+    select_rows = {}
+    fine = MUJOCO_SELECT_FINE
+    plant = plain_loop.make_plant(ref.mechanism, Ts / fine, "RK4")
+    for nz in (MUJOCO_SELECT_SCAN[1],) if quick else MUJOCO_SELECT_SCAN:
+        steps: list = []
+        e = float(
+            np.max(
+                plain_loop.one_sample_errors(
+                    ref, Ts / fine, "RK4", plant, near_zero=nz, fine=fine, steps_out=steps
+                )
+            )
+        )
+        loop = plain_loop.closed_loop(exp, Ts / fine, "RK4", plant, near_zero=nz, fine=fine)
+        cpu, wall = _thread_time(
+            lambda nz=nz: plain_loop.closed_loop(
+                exp, Ts / fine, "RK4", plant, near_zero=nz, fine=fine
+            ),
+            reps,
+        )
+        key = f"RK4/1-or-{fine} below {nz:g} rad/s"
+        select_rows[key] = {
+            "one_sample_rad": e,
+            "near_zero_rad_s": nz,
+            "fine_steps": fine,
+            "steps_per_sample_reference": float(np.mean(steps)),
+            "steps_per_sample_run": float(loop["nstep"]),
+            "cpu_ms": cpu * 1e3,
+            "wall_ms": wall * 1e3,
+        }
+        log(f"  mujoco {key}: {e:.2e} rad, {np.mean(steps):.2f} steps, {cpu * 1e3:.1f} ms")
 
     # the plant kernel alone along the reference run: RK4/10 against bs3
     X, TAU = np.ascontiguousarray(ref.x), np.ascontiguousarray(ref.tau)
@@ -433,11 +480,30 @@ def mujoco_comparison(quick: bool, log=None) -> dict:
         out["ratio_matched_accuracy_wall"] = mj_rows[bm]["wall_ms"] / rapm_rows[br]["wall_ms"]
     else:
         out["ratio_matched_accuracy"] = None
+    out["mujoco_step_selection"] = select_rows
+    bs = cheapest(select_rows)
+    out["step_selection"] = {"rapm": br, "mujoco": bs}
+    out["ratio_step_selection"] = (
+        select_rows[bs]["cpu_ms"] / rapm_rows[br]["cpu_ms"] if br and bs else None
+    )
+    out["ratio_range"] = ratio_range(out)
+    out["ratio_definition"] = MUJOCO_RATIO_DEFINITION
     return {
         "mujoco_comparison": out,
         "mujoco_ratio_same_integrator": out["ratio_same_integrator"],
         "mujoco_ratio_matched_accuracy": out["ratio_matched_accuracy"],
+        "mujoco_ratio_step_selection": out["ratio_step_selection"],
+        "mujoco_ratio_range": out["ratio_range"],
     }
+
+
+def ratio_range(out: dict) -> list | None:
+    """``[low, high]`` of the MuJoCo ratio (see :data:`MUJOCO_RATIO_DEFINITION`): the
+    least and the largest of the defined ratios (same integrator, matched accuracy at a
+    fixed step, matched accuracy with MuJoCo's per-sample step choice)."""
+    keys = ("ratio_same_integrator", "ratio_matched_accuracy", "ratio_step_selection")
+    vals = [out[k] for k in keys if out.get(k) is not None]
+    return [min(vals), max(vals)] if vals else None
 
 
 def single_core_peak() -> dict:
@@ -595,13 +661,25 @@ def table(res: dict) -> str:
             "max |Δqa| ≤ 1e-6 rad, 1 thread each",
             "×",
         ),
+        (
+            "mujoco_ratio_step_selection",
+            "plain MuJoCo loop choosing its RK4 step per sample (1, or 8 near a zero joint "
+            "rate) / rapm, both meeting 1e-6 rad, 1 thread each",
+            "×",
+        ),
         ("batch_peak_memory_mb", "peak RSS of the process after the batch", "MB"),
         ("help_s", "`rapm --help`, a fresh process", "s"),
         ("first_run_s", "first paper run of a fresh process, empty kernel cache", "s"),
     ]
     met = res.get("targets_met", {})
     lines = ["| figure | what | value | target | met |", "|---|---|---:|---|---|"]
+    rng = res.get("mujoco_ratio_range")
     for key, what, unit in rows:
+        if key == "batch_peak_memory_mb" and rng:
+            lines.append(
+                f"| `mujoco_ratio_range` | the MuJoCo ratio as a range: {MUJOCO_RATIO_DEFINITION}"
+                f" | {rng[0]:.3g}–{rng[1]:.3g} × | | |"
+            )
         v = res.get(key)
         val = "unavailable" if v is None else (f"{v:.3g} {unit}" if v < 100 else f"{v:.0f} {unit}")
         t = TARGETS.get(key)

@@ -156,14 +156,37 @@ def _angles(plant) -> np.ndarray:
     return plant.measure()
 
 
-def closed_loop(exp, timestep: float, integrator: str, plant=None) -> dict:
+def sample_steps(plant, nstep: int, near_zero: float | None, fine: int) -> int:
+    """MuJoCo steps for the next sample: ``nstep``, or with a step choice per sample
+    (``near_zero`` [rad/s] given) ``fine`` if any active joint rate is below
+    ``near_zero`` in magnitude at the sample's start (the friction's zero-speed layer
+    ahead, where one large step misses the switch) and 1 otherwise."""
+    if near_zero is None:
+        return nstep
+    v = plant.data.qvel[plant._va_adr]
+    return fine if float(np.min(np.abs(v))) < near_zero else 1
+
+
+def closed_loop(
+    exp,
+    timestep: float,
+    integrator: str,
+    plant=None,
+    near_zero: float | None = None,
+    fine: int = 8,
+) -> dict:
     """The experiment ``exp`` (rigid-plant :class:`~rapm.experiments.run.Experiment`)
     run by the plain loop on MuJoCo at ``timestep``/``integrator``: the controller (with
     the scenario's delay and saturation, encoders quantized as the scenario says) from
     Python every sample, ``mj_step(m, d, nstep)`` between.
 
+    With ``near_zero`` [rad/s] the steps are chosen per sample (:func:`sample_steps`:
+    ``fine`` steps of ``T_s / fine`` near a joint's zero rate, else one step of ``T_s``;
+    ``timestep`` is then unused).
+
     Returns ``{"qa": true active angles (N+1, n), "seconds": wall time of the loop,
-    "stable": bool}`` (the setup -- model compilation, controller -- is not timed).
+    "stable": bool, "nstep": steps per sample (their mean with a step choice)}`` (the
+    setup -- model compilation, controller -- is not timed).
     """
     from ..experiments.run import build
     from ..mechanism import load_mechanism
@@ -181,6 +204,7 @@ def closed_loop(exp, timestep: float, integrator: str, plant=None) -> dict:
     res = exp.scenario.encoder_resolution
     qa_true = np.full((N + 1, plant.n), np.nan)
     stable = True
+    total = 0
     with friction_callback(plant):
         plant.reset(qe0, np.zeros(2))
         m.opt.timestep = Ts / nstep
@@ -197,19 +221,34 @@ def closed_loop(exp, timestep: float, integrator: str, plant=None) -> dict:
             if k == N:
                 break
             d.ctrl[:] = tau
-            mujoco.mj_step(m, d, nstep)
+            ns = sample_steps(plant, nstep, near_zero, fine)
+            if near_zero is not None:
+                m.opt.timestep = Ts / ns
+            total += ns
+            mujoco.mj_step(m, d, ns)
             if not math.isfinite(d.qvel[0]):
                 stable = False
                 break
         seconds = time.perf_counter() - t0
-    return {"qa": qa_true, "seconds": seconds, "stable": stable, "nstep": nstep}
+    mean = total / max(k, 1) if near_zero is not None else nstep
+    return {"qa": qa_true, "seconds": seconds, "stable": stable, "nstep": mean}
 
 
-def one_sample_errors(ref, timestep: float, integrator: str, plant=None) -> np.ndarray:
+def one_sample_errors(
+    ref,
+    timestep: float,
+    integrator: str,
+    plant=None,
+    near_zero: float | None = None,
+    fine: int = 8,
+    steps_out: list | None = None,
+) -> np.ndarray:
     """As :func:`rapm.studies.accuracy.one_sample_errors`, for MuJoCo: from each
     reference state (assembled exactly, :meth:`MujocoPlant.reset`), one sample of
     ``mj_step`` under the reference's held torques, the true active angles against the
-    reference's (rad, per sample)."""
+    reference's (rad, per sample). ``near_zero``, ``fine``: the per-sample step choice
+    of :func:`closed_loop`; ``steps_out`` (a list), if given, receives each sample's
+    number of steps."""
     mujoco = require_mujoco()
     if plant is None:
         plant = make_plant(ref.mechanism, timestep, integrator)
@@ -221,9 +260,12 @@ def one_sample_errors(ref, timestep: float, integrator: str, plant=None) -> np.n
     with friction_callback(plant):
         for k in range(N):
             plant.reset(ref.x[k, :2], ref.x[k, 2:])
-            m.opt.timestep = Ts / nstep
+            ns = sample_steps(plant, nstep, near_zero, fine)
+            m.opt.timestep = Ts / ns
             d.ctrl[:] = ref.tau[k]
-            mujoco.mj_step(m, d, nstep)
+            mujoco.mj_step(m, d, ns)
+            if steps_out is not None:
+                steps_out.append(ns)
             qa = _angles(plant)
             dq = np.abs(np.arctan2(np.sin(qa - ref.qa[k + 1]), np.cos(qa - ref.qa[k + 1])))
             out[k] = np.max(dq)
