@@ -17,6 +17,8 @@ $(BIN)/.installed: pyproject.toml examples/sliding_mode_law/pyproject.toml examp
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[test,mujoco,dask,ray,animate,cluster,tune]"
 	$(BIN)/python -m pip install --quiet -e examples/sliding_mode_law -e examples/adaptive_friction_law
+	# compile the paper's kernels into the cache now, not in the first result (docs/performance.md)
+	$(BIN)/python -m rapm._warm
 	touch $@
 
 run: $(BIN)/.installed
