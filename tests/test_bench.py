@@ -14,6 +14,8 @@ def test_bench_quick_writes_the_keys(tmp_path, capsys):
         *TARGETS,
         "paper_run_python_engine_ms",
         "mujoco_run_ms",
+        "mujoco_ratio_range",
+        "mujoco_ratio_step_selection",
         "per_sample_split_us",
         "machine",
         "versions",
@@ -24,4 +26,11 @@ def test_bench_quick_writes_the_keys(tmp_path, capsys):
     assert res["machine"]["nproc"] >= 1 and res["versions"]["numba"]
     for key in ("controller_step_us", "model_eval_us", "paper_run_ms", "batch_runs_per_s"):
         assert res[key] > 0
+    mc = res["mujoco_comparison"]
+    if "ratio_range" in mc:  # MuJoCo installed: the range brackets every defined ratio
+        lo, hi = mc["ratio_range"]
+        assert "RK4/7" in mc["mujoco"] or res["quick"]
+        assert mc["ratio_definition"] and mc["mujoco_step_selection"]
+        for k in ("ratio_same_integrator", "ratio_matched_accuracy", "ratio_step_selection"):
+            assert mc[k] is None or lo <= mc[k] <= hi
     assert "controller_step_us" in capsys.readouterr().out
