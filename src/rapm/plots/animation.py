@@ -7,6 +7,11 @@ chosen by the file's suffix, atomically. It reads only run results and the mecha
 geometry (bases and active link lengths: the elbow of chain ``i`` is
 ``A_i + l1_i (cos qa_i, sin qa_i)``, drawn from the encoder angles; the end effector
 is the true ``qe``).
+
+Frames are blitted (:class:`_Blitter`): the figure is drawn in full once, then each frame
+redraws only the moving artists onto that background, and the writers take the
+canvas' pixels (the same pixels as a full redraw, a few hundredths of a second of CPU
+per frame instead of about a second).
 """
 
 from __future__ import annotations
