@@ -204,7 +204,7 @@ def closed_loop(
     res = exp.scenario.encoder_resolution
     qa_true = np.full((N + 1, plant.n), np.nan)
     stable = True
-    total = 0
+    total = stepped = 0
     with friction_callback(plant):
         plant.reset(qe0, np.zeros(2))
         m.opt.timestep = Ts / nstep
@@ -225,12 +225,13 @@ def closed_loop(
             if near_zero is not None:
                 m.opt.timestep = Ts / ns
             total += ns
+            stepped += 1
             mujoco.mj_step(m, d, ns)
             if not math.isfinite(d.qvel[0]):
                 stable = False
                 break
         seconds = time.perf_counter() - t0
-    mean = total / max(k, 1) if near_zero is not None else nstep
+    mean = total / max(stepped, 1) if near_zero is not None else nstep
     return {"qa": qa_true, "seconds": seconds, "stable": stable, "nstep": mean}
 
 
