@@ -39,7 +39,7 @@ def platform(request):
 
 
 def _poses(m, count, seed):
-    from rapm.check_platform import sample_poses
+    from rapm.check.platform import sample_poses
 
     return sample_poses(m, count, np.random.default_rng(seed))
 
@@ -90,7 +90,7 @@ def test_orientation_differences_are_wrapped(platform):
 # ------------------------------------------------------------------------ identities
 def test_every_platform_preset_passes_every_identity(platform):
     report = check_mechanism(platform)
-    from rapm.check_platform import IDENTITIES
+    from rapm.check.platform import IDENTITIES
 
     assert set(report.errors) == set(IDENTITIES)
     for k, v in report.errors.items():

@@ -49,6 +49,7 @@ import numpy as np
 from .._jit import inline_kernel, kernel
 from ..dynamics.task import chain_task_core
 from ..kinematics.chain import chain_directions
+from ..model.derived import chain_inertia_constants
 from ..model.layout import FC, FV, L1, L2
 from .law import Law, Signal
 from .params import Gain, ObserverParams, gain_array
@@ -107,10 +108,9 @@ def parameter_count(n: int) -> int:
 
 def model_theta(model) -> np.ndarray:
     """``theta`` of the nominal ``model`` (see the module)."""
-    from ..identify.regressor import inertial_vector
-
     P = model.P
-    return np.concatenate([inertial_vector(P, model.me), P[:, FC], P[:, FV]])
+    inertial = [c for i in range(P.shape[0]) for c in chain_inertia_constants(P, i)]
+    return np.concatenate([inertial, [model.me], P[:, FC], P[:, FV]])
 
 
 @kernel

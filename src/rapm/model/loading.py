@@ -11,7 +11,6 @@ in ``presets/platform/``).
 from __future__ import annotations
 
 import difflib
-import math
 import os
 import tomllib
 from importlib import resources
@@ -20,6 +19,7 @@ from pathlib import Path
 from ..errors import MechanismFileError, ParameterError
 from ..files import check_input_path, read_text
 from .parameters import ChainParameters, MechanismParameters
+from .toml_text import toml_value as _fmt
 
 CHAIN_KEYS = (
     "base",
@@ -219,22 +219,6 @@ def load_parameters(name_or_path: str | Path) -> MechanismParameters:
     except tomllib.TOMLDecodeError as exc:
         raise MechanismFileError(str(path), f"not valid TOML: {exc}") from None
     return parameters_from_dict(data, where=str(path))
-
-
-def _fmt(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            raise ValueError(f"cannot write non-finite value {v}")
-        return repr(v)
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__}")
 
 
 def dumps(params, header: str = "") -> str:

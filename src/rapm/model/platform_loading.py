@@ -22,6 +22,7 @@ from .platform import (
     RPRChainParameters,
     RRRChainParameters,
 )
+from .toml_text import toml_value as _fmt
 
 MECHANISM_REQUIRED = ("name", "task")
 MECHANISM_OPTIONAL = ("home", "gravity", "source", "description")
@@ -165,7 +166,6 @@ def platform_parameters_from_dict(data: dict, where: str = "<dict>") -> Platform
 
 def dumps_platform(params: PlatformMechanismParameters, header: str = "") -> str:
     """The TOML text of ``params`` (loads back to an equal record)."""
-    from .loading import _fmt
 
     lines = [f"# {h}" for h in header.splitlines()] if header else []
     lines += ["[mechanism]", f"name = {_fmt(params.name)}", 'task = "platform"']

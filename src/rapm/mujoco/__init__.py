@@ -14,18 +14,15 @@ Importing this package does not import MuJoCo; the functions that need it raise
 See docs/mujoco.md.
 """
 
-from .mjcf import (
+from .mjcf import assembled_angles, check_assembled, compile_mechanism, mechanism_to_mjcf
+from .mjcf_base import (
     INSTALL_HINT,
     MUJOCO_DEFAULT_CLOSURE,
     MjcfOptions,
     MujocoAssemblyError,
     MujocoModelError,
     MujocoNotInstalledError,
-    assembled_angles,
-    check_assembled,
-    compile_mechanism,
     compile_mjcf,
-    mechanism_to_mjcf,
     require_mujoco,
 )
 from .plant import FRICTION_MODES, MujocoPlant, friction_slope

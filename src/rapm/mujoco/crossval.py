@@ -17,7 +17,7 @@ from ..model.loading import preset_names
 from ..simulation.loop import simulate
 from ..simulation.rigid import RigidPlant
 from ..trajectories import paper_circle
-from .mjcf import MUJOCO_DEFAULT_CLOSURE, MjcfOptions
+from .mjcf_base import MUJOCO_DEFAULT_CLOSURE, MjcfOptions
 from .plant import MujocoPlant
 
 

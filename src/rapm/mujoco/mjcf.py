@@ -37,141 +37,25 @@ that the keyframe is assembled.
 
 from __future__ import annotations
 
-import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ParameterError, RapmError, SingularityError, WorkspaceError
+from ..errors import ParameterError, SingularityError, WorkspaceError
 from ..kinematics.chain import inverse_kinematics, transmission, wrap_angle
 from ..mechanism import Mechanism
 from ..model.layout import OFF
-
-#: How to install the optional MuJoCo dependency.
-INSTALL_HINT = "pip install 'rapm[mujoco]'"
-
-#: MuJoCo integrators by their MJCF names.
-INTEGRATORS = ("Euler", "implicit", "implicitfast", "RK4")
-
-#: Joint friction written into the MJCF: none, or MuJoCo's own damping + frictionloss.
-JOINT_FRICTION = ("none", "native")
-
-#: Largest tip separation [m] accepted at the keyframe (the frames are written from
-#: closed-form kinematics, so this is round-off).
-ASSEMBLY_TOLERANCE = 1e-9
-
-#: Rotational inertia floor [kg m^2] of a body whose given inertia is 0 (MuJoCo needs
-#: moving bodies to have positive inertia); negligible next to the links'.
-MIN_INERTIA = 1e-12
-
-
-class MujocoNotInstalledError(RapmError, ImportError):
-    """The optional dependency ``mujoco`` is not installed."""
-
-    def __init__(self, detail: str = ""):
-        msg = f"MuJoCo is not installed; install the optional extra with: {INSTALL_HINT}"
-        super().__init__(msg + (f" ({detail})" if detail else ""))
-
-
-class MujocoAssemblyError(RapmError, ValueError):
-    """The mechanism cannot be assembled at the configuration asked for."""
-
-
-class MujocoModelError(RapmError, ValueError):
-    """MuJoCo rejected a generated model (a bug, or parameters MuJoCo cannot take)."""
-
-
-def require_mujoco():
-    """Import and return the ``mujoco`` module, or raise :class:`MujocoNotInstalledError`."""
-    try:
-        import mujoco
-    except ImportError as exc:
-        raise MujocoNotInstalledError(str(exc)) from None
-    return mujoco
-
-
-@dataclass(frozen=True)
-class MjcfOptions:
-    """Simulation options written into the MJCF.
-
-    ``timestep`` [s]: MuJoCo's step (default 0.2 ms, ten per 2 ms controller sample,
-    as the rigid plant's RK4). ``integrator``: one of :data:`INTEGRATORS`; the default
-    ``implicitfast`` treats joint damping implicitly (the plant's friction is
-    linearised into it, see :mod:`rapm.mujoco.plant`).
-
-    Closure stiffness, the connects' ``solref = (closure_timeconst, closure_dampratio)``
-    and ``solimp = closure_solimp``: ``closure_timeconst = None`` (default) is
-    ``2 * timestep``, the stiffest MuJoCo accepts (it clamps smaller values), and the
-    default ``solimp`` (0.9999, 0.9999, 0.001, 0.5, 2) makes the constraint nearly
-    hard; MuJoCo's own defaults (0.02, 1) and (0.9, 0.95, 0.001, 0.5, 2) give a
-    compliant loop that internal (antagonistic) torques visibly stretch.
-
-    ``solver_iterations``/``solver_tolerance``: MuJoCo's Newton solver (with equality
-    constraints only, it converges in a step or two).
-    """
-
-    timestep: float = 2e-4
-    integrator: str = "RK4"
-    closure_timeconst: float | None = None
-    closure_dampratio: float = 1.0
-    closure_solimp: tuple[float, ...] = (0.9999, 0.9999, 0.001, 0.5, 2.0)
-    solver_iterations: int = 100
-    solver_tolerance: float = 1e-12
-    gravity: tuple[float, float, float] = field(default=(0.0, 0.0, -9.81))
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.timestep) and self.timestep > 0):
-            raise ParameterError("timestep", self.timestep, "must be a finite number > 0 [s]")
-        if self.integrator not in INTEGRATORS:
-            raise ParameterError("integrator", self.integrator, f"must be one of {INTEGRATORS}")
-        tc = self.timeconst
-        if not (math.isfinite(tc) and tc >= 2 * self.timestep * (1 - 1e-12)):
-            raise ParameterError(
-                "closure_timeconst",
-                self.closure_timeconst,
-                f"must be >= 2 * timestep = {2 * self.timestep:g} s (MuJoCo would silently "
-                "clamp a smaller time constant)",
-            )
-        if not (math.isfinite(self.closure_dampratio) and self.closure_dampratio > 0):
-            raise ParameterError("closure_dampratio", self.closure_dampratio, "must be > 0")
-        si = tuple(float(v) for v in self.closure_solimp)
-        if len(si) != 5 or not (0 < si[0] < 1 and 0 < si[1] < 1 and si[2] > 0):
-            raise ParameterError(
-                "closure_solimp",
-                self.closure_solimp,
-                "must be (dmin, dmax, width, midpoint, power) with 0 < dmin, dmax < 1, width > 0",
-            )
-        object.__setattr__(self, "closure_solimp", si)
-        if int(self.solver_iterations) < 1:
-            raise ParameterError("solver_iterations", self.solver_iterations, "must be >= 1")
-
-    @property
-    def timeconst(self) -> float:
-        """The closure's ``solref[0]`` [s] actually written."""
-        tc = self.closure_timeconst
-        return 2.0 * self.timestep if tc is None else float(tc)
-
-    def replace(self, **changes) -> MjcfOptions:
-        values = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        values.update(changes)
-        return MjcfOptions(**values)
-
-
-#: MuJoCo's own default closure (compliant): solref (0.02, 1), solimp (0.9, 0.95, ...).
-MUJOCO_DEFAULT_CLOSURE = {
-    "closure_timeconst": 0.02,
-    "closure_dampratio": 1.0,
-    "closure_solimp": (0.9, 0.95, 0.001, 0.5, 2.0),
-}
-
-
-def _f(v: float) -> str:
-    return repr(float(v))  # shortest text that reads back to the same double
-
-
-def _vec(*vs: float) -> str:
-    return " ".join(_f(v) for v in vs)
+from .mjcf_base import (
+    ASSEMBLY_TOLERANCE,
+    JOINT_FRICTION,
+    MIN_INERTIA,
+    MjcfOptions,
+    MujocoAssemblyError,
+    _f,
+    _vec,
+    compile_mjcf,
+    require_mujoco,
+)
 
 
 def assembled_angles(mechanism: Mechanism, qe=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -394,15 +278,6 @@ def mechanism_to_mjcf(
     ET.SubElement(key, "key", name="assembled", qpos=_vec(*qpos))
     ET.indent(root)
     return ET.tostring(root, encoding="unicode") + "\n"
-
-
-def compile_mjcf(xml: str):
-    """Compile MJCF text to an ``mujoco.MjModel`` (errors become :class:`MujocoModelError`)."""
-    mujoco = require_mujoco()
-    try:
-        return mujoco.MjModel.from_xml_string(xml)
-    except ValueError as exc:
-        raise MujocoModelError(f"MuJoCo rejected the generated model: {exc}") from None
 
 
 def tip_sites(model, n: int) -> np.ndarray:

@@ -41,7 +41,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from ..errors import ParameterError, WorkspaceError
-from .mjcf import MIN_INERTIA, MjcfOptions, MujocoAssemblyError, _f, _vec
+from .mjcf_base import MIN_INERTIA, MjcfOptions, MujocoAssemblyError, _f, _vec
 
 
 def _wrap(a: float) -> float:
@@ -310,7 +310,7 @@ def closure_gap(model, data, n: int) -> float:
 def compile_platform(mechanism, options: MjcfOptions | None = None, *, qe=None):
     """``(model, xml)``: the compiled ``mujoco.MjModel`` and its MJCF text, checked to
     be closed at its keyframe (every tip within 1e-9 m of its attachment)."""
-    from .mjcf import ASSEMBLY_TOLERANCE, compile_mjcf, require_mujoco
+    from .mjcf_base import ASSEMBLY_TOLERANCE, compile_mjcf, require_mujoco
 
     mujoco = require_mujoco()
     xml = platform_to_mjcf(mechanism, options, qe=qe)

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .check import CheckReport, _fail
-from .dynamics import platform as _dyn
-from .errors import MechanismCheckError, RapmError
+from ..dynamics import platform as _dyn
+from ..errors import MechanismCheckError, RapmError
+from .report import CheckReport, _fail
 
 IDENTITIES = (
     "ik_fk_roundtrip",

@@ -1,25 +1,15 @@
-"""``check_mechanism``: the physics identities every mechanism model must satisfy.
-
-Run on any machine of :mod:`rapm.mechanism` -- a point :class:`~rapm.mechanism.Mechanism`
-or a :class:`~rapm.mechanism.PlatformMechanism` (every shipped preset is run through it
-in the tests) -- at seeded random configurations inside the workspace. Each identity is
-independent of the numbers it checks: finite differences, energy conservation,
-inverse/forward round trips, and a second derivation (relative coordinates for the
-point machine; for a platform, the kinetic energy summed body by body and the
-Lagrange equations by finite differences). The platform's identities are in
-:mod:`rapm.check_platform`.
-"""
+"""The point machine's identities (:func:`check_point`), with the relative-coordinates
+second derivation; :mod:`rapm.check` runs them on a point machine."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
-from .dynamics import task as _task
-from .errors import MechanismCheckError
-from .mechanism import Mechanism
-from .simulation.integrators import rk4_advance
+from ..dynamics import task as _task
+from ..errors import MechanismCheckError
+from ..mechanism import Mechanism
+from ..simulation.integrators import rk4_advance
+from .report import CheckReport, _fail
 
 IDENTITIES = (
     "ik_fk_roundtrip",
@@ -34,22 +24,6 @@ IDENTITIES = (
     "preload_no_motion",
     "relative_coordinates",
 )
-
-
-@dataclass
-class CheckReport:
-    """Largest error seen per identity (dimensionless or in the units stated)."""
-
-    mechanism: str
-    samples: int
-    errors: dict[str, float] = field(default_factory=dict)
-    tolerances: dict[str, float] = field(default_factory=dict)
-
-    def __str__(self) -> str:
-        rows = [f"check_mechanism({self.mechanism}): {self.samples} configurations"]
-        for k, v in self.errors.items():
-            rows.append(f"  {k:22s} {v:10.3e}  (tolerance {self.tolerances[k]:.1e})  ok")
-        return "\n".join(rows)
 
 
 def sample_configurations(
@@ -74,13 +48,7 @@ def sample_configurations(
     )
 
 
-def _fail(name: str, err: float, tol: float, qe) -> None:
-    raise MechanismCheckError(
-        name, f"error {err:.3e} > tolerance {tol:.1e} at qe = {np.round(qe, 6).tolist()}"
-    )
-
-
-def check_mechanism(
+def check_point(
     m: Mechanism,
     samples: int = 8,
     seed: int = 0,
@@ -88,11 +56,8 @@ def check_mechanism(
     energy_dt: float = 1e-4,
 ) -> CheckReport:
     """Check the model's identities; raise :class:`MechanismCheckError` naming the first
-    that fails, else return a :class:`CheckReport` of the largest errors seen."""
-    if getattr(m, "task", "point") == "platform":
-        from .check_platform import check_platform
-
-        return check_platform(m, samples, seed, energy_duration)
+    that fails, else return a :class:`CheckReport` of the largest errors seen (a point
+    machine; :func:`rapm.check.check_mechanism` takes any)."""
     rng = np.random.default_rng(seed)
     pts = sample_configurations(m, samples, rng)
     tol = {
