@@ -143,8 +143,8 @@ def read_encoder_log(path: str | Path, n: int) -> EncoderLog:
     if nz.size:
         r = int(nz[0]) + 2
         raise CalibrationDataError(
-            f"{where}: column 't' does not increase at row {r}: t = {t[r - 1]!r} s after "
-            f"t = {t[r - 2]!r} s"
+            f"{where}: column 't' does not increase at row {r}: t = {float(t[r - 1])!r} s after "
+            f"t = {float(t[r - 2])!r} s"
         )
     return EncoderLog(t.copy(), qa.copy(), where)
 
@@ -170,7 +170,7 @@ def read_points(path: str | Path, log: EncoderLog) -> Points:
     bad = np.flatnonzero(sig <= 0)
     if bad.size:
         raise CalibrationDataError(
-            f"{where}: row {bad[0] + 1}, column 'sigma' = {sig[bad[0]]!r}: must be > 0 [m]"
+            f"{where}: row {bad[0] + 1}, column 'sigma' = {float(sig[bad[0]])!r}: must be > 0 [m]"
         )
     dt = float(np.median(np.diff(log.t))) if log.t.size > 1 else math.inf
     idx = np.clip(np.searchsorted(log.t, t), 0, log.t.size - 1)
@@ -181,13 +181,16 @@ def read_points(path: str | Path, log: EncoderLog) -> Points:
     if bad.size:
         k = int(bad[0])
         raise CalibrationDataError(
-            f"{where}: row {k + 1}, t = {t[k]!r} s matches no sample of the log {log.source} "
-            f"(nearest {log.t[idx[k]]!r} s; allowed within {0.25 * dt:.3g} s): mismatched "
+            f"{where}: row {k + 1}, t = {float(t[k])!r} s matches no sample of the log "
+            f"{log.source} "
+            f"(nearest {float(log.t[idx[k]])!r} s; allowed within {0.25 * dt:.3g} s): mismatched "
             "time stamps"
         )
     if np.unique(idx).size != idx.size:
         k = int(np.flatnonzero(np.bincount(idx) > 1)[0])
-        raise CalibrationDataError(f"{where}: two points at the log sample t = {log.t[k]!r} s")
+        raise CalibrationDataError(
+            f"{where}: two points at the log sample t = {float(log.t[k])!r} s"
+        )
     return Points(idx.astype(int), np.column_stack([cols["x"], cols["y"]]), sig.copy())
 
 
@@ -245,15 +248,69 @@ def check_poses(
                 qe[j] = mechanism.forward_kinematics(log.qa[k])
             except (WorkspaceError, SingularityError) as exc:
                 raise CalibrationDataError(
-                    f"{where}: row {k + 1} (t = {log.t[k]!r} s): the readings are outside "
+                    f"{where}: row {k + 1} (t = {float(log.t[k])!r} s): the readings are outside "
                     f"the workspace of '{mechanism.name}' ({exc})"
                 ) from None
         if not mechanism.in_workspace(qe[j], min_transmission, max_condition):
             raise CalibrationDataError(
-                f"{where}: row {k + 1} (t = {log.t[k]!r} s): pose qe = "
+                f"{where}: row {k + 1} (t = {float(log.t[k])!r} s): pose qe = "
                 f"{np.round(qe[j], 5).tolist()} m is outside the workspace margins of "
                 f"'{mechanism.name}' (|sin(phi - qa)| >= {min_transmission}, cond(S) <= "
                 f"{max_condition})"
             )
         guess = qe[j]
     return qe
+
+
+#: External points farther than this fraction of the shortest active link from where the
+#: nominal model puts the end effector (RMS over the points) are in another frame or unit:
+#: a calibration corrects errors of a millimetre or so, and would "explain" a frame
+#: offset by moving the whole machine.
+POINT_FRAME_TOLERANCE = 0.05
+#: Points whose spread about their centroid differs from the nominal model's by more than
+#: this fraction are in another unit or scale (mm for m, a mirrored axis...).
+POINT_SCALE_TOLERANCE = 0.2
+MIN_POINTS = 2
+
+
+def check_point_frame(mechanism, log: EncoderLog, points, where: str = "--points") -> dict:
+    """Refuse external points that cannot be in the mechanism's frame and unit, before the
+    fit: fewer than :data:`MIN_POINTS` (one point fixes no rotation of the frame), an RMS
+    distance to the nominal forward kinematics at their samples above
+    :data:`POINT_FRAME_TOLERANCE` x the shortest active link, or a spread about their
+    centroid scaled by more than :data:`POINT_SCALE_TOLERANCE` from the nominal one.
+    Returns ``{"rms_offset_m", "mean_offset_m", "scale"}`` (the nominal model's view)."""
+    k = len(points)
+    if k < MIN_POINTS:
+        raise CalibrationDataError(
+            f"{where}: {k} point: at least {MIN_POINTS} external points are needed (one "
+            "point cannot fix the rotation of the frame); give more, or none"
+        )
+    fk = np.array([mechanism.forward_kinematics(log.qa[i]) for i in points.index])
+    xy = np.asarray(points.xy, dtype=float)
+    d = xy - fk
+    rms = float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
+    mean = [float(v) for v in np.mean(d, axis=0)]
+    link = float(np.min(np.asarray(mechanism.P)[:, 2]))
+    cf = fk - fk.mean(axis=0)
+    spread = float(np.sum(cf * cf))
+    scale = float("nan")
+    if spread > 0:
+        scale = float(np.sum((xy - xy.mean(axis=0)) * cf) / spread)
+    if spread > (10.0 * float(np.max(points.sigma))) ** 2 * k and not (
+        abs(scale - 1.0) <= POINT_SCALE_TOLERANCE
+    ):
+        raise CalibrationDataError(
+            f"{where}: the points' spread is {scale:.3g} x the nominal model's (allowed "
+            f"1 ± {POINT_SCALE_TOLERANCE:g}): another unit or scale (x, y must be in metres, "
+            f"in the mechanism's frame)"
+        )
+    if rms > POINT_FRAME_TOLERANCE * link:
+        raise CalibrationDataError(
+            f"{where}: the points lie {rms * 1e3:.4g} mm (RMS; mean offset "
+            f"[{mean[0] * 1e3:.4g}, {mean[1] * 1e3:.4g}] mm) from where the nominal model puts "
+            f"the end effector, more than {POINT_FRAME_TOLERANCE:g} x the shortest link "
+            f"({POINT_FRAME_TOLERANCE * link * 1e3:.3g} mm): another frame or unit (x, y must "
+            "be in metres, in the mechanism's frame)"
+        )
+    return {"rms_offset_m": rms, "mean_offset_m": mean, "scale": scale}

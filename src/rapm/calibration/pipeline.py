@@ -18,7 +18,14 @@ import numpy as np
 
 from ..mechanism import Mechanism
 from . import geometry as geo
-from .data import DEFAULT_MIN_STEP, CalibrationDataError, EncoderLog, check_poses, select_poses
+from .data import (
+    DEFAULT_MIN_STEP,
+    CalibrationDataError,
+    EncoderLog,
+    check_point_frame,
+    check_poses,
+    select_poses,
+)
 from .estimate import Calibration, Points, calibrate, combination_errors
 from .residuals import block_diagonal, derivatives, point_jacobian, solve_poses
 
@@ -86,6 +93,8 @@ def calibrate_log(
     idx = select_poses(log.qa, min_step, keep)
     npts = 0 if points is None else len(points)
     check_poses(mechanism, log, idx, min_poses(mechanism.n, npts))
+    if points is not None:  # a frame or unit mistake, before it is "explained" by the fit
+        check_point_frame(mechanism, log, points)
     pts = None
     if points is not None:
         pts = Points(np.searchsorted(idx, points.index), points.xy, points.sigma)

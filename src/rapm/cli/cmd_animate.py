@@ -53,12 +53,34 @@ def _num(name, text, kind=float):
         ) from None
 
 
+def _positive(name, text, kind=float):
+    import math
+
+    from ..errors import ParameterError
+
+    v = _num(name, text, kind)
+    if not (math.isfinite(v) and v > 0):
+        raise ParameterError(name, text, "must be a finite number > 0")
+    return v
+
+
 def run(args) -> int:
     from ..errors import ParameterError
+    from ..experiments.budget import check, frames_estimate
     from ..mechanism import load_mechanism
-    from ..plots.animation import animate
+    from ..plots.animation import SUFFIXES, animate, frame_count
     from ..results.load import load_runs
+    from ..results.writing import claim_output_file
 
+    out = claim_output_file(args.out, "--out")  # a folder, a device, read-only: refused
+    if out.suffix.lower() not in SUFFIXES:
+        raise ParameterError("--out", args.out, f"must end in one of {', '.join(SUFFIXES)}")
+    fps = _positive("--fps", args.fps)
+    speed = _positive("--speed", args.speed)
+    dpi = _positive("--dpi", args.dpi)
+    frames = None if args.frames is None else _num("--frames", args.frames, int)
+    if frames is not None and frames < 2:
+        raise ParameterError("--frames", frames, "must be an integer >= 2")
     runs, settings = load_runs(args.results)
     if args.controller:
         bad = [c for c in args.controller if c not in runs]
@@ -70,15 +92,24 @@ def run(args) -> int:
     n = next(iter(runs.values())).qa.shape[1]
     if mech.n != n:
         raise ParameterError("--mechanism", mech_name, f"must have {n} chains like the runs")
-    frames = None if args.frames is None else _num("--frames", args.frames, int)
+    T = max(float(r.t[-1]) for r in runs.values())
+    count = frame_count(T, fps, frames, speed)
+    field, value = ("--frames", frames) if frames is not None else ("--fps / --speed", args.fps)
+    if frames is None and speed != 1:
+        value = f"{args.fps} / {args.speed}"
+    check(
+        field if dpi <= 100 else f"{field} at --dpi",
+        value if dpi <= 100 else f"{value} at {args.dpi}",
+        frames_estimate(count, len(runs), dpi, kept=out.suffix.lower() != ".mp4"),
+    )
     count = animate(
         runs,
         mech,
-        args.out,
-        fps=_num("--fps", args.fps),
+        out,
+        fps=fps,
         frames=frames,
-        speed=_num("--speed", args.speed),
-        dpi=_num("--dpi", args.dpi),
+        speed=speed,
+        dpi=dpi,
         title=settings.get("title", ""),
     )
     print(f"wrote {Path(args.out)} ({count} frames of {', '.join(runs)})")

@@ -43,19 +43,19 @@ def register(sub) -> None:
         default=None,
         help="encoder noise std [rad] (default: estimated from the residual)",
     )
-    p.add_argument("--scenario", default="realistic", help="--plant: plant mismatch (realistic)")
-    p.add_argument("--seed", type=int, default=0, help="--plant: first seed (0)")
-    p.add_argument("--seeds", type=int, default=1, help="--plant: number of machines (1)")
+    p.add_argument("--scenario", default=None, help="--plant: plant mismatch (realistic)")
+    p.add_argument("--seed", type=int, default=None, help="--plant: first seed (0)")
+    p.add_argument("--seeds", type=int, default=None, help="--plant: number of machines (1)")
     p.add_argument(
         "--point-count",
         type=int,
-        default=10,
+        default=None,
         help="--plant: simulated external points per machine (10; 0: none)",
     )
     p.add_argument(
         "--point-sigma",
         type=float,
-        default=20e-6,
+        default=None,
         help="--plant: their standard uncertainty per coordinate [m] (20e-6, an estimate)",
     )
     p.add_argument(
@@ -67,23 +67,43 @@ def register(sub) -> None:
     p.add_argument(
         "--periods",
         type=int,
-        default=2,
+        default=None,
         help="--plant: periods of the 5 s calibration excitation after its 1 s ramp (2)",
     )
     p.add_argument(
         "--loop-models",
-        default="nominal,self,points",
+        default=None,
         help="--close-loop: which controllers' models to run (nominal,self,points)",
     )
     p.add_argument("--workers", type=int, default=None, help="--close-loop: batch workers")
     p.set_defaults(func=run)
 
 
+#: Options of the simulated machines (--plant), refused with --log; their defaults.
+PLANT_DEFAULTS = {
+    "scenario": "realistic",
+    "seed": 0,
+    "seeds": 1,
+    "point_count": 10,
+    "point_sigma": 20e-6,
+    "periods": 2,
+    "loop_models": "nominal,self,points",
+}
+PLANT_ONLY = (*PLANT_DEFAULTS, "close_loop", "workers")
+
+
 def run(args: argparse.Namespace) -> int:
+    import math
     from pathlib import Path
 
     from ..errors import ParameterError
 
+    for opt in ("min_step", "encoder_sigma", "point_sigma"):
+        v = getattr(args, opt)
+        if v is not None and not math.isfinite(v):
+            raise ParameterError("--" + opt.replace("_", "-"), v, "must be a finite number")
+    if args.workers is not None and not 1 <= args.workers <= 256:
+        raise ParameterError("--workers", args.workers, "must be an integer in [1, 256]")
     if args.min_step is not None and not args.min_step > 0:
         raise ParameterError("--min-step", args.min_step, "must be > 0 [rad]")
     if args.encoder_sigma is not None and not args.encoder_sigma > 0:
@@ -92,12 +112,25 @@ def run(args: argparse.Namespace) -> int:
     if args.log is not None:
         if args.mechanism is None:
             raise ParameterError("--mechanism", None, "is required with --log")
-        for opt in ("close_loop",):
-            if getattr(args, opt):
-                raise ParameterError("--close-loop", True, "applies to --plant only")
+        for opt in PLANT_ONLY:
+            v = getattr(args, opt)
+            if v is not None and v is not False:
+                raise ParameterError(
+                    "--" + opt.replace("_", "-"), v, "applies to --plant only (not with --log)"
+                )
         return _run_log(args, out)
     if args.points is not None:
         raise ParameterError("--points", args.points, "applies to --log only")
+    if not args.close_loop:
+        for opt in ("loop_models", "workers"):
+            v = getattr(args, opt)
+            if v is not None:
+                raise ParameterError(
+                    "--" + opt.replace("_", "-"), v, "applies with --close-loop only"
+                )
+    for opt, default in PLANT_DEFAULTS.items():
+        if getattr(args, opt) is None:
+            setattr(args, opt, default)
     if args.seeds < 1 or args.seed < 0:
         raise ParameterError("--seeds/--seed", (args.seeds, args.seed), "must be >= 1 / >= 0")
     models = [m.strip() for m in args.loop_models.split(",") if m.strip()]
@@ -108,13 +141,44 @@ def run(args: argparse.Namespace) -> int:
     args.loop_models = models
     if args.periods < 1:
         raise ParameterError("--periods", args.periods, "must be an integer >= 1")
-    if args.point_count < 0 or not args.point_sigma > 0:
+    if not (args.point_count == 0 or 2 <= args.point_count <= MAX_POINTS):
         raise ParameterError(
-            "--point-count/--point-sigma",
-            (args.point_count, args.point_sigma),
-            "must be >= 0 / > 0 [m]",
+            "--point-count",
+            args.point_count,
+            f"must be 0 (none) or an integer in [2, {MAX_POINTS}] (one point cannot fix the "
+            "frame's rotation)",
         )
+    if not args.point_sigma > 0:
+        raise ParameterError("--point-sigma", args.point_sigma, "must be > 0 [m]")
+    check_plant_work(args)
     return _run_plant(args, out)
+
+
+#: Simulated external points per machine, at most (they share one 5 s period).
+MAX_POINTS = 1000
+
+
+def check_plant_work(args):
+    """Refuse (:mod:`rapm.experiments.budget`) a simulated calibration too large to finish:
+    per machine the excitation (1 s ramp + 5 s per period at 2 ms, on the Python loop or
+    MuJoCo) and its fit, counted as one run on the Python loop, and with --close-loop two
+    paper runs per model."""
+    from ..calibration.design import F0, RAMP
+    from ..experiments.budget import check, runs_estimate, samples
+
+    engine = "mujoco" if args.plant == "mujoco" else "python"
+    n = samples(RAMP + args.periods / F0, 0.002)
+    est = runs_estimate(args.seeds, n, engine=engine, kept=1, workers=1)
+    if args.close_loop:
+        loops = runs_estimate(
+            2 * len(args.loop_models) * args.seeds,
+            samples(1.4, 0.002),
+            engine="mujoco" if args.plant == "mujoco" else "fast",
+            workers=args.workers,
+        )
+        est = est + loops
+    field = "--seeds x --periods" + (" (--close-loop)" if args.close_loop else "")
+    return check(field, f"{args.seeds} x {args.periods}", est)
 
 
 def _min_step(args):

@@ -64,9 +64,18 @@ def run(args) -> int:
     traj = F.study_trajectory(model)
     from ..trajectories import check_trajectory
 
-    check_trajectory(model, traj, study.sample_time)
     n_cases = 5 * model.n
     total = 2 * seeds + 3 * model.n * seeds + n_cases
+    from ..experiments.budget import check, runs_estimate, samples
+
+    check(  # the fault plants run on the Python loop
+        "--seeds",
+        seeds,
+        runs_estimate(
+            total, samples(traj.duration, study.sample_time), model.n, engine="python", kept=1
+        ),
+    )
+    check_trajectory(model, traj, study.sample_time)
     with tqdm(total=total, unit="run", desc="faults", disable=None, file=sys.stderr) as bar:
         cal = F.calibrate(study, model, progress=bar.update)
         th = cal["thresholds"]

@@ -24,8 +24,20 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+#: The files ``rapm plot`` reads (checked against the folder's manifest first).
+DATA_FILES = ("results.npz", "runs.parquet", "sweep.json", "stability.json", "torques.npz")
+
+
 def _json(path: Path) -> dict:
-    return json.loads(path.read_text())
+    from ..results.load import ResultsFolderError
+
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ResultsFolderError(f"{path}: not readable JSON ({exc})") from None
+    if not isinstance(doc, dict):
+        raise ResultsFolderError(f"{path}: not a rapm result (a JSON object expected)")
+    return doc
 
 
 def redraw(d: Path, out: Path, formats, dpi) -> list[str]:
@@ -67,13 +79,19 @@ def redraw(d: Path, out: Path, formats, dpi) -> list[str]:
         from types import SimpleNamespace
 
         from ..plots.identification import fig_torques
+        from ..results.load import BROKEN, ResultsFolderError
 
-        z = np.load(d / "torques.npz", allow_pickle=False)
-        res = SimpleNamespace(**{k: z[k] for k in z.files})
+        try:
+            with np.load(d / "torques.npz", allow_pickle=False) as z:
+                res = SimpleNamespace(**{k: z[k] for k in z.files})
+        except BROKEN as exc:
+            raise ResultsFolderError(
+                f"{d / 'torques.npz'}: not readable ({type(exc).__name__}: {exc})"
+            ) from None
         res.n = res.tau.shape[1]
         res.residual_rms = float(res.residual_rms)
         res.condition_number_scaled = float(res.condition_number_scaled)
-        names += fig_torques(res, out / "torques", str(z["title"]), formats, dpi)
+        names += fig_torques(res, out / "torques", str(res.title), formats, dpi)
     return names
 
 
@@ -84,8 +102,11 @@ def run(args) -> int:
     d = Path(args.dir)
     if not d.is_dir():
         raise ParameterError("DIR", args.dir, "must be a results folder")
-    out = Path(args.out) if args.out else d
-    out.mkdir(parents=True, exist_ok=True)
+    from ..results.outpaths import check_figure_dir
+    from ..results.resultset import verify_listed
+
+    verify_listed(d, [n for n in DATA_FILES if (d / n).exists()])
+    out = check_figure_dir(args.out if args.out else str(d), "--out" if args.out else "DIR")
     names = redraw(d, out, formats, dpi)
     if not names:
         raise ParameterError(

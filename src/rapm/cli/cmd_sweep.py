@@ -20,6 +20,8 @@ if TYPE_CHECKING:
 from ._figargs import add_figure_args, figure_options
 
 EXECUTORS = ("local", "dask", "ray")
+#: Tries again a run that raised, at most (a run that raises 10 times will raise again).
+MAX_RETRIES = 10
 
 
 def parse_grid(items: list[str]) -> dict:
@@ -242,6 +244,10 @@ def _run(args, rd) -> int:
     after = _float("--after", args.after)
     workers = None if args.workers is None else _int("--workers", args.workers, 1)
     retries = _int("--retries", args.retries, 0)
+    if retries > MAX_RETRIES:
+        raise ParameterError(
+            "--retries", retries, f"must be an integer in [0, {MAX_RETRIES}] (tries per run)"
+        )
     formats, dpi = figure_options(args)
     if args.address is not None and args.executor == "local":
         raise ParameterError("--address", args.address, "needs --executor dask or ray")

@@ -159,6 +159,29 @@ def register(sub) -> None:
     p.set_defaults(func=run_cmd)
 
 
+def tuning_runs(n_params: int, trials: int, seeds: int, heldout: int) -> int:
+    """The runs of a tuning (:func:`rapm.studies.tune.run_tuning`): every trial, the
+    budget's reference and the start point on the training draws, 4 sensitivity probes
+    per parameter, the optimum and the reference on the held-out draws."""
+    from ..studies.tune import FACTORS
+
+    return seeds * (trials + 2 + len(FACTORS) * n_params) + 2 * heldout
+
+
+def check_tuning_work(exp, n_params, trials, seeds, heldout, field=None, value=None):
+    """Refuse (:mod:`rapm.experiments.budget`) a tuning too large to finish, before its
+    draws are even listed."""
+    from ..experiments.budget import check_experiment_work
+
+    return check_experiment_work(
+        exp,
+        tuning_runs(n_params, trials, seeds, heldout),
+        field or "--trials x --seeds (+ --heldout)",
+        value or f"{trials} x {seeds} (+ {heldout})",
+        records=seeds + heldout,
+    )
+
+
 def make_spec(args, exp):
     from dataclasses import replace
 
@@ -168,6 +191,10 @@ def make_spec(args, exp):
 
     params = parse_params(args.params)
     given = parse_bounds(args.bounds)
+    seeds = _int("--seeds", args.seeds, 1)
+    heldout = _int("--heldout", args.heldout, 0)
+    trials = _int("--trials", args.trials, 1)
+    check_tuning_work(exp, len(params), trials, seeds, heldout)
     extra = sorted(set(given) - set(params))
     if extra:
         raise ParameterError("--bounds", extra[0], f"is not in --params {','.join(params)}")
@@ -203,11 +230,11 @@ def make_spec(args, exp):
         statistic=args.statistic,
         budget=None if args.budget is None else Budget.parse(args.budget),
         margin=_float("--margin", args.margin),
-        seeds=_int("--seeds", args.seeds, 1),
-        heldout=_int("--heldout", args.heldout, 0),
+        seeds=seeds,
+        heldout=heldout,
         root_seed=exp.seed,
         after=_float("--after", args.after),
-        trials=_int("--trials", args.trials, 1),
+        trials=trials,
         optimiser=args.optimiser,
     )
 

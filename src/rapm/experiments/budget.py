@@ -158,12 +158,27 @@ def check(field: str, value, estimate: Estimate) -> Estimate:
     return estimate
 
 
-def check_experiment_work(exp, n_runs: int = 1, field: str | None = None, value=None) -> Estimate:
-    """The work of ``n_runs`` runs of the experiment record ``exp``, checked."""
+def check_experiment_work(
+    exp,
+    n_runs: int = 1,
+    field: str | None = None,
+    value=None,
+    records: int | None = None,
+    workers: int | None = None,
+) -> Estimate:
+    """The work of ``n_runs`` runs of the experiment record ``exp`` (``records`` of
+    them listed up front, default all), checked."""
     T = exp.duration if exp.duration is not None else exp.trajectory.duration
     n = samples(T, exp.sample_time)
     engine = "mujoco" if exp.plant == "mujoco" else exp.engine
-    est = runs_estimate(n_runs, n, engine=engine, substeps=_rk4_equivalent(exp), records=n_runs)
+    est = runs_estimate(
+        n_runs,
+        n,
+        engine=engine,
+        substeps=_rk4_equivalent(exp),
+        records=n_runs if records is None else records,
+        workers=workers,
+    )
     n_check = samples(exp.trajectory.duration, exp.sample_time)
     est = Estimate(est.seconds + 2 * n_check * CHECK_SECONDS_PER_SAMPLE, est.bytes)
     if field is None:
@@ -172,3 +187,20 @@ def check_experiment_work(exp, n_runs: int = 1, field: str | None = None, value=
             f"{T:g} s / {exp.sample_time:g} s",
         )
     return check(field, value, est)
+
+
+#: One frame of ``rapm animate`` at 100 dpi: its drawing [s] per column of the figure
+#: (matplotlib's Agg, an estimate), and its encoded size [bytes] (an HTML player keeps
+#: every frame, base64, in memory); both scale with the pixels, (dpi / 100)².
+SECONDS_PER_FRAME = 0.02
+BYTES_PER_FRAME = 256 * 1024
+
+
+def frames_estimate(
+    frames: int, columns: int = 1, dpi: float = 100.0, kept: bool = True
+) -> Estimate:
+    """Drawing and encoding ``frames`` frames of ``columns`` runs at ``dpi``; ``kept``:
+    the writer holds every frame until the end (HTML, GIF), else one at a time (MP4)."""
+    scale = (float(dpi) / 100.0) ** 2 * max(1, columns)
+    held = frames if kept else 1
+    return Estimate(frames * SECONDS_PER_FRAME * scale, held * BYTES_PER_FRAME * scale)

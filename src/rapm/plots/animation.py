@@ -31,12 +31,17 @@ class AnimationWriterError(RapmError, RuntimeError):
     """The movie writer is not available (e.g. the ``animate`` extra is missing)."""
 
 
+def frame_count(duration: float, fps: float, frames: int | None, speed: float) -> int:
+    """How many frames :func:`frame_times` gives (computed without overflow)."""
+    if frames is not None:
+        return int(frames)
+    return max(2, round(min(duration / speed * fps, 1e18)) + 1)
+
+
 def frame_times(duration: float, fps: float, frames: int | None, speed: float) -> np.ndarray:
     """The run times [s] of the frames: ``frames`` evenly over the run, or (default)
     real time divided by ``speed`` at ``fps`` frames per second."""
-    if frames is None:
-        frames = max(2, round(duration / speed * fps) + 1)
-    return np.linspace(0.0, duration, int(frames))
+    return np.linspace(0.0, duration, frame_count(duration, fps, frames, speed))
 
 
 def _geometry(mechanism):

@@ -202,3 +202,26 @@ def check_output_file(path, field: str) -> Path:
     if not stat.S_ISREG(st.st_mode):
         raise OutputPathError(field, text, "is a device, FIFO or socket, not a regular file")
     return p
+
+
+def check_figure_dir(path, field: str = "--out") -> Path:
+    """The absolute path of a folder that figures are added to (``rapm plot --out``; not
+    a result set, nothing in it is replaced but the figures' own names), or an
+    :class:`OutputPathError`: a file, a device, a read-only folder, a path under a file,
+    an uncreatable folder."""
+    text = _text(path, field)
+    p = _absolute(text, field, text)
+    anchor, _ = _existing_ancestor(p, field, text)
+    _check_names(p, anchor, field, text)
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        return p
+    except OSError as exc:
+        raise OutputPathError(field, text, exc.strerror or str(exc)) from None
+    if not stat.S_ISDIR(st.st_mode):
+        what = "a file" if stat.S_ISREG(st.st_mode) else "a device, FIFO or socket"
+        raise OutputPathError(field, text, f"exists and is {what}, not a folder")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise OutputPathError(field, text, "folder is not writable")
+    return p

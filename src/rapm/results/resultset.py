@@ -287,3 +287,43 @@ def verify_result_set(folder) -> dict:
         if p.stat().st_size != info["bytes"] or _sha256(p) != info["sha256"]:
             raise ResultSetError(f"{folder}: {rel} does not match {MANIFEST}")
     return manifest
+
+
+def verify_listed(folder, names) -> dict | None:
+    """Check the files ``names`` a reader is about to read from ``folder`` against its
+    manifest: ``None`` when the folder has no manifest (a folder assembled by hand, or
+    written before result sets had one), else the manifest; a :class:`ResultSetError`
+    when one of them is listed and missing or altered, or present and not listed.
+    Figures a later ``rapm plot`` redrew into the folder are not checked."""
+    folder = Path(folder)
+    if not (folder / MANIFEST).exists():
+        return None
+    try:
+        manifest = json.loads((folder / MANIFEST).read_text())
+        files = manifest.get("files", {})
+        if not isinstance(files, dict):
+            raise ValueError("no file list")
+    except (OSError, ValueError, AttributeError) as exc:
+        raise ResultSetError(f"{folder}: unreadable {MANIFEST}: {exc}") from None
+    for rel in names:
+        p = folder / rel
+        info = files.get(rel)
+        if info is None:
+            if p.exists():
+                raise ResultSetError(
+                    f"{folder}: {rel} is not listed in {MANIFEST} (added after the result "
+                    "set was written)"
+                )
+            continue
+        if not p.is_file():
+            raise ResultSetError(f"{folder}: {rel} listed in {MANIFEST} is missing")
+        try:
+            same = p.stat().st_size == info["bytes"] and _sha256(p) == info["sha256"]
+        except (OSError, KeyError, TypeError) as exc:
+            raise ResultSetError(f"{folder}: {rel} cannot be checked: {exc}") from None
+        if not same:
+            raise ResultSetError(
+                f"{folder}: {rel} does not match {MANIFEST} (changed after the result set "
+                "was written)"
+            )
+    return manifest
