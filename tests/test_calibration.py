@@ -324,3 +324,140 @@ def test_coincident_points_count_as_one(shang, poses):
     pts = Points(np.array([7, len(poses)]), np.vstack([poses[7], poses[7]]), np.full(2, 1e-6))
     cal = calibrate(shang.params, qa, pts, encoder_sigma=1e-6)
     assert cal.identifiable.shape[1] == 13
+
+
+# ------------------------------------------------ issue 25: points' frame, options, numbers
+def _points_file(path, t, xy, sigma=1e-5):
+    np.savetxt(
+        path,
+        np.column_stack([t, xy, np.full(len(t), sigma)]),
+        delimiter=",",
+        header="t,x,y,sigma",
+        comments="",
+    )
+    return path
+
+
+def _calibrate_log(log, pts, out):
+    return [
+        "calibrate",
+        "--log",
+        str(log),
+        "--points",
+        str(pts),
+        "--mechanism",
+        "shang2009",
+        "--out",
+        str(out),
+    ]
+
+
+@pytest.mark.parametrize(
+    "how,match",
+    [
+        ("offset_1m", "another frame or unit"),
+        ("offset_5cm", "another frame or unit"),
+        ("millimetres", "another unit or scale"),
+        ("mirrored", "another unit or scale"),
+        ("one", "at least 2 external points"),
+    ],
+)
+def test_points_in_another_frame_or_unit_are_refused_before_the_fit(
+    good_log, tmp_path, poses, capsys, how, match
+):
+    """A frame or unit mistake is not "explained" by moving the whole machine: the points
+    are compared with the nominal forward kinematics at their samples first."""
+    path, _, t = good_log
+    idx = [3, 40, 70, 110, 140]
+    xy = poses[idx].copy()
+    if how == "offset_1m":
+        xy += [1.0, 0.0]
+    elif how == "offset_5cm":
+        xy += [0.03, -0.04]
+    elif how == "millimetres":
+        xy *= 1e3
+    elif how == "mirrored":
+        xy[:, 0] = 2 * xy[:, 0].mean() - xy[:, 0]
+    else:
+        idx, xy = idx[:1], xy[:1]
+    pts = _points_file(tmp_path / "pts.csv", t[idx], xy)
+    out = tmp_path / "o"
+    _one_line_error(_calibrate_log(path, pts, out), capsys, match)
+    assert not out.exists()
+
+
+def test_points_at_the_true_positions_pass_the_frame_check(good_log, shang, poses):
+    from rapm.calibration.data import check_point_frame
+
+    path, _, _ = good_log
+    log = read_encoder_log(path, 3)
+    idx = np.array([3, 40, 70, 110, 140])
+    got = check_point_frame(shang, log, Points(idx, poses[idx], np.full(5, 1e-5)))
+    # the nominal model misplaces the end effector by the geometry error alone (< 2 mm)
+    assert got["rms_offset_m"] < 2e-3 and abs(got["scale"] - 1) < 0.05
+
+
+def _no_work(*a, **k):
+    raise AssertionError("the calibration started before the refusal")
+
+
+@pytest.mark.parametrize(
+    "extra,field",
+    [
+        (["--seeds", "3"], "--seeds"),
+        (["--seed", "2"], "--seed"),
+        (["--scenario", "ideal"], "--scenario"),
+        (["--periods", "1"], "--periods"),
+        (["--loop-models", "nominal"], "--loop-models"),
+        (["--workers", "2"], "--workers"),
+        (["--point-count", "3"], "--point-count"),
+    ],
+)
+def test_plant_options_with_a_log_are_refused(
+    good_log, tmp_path, capsys, monkeypatch, extra, field
+):
+    import rapm.calibration.pipeline as pipeline
+
+    monkeypatch.setattr(pipeline, "calibrate_log", _no_work)
+    path, _, _ = good_log
+    out = tmp_path / "o"
+    argv = ["calibrate", "--log", str(path), "--mechanism", "shang2009", "--out", str(out)]
+    _one_line_error([*argv, *extra], capsys, f"{field} = ")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "extra,field",
+    [
+        (["--loop-models", "nominal"], "applies with --close-loop only"),
+        (["--workers", "2"], "applies with --close-loop only"),
+        (["--close-loop", "--workers", "0"], "--workers = 0"),
+        (["--close-loop", "--workers", "100000"], "--workers = 100000"),
+        (["--point-count", "1"], "--point-count = 1"),
+        (["--point-sigma", "nan"], "--point-sigma"),
+    ],
+)
+def test_plant_options_are_checked_before_any_machine_is_simulated(
+    tmp_path, capsys, monkeypatch, extra, field
+):
+    import rapm.calibration.study as study
+
+    monkeypatch.setattr(study, "calibrate_machine", _no_work)
+    monkeypatch.setattr(study, "plant_refusal", _no_work)
+    out = tmp_path / "o"
+    _one_line_error(["calibrate", "--plant", "rigid", "--out", str(out), *extra], capsys, field)
+    assert not out.exists()
+
+
+def test_calibration_messages_print_plain_numbers(good_log, tmp_path, poses, capsys):
+    path, _, t = good_log
+    pts = _points_file(tmp_path / "pts.csv", [t[5] + 0.0007], poses[5:6])
+    _one_line_error(_calibrate_log(path, pts, tmp_path / "o"), capsys, "mismatched time stamps")
+    tt = t.copy()
+    tt[9] = tt[8]
+    qa = np.loadtxt(path, delimiter=",", skiprows=1)[:, 1:]
+    bad = _write_log(tmp_path / "time.csv", tt, qa, tau=False)
+    argv = ["calibrate", "--log", str(bad), "--mechanism", "shang2009", "--out", str(tmp_path)]
+    assert main([*argv[:-1], str(tmp_path / "o2")]) == 2
+    err = capsys.readouterr().err
+    assert "does not increase" in err and "np.float64" not in err, err

@@ -9,6 +9,7 @@ failure so that a refusal provably comes before it.
 from __future__ import annotations
 
 import importlib
+import json
 import os
 import shutil
 from pathlib import Path
@@ -17,9 +18,16 @@ import pytest
 
 from rapm.cli.main import main
 from test_bad_input_corpus import EXAMPLE, _no_work, refused
+from test_bad_input_corpus import _lines as _corpus_lines
 from test_bad_input_corpus import scratch as _corpus_scratch
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _lines(err: str) -> list[str]:
+    """stderr's lines without the compile notices and the progress log lines."""
+    return [ln for ln in _corpus_lines(err) if ln.startswith("rapm ")]
+
 
 #: The work of the commands issue 25 bounds, where it is defined.
 MORE_WORK = [
@@ -214,3 +222,184 @@ def test_an_out_that_is_a_file_or_a_folder_is_refused(scratch, capsys, results, 
     (scratch / "work" / "file.txt").write_text("x")
     (scratch / "work" / "folder").mkdir()
     refused(capsys, [command, results, "--out", out], why, scratch)
+
+
+# ============================================================ user laws (item 4)
+LAWS = '''
+import dataclasses
+import numpy as np
+from numba import njit
+from rapm.control import Law, ObserverParams
+
+
+class Base:
+    name = "base"
+
+    def __init__(self, model, trajectory, sample_time):
+        self.n = model.n
+        self.sample_time = sample_time
+
+    def reset(self, qa):
+        self.q0 = np.array(qa, dtype=float)
+
+    def step(self, k, t, qa):
+        return 800.0 * (self.q0 - qa)
+
+    def signals(self):
+        return {}
+
+
+class InitName:
+    """No class attribute `name`: it is set in __init__, as ordinary Python does."""
+
+    reset = Base.reset
+    step = Base.step
+    signals = Base.signals
+
+    def __init__(self, model, trajectory, sample_time):
+        self.n = model.n
+        self.name = "init_name"
+
+
+class NoName(Base):
+    pass
+
+
+NoName.name = None
+
+
+class Name5(Base):
+    name = 5
+
+
+class ResetRaises(Base):
+    def reset(self, qa):
+        raise RuntimeError("reset broke")
+
+
+class StepExits(Base):
+    def step(self, k, t, qa):
+        raise SystemExit(0)
+
+
+class InitExits(Base):
+    def __init__(self, model, trajectory, sample_time):
+        raise SystemExit(4)
+
+
+class Overflow(Base):
+    def step(self, k, t, qa):
+        return np.full(self.n, 1e300) * 1e300 * (k + 1)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class BadParams(ObserverParams):
+    Kp: float = 1.0
+
+
+@njit(cache=False)
+def bad_kernel(model, g, state, est, ref, tau, sig):
+    tau[:] = est.qe + "x"
+
+
+class BadKernel(Law):
+    name = "bad_kernel"
+    Params = BadParams
+    signals_spec = ()
+    kernel = bad_kernel
+
+    def kernel_params(self):
+        return (self.params.Kp,)
+'''
+
+
+@pytest.fixture
+def laws(tmp_path, monkeypatch):
+    """A module of hostile user laws, importable as ``hostile_laws``; and one that exits
+    while it is imported."""
+    d = tmp_path / "laws"
+    d.mkdir()
+    (d / "hostile_laws.py").write_text(LAWS)
+    (d / "exits_on_import.py").write_text("raise SystemExit(3)\n")
+    monkeypatch.syspath_prepend(str(d))
+    yield d
+    import sys
+
+    for m in ("hostile_laws", "exits_on_import"):
+        sys.modules.pop(m, None)
+
+
+def _law_experiment(folder: Path, kind: str, duration: float = 0.1) -> Path:
+    text = EXAMPLE.read_text().replace("duration = 1.4", f"duration = {duration}")
+    head, _, _ = text.partition("[controller]")
+    p = folder / f"{kind.replace(':', '_')}.toml"
+    p.write_text(head + f'[controller]\nkind = "{kind}"\n')
+    return p
+
+
+def test_a_law_that_sets_its_name_in_init_is_accepted(laws, tmp_path, capsys):
+    import rapm
+    from rapm.control.registry import make_controller
+    from rapm.trajectories import paper_circle
+
+    m = rapm.load_mechanism("shang2009")
+    ctl = make_controller("hostile_laws:InitName", m, paper_circle(), 0.002)
+    assert ctl.name == "init_name" and not hasattr(type(ctl), "name")
+    exp = _law_experiment(tmp_path, "hostile_laws:InitName")
+    out = tmp_path / "o"
+    rc = main(["simulate", str(exp), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc in (0, 1) and "error" not in err, err  # 1: a P law may diverge; not refused
+    assert "init_name" in json.loads((out / "metrics.json").read_text())["controllers"]
+
+
+@pytest.mark.parametrize(
+    "kind,match",
+    [
+        ("hostile_laws:Name5", "Name5.name = 5: must be a non-empty string"),
+        ("hostile_laws:NoName", "has no name"),
+        ("hostile_laws:InitExits", "raised SystemExit: 4"),
+        ("exits_on_import:X", "importing 'exits_on_import' raised SystemExit: 3"),
+    ],
+)
+def test_bad_laws_are_refused_in_one_line(scratch, capsys, laws, kind, match):
+    exp = _law_experiment(scratch / "in", kind)
+    refused(capsys, ["simulate", exp, "--out", "o"], match, scratch)
+
+
+def test_a_law_that_exits_in_step_is_refused_and_writes_nothing(laws, tmp_path, capsys):
+    exp = _law_experiment(tmp_path, "hostile_laws:StepExits")
+    out = tmp_path / "o"
+    assert main(["simulate", str(exp), "--out", str(out)]) == 2
+    lines = _lines(capsys.readouterr().err)
+    assert len(lines) == 1 and "SystemExit(0)" in lines[0], lines
+    assert not out.exists() and not any(p.name.startswith(".o") for p in tmp_path.iterdir())
+
+
+def test_a_law_whose_reset_raises_is_a_failed_run_not_a_traceback(laws, tmp_path, capsys):
+    exp = _law_experiment(tmp_path, "hostile_laws:ResetRaises")
+    out = tmp_path / "o"
+    assert main(["simulate", str(exp), "--out", str(out)]) == 1  # the run failed: status 1
+    cap = capsys.readouterr()
+    assert "Traceback" not in cap.err
+    doc = json.loads((out / "metrics.json").read_text())
+    failure = json.dumps(doc)
+    assert "reset() raised RuntimeError: reset broke" in failure
+
+
+def test_overflow_warnings_are_one_line(laws, tmp_path, capsys):
+    exp = _law_experiment(tmp_path, "hostile_laws:Overflow", duration=0.3)
+    assert main(["simulate", str(exp), "--out", str(tmp_path / "o")]) == 1
+    err = _lines(capsys.readouterr().err)
+    assert len(err) == 1 and "overflow encountered" in err[0], err
+
+
+def test_a_typing_error_in_a_compiled_kernel_is_one_line_and_status_2(laws, tmp_path, capsys):
+    exp = _law_experiment(tmp_path, "hostile_laws:BadKernel")
+    out = tmp_path / "o"
+    assert main(["simulate", str(exp), "--out", str(out)]) == 2
+    lines = _lines(capsys.readouterr().err)
+    assert len(lines) == 1, lines
+    assert "does not compile" in lines[0] and "hostile_laws.py:" in lines[0], lines[0]
+    assert "NUMBA_DISABLE_JIT" in lines[0]
+    assert not out.exists()

@@ -116,7 +116,25 @@ def main(argv: list[str] | None = None) -> int:
             saved = {k: os.environ.get(k) for k in ("RAPM_MAX_SECONDS", "RAPM_MAX_MEMORY_GB")}
             try:
                 os.environ.update(_limits_env(args))
-                code = int(args.func(args) or 0)
+                try:
+                    with _numeric_warnings(h.label):
+                        code = int(args.func(args) or 0)
+                except SystemExit as exc:  # a user's law or module exited: not a result
+                    if _interrupts.received is not None:
+                        return _interrupted(h.label)
+                    print(
+                        f"{h.label}: error: SystemExit({exc.code!r}) raised while the command "
+                        "ran (by a user's law or module?): a law must raise an exception, "
+                        "not exit; nothing was written",
+                        file=sys.stderr,
+                    )
+                    return 2
+                except Exception as exc:
+                    line = _compile_error(exc)
+                    if line is None or _interrupts.received is not None:
+                        raise
+                    print(f"{h.label}: error: {line}", file=sys.stderr)
+                    return 2
                 if _interrupts.received is not None:  # a signal a C callback swallowed
                     return _interrupted(h.label)
                 return code
@@ -136,6 +154,72 @@ def main(argv: list[str] | None = None) -> int:
             if _interrupts.received is not None:
                 return _interrupted(h.label)
             raise
+
+
+def _compile_error(exc: BaseException) -> str | None:
+    """One line for numba's refusal to compile a kernel (a user's law with a typing
+    error: numba's report runs to 80 lines), or None for any other exception."""
+    if not type(exc).__module__.startswith("numba"):
+        return None
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    reason = next(
+        (ln for ln in lines if not ln.startswith(("Failed in", "During:", "File ", "<"))),
+        type(exc).__name__,
+    )
+    sig = next((ln[3:].strip() for ln in lines if ln.startswith(">>>")), "")
+    import re
+
+    where = ""  # the last place numba names outside numba and rapm: the user's kernel
+    for m in re.finditer(r'File "([^"]+)", line (\d+)', str(exc)):
+        if "site-packages" not in m[1] and "/rapm/" not in m[1]:
+            where = f"at {os.path.basename(m[1])}:{m[2]}"
+    what = f"{reason}" + (f" {sig}" if sig and sig not in reason else "")
+    at = f" ({where})" if where else ""
+    return (
+        f"a compiled kernel does not compile: {what}{at}; numba {type(exc).__name__} (run "
+        "with NUMBA_DISABLE_JIT=1 to debug the kernel as Python)"
+    )
+
+
+class _numeric_warnings:
+    """NumPy's floating-point warnings (``overflow encountered in multiply``: a law or a
+    plant diverging) said once, in one line at the end, instead of one per sample."""
+
+    def __init__(self, label: str):
+        self.label = label
+
+    def __enter__(self):
+        import warnings
+
+        self._catch = warnings.catch_warnings(record=True)
+        self.seen = self._catch.__enter__()
+        warnings.simplefilter("default")
+        return self
+
+    def __exit__(self, *exc):
+        import warnings
+
+        seen = list(self.seen)
+        self._catch.__exit__(*exc)
+        numeric = [
+            w
+            for w in seen
+            if issubclass(w.category, RuntimeWarning) and "encountered in" in str(w.message)
+        ]
+        for w in seen:  # everything else as Python would have shown it
+            if w not in numeric:
+                warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+        if numeric and exc[0] is None:  # a refusal's one line says enough
+            first = numeric[0]
+            where = f"{os.path.basename(first.filename)}:{first.lineno}"
+            kinds = {str(w.message) for w in numeric}
+            more = f" (and {len(kinds) - 1} other kind(s))" if len(kinds) > 1 else ""
+            print(
+                f"{self.label}: warning: numeric warnings from NumPy: {first.message} at "
+                f"{where}{more}; a run diverging says so in its verdict",
+                file=sys.stderr,
+            )
+        return False
 
 
 def _interrupted(label: str) -> int:

@@ -9,8 +9,9 @@ installed package's entry point, and the check that a class meets the interface.
   package (``[project.entry-points."rapm.controllers"] mylaw = "pkg.mod:MyLaw"``).
 
 The class is constructed as ``ClassName(model, trajectory, sample_time, **parameters)``
-and must have ``name``, ``reset(qa)``, ``step(k, t, qa)`` and ``signals()``; ``n`` is
-read from the instance. Everything else is optional (see docs/controllers.md).
+and must have ``reset(qa)``, ``step(k, t, qa)`` and ``signals()``; ``name`` (a
+non-empty string) and ``n`` are read from the instance, so ``__init__`` may set them.
+Everything else is optional (see docs/controllers.md).
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ def _import(path: str, kind: str):
         raise ControllerError(
             f"controller.kind = {kind!r}: module '{module}' does not import ({exc})"
         ) from None
-    except Exception as exc:  # the user's module raised while importing
+    except (Exception, SystemExit) as exc:  # the user's module raised (or exited) importing
         raise ControllerError(
             f"controller.kind = {kind!r}: importing '{module}' raised {type(exc).__name__}: {exc}"
         ) from None
@@ -103,7 +104,7 @@ def resolve(kind) -> type:
             )
         try:
             cls = eps[kind].load()
-        except Exception as exc:
+        except (Exception, SystemExit) as exc:
             raise ControllerError(
                 f"controller.kind = {kind!r}: its entry point {eps[kind].value!r} does not "
                 f"load ({type(exc).__name__}: {exc})"
@@ -118,9 +119,9 @@ def check_interface(cls, kind: str = "") -> None:
     if not inspect.isclass(cls):
         what = type(cls).__name__
         raise ControllerError(f"{where}names a {what}, not a controller class")
+    # ``name`` (and ``n``) may be set in ``__init__``: checked on the instance
+    # (:func:`check_instance`)
     missing = [m for m in REQUIRED_METHODS if not callable(getattr(cls, m, None))]
-    if not hasattr(cls, "name"):
-        missing.insert(0, "name")
     if missing:
         raise ControllerError(
             f"{where}class {cls.__qualname__} does not meet the controller interface: "
@@ -183,15 +184,35 @@ def make_controller(kind, model, trajectory, sample_time: float, /, **params):
         ctl = cls(model, trajectory, sample_time, **params)
     except RapmError:
         raise
-    except Exception as exc:
+    except (Exception, SystemExit) as exc:
         raise ControllerError(
             f"controller.kind = {kind!r}: constructing {cls.__qualname__} raised "
             f"{type(exc).__name__}: {exc}"
         ) from None
-    n = getattr(ctl, "n", None)
-    if n != model.n:
-        raise ControllerError(
-            f"controller.kind = {kind!r}: its n = {n!r} is not the mechanism's "
-            f"number of chains, {model.n}"
-        )
+    check_instance(ctl, model.n, kind)
     return ctl
+
+
+def check_instance(ctl, n: int, kind: str = "") -> None:
+    """Raise :class:`ControllerError` when the constructed controller ``ctl`` has no
+    ``name`` that is a non-empty string (results, tables and figures are labelled by
+    it), or an ``n`` other than the mechanism's ``n`` chains."""
+    where = f"controller.kind = {kind!r}: " if kind else ""
+    who = type(ctl).__qualname__
+    name = getattr(ctl, "name", None)
+    if name is None:
+        raise ControllerError(
+            f'{where}{who} has no name: set `name = "my_law"` on the class or '
+            "`self.name` in __init__ (needs name, n, reset(qa), step(k, t, qa) -> tau, "
+            "signals())"
+        )
+    if not isinstance(name, str) or not name.strip():
+        raise ControllerError(
+            f"{where}{who}.name = {name!r}: must be a non-empty string (it labels the "
+            "results and figures)"
+        )
+    got = getattr(ctl, "n", None)
+    if got != n:
+        raise ControllerError(
+            f"{where}its n = {got!r} is not the mechanism's number of chains, {n}"
+        )

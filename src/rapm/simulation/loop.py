@@ -415,7 +415,12 @@ def simulate(
     try:
         qa0 = np.array(inner_plant.measure(), dtype=float)
         quantize(qa0, resolution)
-        inner_ctl.reset(qa0)
+        try:
+            inner_ctl.reset(qa0)
+        except (PlantFailure, RapmError):
+            raise
+        except Exception as exc:  # a user's law: the run stops, naming it (as in step)
+            failure = f"the controller's reset() raised {type(exc).__name__}: {exc}"
     except (PlantFailure, RapmError) as exc:
         failure = f"{exc} (at t = {t[0]:.4f} s)"
     if failure:
