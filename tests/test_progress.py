@@ -28,9 +28,39 @@ def test_log_lines_every_interval_and_at_the_end(monkeypatch):
             update(1)
     lines = buf.getvalue().splitlines()
     assert lines == [
-        "sweep: 5/10 runs (50 %), 0.909 run/s, elapsed 0:06, ETA 0:06",
-        "sweep: 10/10 runs (100 %), 1.82 run/s, elapsed 0:06, ETA 0:00",
+        "sweep: 5/10 runs (50 %), 0.909 run/s, elapsed 6 s, ETA 6 s",
+        "sweep: 10/10 runs (100 %), 1.82 run/s, elapsed 6 s, ETA 0 s",
     ]
+
+
+def test_durations_never_read_as_a_time_of_day():
+    assert _progress._duration(6.2) == "6 s"
+    assert _progress._duration(20 * 60 + 41) == "20 min 41 s"
+    assert _progress._duration(13 * 3600 + 53 * 60 + 6) == "13 h 53 min"
+    assert _progress._duration(float("inf")) == "?"
+
+
+def test_the_rate_and_eta_leave_out_a_compilation(monkeypatch):
+    """Issue 25: the first item of a cold run includes numba compiling for tens of
+    seconds; an ETA from that rate read "ETA 20:41" for a 10 s job."""
+    clock = Clock()
+    monkeypatch.setattr(_progress.time, "monotonic", clock)
+    monkeypatch.setitem(_progress._compiling, "active", 0)
+    monkeypatch.setitem(_progress._compiling, "ended", -float("inf"))
+    announce = _progress.CompileAnnouncer(stream=io.StringIO())
+    log = _progress.LogProgress(101, "simulate", "sample", io.StringIO(), interval=1e9)
+    announce("start", "the closed loop", 0.0)
+    clock.t += 30.0  # compiling
+    assert log.line().endswith("ETA ? (compiling)")
+    announce("end", "the closed loop", 30.0)
+    log.update(1)  # the first sample, done once compiled
+    assert log.line().endswith("ETA ?")
+    for _ in range(10):
+        clock.t += 0.1
+        log.update(1)
+    # 11 samples in the 1 s since compiling ended: 90 left at 11/s (the 30 s left out:
+    # from the start it would read 11 samples in 31 s, ETA 4 min 14 s)
+    assert log.line().endswith("11 sample/s, elapsed 31 s, ETA 8 s"), log.line()
 
 
 def test_a_terminal_gets_a_bar():

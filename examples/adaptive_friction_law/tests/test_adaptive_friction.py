@@ -36,6 +36,9 @@ def test_compiled_equals_interpreted_loop():
     a, b = run(exp), run(replace(exp, engine="python"))
     np.testing.assert_array_equal(a.tau, b.tau)
     np.testing.assert_array_equal(a.signals["Fc_hat"], b.signals["Fc_hat"])
+    # the joint error signal: the wrapped qa_d - qa_hat (wrap_angle in the kernel)
+    np.testing.assert_array_equal(a.signals["e_a"], b.signals["e_a"])
+    assert np.max(np.abs(a.signals["e_a"])) < 0.05
 
 
 def test_adaptation_beats_no_adaptation_from_a_wrong_start():

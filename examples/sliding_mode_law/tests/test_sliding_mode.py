@@ -41,3 +41,19 @@ def test_experiment_file_names_it_and_bad_parameters_are_refused():
         make_controller("sliding_mode", m, paper_circle(), 0.002, Lamda=3.0)
     with pytest.raises(ParameterError, match="phi"):
         make_controller("sliding_mode", m, paper_circle(), 0.002, phi=0.0)
+
+
+def test_its_joint_error_signal_is_wrapped_where_qa2_crosses_pi():
+    """On the paper's circle qa_2 crosses +-pi: the law's e_a signal is the wrapped
+    difference (rapm.kinematics.chain.wrap_angle), small everywhere, never a 2 pi jump."""
+    from rapm.kinematics.chain import wrap_angle
+
+    r = run(Experiment(controller="sliding_mode", scenario=IDEAL))
+    assert r.stable, r.failure
+    assert r.qa[:, 1].min() < -3.1 and r.qa[:, 1].max() > 3.1  # it does cross
+    e = r.signals["e_a"]
+    d = r.qa_d - r.qa
+    np.testing.assert_allclose(e, np.arctan2(np.sin(d), np.cos(d)), atol=1e-12)
+    assert np.max(np.abs(e)) < 0.01
+    # across the cut, the plain difference is 2 pi off; the wrapped one is not
+    assert abs(wrap_angle((np.pi - 1e-3) - (-np.pi + 1e-3)) - (-2e-3)) < 1e-12

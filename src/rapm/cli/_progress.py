@@ -19,12 +19,21 @@ LOG_INTERVAL = 5.0
 
 
 def _duration(s: float) -> str:
+    """A length of time in words (``"6 s"``, ``"20 min 41 s"``, ``"1 h 02 min"``), never a
+    clock reading: ``"ETA 13:53"`` read as a time of day."""
     if s != s or s == float("inf"):
         return "?"
     s = round(s)
     h, rem = divmod(s, 3600)
     m, sec = divmod(rem, 60)
-    return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
+    if h:
+        return f"{h} h {m:02d} min"
+    return f"{m} min {sec:02d} s" if m else f"{sec} s"
+
+
+#: numba compilations running now, and when the last one ended (``time.monotonic``),
+#: kept by :class:`CompileAnnouncer`: a rate measured across a compilation is no rate.
+_compiling = {"active": 0, "ended": -float("inf")}
 
 
 class LogProgress:
@@ -37,18 +46,29 @@ class LogProgress:
         self.t0 = time.monotonic()
         self.last = self.t0
         self.shown = -1  # the count the last line showed
+        self.base = (self.t0, 0)  # (time, count) the rate is measured from
 
     def line(self) -> str:
-        el = time.monotonic() - self.t0
-        rate = self.done / el if el > 0 else float("nan")
+        now = time.monotonic()
+        el = now - self.t0
+        t_base, n_base = self.base
+        rate = (self.done - n_base) / (now - t_base) if now > t_base else float("nan")
         left = (self.total - self.done) / rate if rate > 0 else float("inf")
         pct = 100.0 * self.done / self.total if self.total else 100.0
+        eta = f"ETA {_duration(left)}"
+        if _compiling["active"]:
+            eta = "ETA ? (compiling)"
+        elif self.done < self.total and self.done == n_base:
+            eta = "ETA ?"
         return (
             f"{self.desc}: {self.done}/{self.total} {self.unit}s ({pct:.0f} %), "
-            f"{rate:.3g} {self.unit}/s, elapsed {_duration(el)}, ETA {_duration(left)}"
+            f"{rate:.3g} {self.unit}/s, elapsed {_duration(el)}, {eta}"
         )
 
     def update(self, k: int = 1) -> None:
+        ended = _compiling["ended"]
+        if ended > self.base[0]:  # the rate from the first item done after compiling
+            self.base = (ended, self.done)
         self.done += int(k)
         now = time.monotonic()
         if now - self.last >= self.interval:
@@ -100,6 +120,11 @@ class CompileAnnouncer:
         return sys.stderr if self.stream is None else self.stream
 
     def __call__(self, event: str, what, seconds: float) -> None:
+        if event == "start":
+            _compiling["active"] += 1
+        else:
+            _compiling["active"] = max(0, _compiling["active"] - 1)
+            _compiling["ended"] = time.monotonic()
         out = self._out()
         if what is None:
             if event == "start" and not self.helpers_said:

@@ -28,6 +28,7 @@ from rapm.control import Gain, Law, ObserverParams, Signal
 from rapm.control.params import gain_array
 from rapm.dynamics.distribution import distribute_min_norm
 from rapm.dynamics.task import task_terms
+from rapm.kinematics.chain import wrap_angle
 from rapm.model.layout import FC, FV
 
 
@@ -57,7 +58,7 @@ class State(NamedTuple):
 
 @njit(cache=True)
 def adaptive_step(model, g, state, est, ref, tau, sig):
-    """One step; signals: ``s`` (m), ``Fc_hat`` (n), ``Fv_hat`` (n)."""
+    """One step; signals: ``s`` (m), ``Fc_hat`` (n), ``Fv_hat`` (n), ``e_a`` (n)."""
     Me, Ce, S, _, _, _, _ = task_terms(model.P, model.me, est.qe, est.dqe)
     n = S.shape[0]
     m = 2
@@ -82,6 +83,9 @@ def adaptive_step(model, g, state, est, ref, tau, sig):
         tau[i] = u[i]
         sig[m + i] = state.fc[i]
         sig[m + n + i] = state.fv[i]
+        # the joint error, wrapped: on the paper's circle qa_2 crosses +-pi, where the
+        # plain difference jumps by 2 pi
+        sig[m + 2 * n + i] = wrap_angle(ref.qa[i] - est.qa[i])
     for j in range(m):
         sig[j] = s[j]
 
@@ -99,6 +103,7 @@ class AdaptiveFriction(Law):
         Signal("s", "m", "m/s", "the sliding variable s = e' + Lambda e"),
         Signal("Fc_hat", "n", "N m", "Coulomb friction estimates"),
         Signal("Fv_hat", "n", "N m s/rad", "viscous friction estimates"),
+        Signal("e_a", "n", "rad", "joint error qa_d - qa_hat, wrapped to (-pi, pi]"),
     )
 
     def kernel_params(self):

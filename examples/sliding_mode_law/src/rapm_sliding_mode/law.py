@@ -24,6 +24,7 @@ import numpy as np
 
 from rapm.control import Gain, Law, ObserverParams, Signal
 from rapm.control.params import gain_array
+from rapm.kinematics.chain import wrap_angle
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -45,7 +46,10 @@ class SlidingMode(Law):
     color = "#8c564b"
     Params = SlidingModeParams
     fair_gains = ("K", "Ks")
-    signals_spec = (Signal("s", "m", "m/s", "the sliding variable s = e' + Lambda e"),)
+    signals_spec = (
+        Signal("s", "m", "m/s", "the sliding variable s = e' + Lambda e"),
+        Signal("e_a", "n", "rad", "joint error qa_d - qa_hat, wrapped to (-pi, pi]"),
+    )
 
     def __init__(self, model, trajectory, sample_time=0.002, **parameters):
         super().__init__(model, trajectory, sample_time, **parameters)
@@ -64,4 +68,7 @@ class SlidingMode(Law):
         if self.params.friction_compensation:
             tau_e = tau_e + S.T @ m.friction(est.dqa)
         tau = S @ np.linalg.solve(S.T @ S, tau_e)  # (S^T)^+ tau_e
-        return tau, {"s": s}
+        # angle differences wrapped: on the paper's circle qa_2 crosses +-pi, where the
+        # plain difference ref.qa - est.qa jumps by 2 pi
+        e_a = np.array([wrap_angle(a - b) for a, b in zip(ref.qa, est.qa, strict=True)])
+        return tau, {"s": s, "e_a": e_a}
