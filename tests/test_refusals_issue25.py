@@ -403,3 +403,45 @@ def test_a_typing_error_in_a_compiled_kernel_is_one_line_and_status_2(laws, tmp_
     assert "does not compile" in lines[0] and "hostile_laws.py:" in lines[0], lines[0]
     assert "NUMBA_DISABLE_JIT" in lines[0]
     assert not out.exists()
+
+
+# ============================================================ summaries that tell the truth (3)
+def test_a_sweep_whose_every_run_raised_exits_non_zero(tmp_path, monkeypatch, capsys):
+    import rapm.experiments.executors as ex
+
+    def all_raise(exps, *a, **k):
+        return [ex.error_record(e, i, "RuntimeError: boom") for i, e in enumerate(exps)]
+
+    monkeypatch.setattr(ex, "map_runs", all_raise)
+    argv = ["sweep", str(EXAMPLE), "--seeds", "2", "--grid", "R=10,30", "--out"]
+    assert main([*argv, str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err
+    assert "every one of the 4 runs raised" in err
+    # one run that did not raise: a result, status 0
+
+    def one_ok(exps, *a, **k):
+        rows = all_raise(exps)
+        rows[0] = {**rows[0], "error": "", "failure": "", "stable": False}
+        return rows
+
+    monkeypatch.setattr(ex, "map_runs", one_ok)
+    assert main([*argv, str(tmp_path / "o2")]) == 0, capsys.readouterr().err
+
+
+def test_tune_says_when_the_objective_is_flat():
+    from types import SimpleNamespace
+
+    from rapm.cli.cmd_tune import flat_objective
+
+    def cand(v, **p):
+        return SimpleNamespace(feasible=True, objective=v, params=p)
+
+    spec = SimpleNamespace(statistic="mean", objective="rms_e_a", params=("Kx",))
+    start = cand(0.5, Kx=1.0)
+    flat = SimpleNamespace(
+        spec=spec, history=[start, cand(0.5, Kx=3.0), cand(0.5, Kx=9.0)], start=start, best=start
+    )
+    note = flat_objective(flat)
+    assert note is not None and "flat" in note and "start point" in note and "3 feasible" in note
+    moving = SimpleNamespace(**{**vars(flat), "history": [start, cand(0.4, Kx=3.0)]})
+    assert flat_objective(moving) is None

@@ -75,3 +75,29 @@ def test_simulate_writes_a_table(tmp_path):
     assert df["max_task_error_m"].iloc[0] == pytest.approx(
         np.max(np.linalg.norm(npz["apd/e_task"], axis=1)), rel=1e-12
     )
+
+
+def test_the_run_table_shows_the_one_verdict_not_stable_yes():
+    """Issue 25: a run table said `stable: yes` beside 50 N m of chattering torque; the
+    table's column is now the run's verdict, the word its verdict column elsewhere uses."""
+    from rapm.results.report import metrics_table
+
+    row = {
+        "stable": True,
+        "verdict": "chattering",
+        "rms_tracking_error_rad": [1e-3] * 3,
+        "max_tracking_error_rad": [2e-3] * 3,
+        "rms_coordination_error_rad": [1e-4] * 3,
+        "max_coordination_error_rad": [2e-4] * 3,
+        "rms_task_error_m": 1e-3,
+        "max_task_error_m": 2e-3,
+        "rms_torque_Nm": [20.0] * 3,
+        "peak_torque_Nm": [50.0] * 3,
+        "control_energy": 10.0,
+    }
+    text = metrics_table({"law": row, "apd": {**row, "verdict": "ok"}})
+    assert "| verdict |" in text and "| stable |" not in text
+    assert "| law | chattering |" in text and "| apd | ok |" in text
+    assert "yes" not in text
+    failed = metrics_table({"x": {"stable": False, "rms_tracking_error_rad": None}})
+    assert "| x | DIVERGED |" in failed

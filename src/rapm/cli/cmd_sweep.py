@@ -339,4 +339,11 @@ def _run(args, rd) -> int:
     files = rd.commit()
     print(text)
     print(f"wrote {', '.join(files)} to {args.out}/")
+    if rows and len(errors) == len(rows):  # nothing was measured: not a result
+        print(
+            f"rapm sweep: every one of the {len(rows)} runs raised (recorded in {TABLE}); "
+            "exit status 1",
+            file=sys.stderr,
+        )
+        return 1
     return 0

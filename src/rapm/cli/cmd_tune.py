@@ -284,8 +284,31 @@ def run_cmd(args) -> int:
             raise
         files = write_tuning(rd, study, res, args)
     print(short_summary(res))
+    flat = flat_objective(res)
+    if flat is not None:
+        print(f"rapm tune: note: {flat}", file=sys.stderr)
     print(f"wrote {', '.join(files)} to {out}/ (study: {STUDY})")
     return 0
+
+
+def flat_objective(res, rel: float = 1e-9) -> str | None:
+    """A sentence when the objective did not change over the feasible candidates (to
+    ``rel`` of its size): the "tuned" point is then whatever the optimiser met first
+    (often the start point), not an optimum; None otherwise."""
+    vals = [c.objective for c in res.history if c.feasible and math.isfinite(c.objective)]
+    if len(vals) < 2:
+        return None
+    lo, hi = min(vals), max(vals)
+    if hi - lo > rel * max(abs(lo), abs(hi), 1e-300):
+        return None
+    s = res.spec
+    start = res.start is not None and res.start.params == res.best.params
+    return (
+        f"the objective {s.statistic} {s.objective} is flat: all {len(vals)} feasible "
+        f"candidates gave {lo:.6g}; the tuned point "
+        + ("is the start point" if start else "is the first one met")
+        + f", not an optimum (do --params {','.join(s.params)} act on {s.objective}?)"
+    )
 
 
 def short_summary(res) -> str:
@@ -348,6 +371,7 @@ def write_tuning(rd, study: Path, res, args) -> list[str]:
             "settings": {**s.settings(), "workers": args.workers},
             "provenance": provenance(),
             **res.summary(),
+            "flat_objective": flat_objective(res),
         },
     )
     return rd.commit()

@@ -11,10 +11,21 @@ def _f(x, scale=1.0, fmt="{:.3f}"):
     return fmt.format(x * scale)
 
 
+def verdict_cell(m: dict) -> str:
+    """The run's one verdict (:func:`rapm.simulation.verdicts.summary`: ``ok``, or what is
+    wrong: diverged, chattering, saturated ...), the same word everywhere it is shown; a
+    record without verdicts says only whether it stayed stable."""
+    v = m.get("verdict")
+    if isinstance(v, str) and v:
+        return v
+    return "stable" if m.get("stable") else "DIVERGED"
+
+
 def metrics_table(mets: dict[str, dict], reference: str = "apd") -> str:
-    """One row per controller: errors (per joint max/RMS summarised), torques, energy."""
+    """One row per controller: its verdict, errors (per joint max/RMS summarised),
+    torques, energy."""
     head = (
-        "| controller | stable | RMS e_a (10⁻³ rad) | max abs e_a (10⁻³ rad) "
+        "| controller | verdict | RMS e_a (10⁻³ rad) | max abs e_a (10⁻³ rad) "
         "| RMS ε_a (10⁻³ rad) | max abs ε_a (10⁻³ rad) | RMS task err (mm) "
         "| max task err (mm) | RMS τ (N·m) | peak τ (N·m) | ∫τᵀτ dt | peak τ / APD |"
     )
@@ -22,13 +33,13 @@ def metrics_table(mets: dict[str, dict], reference: str = "apd") -> str:
     ref = mets.get(reference)
     for name, m in mets.items():
         if m.get("rms_tracking_error_rad") is None:
-            rows.append(f"| {name} | {'yes' if m['stable'] else 'NO'} | " + "— | " * 10)
+            rows.append(f"| {name} | {verdict_cell(m)} | " + "— | " * 10)
             continue
         ratio = "—"
         if ref and m["stable"] and ref["stable"]:
             ratio = f"{max(m['peak_torque_Nm']) / max(ref['peak_torque_Nm']):.2f}"
         rows.append(
-            f"| {name} | {'yes' if m['stable'] else 'NO'} "
+            f"| {name} | {verdict_cell(m)} "
             f"| {' / '.join(_f(v, 1e3, '{:.2f}') for v in m['rms_tracking_error_rad'])} "
             f"| {' / '.join(_f(v, 1e3, '{:.2f}') for v in m['max_tracking_error_rad'])} "
             f"| {' / '.join(_f(v, 1e3, '{:.2f}') for v in m['rms_coordination_error_rad'])} "
