@@ -445,3 +445,44 @@ def test_tune_says_when_the_objective_is_flat():
     assert note is not None and "flat" in note and "start point" in note and "3 feasible" in note
     moving = SimpleNamespace(**{**vars(flat), "history": [start, cand(0.4, Kx=3.0)]})
     assert flat_objective(moving) is None
+
+
+# ============================================================ left from the first round (8)
+FAULT = '\n[[fault]]\nkind = "actuator_lost"\n'
+
+
+@pytest.mark.parametrize(
+    "text,field",
+    [
+        ("", "is empty"),
+        ("# only a comment\n\n", "is empty"),
+        (None, "fault[0].chain"),  # a fault without its chain: not silently chain 1
+        ("chain = 2\nstart = 1.4\n", "fault[0].start"),  # at the run's end: never happens
+        ("chain = 2\nstart = 5.0\n", "fault[0].start"),
+    ],
+)
+def test_experiment_files_left_from_the_first_round(scratch, capsys, text, field):
+    p = scratch / "in" / "e.toml"
+    if text is None:
+        p.write_text(EXAMPLE.read_text() + FAULT + "start = 0.5\n")
+    elif "chain" in text:
+        p.write_text(EXAMPLE.read_text() + FAULT + text)
+    else:
+        p.write_text(text)
+    for command in ("simulate", "sweep"):
+        refused(capsys, [command, p, "--out", "o"], field, scratch)
+
+
+def test_a_fault_inside_the_run_is_accepted(tmp_path):
+    from rapm.experiments.run import load_experiment
+
+    p = tmp_path / "e.toml"
+    p.write_text(EXAMPLE.read_text() + FAULT + "chain = 2\nstart = 1.3\n")
+    exp = load_experiment(p)
+    assert exp.scenario.faults[0].chain == 2 and exp.scenario.faults[0].start == 1.3
+
+
+@pytest.mark.parametrize("bounds", [["R=1:10,R=2:20"], ["R=1:10", "R=2:20"], ["R=1:10, R=1:10"]])
+def test_tune_refuses_a_name_bounded_twice(scratch, capsys, bounds):
+    argv = ["tune", EXAMPLE, "--params", "R", *[f"--bounds={b}" for b in bounds], "--out", "o"]
+    refused(capsys, argv, "twice", scratch)

@@ -37,6 +37,10 @@ def parse_bounds(items: list[str]) -> dict:
                 raise ParameterError(
                     "--bounds", part, "must be NAME=LO:HI[,NAME=LO:HI...], e.g. R=0:60"
                 ) from None
+            if name.strip() in out:
+                raise ParameterError(
+                    "--bounds", part, f"gives {name.strip()} twice; give each name once"
+                )
             out[name.strip()] = b
     return out
 

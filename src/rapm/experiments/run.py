@@ -220,6 +220,11 @@ def load_experiment(path: str | Path) -> Experiment:
         faults = data.get("fault", [])
         if not isinstance(faults, list):
             raise ParameterError("fault", faults, "must be an array of tables [[fault]]")
+        for j, f in enumerate(faults):  # a fault hits a chain the file names
+            if isinstance(f, dict) and "chain" not in f:
+                raise ParameterError(
+                    f"fault[{j}].chain", None, "is required: the 1-based chain the fault hits"
+                )
         faults = tuple(fault_from_dict(f, f"fault[{j}]") for j, f in enumerate(faults))
         check_chains(faults, load_mechanism(e.get("mechanism", "shang2009")).n)
         tolerance = e.pop("fault_tolerance", "off")
@@ -234,6 +239,14 @@ def load_experiment(path: str | Path) -> Experiment:
                 fault_thresholds=th,
             )
         exp = Experiment(trajectory=traj, controller=kind, controller_options=c, **e)
+        T = exp.duration if exp.duration is not None else traj.duration
+        for j, f in enumerate(faults):
+            if f.start >= T:
+                raise ParameterError(
+                    f"fault[{j}].start",
+                    f.start,
+                    f"must be < the run's duration {T:g} s (the fault would never happen)",
+                )
         if exp.duration is not None and exp.duration > traj.duration + 1e-12:
             # the trajectory is checked (and defined) only over its own duration
             raise ParameterError(

@@ -69,6 +69,13 @@ def check_tables(data: dict) -> tuple[dict, dict | None, dict | None, list]:
     """``(experiment, trajectory, controller, faults)`` tables of a parsed experiment
     document (``None`` for an absent trajectory or controller, ``[]`` without
     ``[[fault]]`` tables), or a :class:`ParameterError`."""
+    if not data:  # an empty file is a mistake, not the paper's experiment by default
+        raise ParameterError(
+            "experiment file",
+            "",
+            "is empty (no table): give at least [experiment], [trajectory] or [controller] "
+            "(see examples/)",
+        )
     unknown = sorted(set(data) - {*SECTIONS, "fault"})
     if unknown:
         raise ParameterError(
