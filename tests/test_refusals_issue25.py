@@ -486,3 +486,91 @@ def test_a_fault_inside_the_run_is_accepted(tmp_path):
 def test_tune_refuses_a_name_bounded_twice(scratch, capsys, bounds):
     argv = ["tune", EXAMPLE, "--params", "R", *[f"--bounds={b}" for b in bounds], "--out", "o"]
     refused(capsys, argv, "twice", scratch)
+
+
+# ============================================================ clusters (7)
+def _server(greeting: bytes | None):
+    """A TCP server on a free local port that greets every connection with ``greeting``
+    (None: says nothing); returns (port, stop)."""
+    import socket
+    import threading
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    srv.settimeout(0.2)
+    done = threading.Event()
+
+    def serve():
+        while not done.is_set():
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                continue
+            if greeting:
+                c.sendall(greeting)
+            time.sleep(0.05)
+            threading.Timer(5.0, c.close).start()
+
+    import time
+
+    threading.Thread(target=serve, daemon=True).start()
+
+    def stop():
+        done.set()
+        srv.close()
+
+    return srv.getsockname()[1], stop
+
+
+def _free_port() -> int:
+    import socket
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()  # nobody listens there now: connections are refused
+    return port
+
+
+@pytest.mark.parametrize(
+    "greeting,why",
+    [
+        (b"SSH-2.0-OpenSSH_9.6\r\n", "is not a Dask scheduler (it greets with 'SSH-2.0-"),
+        (b"HTTP/1.1 400 Bad Request\r\n\r\n", "is not a Dask scheduler"),
+        (None, "no greeting within"),
+    ],
+)
+def test_an_address_that_answers_tcp_but_is_no_scheduler(scratch, capsys, greeting, why):
+    import time
+
+    port, stop = _server(greeting)
+    try:
+        t0 = time.monotonic()
+        argv = ["sweep", EXAMPLE, "--executor", "dask", "--address", f"tcp://127.0.0.1:{port}"]
+        refused(capsys, [*argv, "--out", "o"], why, scratch)
+        assert time.monotonic() - t0 < 10
+    finally:
+        stop()
+
+
+@pytest.mark.parametrize("executor,scheme", [("dask", "tcp://"), ("ray", "ray://"), ("ray", "")])
+def test_a_refused_port_answers_at_once(scratch, capsys, executor, scheme):
+    import time
+
+    t0 = time.monotonic()
+    address = f"{scheme}127.0.0.1:{_free_port()}"
+    argv = ["sweep", EXAMPLE, "--executor", executor, "--address", address, "--out", "o"]
+    line = refused(capsys, argv, "--address", scratch)
+    assert "not a reachable" in line
+    assert time.monotonic() - t0 < 5  # was 30 s
+
+
+def test_a_real_dask_scheduler_passes_the_probe():
+    pytest.importorskip("distributed")
+    from distributed import LocalCluster
+
+    from rapm.cli._cluster import check_dask_scheduler
+
+    with LocalCluster(n_workers=0, processes=False, protocol="tcp", dashboard_address=":0") as c:
+        check_dask_scheduler(c.scheduler_address)

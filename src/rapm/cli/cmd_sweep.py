@@ -254,6 +254,9 @@ def _run(args, rd) -> int:
     if workers is not None and workers > 256:
         raise ParameterError("--workers", workers, "must be an integer in [1, 256]")
     exp = load_experiment(args.experiment)
+    from ._cluster import check_address
+
+    check_address(args.executor, args.address)  # before the work: quickly, in one line
     cells = math.prod(len(v) for v in grid.values()) * max(1, len(args.scenario))
     check_experiment_work(
         exp, cells * seeds, "--seeds x --grid x --scenario", f"{seeds} x {cells} cells"
