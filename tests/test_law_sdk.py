@@ -80,6 +80,32 @@ def test_fair_rule_scales_a_registered_laws_gains(tmp_path):
     assert exp.controller == "sliding_mode"
 
 
+def test_fair_rule_raises_a_soft_laws_gains_and_shows_the_baseline(tmp_path):
+    """Issue 25: --fair only ever scaled gains down, so a law using less torque than APD
+    was compared below its share; and the APD baseline was left out of its output."""
+    f = EXAMPLES / "sliding_mode_law" / "experiment.toml"
+    tmp = tmp_path / "soft.toml"
+    text = f.read_text().replace("K = 200.0", "K = 20.0")
+    assert text != f.read_text()
+    tmp.write_text(text)
+    out = tmp_path / "fair"
+    assert main(["simulate", str(tmp), "--fair", "--out", str(out)]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    fair = doc["fair"]
+    assert fair["gain_scale"] > 1 and fair["direction"] == "raised"
+    law = max(doc["controllers"]["sliding_mode"]["peak_torque_Nm"])
+    base = doc["controllers"][fair["reference_run"]]
+    assert law <= fair["peak_limit_Nm"] + 1e-9
+    assert max(base["peak_torque_Nm"]) == pytest.approx(fair["peak_limit_Nm"], rel=1e-12)
+    # at most 2^-14 of the bracket below the limit: the law got (nearly) its full share
+    assert law > 0.9 * fair["peak_limit_Nm"]
+    from rapm.results.load import load_runs
+
+    runs, _ = load_runs(out)
+    assert set(runs) == {"sliding_mode", fair["reference_run"]}
+    assert fair["reference_run"] in (out / "metrics.md").read_text()
+
+
 def test_interface_check_says_what_is_missing():
     class NoSignals:
         name = "x"

@@ -49,7 +49,7 @@ def _fair(args, exp, model):
 
     from ..control.registry import resolve
     from ..errors import ParameterError
-    from ..studies.fair import match_peak_torque, reference_peak
+    from ..studies.fair import match_peak_torque, reference_run
 
     if args.fair_params:
         names = [n.strip() for n in args.fair_params.split(",") if n.strip()]
@@ -61,16 +61,23 @@ def _fair(args, exp, model):
                 None,
                 f"'{exp.controller}' declares no fair_gains: name the gains to scale",
             )
-    peak = reference_peak(exp, args.fair_reference, model)
-    scale, opts = match_peak_torque(exp, names, peak, model)
+    ref, peak = reference_run(exp, args.fair_reference, model)
+    scale, opts = match_peak_torque(exp, names, peak, model, max_scale=FAIR_MAX_SCALE)
     notes = {
-        "rule": f"peak torque <= {args.fair_reference}'s ({peak:.4g} N m) on the same plant",
+        "rule": f"peak torque <= {args.fair_reference}'s ({peak:.4g} N m) on the same plant, "
+        f"gains scaled down or up (at most x{FAIR_MAX_SCALE:g}) to the largest that holds",
         "reference": args.fair_reference,
+        "reference_run": f"reference_{args.fair_reference}",
         "peak_limit_Nm": peak,
         "scaled": names,
         "gain_scale": scale,
+        "direction": "raised" if scale > 1 else ("kept" if scale == 1 else "lowered"),
     }
-    return replace(exp, controller_options=opts), notes
+    return replace(exp, controller_options=opts), notes, ref
+
+
+#: How far ``--fair`` may raise a law's gains (a law far below its share: x64).
+FAIR_MAX_SCALE = 64.0
 
 
 def run_cmd(args) -> int:
@@ -91,15 +98,21 @@ def _run(args, rd) -> int:
     formats, dpi = figure_options(args)
     exp = load_experiment(args.experiment)  # checks the work too
     model = load_mechanism(exp.model or exp.mechanism)
-    fair = None
+    fair = ref = None
     if args.fair:
-        exp, fair = _fair(args, exp, model)
+        exp, fair, ref = _fair(args, exp, model)
     T = exp.duration or exp.trajectory.duration
     with progress(round(T / exp.sample_time) + 1, "simulate", "sample") as update:
         r = run(exp, model, progress=update)
     name = r.controller
     m = metrics(r, model.P)
     ms = metrics(r, model.P, after=STEADY_AFTER)
+    runs, mets, steady = {name: r}, {name: m}, {name: ms}
+    if ref is not None:  # the baseline of the fairness rule, in the same output
+        key = fair["reference_run"]
+        runs[key] = ref
+        mets[key] = metrics(ref, model.P)
+        steady[key] = metrics(ref, model.P, after=STEADY_AFTER)
     title = (
         f"{Path(args.experiment).name}: {exp.mechanism}, {exp.trajectory.kind}, {name}, "
         f"T_s = {exp.sample_time * 1e3:g} ms, scenario {exp.scenario.name}, "
@@ -110,19 +123,20 @@ def _run(args, rd) -> int:
             [
                 f"# {title}",
                 "",
-                metrics_table({name: m}),
+                metrics_table(mets),
                 "",
                 f"After t ≥ {STEADY_AFTER} s:",
                 "",
-                metrics_table({name: ms}),
+                metrics_table(steady),
                 "",
                 f"Verdict: {m['verdict']} (whole run); {ms['verdict']} (t ≥ {STEADY_AFTER} s).",
                 "",
                 *([f"UNSTABLE: {r.failure}"] if not r.stable else []),
                 *(
                     [
-                        f"Fairness rule: {fair['rule']}: {', '.join(fair['scaled'])} scaled by "
-                        f"{fair['gain_scale']:.4g}."
+                        f"Fairness rule: {fair['rule']}: {', '.join(fair['scaled'])} "
+                        f"{fair['direction']} (x{fair['gain_scale']:.4g}); the baseline is the "
+                        f"row {fair['reference_run']}."
                     ]
                     if fair
                     else []
@@ -133,15 +147,15 @@ def _run(args, rd) -> int:
     )
     files = write_result_set(
         rd,
-        {name: r},
+        runs,
         {
             **r.settings["experiment"],
             "title": title,
             "controller_settings": r.settings["controller"],
         },
         {
-            "controllers": {name: m},
-            "controllers_steady_state": {name: ms},
+            "controllers": mets,
+            "controllers_steady_state": steady,
             **({"fair": fair} if fair else {}),
         },
         text,

@@ -63,15 +63,22 @@ def gain_values(exp: Experiment, names: Sequence[str]) -> dict:
     return out
 
 
-def reference_peak(exp: Experiment, reference: str = "apd", model=None) -> float:
-    """Whole-run peak torque [N m] of the reference law on ``exp``'s plant draw."""
+def reference_run(exp: Experiment, reference: str = "apd", model=None):
+    """``(run, peak)``: the reference law's run on ``exp``'s plant draw and its whole-run
+    peak torque [N m] (the baseline a fair comparison shows beside the law)."""
     if reference not in REFERENCES:
         raise ParameterError("fair-reference", reference, f"must be one of {sorted(REFERENCES)}")
     kind, opts = REFERENCES[reference]
-    m = metrics(run(replace(exp, controller=kind, controller_options=dict(opts)), model))
+    r = run(replace(exp, controller=kind, controller_options=dict(opts)), model)
+    m = metrics(r)
     if not m["stable"]:
         raise ParameterError("fair-reference", reference, "its run is unstable on this plant")
-    return float(max(m["peak_torque_Nm"]))
+    return r, float(max(m["peak_torque_Nm"]))
+
+
+def reference_peak(exp: Experiment, reference: str = "apd", model=None) -> float:
+    """Whole-run peak torque [N m] of the reference law on ``exp``'s plant draw."""
+    return reference_run(exp, reference, model)[1]
 
 
 def match_peak_torque(
@@ -80,9 +87,13 @@ def match_peak_torque(
     peak_limit: float,
     model=None,
     iterations: int = 14,
+    max_scale: float = 1.0,
 ) -> tuple[float, dict]:
-    """``(s, options)``: the largest ``s`` in (0, 1] (to ``2**-iterations``) with the gains
-    ``names`` scaled by ``s`` keeping the run stable and its peak torque <= ``peak_limit``."""
+    """``(s, options)``: the largest ``s`` in (0, ``max_scale``] (to ``2**-iterations`` of
+    the bracket) with the gains ``names`` scaled by ``s`` keeping the run stable and its
+    peak torque <= ``peak_limit``. ``max_scale > 1`` also raises the gains of a law that
+    uses less than its share (by doubling, then bisection): compared at equal peak
+    torque, not only at no more."""
     if not names:
         raise ParameterError("fair-params", list(names), "name at least one gain to scale")
     base = gain_values(exp, names)
@@ -94,8 +105,22 @@ def match_peak_torque(
         m = metrics(run(replace(exp, controller_options=options(s)), model))
         return m["stable"] and max(m["peak_torque_Nm"]) <= peak_limit
 
+    if not (np.isfinite(max_scale) and max_scale >= 1.0):
+        raise ParameterError("max_scale", max_scale, "must be a finite number >= 1")
     if ok(1.0):
-        return 1.0, options(1.0)
+        lo = 1.0
+        while lo < max_scale:  # raise: double while it still holds
+            up = min(2.0 * lo, max_scale)
+            if not ok(up):
+                hi = up
+                break
+            lo = up
+        else:
+            return lo, options(lo)
+        for _ in range(iterations):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+        return lo, options(lo)
     lo, hi = 0.0, 1.0
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
