@@ -17,6 +17,8 @@ class Clock:
 def test_log_lines_every_interval_and_at_the_end(monkeypatch):
     clock = Clock()
     monkeypatch.setattr(_progress.time, "monotonic", clock)
+    # a compilation an earlier test made (at the real clock's time) does not count here
+    monkeypatch.setitem(_progress._compiling, "ended", 1e9)
     buf = io.StringIO()
     with _progress.progress(10, "sweep", "run", stream=buf, interval=5.0) as update:
         for _ in range(4):

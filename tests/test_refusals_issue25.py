@@ -14,6 +14,7 @@ import os
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rapm.cli.main import main
@@ -574,3 +575,44 @@ def test_a_real_dask_scheduler_passes_the_probe():
 
     with LocalCluster(n_workers=0, processes=False, protocol="tcp", dashboard_address=":0") as c:
         check_dask_scheduler(c.scheduler_address)
+
+
+@pytest.mark.parametrize("value", ["shang2009", {"n": 3}, None.__class__])
+def test_a_str_where_the_api_wants_a_mechanism(value):
+    import rapm
+    from rapm.control import make_controller
+    from rapm.experiments.run import Experiment, run
+    from rapm.trajectories import paper_circle
+
+    with pytest.raises(rapm.ParameterError, match="must be a rapm.Mechanism") as e:
+        make_controller("apd", value, paper_circle(), 0.002)
+    assert e.value.field == "model"
+    with pytest.raises(rapm.ParameterError, match="must be a rapm.Mechanism"):
+        run(Experiment(duration=0.01), value)
+    if isinstance(value, str):
+        assert "load_mechanism('shang2009')" in str(e.value)
+
+
+# ============================================================ figures (9)
+def test_the_animation_frames_every_link(results_folder):
+    """Issue 25: the right-hand links were clipped (the limits counted the bases and the
+    paths, not the elbows). Every elbow the run reaches lies inside the machine's axes."""
+    import matplotlib.pyplot as plt
+
+    import rapm
+    from rapm.plots.animation import _figure, _geometry
+    from rapm.results.load import load_runs
+
+    runs, _ = load_runs(results_folder)
+    mech = rapm.load_mechanism("shang2009")
+    fig, _ = _figure(runs, mech, "")
+    try:
+        ax = fig.axes[0]
+        bases, l1 = _geometry(mech)
+        r = next(iter(runs.values()))
+        el = bases[None] + l1[None, :, None] * np.stack([np.cos(r.qa), np.sin(r.qa)], -1)
+        (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+        assert x0 <= el[..., 0].min() and el[..., 0].max() <= x1
+        assert y0 <= el[..., 1].min() and el[..., 1].max() <= y1
+    finally:
+        plt.close(fig)

@@ -66,11 +66,11 @@ class LogProgress:
         )
 
     def update(self, k: int = 1) -> None:
+        now = time.monotonic()
         ended = _compiling["ended"]
-        if ended > self.base[0]:  # the rate from the first item done after compiling
+        if self.base[0] < ended <= now:  # the rate from the first item done after compiling
             self.base = (ended, self.done)
         self.done += int(k)
-        now = time.monotonic()
         if now - self.last >= self.interval:
             self.show(now)
 

@@ -163,9 +163,20 @@ def parameters(cls) -> dict | None:
     return out
 
 
+def check_model(model, field: str = "model") -> None:
+    """Refuse anything but a :class:`rapm.Mechanism` where one is wanted (a preset's name,
+    a path, a parameter record: an ``AttributeError`` deep in a law otherwise)."""
+    from ..mechanism import Mechanism
+
+    if not isinstance(model, Mechanism):
+        hint = f" (load it: rapm.load_mechanism({model!r}))" if isinstance(model, str) else ""
+        raise ParameterError(field, type(model).__name__, f"must be a rapm.Mechanism{hint}")
+
+
 def make_controller(kind, model, trajectory, sample_time: float, /, **params):
     """A controller of ``kind`` for the nominal ``model``; a parameter the law does not
     have is refused with a did-you-mean, and so are the reserved names."""
+    check_model(model)
     cls = resolve(kind)
     for key in params:
         if key in RESERVED:

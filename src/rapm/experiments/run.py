@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from ..control.registry import make_controller
+from ..control.registry import check_model, make_controller
 from ..errors import MechanismFileError, ParameterError, RapmError
 from ..faults.detect import thresholds_from_dict
 from ..faults.records import check_chains, fault_from_dict
@@ -155,6 +155,10 @@ def plant_options(exp: Experiment) -> dict:
 
 def build(exp: Experiment, model: Mechanism | None = None):
     """``(model, plant, controller)`` for ``exp``, wrapped as its scenario says."""
+    if model is not None:
+        check_model(model)
+    if not isinstance(exp, Experiment):
+        raise ParameterError("exp", type(exp).__name__, "must be a rapm Experiment")
     nominal = model if model is not None else load_mechanism(exp.model or exp.mechanism)
     check_trajectory(nominal, exp.trajectory, exp.sample_time)
     true = exp.scenario.true_mechanism(load_mechanism(exp.mechanism), exp.seed)

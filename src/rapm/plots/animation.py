@@ -118,7 +118,16 @@ def _figure(runs, mechanism, title):
     gs = fig.add_gridspec(3, k, height_ratios=[2.2, 1, 1])
     bases, l1 = _geometry(mechanism)
     first = runs[names[0]]
-    pts = np.vstack([bases, first.qe_d, *[r.qe for r in runs.values()]])
+    # every point drawn sets the limits: the elbows too (links reaching out right of
+    # the bases were clipped when only the bases and the paths counted)
+    elbows = [
+        (
+            bases[None, :, :] + l1[None, :, None] * np.stack([np.cos(r.qa), np.sin(r.qa)], -1)
+        ).reshape(-1, 2)
+        for r in runs.values()
+    ]
+    pts = np.vstack([bases, first.qe_d, *[r.qe for r in runs.values()], *elbows])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     pad = 0.08 * max(hi - lo) + 0.02
     ea_lim = 1.15 * max(
