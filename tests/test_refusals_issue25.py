@@ -584,10 +584,10 @@ def test_a_str_where_the_api_wants_a_mechanism(value):
     from rapm.experiments.run import Experiment, run
     from rapm.trajectories import paper_circle
 
-    with pytest.raises(rapm.ParameterError, match="must be a rapm.Mechanism") as e:
+    with pytest.raises(rapm.ParameterError, match=r"must be a rapm\.Mechanism") as e:
         make_controller("apd", value, paper_circle(), 0.002)
     assert e.value.field == "model"
-    with pytest.raises(rapm.ParameterError, match="must be a rapm.Mechanism"):
+    with pytest.raises(rapm.ParameterError, match=r"must be a rapm\.Mechanism"):
         run(Experiment(duration=0.01), value)
     if isinstance(value, str):
         assert "load_mechanism('shang2009')" in str(e.value)
