@@ -99,6 +99,10 @@ def test_help_constants_are_the_librarys():
     from rapm.studies.sweep import DEFAULT_AFTER
 
     assert _light.SCENARIO_PARTS == PARTS
+    from rapm.cli._figargs import STYLES
+    from rapm.plots.style import FIGURE_STYLES
+
+    assert STYLES == FIGURE_STYLES
     assert _light.STABILITY_R == DEFAULT_R
     assert _light.STABILITY_TS == DEFAULT_TS
     assert _light.SWEEP_AFTER == DEFAULT_AFTER

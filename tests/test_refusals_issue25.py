@@ -616,3 +616,61 @@ def test_the_animation_frames_every_link(results_folder):
         assert y0 <= el[..., 1].min() and el[..., 1].max() <= y1
     finally:
         plt.close(fig)
+
+
+def test_colour_scales_state_their_spread():
+    from rapm.plots.style import spread_note
+
+    assert spread_note([1.000, 1.001]) == "spread 0.1 % of the mean, max/min 1.001"
+    assert spread_note([1.0, 10.0]).startswith("spread 164 %")
+    assert spread_note([np.nan, 2.0]) == ""
+
+
+def test_the_stability_map_says_how_large_its_spread_is(tmp_path):
+    import matplotlib
+
+    from rapm.plots.stability import stability_figure
+    from rapm.studies.stability import StabilityMap
+
+    R, Ts = [0.0, 10.0], [0.001, 0.002]
+    rms = np.array([[2.000e-3, 2.001e-3], [2.0005e-3, 2.0015e-3]])  # a 0.075 % spread
+    sm = StabilityMap(
+        R,
+        Ts,
+        ["pinv"],
+        {"pinv": np.ones((2, 2), dtype=bool)},
+        {"pinv": rms},
+        {"pinv": [["", ""], ["", ""]]},
+        {},
+    )
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        names = stability_figure(sm, tmp_path / "st", "", ("svg",), 50)
+    text = (tmp_path / names[0]).read_text()
+    assert "spread 0.075 % of the mean" in text, names
+
+
+def test_the_paper_style_drops_the_title_and_sets_column_width(results, tmp_path, capsys):
+    """`--style paper` on a figure command: no title, 3.5 in wide, fonts at most 8 pt."""
+    import matplotlib
+    from PIL import Image
+
+    out = tmp_path / "paper"
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        argv = ["plot", str(results), "--out", str(out), "--style", "paper", "--format", "svg,png"]
+        assert main(argv) == 0, capsys.readouterr().err
+        assert (
+            main(["plot", str(results), "--out", str(tmp_path / "screen"), "--format", "svg"]) == 0
+        )
+    paper, screen = (out / "fig4.svg").read_text(), (tmp_path / "screen" / "fig4.svg").read_text()
+    title = json.loads((results / "metrics.json").read_text())["experiment"]["title"][:20]
+    assert title in screen and title not in paper
+    import re
+
+    sizes = [float(v) for v in re.findall(r"font[^;\"]*?([0-9.]+)px", paper)]
+    big = [float(v) for v in re.findall(r"font[^;\"]*?([0-9.]+)px", screen)]
+    assert sizes and max(sizes) <= 8.0 + 1e-9, sorted(set(sizes))
+    assert max(big) > 8.0
+    w_in = Image.open(out / "fig4.png").size[0] / 150  # the default dpi, bbox tight
+    assert 2.5 < w_in <= 3.8, w_in  # 3.5 in and the tight bounding box
+    # and nothing leaks into the next command: the screen figure keeps its title
+    assert "font-size" in screen

@@ -24,6 +24,7 @@ FILES = (
     "fig3.png",
     "fig4.png",
     "fig5.png",
+    "fig6.png",
     "results.npz",
     "runs.parquet",
     "metrics.json",
@@ -44,7 +45,7 @@ def test_exit_status_and_files(reproduced):
     assert rc == 0
     for name in FILES:
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
-    for name in ("fig3.png", "fig4.png", "fig5.png"):
+    for name in ("fig3.png", "fig4.png", "fig5.png", "fig6.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # nothing half-written left behind: no .partial file or folder anywhere
     assert not [p for p in out.rglob("*") if "partial" in p.name]

@@ -12,6 +12,7 @@ FILES = {
     "fig3.png",
     "fig4.png",
     "fig5.png",
+    "fig6.png",
     "results.npz",
     "runs.parquet",
     "metrics.json",

@@ -1,4 +1,5 @@
-"""The figure options every drawing command shares: ``--format`` and ``--dpi``."""
+"""The figure options every drawing command shares: ``--format``, ``--dpi`` and
+``--style`` (the last for every command that draws: :func:`add_style_arg`)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,22 @@ DEFAULT_FORMAT = "png"
 DEFAULT_DPI = 150
 
 
+#: rapm.plots.style.FIGURE_STYLES (copied: the parsers import no plotting)
+STYLES = ("screen", "paper")
+
+
+def add_style_arg(p) -> None:
+    p.add_argument(
+        "--style",
+        default="screen",
+        choices=STYLES,
+        help="figure style: screen (default) or paper (no title, single-column width, "
+        "8 pt fonts, for a publication)",
+    )
+
+
 def add_figure_args(p) -> None:
+    add_style_arg(p)
     p.add_argument(
         "--format",
         default=DEFAULT_FORMAT,

@@ -76,6 +76,9 @@ def register(sub) -> None:
         help="--close-loop: which controllers' models to run (nominal,self,points)",
     )
     p.add_argument("--workers", type=int, default=None, help="--close-loop: batch workers")
+    from ._figargs import add_style_arg
+
+    add_style_arg(p)
     p.set_defaults(func=run)
 
 

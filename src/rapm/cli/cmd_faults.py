@@ -23,6 +23,9 @@ def register(sub) -> None:
     p.add_argument("--seeds", default="20", help="calibration (and held-out) seeds (20)")
     p.add_argument("--margin", default="1.5", help="threshold = MARGIN x largest peak (1.5)")
     p.add_argument("--scenario", default="realistic", help="plant scenario (realistic)")
+    from ._figargs import add_style_arg
+
+    add_style_arg(p)
     p.set_defaults(func=run)
 
 

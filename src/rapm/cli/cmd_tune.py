@@ -160,6 +160,9 @@ def register(sub) -> None:
     )
     add_common(p, "120", "10")
     p.add_argument("--out", required=True, help="output folder")
+    from ._figargs import add_style_arg
+
+    add_style_arg(p)
     p.set_defaults(func=run_cmd)
 
 

@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 os.environ.update(_limits_env(args))
                 try:
-                    with _numeric_warnings(h.label):
+                    with _numeric_warnings(h.label), _figure_style(args):
                         code = int(args.func(args) or 0)
                 except SystemExit as exc:  # a user's law or module exited: not a result
                     if _interrupts.received is not None:
@@ -154,6 +154,18 @@ def main(argv: list[str] | None = None) -> int:
             if _interrupts.received is not None:
                 return _interrupted(h.label)
             raise
+
+
+def _figure_style(args):
+    """The ``--style`` the command's figures are saved in (default: screen)."""
+    import contextlib
+
+    style = getattr(args, "style", None)
+    if style in (None, "screen"):
+        return contextlib.nullcontext()
+    from ..plots.style import figure_style
+
+    return figure_style(style)
 
 
 def _compile_error(exc: BaseException) -> str | None:

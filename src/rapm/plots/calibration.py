@@ -8,6 +8,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from .style import finish_figure
+
 
 def fig_inconsistency(t, before, after, path, title: str = "") -> None:
     """The encoder inconsistency ``|qa - IK(FK(qa))|`` along the log, nominal against
@@ -21,6 +23,7 @@ def fig_inconsistency(t, before, after, path, title: str = "") -> None:
     ax.legend(loc="upper right")
     ax.set_title(title or "encoder inconsistency along the log")
     fig.tight_layout()
+    finish_figure(fig)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
@@ -50,5 +53,6 @@ def fig_parameter_errors(names, before, after, stderr, path, title: str = "") ->
     ax.legend(fontsize=8)
     ax.set_title(title or "parameter errors against the truth")
     fig.tight_layout()
+    finish_figure(fig)
     fig.savefig(path, dpi=120)
     plt.close(fig)

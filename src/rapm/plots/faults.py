@@ -8,6 +8,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from .style import finish_figure
+
 
 def _marks(ax, case, fault_time):
     ax.axvline(fault_time, color="k", ls=":", lw=1, label="fault")
@@ -48,6 +50,7 @@ def fig_case(case, title: str, fault_time: float, thresholds, path) -> None:
     ax[2].legend(fontsize=7, loc="upper left")
     fig.suptitle(f"{title}\nverdict: {case.metrics['verdict']}", fontsize=9)
     fig.tight_layout()
+    finish_figure(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -78,5 +81,6 @@ def fig_map(cmap: dict, trajectory_points, max_condition: float, title: str, pat
         "white: the path; blank: out of reach or singular",
         fontsize=9,
     )
+    finish_figure(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -58,17 +58,26 @@ def fig_paths(runs, title: str, path, formats=None, dpi=DEFAULT_DPI) -> list[str
 
 
 def fig_panels(
-    runs, key: str, ylabel: str, caption: str, title: str, path, formats=None, dpi=DEFAULT_DPI
+    runs,
+    key: str,
+    ylabel: str,
+    caption: str,
+    title: str,
+    path,
+    formats=None,
+    dpi=DEFAULT_DPI,
+    scale: float = 1e3,
 ) -> list[str]:
-    """Figs. 4 and 5: one panel per joint, one curve per controller, in 1e-3 rad."""
+    """Figs. 4 and 5 (and the torques): one panel per joint, one curve per controller,
+    the series ``key`` times ``scale`` (1e3: in 1e-3 rad)."""
     first = next(iter(runs.values()))
     n = getattr(first, key).shape[1]
     fig, axes = plt.subplots(n, 1, figsize=(7, 2.3 * n + 0.8), sharex=True, layout="constrained")
     axes = np.atleast_1d(axes)
-    lim = _limits(runs, key, 1e3)
+    lim = _limits(runs, key, scale)
     for i, ax in enumerate(axes):
         for name, r in runs.items():
-            ax.plot(r.t, 1e3 * getattr(r, key)[:, i], lw=1, **_style(name, r))
+            ax.plot(r.t, scale * getattr(r, key)[:, i], lw=1, **_style(name, r))
         if lim:
             ax.set_ylim(*lim)
         ax.set_ylabel(ylabel.format(i=i + 1, j=(i + 1) % n + 1))
@@ -81,8 +90,9 @@ def fig_panels(
 
 
 def paper_figures(runs, out, title: str, formats=("png",), dpi=DEFAULT_DPI) -> list[str]:
-    """Write fig3, fig4 and fig5 in each of ``formats`` into the folder ``out`` (str or
-    Path); returns the file names."""
+    """Write fig3, fig4, fig5 and the torques (fig6: the input the paper's fairness rule
+    bounds; 50 N m of chattering shows here and nowhere else) in each of ``formats``
+    into the folder ``out`` (str or Path); returns the file names."""
     out = Path(out)
     names = fig_paths(runs, title, out / "fig3", formats, dpi)
     names += fig_panels(
@@ -99,4 +109,8 @@ def paper_figures(runs, out, title: str, formats=("png",), dpi=DEFAULT_DPI) -> l
         formats,
         dpi,
     )
+    names += fig_panels(
+        runs, "tau", "τ{i} (N·m)", "actuator {i} torque", title, out / "fig6", formats, dpi,
+        scale=1.0,
+    )  # fmt: skip
     return names

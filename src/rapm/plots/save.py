@@ -42,6 +42,9 @@ def save_figure(fig, path, formats=None, dpi=DEFAULT_DPI) -> list[str]:
         formats = (path.suffix.lstrip(".") or "png",)
     formats = parse_formats(formats)
     dpi = check_dpi(dpi)
+    from .style import finish_figure
+
+    finish_figure(fig)
     names = []
     try:
         for f in formats:

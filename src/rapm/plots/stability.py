@@ -11,7 +11,7 @@ import numpy as np
 from matplotlib.colors import LogNorm
 
 from .save import DEFAULT_DPI, save_figure
-from .style import wrap_title
+from .style import spread_note, wrap_title
 
 
 def stability_figure(sm, path, title: str = "", formats=None, dpi=DEFAULT_DPI) -> list[str]:
@@ -46,6 +46,6 @@ def stability_figure(sm, path, title: str = "", formats=None, dpi=DEFAULT_DPI) -
             fontsize=9,
         )
         if vals.size:
-            fig.colorbar(im, ax=ax, label="RMS e_a after transient (rad)")
+            fig.colorbar(im, ax=ax, label=f"RMS e_a after transient (rad)\n{spread_note(vals)}")
     fig.suptitle(wrap_title(title, w), fontsize=9)
     return save_figure(fig, path, formats, dpi)

@@ -122,3 +122,86 @@ def legend_below(fig, axes, ncol: int | None = None, fontsize: float = 8):
         fontsize=fontsize,
         frameon=False,
     )
+
+
+def spread_note(values) -> str:
+    """How far apart the finite ``values`` a colour scale spans are, in words: a colour
+    map paints any spread as its full range, so a 0.1 % spread looks as large as a
+    factor of ten unless the scale says so. ``"spread 0.1 % (max/min 1.001)"``; ``""``
+    for fewer than two finite values."""
+    import numpy as np
+
+    v = np.asarray(values, dtype=float).ravel()
+    v = v[np.isfinite(v)]
+    if v.size < 2:
+        return ""
+    lo, hi = float(v.min()), float(v.max())
+    mean = float(np.mean(np.abs(v)))
+    pct = 100.0 * (hi - lo) / mean if mean > 0 else 0.0
+    ratio = f", max/min {hi / lo:.4g}" if lo > 0 else ""
+    return f"spread {pct:.3g} % of the mean{ratio}"
+
+
+# ----------------------------------------------------------------- figure styles
+#: ``screen`` (the default: titles, the figures' own sizes) or ``paper``: a publication
+#: style, no figure title (the caption is the paper's), single-column width
+#: (:data:`COLUMN_WIDTH_IN`; figures wider than 8 in: double column), fonts at most
+#: :data:`PAPER_FONT_PT` (ticks and legends one point smaller), thinner lines.
+FIGURE_STYLES = ("screen", "paper")
+COLUMN_WIDTH_IN = 3.5  # IEEE single column [in]
+DOUBLE_COLUMN_IN = 7.16
+PAPER_FONT_PT = 8.0
+_style = ["screen"]
+
+
+def current_style() -> str:
+    return _style[0]
+
+
+class figure_style:
+    """``with figure_style("paper"): ...``: the style every figure saved inside uses."""
+
+    def __init__(self, name: str):
+        from ..errors import ParameterError
+
+        if name not in FIGURE_STYLES:
+            raise ParameterError("--style", name, f"must be one of {', '.join(FIGURE_STYLES)}")
+        self.name = name
+
+    def __enter__(self):
+        self.saved = _style[0]
+        _style[0] = self.name
+        return self
+
+    def __exit__(self, *exc):
+        _style[0] = self.saved
+        return False
+
+
+def finish_figure(fig) -> None:
+    """Apply the style in force to ``fig`` just before it is saved (``paper``: see
+    :data:`FIGURE_STYLES`; ``screen``: nothing)."""
+    if _style[0] != "paper":
+        return
+    from matplotlib.lines import Line2D
+    from matplotlib.text import Text
+
+    if fig.get_suptitle():
+        fig.suptitle("")
+    w, h = fig.get_size_inches()
+    width = COLUMN_WIDTH_IN if w <= 8.0 else DOUBLE_COLUMN_IN
+    fig.set_size_inches(width, max(1.6, h * width / w))
+    for t in fig.findobj(Text):
+        size = PAPER_FONT_PT
+        parent = getattr(t, "axes", None)
+        if parent is not None and t in parent.get_xticklabels() + parent.get_yticklabels():
+            size -= 1
+        t.set_fontsize(min(t.get_fontsize(), size))
+    for ax in fig.axes:
+        ax.tick_params(labelsize=PAPER_FONT_PT - 1)
+        leg = ax.get_legend()
+        if leg is not None:
+            for t in leg.get_texts():
+                t.set_fontsize(PAPER_FONT_PT - 1)
+    for ln in fig.findobj(Line2D):
+        ln.set_linewidth(min(ln.get_linewidth(), 1.0))

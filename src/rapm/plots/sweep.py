@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .save import DEFAULT_DPI, save_figure
-from .style import wrap_title
+from .style import spread_note, wrap_title
 
 #: (column, label, scale) of the figures' metrics.
 METRICS = (
@@ -108,7 +108,7 @@ def heatmap(df, parameters, path, title="", formats=None, dpi=DEFAULT_DPI) -> li
             if i == 0:
                 ax.set_title(gname, fontsize=9)
             if np.isfinite(data).any():
-                fig.colorbar(im, ax=ax, label=label, shrink=0.9)
+                fig.colorbar(im, ax=ax, label=f"{label}\n{spread_note(data)}", shrink=0.9)
             else:
                 ax.set_title(f"{gname}: {label}: no stable run", fontsize=8)
     fig.suptitle(

@@ -10,6 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from .style import finish_figure
+
 
 def history_figure(res, path, scale: float, unit: str) -> None:
     """Objective statistic per trial (feasible dots, infeasible crosses on the floor),
@@ -48,6 +50,7 @@ def history_figure(res, path, scale: float, unit: str) -> None:
     axes[-1, 0].set_xlabel("trial")
     fig.suptitle(f"{res.spec.base.controller}: tuning history ({res.spec.optimiser})", fontsize=9)
     fig.tight_layout()
+    finish_figure(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -73,6 +76,7 @@ def sensitivity_figure(res, path, scale: float, unit: str) -> None:
         ax.set_title("dotted: infeasible", fontsize=7)
     axes[0, 0].set_ylabel(f"{res.spec.objective} ({unit})")
     fig.tight_layout()
+    finish_figure(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -89,6 +93,7 @@ def heldout_figure(res, path, scale: float, unit: str) -> None:
     ax.set_ylabel(f"{res.spec.objective} ({unit})")
     ax.legend(fontsize=7)
     fig.tight_layout()
+    finish_figure(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -153,6 +158,7 @@ def comparison_figure(table: dict, metrics: list, path, title: str = "") -> None
             ax.set_title(f"{sc}: {m}", fontsize=8)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
+    finish_figure(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -192,6 +198,7 @@ def paired_figure(diffs: dict, metrics: list, path, ref: str, title: str = "") -
             ax.set_title(f"{sc}: {m} − {short_label(ref)}", fontsize=7)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
+    finish_figure(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -219,5 +226,6 @@ def wins_figure(wins: dict, laws: list, path, title: str = "") -> None:
         ax.set_title(f"{sc}: row beats column", fontsize=8)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
+    finish_figure(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)

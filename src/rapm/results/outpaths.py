@@ -33,6 +33,7 @@ RESULT_FILES = frozenset(
         "fig3.png",
         "fig4.png",
         "fig5.png",
+        "fig6.png",
         "results.npz",
         "metrics.md",
         "metrics.json",
