@@ -64,7 +64,7 @@ def test_paper_figures_str_path_pdf_svg_and_legend_outside(tmp_path, sim_dir):
     out = tmp_path / "figs"
     out.mkdir()
     names = paper.paper_figures(runs, str(out), "t " * 80, formats=("pdf", "svg"), dpi=100)
-    assert sorted(names) == sorted(f"fig{i}.{s}" for i in (3, 4, 5) for s in ("pdf", "svg"))
+    assert sorted(names) == sorted(f"fig{i}.{s}" for i in (3, 4, 5, 6) for s in ("pdf", "svg"))
     assert (out / "fig3.pdf").read_bytes()[:5] == b"%PDF-"
     assert b"<svg" in (out / "fig4.svg").read_bytes()[:2000]
     # the legend is below every axes: no overlap with the data area
@@ -97,7 +97,7 @@ def test_rapm_plot_redraws_simulate_and_stability(tmp_path, sim_dir):
         f.unlink()
     assert main(["plot", str(sim), "--format", "png,svg", "--dpi", "72"]) == 0
     assert {p.name for p in sim.glob("fig*")} == {
-        f"fig{i}.{s}" for i in (3, 4, 5) for s in ("png", "svg")
+        f"fig{i}.{s}" for i in (3, 4, 5, 6) for s in ("png", "svg")
     }
     from PIL import Image
 

@@ -30,7 +30,7 @@ def _limits(runs, key, scale):
     if not vals:
         return None
     lim = 1.15 * max(vals) * scale
-    return (-lim, lim)
+    return (-lim, lim) if lim > 0 and np.isfinite(lim) else None
 
 
 def fig_paths(runs, title: str, path, formats=None, dpi=DEFAULT_DPI) -> list[str]:
