@@ -115,3 +115,71 @@ def test_sigint_during_a_threaded_sweep_ends_promptly(tmp_path):
     assert time.monotonic() - t0 < 15
     assert not (tmp_path / "sw").exists()
     _no_leftovers(tmp_path, "sw")
+
+
+def test_sigint_8_s_into_a_1000_seed_sweep(tmp_path):
+    """Issue 25: it took 13.6 s and left the lock and the staging folder. Now the pool
+    does not wait for the runs in flight, and if the clean-up still hangs (numba
+    compiling in C) the watchdog removes both before it ends the process."""
+    from rapm._interrupts import GRACE_SECONDS
+
+    proc = _start(["sweep", str(EXAMPLE), "--seeds", "1000", "--out", "sw"], tmp_path)
+    _wait_for(lambda: bool(list(tmp_path.glob(".sw.staging-*"))), proc)
+    time.sleep(8.0)
+    if proc.poll() is not None:
+        pytest.skip("the sweep finished within 8 s")
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    elapsed = time.monotonic() - t0
+    lines = [  # without the compile notices and the progress log lines
+        ln for ln in err.strip().splitlines() if not ln.startswith(("rapm: compiling", "sweep"))
+    ]
+    assert proc.returncode == 130 and lines == ["rapm sweep: interrupted (SIGINT)"], err
+    assert elapsed < GRACE_SECONDS + 1.5, elapsed
+    assert not (tmp_path / "sw").exists()
+    _no_leftovers(tmp_path, "sw")  # neither .sw.lock nor .sw.staging-*
+
+
+HANGING_CLEAN_UP = """
+import time
+from rapm import _interrupts
+from rapm.results.resultset import ResultDir
+
+with _interrupts.handling("rapm test"):
+    with ResultDir("out") as rd:
+        rd.path("x.txt").write_text("half")
+        try:
+            print("ready", flush=True)
+            time.sleep(60)
+        except KeyboardInterrupt:
+            while True:  # a clean-up that hangs (numba compiling in C, a stuck thread)
+                time.sleep(0.1)
+"""
+
+
+def test_the_watchdog_removes_the_staging_folder_and_the_lock(tmp_path):
+    """When the clean-up after a signal hangs, the watchdog ends the process after
+    GRACE_SECONDS: it now removes the staged result set and its lock first (they were
+    left behind: issue 25)."""
+    from rapm._interrupts import GRACE_SECONDS
+
+    env = {**os.environ, "PYTHONPATH": str(SRC)}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", HANGING_CLEAN_UP],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout.readline().strip() == "ready"
+    assert list(tmp_path.glob(".out.staging-*")) and (tmp_path / ".out.lock").exists()
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert GRACE_SECONDS - 0.5 < time.monotonic() - t0 < GRACE_SECONDS + 3
+    assert "rapm test: interrupted (SIGINT)" in err
+    assert not (tmp_path / "out").exists()
+    _no_leftovers(tmp_path, "out")

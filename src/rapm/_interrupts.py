@@ -13,9 +13,9 @@ Two phases:
   ignored so that clean-up finishes. Whatever exception then reaches the command's top
   (``KeyboardInterrupt``, or the ``SystemError`` a compiled kernel can turn it into) is
   reported as the interrupt. A watchdog ends the process :data:`GRACE_SECONDS` after
-  the signal if clean-up hangs (worker threads finishing their runs): a result set is
-  only ever switched into place whole, so an abandoned staging folder is hidden and
-  removed by the next run.
+  the signal if clean-up hangs (worker threads finishing their runs, numba compiling),
+  after removing what registered with :func:`at_give_up` (a staging folder and its
+  lock); a result set is only ever switched into place whole.
 """
 
 from __future__ import annotations
@@ -30,6 +30,25 @@ GRACE_SECONDS = 5.0
 
 #: The signal received while a command runs (None: none).
 received: int | None = None
+
+#: What the watchdog runs before it ends the process (a result set's staging folder and
+#: lock: :class:`rapm.results.resultset.ResultDir` registers its ``close``), so that a
+#: clean-up that hangs (a worker thread in a compiled run, numba compiling) still leaves
+#: neither behind.
+_at_give_up: list = []
+
+
+def at_give_up(fn) -> None:
+    """Run ``fn()`` if the watchdog has to end the process (see :data:`_at_give_up`)."""
+    _at_give_up.append(fn)
+
+
+def cancel_give_up(fn) -> None:
+    """Forget ``fn`` (registered with :func:`at_give_up`)."""
+    try:
+        _at_give_up.remove(fn)
+    except ValueError:
+        pass
 
 
 def exit_status(signum: int) -> int:
@@ -88,6 +107,11 @@ class handling:
 
     def _give_up(self, signum):  # pragma: no cover - only when clean-up hangs
         try:
+            for fn in list(_at_give_up):
+                try:
+                    fn()
+                except BaseException:
+                    pass
             os.write(2, f"{self.label}: interrupted ({_name(signum)})\n".encode())
             sys.stdout.flush()
         finally:

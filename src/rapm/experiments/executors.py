@@ -235,7 +235,8 @@ def _local(groups, store, lost, retries, options, task, workers, backend, addres
             store(items, _local_chunk(items, retries, options, task))
         return
     Pool = ThreadPoolExecutor if backend == "threads" else ProcessPoolExecutor
-    with Pool(max_workers=workers) as pool:
+    pool = Pool(max_workers=workers)
+    try:
         futures = {
             pool.submit(_local_chunk, items, retries, options, task): items for items in groups
         }
@@ -245,6 +246,12 @@ def _local(groups, store, lost, retries, options, task, workers, backend, addres
                 store(items, f.result())
             except Exception as exc:
                 store(items, lost(items, exc))
+    except BaseException:
+        # an interrupt: do not wait for the runs in flight (a compiled run cannot be
+        # stopped; the process ends once the caller has discarded its staged results)
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 class _Scratch:

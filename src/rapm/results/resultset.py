@@ -31,10 +31,11 @@ import os
 import secrets
 import shutil
 import sys
+import threading
 import time
 from pathlib import Path
 
-from .. import __version__
+from .. import __version__, _interrupts
 from ..errors import OutputBusyError, OutputPathError, RapmError
 from .outpaths import MANIFEST, check_output_dir
 
@@ -143,6 +144,7 @@ class ResultDir:
         self._lock = None
         self.tmp = None
         self.committed = False
+        self._closing = threading.Lock()
         try:
             for d in missing:
                 d.mkdir()
@@ -157,6 +159,8 @@ class ResultDir:
             tmp = parent / f".{name}.staging-{os.getpid()}-{secrets.token_hex(4)}"
             tmp.mkdir()
             self.tmp = tmp
+            # if an interrupt's clean-up hangs, the watchdog still removes both
+            _interrupts.at_give_up(self.close)
         except OSError as exc:
             self.close()
             raise OutputPathError(field, self.shown, f"cannot stage: {exc.strerror}") from None
@@ -245,7 +249,17 @@ class ResultDir:
         self._created = []
 
     def close(self) -> None:
-        """Discard an uncommitted set and release the lock (idempotent)."""
+        """Discard an uncommitted set and release the lock (idempotent; also from the
+        interrupt watchdog's thread)."""
+        _interrupts.cancel_give_up(self.close)
+        if not self._closing.acquire(timeout=2.0):  # another thread is closing it
+            return
+        try:
+            self._close()
+        finally:
+            self._closing.release()
+
+    def _close(self) -> None:
         if self.tmp is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             self.tmp = None
