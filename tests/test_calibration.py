@@ -461,3 +461,26 @@ def test_calibration_messages_print_plain_numbers(good_log, tmp_path, poses, cap
     assert main([*argv[:-1], str(tmp_path / "o2")]) == 2
     err = capsys.readouterr().err
     assert "does not increase" in err and "np.float64" not in err, err
+
+
+def test_the_log_mode_result_set_matches_its_manifest(good_log, tmp_path, capsys):
+    """The files were renamed after the commit (calibrated.json -> calibration.json), so
+    the folder no longer matched its own MANIFEST.json."""
+    from rapm.results.output import verify_result_set
+
+    path, _, _ = good_log
+    out = tmp_path / "o"
+    argv = ["calibrate", "--log", str(path), "--mechanism", "shang2009", "--out", str(out)]
+    assert main(argv) == 0, capsys.readouterr().err
+    files = set(verify_result_set(out)["files"])
+    assert {"calibration.json", "calibrated.toml", "inconsistency.png"} <= files
+
+
+def test_a_bad_out_is_refused_before_the_fit(good_log, tmp_path, capsys, monkeypatch):
+    import rapm.calibration.pipeline as pipeline
+
+    monkeypatch.setattr(pipeline, "calibrate_log", _no_work)
+    path, _, _ = good_log
+    (tmp_path / "file.txt").write_text("x")
+    argv = ["calibrate", "--log", str(path), "--mechanism", "shang2009", "--out"]
+    _one_line_error([*argv, str(tmp_path / "file.txt")], capsys, "--out")

@@ -674,3 +674,21 @@ def test_the_paper_style_drops_the_title_and_sets_column_width(results, tmp_path
     assert 2.5 < w_in <= 3.8, w_in  # 3.5 in and the tight bounding box
     # and nothing leaks into the next command: the screen figure keeps its title
     assert "font-size" in screen
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["faults", "--seeds", "2"],
+        ["calibrate", "--plant", "rigid"],
+        ["calibrate", "--log", ROOT / "tests" / "data" / "missing.csv", "--mechanism", "shang2009"],
+    ],
+    ids=["faults", "calibrate-plant", "calibrate-log"],
+)
+def test_study_commands_check_their_out_before_the_work(scratch, capsys, argv):
+    (scratch / "work" / "file.txt").write_text("x")
+    field = "--out"
+    if "--log" in argv:  # the log is read first (cheap); here it is missing
+        refused(capsys, [*argv, "--out", "file.txt"], "missing.csv", scratch)
+        return
+    refused(capsys, [*argv, "--out", "file.txt"], field, scratch)

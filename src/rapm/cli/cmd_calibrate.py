@@ -191,21 +191,32 @@ def _min_step(args):
 
 
 def _write_calibration(
-    res, lc, name: str, title: str, header: str, extra: dict, figure: bool = True
+    res,
+    lc,
+    name: str,
+    title: str,
+    header: str,
+    extra: dict,
+    figure: bool = True,
+    json_name: str | None = None,
+    figure_name: str | None = None,
 ) -> None:
     from ..model.loading import dumps
     from ..plots.calibration import fig_inconsistency
     from ..results.output import atomic_write_text, provenance, write_json
 
     atomic_write_text(res.path(f"{name}.toml"), dumps(lc.calibration.calibrated, header=header))
-    write_json(res.path(f"{name}.json"), {**lc.to_dict(), **extra, "provenance": provenance()})
+    write_json(
+        res.path(json_name or f"{name}.json"),
+        {**lc.to_dict(), **extra, "provenance": provenance()},
+    )
     if not figure:
         return
     fig_inconsistency(
         lc.log.t,
         lc.inconsistency_before,
         lc.inconsistency_after,
-        res.path(f"{name}_inconsistency.png"),
+        res.path(figure_name or f"{name}_inconsistency.png"),
         title=title,
     )
 
@@ -235,12 +246,12 @@ def _run_log(args, out) -> int:
     mech = load_mechanism(args.mechanism)
     log = read_encoder_log(args.log, mech.n)
     pts = read_points(args.points, log) if args.points else None
-    lc = calibrate_log(mech, log, pts, _min_step(args), args.encoder_sigma)
     header = (
         f"Mechanism '{mech.name}' with its geometry calibrated by rapm calibrate from "
         f"{args.log}" + (f" and {args.points}" if args.points else "")
     )
-    with ResultDir(out) as res:
+    with ResultDir(out) as res:  # checked and locked before the fit
+        lc = calibrate_log(mech, log, pts, _min_step(args), args.encoder_sigma)
         settings = {
             "mechanism": args.mechanism,
             "log": args.log,
@@ -248,11 +259,17 @@ def _run_log(args, out) -> int:
             "min_step_rad": _min_step(args),
             "encoder_sigma": args.encoder_sigma,
         }
-        _write_calibration(res, lc, "calibrated", str(args.log), header, {"settings": settings})
-        res.commit()
-    for a, b in (("calibrated.json", "calibration.json"),):
-        (out / a).replace(out / b)
-    (out / "calibrated_inconsistency.png").replace(out / "inconsistency.png")
+        _write_calibration(
+            res,
+            lc,
+            "calibrated",
+            str(args.log),
+            header,
+            {"settings": settings},
+            json_name="calibration.json",
+            figure_name="inconsistency.png",
+        )
+        res.commit()  # the files under their final names: the manifest lists them
     print(_summary_line(lc))
     print(
         f"wrote {out / 'calibrated.toml'}, {out / 'calibration.json'}, {out / 'inconsistency.png'}"
@@ -261,19 +278,8 @@ def _run_log(args, out) -> int:
 
 
 def _run_plant(args, out) -> int:
-    import numpy as np
-
-    from ..calibration import geometry as geo
-    from ..calibration.study import (
-        calibrate_machine,
-        closed_loop,
-        coverage_summary,
-        plant_refusal,
-    )
-    from ..identify.logs import write_log
     from ..mechanism import load_mechanism
-    from ..plots.calibration import fig_parameter_errors
-    from ..results.output import ResultDir, provenance, write_json
+    from ..results.output import ResultDir
     from ..simulation.scenario import from_spec
 
     name = args.mechanism or "shang2009"
@@ -290,7 +296,27 @@ def _run_plant(args, out) -> int:
         "min_step_rad": _min_step(args),
         "loop_models": args.loop_models,
     }
+    res = ResultDir(out)  # checked and locked before the first machine is simulated
+    try:
+        return _plant_study(args, out, res, name, nominal, scenario, settings)
+    finally:
+        res.close()
+
+
+def _plant_study(args, out, res, name, nominal, scenario, settings) -> int:
+    import numpy as np
+
+    from ..calibration import geometry as geo
     from ..calibration.design import calibration_excitation
+    from ..calibration.study import (
+        calibrate_machine,
+        closed_loop,
+        coverage_summary,
+        plant_refusal,
+    )
+    from ..identify.logs import write_log
+    from ..plots.calibration import fig_parameter_errors
+    from ..results.output import provenance, write_json
 
     excitation = calibration_excitation(nominal, periods=args.periods)
     settings["excitation"] = excitation.settings()
@@ -310,79 +336,83 @@ def _run_plant(args, out) -> int:
     settings["skipped_seeds"] = skipped
     for s_, why in skipped.items():
         print(f"seed {s_} skipped: the {args.plant} plant refuses it: {why}")
-    with ResultDir(out) as res:
-        for j, seed in enumerate(seeds):
-            r = calibrate_machine(
-                name, scenario, seed, args.plant, args.point_count, args.point_sigma, excitation
+    staged = {}  # the calibrated files, read by the closed loop before the commit
+    for j, seed in enumerate(seeds):
+        r = calibrate_machine(
+            name, scenario, seed, args.plant, args.point_count, args.point_sigma, excitation
+        )
+        rep = r["report"]
+        reports.append(rep)
+        tag = f"seed{seed}"
+        hdr = f"{name}: {args.plant} plant, scenario {scenario.name}, seed {seed}"
+        models = {"nominal": None}
+        for key in ("self", "points"):
+            if key not in r:
+                continue
+            lc = r[key]
+            fname = f"{tag}_{key}"
+            _write_calibration(
+                res,
+                lc,
+                fname,
+                f"{hdr} ({key})",
+                f"{hdr}: calibrated ({key}) by rapm calibrate",
+                {"truth": rep[key]["truth"], "settings": settings},
+                figure=j == 0,
             )
-            rep = r["report"]
-            reports.append(rep)
-            tag = f"seed{seed}"
-            hdr = f"{name}: {args.plant} plant, scenario {scenario.name}, seed {seed}"
-            models = {"nominal": None}
-            for key in ("self", "points"):
-                if key not in r:
-                    continue
-                lc = r[key]
-                fname = f"{tag}_{key}"
-                _write_calibration(
-                    res,
-                    lc,
-                    fname,
-                    f"{hdr} ({key})",
-                    f"{hdr}: calibrated ({key}) by rapm calibrate",
-                    {"truth": rep[key]["truth"], "settings": settings},
-                    figure=j == 0,
+            models[key] = str((out / f"{fname}.toml").resolve())
+            staged[models[key]] = str(res.path(f"{fname}.toml"))
+            print(f"seed {seed} {key:6s}: {_summary_line(lc)}")
+            if j > 0:  # figures of the first machine only (the rest: JSON)
+                continue
+            tr = rep[key]["truth"]
+            t0 = np.asarray(lc.calibration.theta0)
+            t_true = np.asarray(tr["true_parameters"])
+            fig_parameter_errors(
+                geo.names(nominal.n),
+                t0 - t_true,
+                np.asarray(tr["parameter_errors_after_gauge"]),
+                lc.calibration.stderr,
+                res.path(f"{fname}_parameter_errors.png"),
+                title=f"{hdr} ({key}; the truth moved along the gauge)"
+                if key == "self"
+                else f"{hdr} ({key})",
+            )
+        files[seed] = {k: v for k, v in models.items() if k in args.loop_models}
+        if j == 0:
+            sim = r["sim"]
+            write_log(res.path("excitation_log.csv"), sim.log.t, sim.log.qa, sim.tau)
+            if "point_data" in r:
+                pts = r["point_data"]
+                block = np.column_stack([sim.log.t[pts.index], pts.xy, pts.sigma])
+                np.savetxt(
+                    res.path("points.csv"),
+                    block,
+                    delimiter=",",
+                    header="t,x,y,sigma",
+                    comments="",
+                    fmt="%.17g",
                 )
-                models[key] = str((out / f"{fname}.toml").resolve())
-                print(f"seed {seed} {key:6s}: {_summary_line(lc)}")
-                if j > 0:  # figures of the first machine only (the rest: JSON)
-                    continue
-                tr = rep[key]["truth"]
-                t0 = np.asarray(lc.calibration.theta0)
-                t_true = np.asarray(tr["true_parameters"])
-                fig_parameter_errors(
-                    geo.names(nominal.n),
-                    t0 - t_true,
-                    np.asarray(tr["parameter_errors_after_gauge"]),
-                    lc.calibration.stderr,
-                    res.path(f"{fname}_parameter_errors.png"),
-                    title=f"{hdr} ({key}; the truth moved along the gauge)"
-                    if key == "self"
-                    else f"{hdr} ({key})",
-                )
-            files[seed] = {k: v for k, v in models.items() if k in args.loop_models}
-            if j == 0:
-                sim = r["sim"]
-                write_log(res.path("excitation_log.csv"), sim.log.t, sim.log.qa, sim.tau)
-                if "point_data" in r:
-                    pts = r["point_data"]
-                    block = np.column_stack([sim.log.t[pts.index], pts.xy, pts.sigma])
-                    np.savetxt(
-                        res.path("points.csv"),
-                        block,
-                        delimiter=",",
-                        header="t,x,y,sigma",
-                        comments="",
-                        fmt="%.17g",
-                    )
-        summary = {
-            "settings": settings,
-            "self": coverage_summary(reports, "self"),
-            "points": coverage_summary(reports, "points"),
-            "per_seed": reports,
-            "provenance": provenance(),
+    summary = {
+        "settings": settings,
+        "self": coverage_summary(reports, "self"),
+        "points": coverage_summary(reports, "points"),
+        "per_seed": reports,
+        "provenance": provenance(),
+    }
+    cl = None
+    if args.close_loop:  # on the staged calibrated files; the results name their final paths
+        run_files = {
+            seed: {k: (None if v is None else staged[v]) for k, v in fs.items()}
+            for seed, fs in files.items()
         }
-        res.commit()
-    # the calibrated files must be in place before the closed loop reads them
-    if args.close_loop:
-        from ..results.output import write_json as _wj
-
-        cl = closed_loop(name, scenario, args.plant, files, workers=args.workers)
+        cl = closed_loop(name, scenario, args.plant, run_files, workers=args.workers)
         summary["closed_loop"] = cl
-        _wj(out / "closed_loop.json", {"settings": settings, **cl})
+        write_json(res.path("closed_loop.json"), {"settings": settings, "model_files": files, **cl})
+    write_json(res.path("calibration.json"), summary)
+    res.commit()  # every file in place and in the manifest, or none
+    if cl is not None:
         _print_closed_loop(cl)
-    write_json(out / "calibration.json", summary)
     for key in ("self", "points"):
         s = summary[key]
         if s:

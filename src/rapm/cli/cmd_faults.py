@@ -46,20 +46,31 @@ def _fmt(v, scale=1.0, f="{:.3f}"):
 
 
 def run(args) -> int:
-    import sys
     from pathlib import Path
+
+    from ..results.output import ResultDir
+
+    seeds = _number("--seeds", args.seeds, 2, integer=True)
+    margin = _number("--margin", args.margin, 1.0)
+    rd = ResultDir(Path(args.out))  # checked and locked before the first run
+    try:
+        return _study(args, rd, seeds, margin)
+    finally:
+        rd.close()
+
+
+def _study(args, rd, seeds, margin) -> int:
+    import sys
 
     import numpy as np
     from tqdm import tqdm
 
     from ..mechanism import load_mechanism
     from ..plots.faults import fig_case, fig_map
-    from ..results.output import ResultDir, provenance, write_json
+    from ..results.output import provenance, write_json
     from ..simulation.scenario import from_spec
     from ..studies import faults as F
 
-    seeds = _number("--seeds", args.seeds, 2, integer=True)
-    margin = _number("--margin", args.margin, 1.0)
     model = load_mechanism(args.mechanism)
     study = F.FaultStudy(
         mechanism=args.mechanism, scenario=from_spec(args.scenario), seeds=seeds, margin=margin
@@ -165,30 +176,29 @@ def run(args) -> int:
         lines.append(f"| {i} | {c['min']:.3g} | {c['max']:.3g} |")
     lines.append("")
     text = "\n".join(lines)
-    with ResultDir(Path(args.out)) as rd:
-        for c in cases:
-            fig_case(c, f"{model.name}: {c.name}", study.fault_time, th, rd.path(f"{c.name}.png"))
-        fig_map(
-            cmap,
-            pts,
-            study.max_condition,
-            f"{model.name}: reduced machine",
-            rd.path("workspace_map.png"),
-        )
-        rd.path("faults.md").write_text(text)
-        write_json(
-            rd.path("faults.json"),
-            {
-                "study": study.settings(),
-                "thresholds": th.settings(),
-                "calibration": {k: v for k, v in cal.items() if k != "thresholds"},
-                "detection": delays,
-                "cases": rows,
-                "path_conditioning": circ,
-                "provenance": provenance(),
-            },
-        )
-        files = rd.commit()
+    for c in cases:
+        fig_case(c, f"{model.name}: {c.name}", study.fault_time, th, rd.path(f"{c.name}.png"))
+    fig_map(
+        cmap,
+        pts,
+        study.max_condition,
+        f"{model.name}: reduced machine",
+        rd.path("workspace_map.png"),
+    )
+    rd.path("faults.md").write_text(text)
+    write_json(
+        rd.path("faults.json"),
+        {
+            "study": study.settings(),
+            "thresholds": th.settings(),
+            "calibration": {k: v for k, v in cal.items() if k != "thresholds"},
+            "detection": delays,
+            "cases": rows,
+            "path_conditioning": circ,
+            "provenance": provenance(),
+        },
+    )
+    files = rd.commit()
     print(text)
     print(f"wrote {len(files)} files to {args.out}/")
     return 0
