@@ -13,6 +13,7 @@ from .. import __version__
 from ..errors import ParameterError
 from ._light import SWEEP_AFTER as DEFAULT_AFTER
 from ._light import command_parser
+from .cmd_tune import _int
 
 if TYPE_CHECKING:
     pass
@@ -52,16 +53,6 @@ def parse_grid(items: list[str]) -> dict:
     return grid
 
 
-def _int(name: str, text: str, lo: int) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise ParameterError(name, text, f"must be an integer >= {lo}") from None
-    if v < lo:
-        raise ParameterError(name, v, f"must be an integer >= {lo}")
-    return v
-
-
 def _float(name: str, text: str) -> float:
     try:
         v = float(text)
@@ -94,7 +85,10 @@ def register(sub) -> None:
         default=[],
         metavar="NAME=v1,v2,...",
         help="a controller option and its values (repeatable); numbers are floats, "
-        "anything else a string, e.g. --grid R=0,10,30 --grid map=transpose,pinv",
+        "anything else a string, e.g. --grid R=0,10,30 --grid map=transpose,pinv; "
+        "kind=NAME,... varies the controller itself (registered names, module:Class or "
+        "a variant such as coordination_pinv; a kind other than the file's starts from "
+        "its own defaults)",
     )
     p.add_argument(
         "--scenario",
@@ -293,7 +287,9 @@ def _run(args, rd) -> int:
         " ".join(f"{n}={','.join(_label(v) for v in vs)}" for n, vs in sweep.grid) or "(none)"
     )
     title = (
-        f"{Path(args.experiment).name}: {exp.controller}, grid {grid_text}, "
+        f"{Path(args.experiment).name}: "
+        + ("" if "kind" in sweep.parameters else f"{exp.controller}, ")
+        + f"grid {grid_text}, "
         f"{sweep.seeds} seeds per cell (root seed {sweep.root_seed}), metrics after "
         f"{sweep.after:g} s"
     )
@@ -310,10 +306,19 @@ def _run(args, rd) -> int:
         "address": args.address,
         "retries": retries,
     }
+    layout = sweep.cells()
+
+    def kind_column(c):  # a grid over the kind: the value as given (e.g. a variant's name)
+        opts = layout[c][0]
+        return {"controller.kind": opts["kind"]} if "kind" in opts else {}
+
     df = runs_frame(
         [e.settings() for _, e in runs],
         rows,
-        [{"cell": c, **run_scalars(m)} for (c, _), m in zip(runs, rows, strict=True)],
+        [
+            {"cell": c, **kind_column(c), **run_scalars(m)}
+            for (c, _), m in zip(runs, rows, strict=True)
+        ],
     )
     rd.path("sweep.csv").write_text(_csv(res.columns, res.cells))
     if res.runs is not None:

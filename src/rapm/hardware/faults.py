@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError
+from ..faults.records import Fault
 
 
 def _prob(field, v):
@@ -48,14 +49,45 @@ class LinkFaults:
 
 @dataclass(frozen=True)
 class RobotFaults:
-    """Faults of the machine itself. ``freeze = (joint, time)``: from ``time`` [s]
-    after enabling, encoder ``joint`` (1-based) repeats its reading; ``offset = (joint,
-    angle)``: encoder ``joint`` reads ``angle`` [rad] too much (a commissioning error);
-    ``die_after`` [s] after enabling the robot process exits without a word."""
+    """Faults of the machine itself, in the vocabulary of the fault registry
+    (:mod:`rapm.faults.kinds`; :meth:`faults` gives the records). ``freeze = (joint,
+    time)``: from ``time`` [s] after enabling, encoder ``joint`` (1-based) repeats its
+    reading (``encoder_frozen``); ``offset = (joint, angle)``: encoder ``joint`` reads
+    ``angle`` [rad] too much, a commissioning error (``encoder_bias`` from the start);
+    ``die_after`` [s] after enabling the robot process exits without a word
+    (``robot_dies``). Each is checked as its kind checks a fault (a finite bias, a time
+    >= 0, a joint >= 1), naming the field."""
 
     freeze: tuple | None = None
     offset: tuple | None = None
     die_after: float | None = None
+
+    def __post_init__(self):
+        self.faults()
+
+    def faults(self) -> tuple[Fault, ...]:
+        """The faults as registry records (:class:`~rapm.faults.records.Fault`)."""
+        out = []
+        for name, kind, make in (
+            ("freeze", "encoder_frozen", lambda k, v: Fault(k, chain=v[0], start=v[1])),
+            ("offset", "encoder_bias", lambda k, v: Fault(k, chain=v[0], magnitude=v[1], start=0)),
+            ("die_after", "robot_dies", lambda k, v: Fault(k, start=v)),
+        ):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            try:
+                if name != "die_after" and len(v) != 2:
+                    raise ValueError
+                out.append(make(kind, v))
+            except ParameterError as exc:
+                what = exc.field.removeprefix("fault.").replace("chain", "joint")
+                raise ParameterError(
+                    name, v, f"as an {kind} fault, its {what} {exc.allowed}"
+                ) from None
+            except (TypeError, ValueError):
+                raise ParameterError(name, v, "must be a pair (joint, value)") from None
+        return tuple(out)
 
 
 class Link:

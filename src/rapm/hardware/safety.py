@@ -16,7 +16,10 @@ on the first violation:
 3. the workspace: every chain's reach margin above ``min_reach_margin``, transmission
    ``|sin(phi - qa)|`` above ``min_transmission``, ``cond(S)`` below ``max_condition``;
 4. the law's torques: finite, within ``torque_limit``, and (after the start ramp
-   scaling) changing by no more than ``torque_rate_limit * T_s`` per sample.
+   scaling) changing by no more than ``torque_rate_limit * T_s`` per sample;
+5. the internal (antagonistic) torque ``|N tau|``, the torques' part in the null space
+   of ``S^T`` at the estimate, below ``max_internal_torque`` (:func:`check_internal_torque`;
+   ``inf`` by default: no cap).
 
 The torques it passes on are the law's, scaled during the first ``ramp_time`` by
 ``t / ramp_time`` (motion starts with a ramp from rest). :meth:`SafetyLayer.precheck`
@@ -35,7 +38,8 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from ..control.protocol import prepare
+from ..control.wrappers import ControllerWrapper
+from ..dynamics import distribution as _dist
 from ..errors import ParameterError, RapmError
 from ..mechanism import Mechanism
 from ..trajectories import Trajectory
@@ -76,21 +80,44 @@ class SafetyLimits:
     start_tolerance: float = 0.002  # [m], robot vs trajectory start before enabling
     rest_tolerance: float = 2e-4  # [rad], reading spread before enabling
     max_missed: int = 3  # consecutive missed deadlines
+    max_internal_torque: float = math.inf  # [N m], |N tau| (inf: no cap)
 
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name in ("joint_min", "joint_max"):
-                if v is not None and not all(isinstance(x, (int, float)) for x in v):
-                    raise ParameterError(f"safety.{f.name}", v, "must be a list of angles [rad]")
+                if v is not None and not (
+                    isinstance(v, (tuple, list))
+                    and all(
+                        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                        for x in v
+                    )
+                ):
+                    raise ParameterError(
+                        f"safety.{f.name}", v, "must be a list of finite angles [rad]"
+                    )
                 continue
             if f.name in ("stale_samples", "max_missed", "frozen_samples"):
                 if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                     raise ParameterError(f"safety.{f.name}", v, "must be an integer >= 1")
                 continue
             ok = isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0
-            if not ok or math.isnan(v) or (f.name != "max_condition" and math.isinf(v)):
+            may_be_inf = f.name in ("max_condition", "max_internal_torque")
+            if not ok or math.isnan(v) or (not may_be_inf and math.isinf(v)):
                 raise ParameterError(f"safety.{f.name}", v, "must be a finite number >= 0")
+        if not self.torque_limit > 0:
+            raise ParameterError("safety.torque_limit", self.torque_limit, "must be > 0 [N m]")
+        lo, hi = self.joint_min, self.joint_max
+        if lo is not None and hi is not None:
+            if len(lo) != len(hi):
+                raise ParameterError(
+                    "safety.joint_max", hi, f"must have as many angles as joint_min ({len(lo)})"
+                )
+            for j, (a, b) in enumerate(zip(lo, hi, strict=True)):
+                if not a < b:
+                    raise ParameterError(
+                        f"safety.joint_min[{j + 1}]", a, f"must be < joint_max[{j + 1}] = {b} [rad]"
+                    )
 
     def settings(self) -> dict:
         return asdict(self)
@@ -99,19 +126,28 @@ class SafetyLimits:
 def load_limits(path, **overrides) -> SafetyLimits:
     """A ``[safety]`` table from a TOML file (unknown keys refused), with overrides."""
     import tomllib
-    from pathlib import Path
 
     from ..errors import MechanismFileError
+    from ..files import read_text
 
     data = {}
     if path is not None:
-        try:
-            doc = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise MechanismFileError(str(path), "file not found") from None
+        try:  # refuses a missing, binary, non-UTF-8 or non-regular file, naming it
+            doc = tomllib.loads(read_text(path, "--safety"))
         except tomllib.TOMLDecodeError as exc:
             raise MechanismFileError(str(path), f"not valid TOML: {exc}") from None
-        data = dict(doc.get("safety", {}))
+        other = sorted(set(doc) - {"safety"})
+        if other:
+            raise MechanismFileError(
+                str(path),
+                f"unknown table or key '{other[0]}'; a safety file has one [safety] table",
+            )
+        if not isinstance(doc.get("safety"), dict) or not doc["safety"]:
+            raise MechanismFileError(
+                str(path),
+                "has no [safety] table with limits (an empty safety file protects nothing)",
+            )
+        data = dict(doc["safety"])
         known = {f.name for f in fields(SafetyLimits)}
         bad = sorted(set(data) - known)
         if bad:
@@ -119,7 +155,7 @@ def load_limits(path, **overrides) -> SafetyLimits:
                 str(path), f"[safety]: unknown key '{bad[0]}'; allowed: {', '.join(sorted(known))}"
             )
         for k in ("joint_min", "joint_max"):
-            if k in data:
+            if isinstance(data.get(k), list):
                 data[k] = tuple(data[k])
     data.update({k: v for k, v in overrides.items() if v is not None})
     return SafetyLimits(**data)
@@ -129,11 +165,12 @@ def _wrap(d):
     return (d + np.pi) % (2 * np.pi) - np.pi
 
 
-class SafetyLayer:
+class SafetyLayer(ControllerWrapper):
     """``SafetyLayer(controller, model, trajectory, sample_time, limits)``: the law
     ``controller`` behind every check of :class:`SafetyLimits`, for samples
     ``0 .. n_samples - 1`` of ``trajectory`` (``qa_d = IK(qe_d)`` of the nominal
-    ``model``)."""
+    ``model``). A :class:`~rapm.control.wrappers.ControllerWrapper`: ``prepare`` and
+    ``signals`` are the inner law's."""
 
     def __init__(
         self,
@@ -144,9 +181,7 @@ class SafetyLayer:
         limits: SafetyLimits | None = None,
         n_samples: int | None = None,
     ):
-        self.inner = controller
-        self.n = controller.n
-        self.name = controller.name
+        super().__init__(controller)
         self.model = model
         self.limits = limits or SafetyLimits()
         self.Ts = float(sample_time)
@@ -157,6 +192,10 @@ class SafetyLayer:
         self.qa_d = np.array([model.inverse_kinematics(p) for p in qe_d])
         L = self.limits
         self._tau_lim = np.broadcast_to(np.asarray(L.torque_limit, float), (self.n,)).copy()
+        for f in ("joint_min", "joint_max"):
+            v = getattr(L, f)
+            if v is not None and len(v) != self.n:
+                raise ParameterError(f"safety.{f}", v, f"must have one angle per joint ({self.n})")
         self._jmin = None if L.joint_min is None else np.asarray(L.joint_min, float)
         self._jmax = None if L.joint_max is None else np.asarray(L.joint_max, float)
         self.last_check: dict = {}
@@ -186,6 +225,14 @@ class SafetyLayer:
                 f"(> rest_tolerance {L.rest_tolerance:g} rad) while disabled"
             )
         q = qa[-1]
+        for j in range(self.n):
+            lo = -np.inf if self._jmin is None else self._jmin[j]
+            hi = np.inf if self._jmax is None else self._jmax[j]
+            if not lo <= q[j] <= hi:
+                raise RefusedToEnable(
+                    f"joint {j + 1} reads {q[j]:.4f} rad, outside joint_min..joint_max "
+                    f"[{lo:g}, {hi:g}] rad"
+                )
         try:
             sol = self.model.forward_kinematics_lsq(q, self.qe_d[0])
         except RapmError as exc:
@@ -221,7 +268,7 @@ class SafetyLayer:
     # ---------------------------------------------------------------- the protocol
     def reset(self, qa) -> None:
         qa = np.asarray(qa, dtype=float)
-        self.inner.reset(qa)
+        super().reset(qa)
         L = self.limits
         n = self.n
         self._prev_qa = qa.copy()
@@ -240,11 +287,6 @@ class SafetyLayer:
         )  # fmt: skip
         self._jmin_a = np.full(n, -np.inf) if self._jmin is None else self._jmin
         self._jmax_a = np.full(n, np.inf) if self._jmax is None else self._jmax
-
-    def prepare(self) -> None:
-        """The inner controller's :func:`~rapm.control.protocol.prepare`: after
-        :meth:`reset`, so that the first sample costs what the others do."""
-        prepare(self.inner)
 
     def warm_up(self) -> None:
         """Run the law and the compiled checks once on the nominal start, checking
@@ -316,6 +358,7 @@ class SafetyLayer:
         )
         if code:
             raise SafetyTrip(self._torque_message(code, j, v, raw), k, t)
+        check_internal_torque(self.model, self._qe, tau, L.max_internal_torque, k, t)
         self._tau, self._prev_tau = self._prev_tau, tau
         return tau.copy()
 
@@ -359,18 +402,38 @@ class SafetyLayer:
             f"(limit {self.limits.torque_rate_limit:g} N m/s)"
         )
 
-    def signals(self) -> dict:
-        return self.inner.signals()
-
     def settings(self) -> dict:
-        inner = getattr(self.inner, "settings", dict)()
         lim = self.limits.settings()
         lim["torque_limit"] = self._tau_lim.tolist()
-        return {**inner, "safety": lim}
+        return {**super().settings(), "safety": lim}
 
     @property
     def qe_hat(self) -> np.ndarray:
         return self._qe
+
+
+def check_internal_torque(model: Mechanism, qe, tau, cap: float, k: int = -1, t=math.nan):
+    """Trip (:class:`SafetyTrip`) if the internal torque ``|N tau|`` [N m] -- the part of
+    ``tau`` (n,) in the null space of ``S^T``, ``S`` of ``model`` at the estimate ``qe``
+    (m,) -- exceeds ``cap`` [N m] (``inf``: never; nothing computed). Returns it (NaN
+    when not computed)."""
+    if not math.isfinite(cap):
+        return math.nan
+    try:
+        S = model.jacobian(qe)
+    except RapmError as exc:
+        raise SafetyTrip(f"internal torque: {exc}", k, t) from None
+    v = float(
+        _dist.internal_torque_norm(S, np.asarray(tau, float), _dist.distribution_work(*S.shape))
+    )
+    if not v <= cap:
+        raise SafetyTrip(
+            f"internal torque |N tau| = {v:.4g} N m > max_internal_torque {cap:g} N m "
+            "(the motors load each other)",
+            k,
+            t,
+        )
+    return v
 
 
 def _make(exc, msg, k, t):
