@@ -43,19 +43,19 @@ def register(sub) -> None:
         default=None,
         help="encoder noise std [rad] (default: estimated from the residual)",
     )
-    p.add_argument("--scenario", default="realistic", help="--plant: plant mismatch (realistic)")
-    p.add_argument("--seed", type=int, default=0, help="--plant: first seed (0)")
-    p.add_argument("--seeds", type=int, default=1, help="--plant: number of machines (1)")
+    p.add_argument("--scenario", default=None, help="--plant: plant mismatch (realistic)")
+    p.add_argument("--seed", type=int, default=None, help="--plant: first seed (0)")
+    p.add_argument("--seeds", type=int, default=None, help="--plant: number of machines (1)")
     p.add_argument(
         "--point-count",
         type=int,
-        default=10,
+        default=None,
         help="--plant: simulated external points per machine (10; 0: none)",
     )
     p.add_argument(
         "--point-sigma",
         type=float,
-        default=20e-6,
+        default=None,
         help="--plant: their standard uncertainty per coordinate [m] (20e-6, an estimate)",
     )
     p.add_argument(
@@ -67,23 +67,46 @@ def register(sub) -> None:
     p.add_argument(
         "--periods",
         type=int,
-        default=2,
+        default=None,
         help="--plant: periods of the 5 s calibration excitation after its 1 s ramp (2)",
     )
     p.add_argument(
         "--loop-models",
-        default="nominal,self,points",
+        default=None,
         help="--close-loop: which controllers' models to run (nominal,self,points)",
     )
     p.add_argument("--workers", type=int, default=None, help="--close-loop: batch workers")
+    from ._figargs import add_style_arg
+
+    add_style_arg(p)
     p.set_defaults(func=run)
 
 
+#: Options of the simulated machines (--plant), refused with --log; their defaults.
+PLANT_DEFAULTS = {
+    "scenario": "realistic",
+    "seed": 0,
+    "seeds": 1,
+    "point_count": 10,
+    "point_sigma": 20e-6,
+    "periods": 2,
+    "loop_models": "nominal,self,points",
+}
+PLANT_ONLY = (*PLANT_DEFAULTS, "close_loop", "workers")
+
+
 def run(args: argparse.Namespace) -> int:
+    import math
     from pathlib import Path
 
     from ..errors import ParameterError
 
+    for opt in ("min_step", "encoder_sigma", "point_sigma"):
+        v = getattr(args, opt)
+        if v is not None and not math.isfinite(v):
+            raise ParameterError("--" + opt.replace("_", "-"), v, "must be a finite number")
+    if args.workers is not None and not 1 <= args.workers <= 256:
+        raise ParameterError("--workers", args.workers, "must be an integer in [1, 256]")
     if args.min_step is not None and not args.min_step > 0:
         raise ParameterError("--min-step", args.min_step, "must be > 0 [rad]")
     if args.encoder_sigma is not None and not args.encoder_sigma > 0:
@@ -92,12 +115,25 @@ def run(args: argparse.Namespace) -> int:
     if args.log is not None:
         if args.mechanism is None:
             raise ParameterError("--mechanism", None, "is required with --log")
-        for opt in ("close_loop",):
-            if getattr(args, opt):
-                raise ParameterError("--close-loop", True, "applies to --plant only")
+        for opt in PLANT_ONLY:
+            v = getattr(args, opt)
+            if v is not None and v is not False:
+                raise ParameterError(
+                    "--" + opt.replace("_", "-"), v, "applies to --plant only (not with --log)"
+                )
         return _run_log(args, out)
     if args.points is not None:
         raise ParameterError("--points", args.points, "applies to --log only")
+    if not args.close_loop:
+        for opt in ("loop_models", "workers"):
+            v = getattr(args, opt)
+            if v is not None:
+                raise ParameterError(
+                    "--" + opt.replace("_", "-"), v, "applies with --close-loop only"
+                )
+    for opt, default in PLANT_DEFAULTS.items():
+        if getattr(args, opt) is None:
+            setattr(args, opt, default)
     if args.seeds < 1 or args.seed < 0:
         raise ParameterError("--seeds/--seed", (args.seeds, args.seed), "must be >= 1 / >= 0")
     models = [m.strip() for m in args.loop_models.split(",") if m.strip()]
@@ -108,13 +144,44 @@ def run(args: argparse.Namespace) -> int:
     args.loop_models = models
     if args.periods < 1:
         raise ParameterError("--periods", args.periods, "must be an integer >= 1")
-    if args.point_count < 0 or not args.point_sigma > 0:
+    if not (args.point_count == 0 or 2 <= args.point_count <= MAX_POINTS):
         raise ParameterError(
-            "--point-count/--point-sigma",
-            (args.point_count, args.point_sigma),
-            "must be >= 0 / > 0 [m]",
+            "--point-count",
+            args.point_count,
+            f"must be 0 (none) or an integer in [2, {MAX_POINTS}] (one point cannot fix the "
+            "frame's rotation)",
         )
+    if not args.point_sigma > 0:
+        raise ParameterError("--point-sigma", args.point_sigma, "must be > 0 [m]")
+    check_plant_work(args)
     return _run_plant(args, out)
+
+
+#: Simulated external points per machine, at most (they share one 5 s period).
+MAX_POINTS = 1000
+
+
+def check_plant_work(args):
+    """Refuse (:mod:`rapm.experiments.budget`) a simulated calibration too large to finish:
+    per machine the excitation (1 s ramp + 5 s per period at 2 ms, on the Python loop or
+    MuJoCo) and its fit, counted as one run on the Python loop, and with --close-loop two
+    paper runs per model."""
+    from ..calibration.design import F0, RAMP
+    from ..experiments.budget import check, runs_estimate, samples
+
+    engine = "mujoco" if args.plant == "mujoco" else "python"
+    n = samples(RAMP + args.periods / F0, 0.002)
+    est = runs_estimate(args.seeds, n, engine=engine, kept=1, workers=1)
+    if args.close_loop:
+        loops = runs_estimate(
+            2 * len(args.loop_models) * args.seeds,
+            samples(1.4, 0.002),
+            engine="mujoco" if args.plant == "mujoco" else "fast",
+            workers=args.workers,
+        )
+        est = est + loops
+    field = "--seeds x --periods" + (" (--close-loop)" if args.close_loop else "")
+    return check(field, f"{args.seeds} x {args.periods}", est)
 
 
 def _min_step(args):
@@ -124,21 +191,32 @@ def _min_step(args):
 
 
 def _write_calibration(
-    res, lc, name: str, title: str, header: str, extra: dict, figure: bool = True
+    res,
+    lc,
+    name: str,
+    title: str,
+    header: str,
+    extra: dict,
+    figure: bool = True,
+    json_name: str | None = None,
+    figure_name: str | None = None,
 ) -> None:
     from ..model.loading import dumps
     from ..plots.calibration import fig_inconsistency
     from ..results.output import atomic_write_text, provenance, write_json
 
     atomic_write_text(res.path(f"{name}.toml"), dumps(lc.calibration.calibrated, header=header))
-    write_json(res.path(f"{name}.json"), {**lc.to_dict(), **extra, "provenance": provenance()})
+    write_json(
+        res.path(json_name or f"{name}.json"),
+        {**lc.to_dict(), **extra, "provenance": provenance()},
+    )
     if not figure:
         return
     fig_inconsistency(
         lc.log.t,
         lc.inconsistency_before,
         lc.inconsistency_after,
-        res.path(f"{name}_inconsistency.png"),
+        res.path(figure_name or f"{name}_inconsistency.png"),
         title=title,
     )
 
@@ -168,12 +246,12 @@ def _run_log(args, out) -> int:
     mech = load_mechanism(args.mechanism)
     log = read_encoder_log(args.log, mech.n)
     pts = read_points(args.points, log) if args.points else None
-    lc = calibrate_log(mech, log, pts, _min_step(args), args.encoder_sigma)
     header = (
         f"Mechanism '{mech.name}' with its geometry calibrated by rapm calibrate from "
         f"{args.log}" + (f" and {args.points}" if args.points else "")
     )
-    with ResultDir(out) as res:
+    with ResultDir(out) as res:  # checked and locked before the fit
+        lc = calibrate_log(mech, log, pts, _min_step(args), args.encoder_sigma)
         settings = {
             "mechanism": args.mechanism,
             "log": args.log,
@@ -181,11 +259,17 @@ def _run_log(args, out) -> int:
             "min_step_rad": _min_step(args),
             "encoder_sigma": args.encoder_sigma,
         }
-        _write_calibration(res, lc, "calibrated", str(args.log), header, {"settings": settings})
-        res.commit()
-    for a, b in (("calibrated.json", "calibration.json"),):
-        (out / a).replace(out / b)
-    (out / "calibrated_inconsistency.png").replace(out / "inconsistency.png")
+        _write_calibration(
+            res,
+            lc,
+            "calibrated",
+            str(args.log),
+            header,
+            {"settings": settings},
+            json_name="calibration.json",
+            figure_name="inconsistency.png",
+        )
+        res.commit()  # the files under their final names: the manifest lists them
     print(_summary_line(lc))
     print(
         f"wrote {out / 'calibrated.toml'}, {out / 'calibration.json'}, {out / 'inconsistency.png'}"
@@ -194,19 +278,8 @@ def _run_log(args, out) -> int:
 
 
 def _run_plant(args, out) -> int:
-    import numpy as np
-
-    from ..calibration import geometry as geo
-    from ..calibration.study import (
-        calibrate_machine,
-        closed_loop,
-        coverage_summary,
-        plant_refusal,
-    )
-    from ..identify.logs import write_log
     from ..mechanism import load_mechanism
-    from ..plots.calibration import fig_parameter_errors
-    from ..results.output import ResultDir, provenance, write_json
+    from ..results.output import ResultDir
     from ..simulation.scenario import from_spec
 
     name = args.mechanism or "shang2009"
@@ -223,7 +296,27 @@ def _run_plant(args, out) -> int:
         "min_step_rad": _min_step(args),
         "loop_models": args.loop_models,
     }
+    res = ResultDir(out)  # checked and locked before the first machine is simulated
+    try:
+        return _plant_study(args, out, res, name, nominal, scenario, settings)
+    finally:
+        res.close()
+
+
+def _plant_study(args, out, res, name, nominal, scenario, settings) -> int:
+    import numpy as np
+
+    from ..calibration import geometry as geo
     from ..calibration.design import calibration_excitation
+    from ..calibration.study import (
+        calibrate_machine,
+        closed_loop,
+        coverage_summary,
+        plant_refusal,
+    )
+    from ..identify.logs import write_log
+    from ..plots.calibration import fig_parameter_errors
+    from ..results.output import provenance, write_json
 
     excitation = calibration_excitation(nominal, periods=args.periods)
     settings["excitation"] = excitation.settings()
@@ -243,79 +336,83 @@ def _run_plant(args, out) -> int:
     settings["skipped_seeds"] = skipped
     for s_, why in skipped.items():
         print(f"seed {s_} skipped: the {args.plant} plant refuses it: {why}")
-    with ResultDir(out) as res:
-        for j, seed in enumerate(seeds):
-            r = calibrate_machine(
-                name, scenario, seed, args.plant, args.point_count, args.point_sigma, excitation
+    staged = {}  # the calibrated files, read by the closed loop before the commit
+    for j, seed in enumerate(seeds):
+        r = calibrate_machine(
+            name, scenario, seed, args.plant, args.point_count, args.point_sigma, excitation
+        )
+        rep = r["report"]
+        reports.append(rep)
+        tag = f"seed{seed}"
+        hdr = f"{name}: {args.plant} plant, scenario {scenario.name}, seed {seed}"
+        models = {"nominal": None}
+        for key in ("self", "points"):
+            if key not in r:
+                continue
+            lc = r[key]
+            fname = f"{tag}_{key}"
+            _write_calibration(
+                res,
+                lc,
+                fname,
+                f"{hdr} ({key})",
+                f"{hdr}: calibrated ({key}) by rapm calibrate",
+                {"truth": rep[key]["truth"], "settings": settings},
+                figure=j == 0,
             )
-            rep = r["report"]
-            reports.append(rep)
-            tag = f"seed{seed}"
-            hdr = f"{name}: {args.plant} plant, scenario {scenario.name}, seed {seed}"
-            models = {"nominal": None}
-            for key in ("self", "points"):
-                if key not in r:
-                    continue
-                lc = r[key]
-                fname = f"{tag}_{key}"
-                _write_calibration(
-                    res,
-                    lc,
-                    fname,
-                    f"{hdr} ({key})",
-                    f"{hdr}: calibrated ({key}) by rapm calibrate",
-                    {"truth": rep[key]["truth"], "settings": settings},
-                    figure=j == 0,
+            models[key] = str((out / f"{fname}.toml").resolve())
+            staged[models[key]] = str(res.path(f"{fname}.toml"))
+            print(f"seed {seed} {key:6s}: {_summary_line(lc)}")
+            if j > 0:  # figures of the first machine only (the rest: JSON)
+                continue
+            tr = rep[key]["truth"]
+            t0 = np.asarray(lc.calibration.theta0)
+            t_true = np.asarray(tr["true_parameters"])
+            fig_parameter_errors(
+                geo.names(nominal.n),
+                t0 - t_true,
+                np.asarray(tr["parameter_errors_after_gauge"]),
+                lc.calibration.stderr,
+                res.path(f"{fname}_parameter_errors.png"),
+                title=f"{hdr} ({key}; the truth moved along the gauge)"
+                if key == "self"
+                else f"{hdr} ({key})",
+            )
+        files[seed] = {k: v for k, v in models.items() if k in args.loop_models}
+        if j == 0:
+            sim = r["sim"]
+            write_log(res.path("excitation_log.csv"), sim.log.t, sim.log.qa, sim.tau)
+            if "point_data" in r:
+                pts = r["point_data"]
+                block = np.column_stack([sim.log.t[pts.index], pts.xy, pts.sigma])
+                np.savetxt(
+                    res.path("points.csv"),
+                    block,
+                    delimiter=",",
+                    header="t,x,y,sigma",
+                    comments="",
+                    fmt="%.17g",
                 )
-                models[key] = str((out / f"{fname}.toml").resolve())
-                print(f"seed {seed} {key:6s}: {_summary_line(lc)}")
-                if j > 0:  # figures of the first machine only (the rest: JSON)
-                    continue
-                tr = rep[key]["truth"]
-                t0 = np.asarray(lc.calibration.theta0)
-                t_true = np.asarray(tr["true_parameters"])
-                fig_parameter_errors(
-                    geo.names(nominal.n),
-                    t0 - t_true,
-                    np.asarray(tr["parameter_errors_after_gauge"]),
-                    lc.calibration.stderr,
-                    res.path(f"{fname}_parameter_errors.png"),
-                    title=f"{hdr} ({key}; the truth moved along the gauge)"
-                    if key == "self"
-                    else f"{hdr} ({key})",
-                )
-            files[seed] = {k: v for k, v in models.items() if k in args.loop_models}
-            if j == 0:
-                sim = r["sim"]
-                write_log(res.path("excitation_log.csv"), sim.log.t, sim.log.qa, sim.tau)
-                if "point_data" in r:
-                    pts = r["point_data"]
-                    block = np.column_stack([sim.log.t[pts.index], pts.xy, pts.sigma])
-                    np.savetxt(
-                        res.path("points.csv"),
-                        block,
-                        delimiter=",",
-                        header="t,x,y,sigma",
-                        comments="",
-                        fmt="%.17g",
-                    )
-        summary = {
-            "settings": settings,
-            "self": coverage_summary(reports, "self"),
-            "points": coverage_summary(reports, "points"),
-            "per_seed": reports,
-            "provenance": provenance(),
+    summary = {
+        "settings": settings,
+        "self": coverage_summary(reports, "self"),
+        "points": coverage_summary(reports, "points"),
+        "per_seed": reports,
+        "provenance": provenance(),
+    }
+    cl = None
+    if args.close_loop:  # on the staged calibrated files; the results name their final paths
+        run_files = {
+            seed: {k: (None if v is None else staged[v]) for k, v in fs.items()}
+            for seed, fs in files.items()
         }
-        res.commit()
-    # the calibrated files must be in place before the closed loop reads them
-    if args.close_loop:
-        from ..results.output import write_json as _wj
-
-        cl = closed_loop(name, scenario, args.plant, files, workers=args.workers)
+        cl = closed_loop(name, scenario, args.plant, run_files, workers=args.workers)
         summary["closed_loop"] = cl
-        _wj(out / "closed_loop.json", {"settings": settings, **cl})
+        write_json(res.path("closed_loop.json"), {"settings": settings, "model_files": files, **cl})
+    write_json(res.path("calibration.json"), summary)
+    res.commit()  # every file in place and in the manifest, or none
+    if cl is not None:
         _print_closed_loop(cl)
-    write_json(out / "calibration.json", summary)
     for key in ("self", "points"):
         s = summary[key]
         if s:

@@ -21,6 +21,8 @@ if TYPE_CHECKING:
 from ._figargs import add_figure_args, figure_options
 
 EXECUTORS = ("local", "dask", "ray")
+#: Tries again a run that raised, at most (a run that raises 10 times will raise again).
+MAX_RETRIES = 10
 
 
 def parse_grid(items: list[str]) -> dict:
@@ -236,12 +238,19 @@ def _run(args, rd) -> int:
     after = _float("--after", args.after)
     workers = None if args.workers is None else _int("--workers", args.workers, 1)
     retries = _int("--retries", args.retries, 0)
+    if retries > MAX_RETRIES:
+        raise ParameterError(
+            "--retries", retries, f"must be an integer in [0, {MAX_RETRIES}] (tries per run)"
+        )
     formats, dpi = figure_options(args)
     if args.address is not None and args.executor == "local":
         raise ParameterError("--address", args.address, "needs --executor dask or ray")
     if workers is not None and workers > 256:
         raise ParameterError("--workers", workers, "must be an integer in [1, 256]")
     exp = load_experiment(args.experiment)
+    from ._cluster import check_address
+
+    check_address(args.executor, args.address)  # before the work: quickly, in one line
     cells = math.prod(len(v) for v in grid.values()) * max(1, len(args.scenario))
     check_experiment_work(
         exp, cells * seeds, "--seeds x --grid x --scenario", f"{seeds} x {cells} cells"
@@ -338,4 +347,11 @@ def _run(args, rd) -> int:
     files = rd.commit()
     print(text)
     print(f"wrote {', '.join(files)} to {args.out}/")
+    if rows and len(errors) == len(rows):  # nothing was measured: not a result
+        print(
+            f"rapm sweep: every one of the {len(rows)} runs raised (recorded in {TABLE}); "
+            "exit status 1",
+            file=sys.stderr,
+        )
+        return 1
     return 0

@@ -37,6 +37,10 @@ def parse_bounds(items: list[str]) -> dict:
                 raise ParameterError(
                     "--bounds", part, "must be NAME=LO:HI[,NAME=LO:HI...], e.g. R=0:60"
                 ) from None
+            if name.strip() in out:
+                raise ParameterError(
+                    "--bounds", part, f"gives {name.strip()} twice; give each name once"
+                )
             out[name.strip()] = b
     return out
 
@@ -161,7 +165,33 @@ def register(sub) -> None:
     )
     add_common(p, "120", "10")
     p.add_argument("--out", required=True, help="output folder")
+    from ._figargs import add_style_arg
+
+    add_style_arg(p)
     p.set_defaults(func=run_cmd)
+
+
+def tuning_runs(n_params: int, trials: int, seeds: int, heldout: int) -> int:
+    """The runs of a tuning (:func:`rapm.studies.tune.run_tuning`): every trial, the
+    budget's reference and the start point on the training draws, 4 sensitivity probes
+    per parameter, the optimum and the reference on the held-out draws."""
+    from ..studies.tune import FACTORS
+
+    return seeds * (trials + 2 + len(FACTORS) * n_params) + 2 * heldout
+
+
+def check_tuning_work(exp, n_params, trials, seeds, heldout, field=None, value=None):
+    """Refuse (:mod:`rapm.experiments.budget`) a tuning too large to finish, before its
+    draws are even listed."""
+    from ..experiments.budget import check_experiment_work
+
+    return check_experiment_work(
+        exp,
+        tuning_runs(n_params, trials, seeds, heldout),
+        field or "--trials x --seeds (+ --heldout)",
+        value or f"{trials} x {seeds} (+ {heldout})",
+        records=seeds + heldout,
+    )
 
 
 def make_spec(args, exp):
@@ -173,6 +203,10 @@ def make_spec(args, exp):
 
     params = parse_params(args.params)
     given = parse_bounds(args.bounds)
+    seeds = _int("--seeds", args.seeds, 1)
+    heldout = _int("--heldout", args.heldout, 0)
+    trials = _int("--trials", args.trials, 1)
+    check_tuning_work(exp, len(params), trials, seeds, heldout)
     extra = sorted(set(given) - set(params))
     if extra:
         raise ParameterError("--bounds", extra[0], f"is not in --params {','.join(params)}")
@@ -208,11 +242,11 @@ def make_spec(args, exp):
         statistic=args.statistic,
         budget=None if args.budget is None else Budget.parse(args.budget),
         margin=_float("--margin", args.margin),
-        seeds=_int("--seeds", args.seeds, 1),
-        heldout=_int("--heldout", args.heldout, 0),
+        seeds=seeds,
+        heldout=heldout,
         root_seed=exp.seed,
         after=_float("--after", args.after),
-        trials=_int("--trials", args.trials, 1),
+        trials=trials,
         optimiser=args.optimiser,
     )
 
@@ -262,8 +296,31 @@ def run_cmd(args) -> int:
             raise
         files = write_tuning(rd, study, res, args)
     print(short_summary(res))
+    flat = flat_objective(res)
+    if flat is not None:
+        print(f"rapm tune: note: {flat}", file=sys.stderr)
     print(f"wrote {', '.join(files)} to {out}/ (study: {STUDY})")
     return 0
+
+
+def flat_objective(res, rel: float = 1e-9) -> str | None:
+    """A sentence when the objective did not change over the feasible candidates (to
+    ``rel`` of its size): the "tuned" point is then whatever the optimiser met first
+    (often the start point), not an optimum; None otherwise."""
+    vals = [c.objective for c in res.history if c.feasible and math.isfinite(c.objective)]
+    if len(vals) < 2:
+        return None
+    lo, hi = min(vals), max(vals)
+    if hi - lo > rel * max(abs(lo), abs(hi), 1e-300):
+        return None
+    s = res.spec
+    start = res.start is not None and res.start.params == res.best.params
+    return (
+        f"the objective {s.statistic} {s.objective} is flat: all {len(vals)} feasible "
+        f"candidates gave {lo:.6g}; the tuned point "
+        + ("is the start point" if start else "is the first one met")
+        + f", not an optimum (do --params {','.join(s.params)} act on {s.objective}?)"
+    )
 
 
 def short_summary(res) -> str:
@@ -328,6 +385,7 @@ def write_tuning(rd, study: Path, res, args) -> list[str]:
             "settings": {**s.settings(), "workers": args.workers},
             "provenance": provenance(),
             **res.summary(),
+            "flat_objective": flat_objective(res),
         },
     )
     return rd.commit()

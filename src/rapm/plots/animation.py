@@ -38,12 +38,17 @@ class AnimationWriterError(RapmError, RuntimeError):
     """The movie writer is not available (e.g. the ``animate`` extra is missing)."""
 
 
+def frame_count(duration: float, fps: float, frames: int | None, speed: float) -> int:
+    """How many frames :func:`frame_times` gives (computed without overflow)."""
+    if frames is not None:
+        return int(frames)
+    return max(2, round(min(duration / speed * fps, 1e18)) + 1)
+
+
 def frame_times(duration: float, fps: float, frames: int | None, speed: float) -> np.ndarray:
     """The run times [s] of the frames: ``frames`` evenly over the run, or (default)
     real time divided by ``speed`` at ``fps`` frames per second."""
-    if frames is None:
-        frames = max(2, round(duration / speed * fps) + 1)
-    return np.linspace(0.0, duration, int(frames))
+    return np.linspace(0.0, duration, frame_count(duration, fps, frames, speed))
 
 
 def _geometry(mechanism):
@@ -228,7 +233,16 @@ def _figure(runs, mechanism, title):
     gs = fig.add_gridspec(3, k, height_ratios=[2.2, 1, 1])
     bases, l1 = _geometry(mechanism)
     first = runs[names[0]]
-    pts = np.vstack([bases, first.qe_d, *[r.qe for r in runs.values()]])
+    # every point drawn sets the limits: the elbows too (links reaching out right of
+    # the bases were clipped when only the bases and the paths counted)
+    elbows = [
+        (
+            bases[None, :, :] + l1[None, :, None] * np.stack([np.cos(r.qa), np.sin(r.qa)], -1)
+        ).reshape(-1, 2)
+        for r in runs.values()
+    ]
+    pts = np.vstack([bases, first.qe_d, *[r.qe for r in runs.values()], *elbows])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     pad = 0.08 * max(hi - lo) + 0.02
     ea_lim = 1.15 * max(

@@ -31,10 +31,11 @@ import os
 import secrets
 import shutil
 import sys
+import threading
 import time
 from pathlib import Path
 
-from .. import __version__
+from .. import __version__, _interrupts
 from ..errors import OutputBusyError, OutputPathError, RapmError
 from .outpaths import MANIFEST, check_output_dir
 
@@ -143,6 +144,7 @@ class ResultDir:
         self._lock = None
         self.tmp = None
         self.committed = False
+        self._closing = threading.Lock()
         try:
             for d in missing:
                 d.mkdir()
@@ -157,6 +159,8 @@ class ResultDir:
             tmp = parent / f".{name}.staging-{os.getpid()}-{secrets.token_hex(4)}"
             tmp.mkdir()
             self.tmp = tmp
+            # if an interrupt's clean-up hangs, the watchdog still removes both
+            _interrupts.at_give_up(self.close)
         except OSError as exc:
             self.close()
             raise OutputPathError(field, self.shown, f"cannot stage: {exc.strerror}") from None
@@ -245,7 +249,17 @@ class ResultDir:
         self._created = []
 
     def close(self) -> None:
-        """Discard an uncommitted set and release the lock (idempotent)."""
+        """Discard an uncommitted set and release the lock (idempotent; also from the
+        interrupt watchdog's thread)."""
+        _interrupts.cancel_give_up(self.close)
+        if not self._closing.acquire(timeout=2.0):  # another thread is closing it
+            return
+        try:
+            self._close()
+        finally:
+            self._closing.release()
+
+    def _close(self) -> None:
         if self.tmp is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             self.tmp = None
@@ -286,4 +300,44 @@ def verify_result_set(folder) -> dict:
             raise ResultSetError(f"{folder}: {rel} listed in {MANIFEST} is missing")
         if p.stat().st_size != info["bytes"] or _sha256(p) != info["sha256"]:
             raise ResultSetError(f"{folder}: {rel} does not match {MANIFEST}")
+    return manifest
+
+
+def verify_listed(folder, names) -> dict | None:
+    """Check the files ``names`` a reader is about to read from ``folder`` against its
+    manifest: ``None`` when the folder has no manifest (a folder assembled by hand, or
+    written before result sets had one), else the manifest; a :class:`ResultSetError`
+    when one of them is listed and missing or altered, or present and not listed.
+    Figures a later ``rapm plot`` redrew into the folder are not checked."""
+    folder = Path(folder)
+    if not (folder / MANIFEST).exists():
+        return None
+    try:
+        manifest = json.loads((folder / MANIFEST).read_text())
+        files = manifest.get("files", {})
+        if not isinstance(files, dict):
+            raise ValueError("no file list")
+    except (OSError, ValueError, AttributeError) as exc:
+        raise ResultSetError(f"{folder}: unreadable {MANIFEST}: {exc}") from None
+    for rel in names:
+        p = folder / rel
+        info = files.get(rel)
+        if info is None:
+            if p.exists():
+                raise ResultSetError(
+                    f"{folder}: {rel} is not listed in {MANIFEST} (added after the result "
+                    "set was written)"
+                )
+            continue
+        if not p.is_file():
+            raise ResultSetError(f"{folder}: {rel} listed in {MANIFEST} is missing")
+        try:
+            same = p.stat().st_size == info["bytes"] and _sha256(p) == info["sha256"]
+        except (OSError, KeyError, TypeError) as exc:
+            raise ResultSetError(f"{folder}: {rel} cannot be checked: {exc}") from None
+        if not same:
+            raise ResultSetError(
+                f"{folder}: {rel} does not match {MANIFEST} (changed after the result set "
+                "was written)"
+            )
     return manifest
