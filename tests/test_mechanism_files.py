@@ -86,6 +86,11 @@ BAD = [
         ["chain 2", "working_mode", "+1 or -1"],
     ),
     (
+        "working-mode-float",  # a float that equals 1 is still not the integer mode
+        _edit_chain(SHANG, 2, "working_mode = 1", "working_mode = 1.0"),
+        ["chain 2", "working_mode", "integer +1 or -1"],
+    ),
+    (
         "working-mode-bool",
         _edit_chain(SHANG, 1, "working_mode = 1 ", "working_mode = true "),
         ["chain 1", "working_mode"],

@@ -153,8 +153,8 @@ class PRRChainParameters(_Replace):
         )
         _friction_fields(self)
         mode = self.working_mode
-        if isinstance(mode, bool) or mode not in (1, -1):
-            raise ParameterError("working_mode", mode, "must be +1 or -1")
+        if isinstance(mode, bool) or not isinstance(mode, (int, np.integer)) or mode not in (1, -1):
+            raise ParameterError("working_mode", mode, "must be the integer +1 or -1")
         set_(self, "working_mode", int(mode))
 
 
