@@ -171,6 +171,8 @@ def _assert_reported_unstable(r, model_P, n_full):
     steady = metrics(r, model_P, after=0.3)
     for key in METRIC_KEYS:
         assert steady[key] is None  # no samples there: nothing, not NaN
+    # the empty window's verdict still says the run diverged, and when
+    assert steady["verdict"] == f"diverged at {r.t[-1]:.3g} s"
     # what is written: strict JSON (no NaN) and a table with no "nan"
     for mm in (m, steady):
         json.dumps(_clean(mm), allow_nan=False)

@@ -151,14 +151,16 @@ def metrics(r: RunResult, model_P=None, after: float = 0.0) -> dict:
     """
     sel = r.t >= after - 1e-12
     if not np.any(sel):
+        ended = float(r.t[-1]) if len(r.t) else 0.0
         return {
             "stable": bool(r.stable),
             "failure": r.failure,
-            "duration_s": float(r.t[-1]) if len(r.t) else 0.0,
+            "duration_s": ended,
             "window_start_s": float(after),
             "note": f"no samples at t >= {after} s (the run ended before)",
             **dict.fromkeys(METRIC_KEYS),
-            "verdict": "no samples",
+            # a run that diverged before the window says so, not only that it is empty
+            "verdict": "no samples" if r.stable else f"diverged at {ended:.3g} s",
             "ok": False,
         }
     k0 = int(np.argmax(sel))  # t increases: the window is the slice from k0
