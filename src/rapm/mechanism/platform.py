@@ -17,8 +17,10 @@ import numpy as np
 
 from ..dynamics import friction as _fric
 from ..dynamics import platform as _dyn
+from ..dynamics import platform_kernels as _dynk
 from ..errors import MechanismFileError, ParameterError, SingularityError, WorkspaceError
 from ..kinematics import platform as _kin
+from ..kinematics import platform_kernels as _kink
 from ..model.platform import PlatformMechanismParameters
 from .base import (
     DEFAULT_MIN_TRANSMISSION,
@@ -56,6 +58,23 @@ class PlatformMechanism(BaseMechanism):
                 "params", type(self.params).__name__, "must be a PlatformMechanismParameters"
             )
         object.__setattr__(self, "_friction_P", _dyn.friction_table(self.params))
+        object.__setattr__(self, "_T", _kink.platform_table(self.params))
+        object.__setattr__(self, "_pl", _kink.platform_vector(self.params))
+
+    @property
+    def T(self) -> np.ndarray:
+        """The packed chain table (n, PCOL) of the compiled platform kernels
+        (:mod:`rapm.kinematics.platform_kernels`), read-only."""
+        return self._T
+
+    @property
+    def pl(self) -> np.ndarray:
+        """The packed platform vector (6,) of the compiled kernels, read-only."""
+        return self._pl
+
+    def kernel_work(self) -> _kink.PlatformWork:
+        """Fresh scratch for the compiled kernels of this machine."""
+        return _kink.platform_work(self.n)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -277,13 +296,26 @@ class PlatformMechanism(BaseMechanism):
     def forward_dynamics(
         self, qe, dqe, tau, friction: bool = True, smoothing: float = 0.0
     ) -> np.ndarray:
-        """``ddqe`` (3,) [m/s^2, m/s^2, rad/s^2] under the actuator efforts ``tau`` (n,)."""
-        kin, Me, Ce, g = self._terms(qe, dqe)
-        dqe = _vec("dqe", dqe, 3)
+        """``ddqe`` (3,) [m/s^2, m/s^2, rad/s^2] under the actuator efforts ``tau`` (n,)
+        (the compiled kernel :func:`rapm.dynamics.platform_kernels.forward_dynamics_into`;
+        the NumPy model of :mod:`rapm.dynamics.platform` names what is wrong when it
+        fails)."""
+        qe_v = _vec("qe", qe, 3)
+        dqe_v = _vec("dqe", dqe, 3)
         f = _vec("tau", tau, self.n)
         if friction:
-            f = f - self.friction(kin.S @ dqe, smoothing)
-        return np.linalg.solve(Me, kin.S.T @ f - Ce @ dqe - g)
+            self.friction(np.zeros(self.n), smoothing)  # validates smoothing
+        w = self.kernel_work()
+        out = np.empty(3)
+        bad, st = _dynk.forward_dynamics_into(
+            self._T, self._pl, qe_v, dqe_v, f, bool(friction), float(smoothing), w, out
+        )
+        if bad >= 0 or st != 0 or np.min(w.tr) < DEFAULT_MIN_TRANSMISSION:
+            kin, Me, Ce, g = self._terms(qe_v, dqe_v)  # raises naming the chain
+            if friction:
+                f = f - self.friction(kin.S @ dqe_v, smoothing)
+            return np.linalg.solve(Me, kin.S.T @ f - Ce @ dqe_v - g)
+        return out
 
     def inverse_dynamics(
         self,
