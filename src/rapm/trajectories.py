@@ -1,9 +1,19 @@
 """Desired end-effector trajectories ``qe_d(t)`` with their first two derivatives.
 
 Every trajectory is a frozen, self-validating record with a ``duration`` [s] and
-``evaluate(t) -> (qe, dqe, ddqe)``, each of shape ``(len(t), 2)`` in m, m/s, m/s^2
-(for a scalar ``t``, shape ``(2,)``). :func:`check_trajectory` refuses one that
-leaves the workspace or comes too close to a singularity, naming the first bad instant.
+``evaluate(t) -> (qe, dqe, ddqe)``, each of shape ``(len(t), m)`` (for a scalar ``t``,
+shape ``(m,)``): ``m = 2`` for a point machine (``[x, y]`` in m, m/s, m/s^2) and
+``m = 3`` for a platform (``[px, py, phi]``, the angle in rad, rad/s, rad/s^2). The
+task dimension is the trajectory's :attr:`~Trajectory.dim`, set by its points: a
+``center``, ``start`` or ``end`` of 3 numbers is a platform pose.
+
+Orientation (platforms): a :class:`Circle` keeps ``phi`` at ``center[2]``, or swings it
+``phi = center[2] + phi_amplitude sin(2 pi t / phi_period)``; a :class:`Line` turns
+``phi`` in proportion to the distance travelled; a :class:`PointToPoint` moves all
+three coordinates on the same quintic; a :class:`FigureEight` keeps ``phi`` constant.
+:func:`check_trajectory` refuses one that leaves the workspace or comes too close to a
+singularity, naming the first bad instant (a platform's orientation included: the
+check runs :meth:`~rapm.mechanism.BaseMechanism.check_path`).
 """
 
 from __future__ import annotations
@@ -38,16 +48,33 @@ def _nonneg(name, v):
     return float(v)
 
 
-def _pt(name, v):
+def _pt_or_pose(name, v):
+    """A point ``[x, y]`` [m] or a platform pose ``[px, py, phi]`` (m, m, rad)."""
     ok = (
         not isinstance(v, (str, bytes, dict))
         and hasattr(v, "__len__")
-        and len(v) == 2
+        and len(v) in (2, 3)
         and all(_is_number(x) and math.isfinite(x) for x in v)
     )
     if not ok:
-        raise ParameterError(name, v, "must be a point [x, y] of 2 finite numbers [m]")
-    return (float(v[0]), float(v[1]))
+        raise ParameterError(
+            name,
+            v,
+            "must be a point [x, y] [m] or a platform pose [px, py, phi] (m, m, rad) of "
+            "finite numbers",
+        )
+    return tuple(float(x) for x in v)
+
+
+def _same_dim(name, a, b):
+    if len(a) != len(b):
+        raise ParameterError(
+            name,
+            list(b),
+            f"must have as many entries as start ({len(a)}: "
+            + ("[x, y]" if len(a) == 2 else "[px, py, phi]")
+            + ")",
+        )
 
 
 def _is_number(x) -> bool:
@@ -88,6 +115,15 @@ class Trajectory:
     duration: float
     kind = "trajectory"
 
+    @property
+    def dim(self) -> int:
+        """The task dimension m: 2 (a point path) or 3 (a platform pose path)."""
+        for f in ("center", "start"):
+            v = getattr(self, f, None)
+            if v is not None:
+                return len(v)
+        return 2
+
     def evaluate(self, t):
         scalar = np.ndim(t) == 0
         tt = np.atleast_1d(np.asarray(t, dtype=float))
@@ -115,19 +151,36 @@ class Circle(Trajectory):
     (pi/2: the top, (0.29, 0.29) for the paper); ``direction`` +1 counter-clockwise,
     -1 clockwise. ``ramp`` [s] = 0 starts at full speed from t = 0 (a velocity step,
     as printed); ``ramp > 0`` brings the speed up smoothly (quintic) over ``ramp`` s.
+
+    A platform circle has ``center = [px, py, phi]``: ``phi`` stays at ``center[2]``
+    [rad], or with ``phi_amplitude`` [rad] > 0 swings as
+    ``center[2] + phi_amplitude sin(2 pi t / phi_period)`` (``phi_period`` [s], default
+    one revolution, ``2 pi radius / speed``). A point circle takes neither.
     """
 
-    center: tuple[float, float] = (0.29, 0.25)
+    center: tuple = (0.29, 0.25)
     radius: float = 0.04
     speed: float = 0.2
     duration: float = 1.4
     start_angle: float = math.pi / 2
     direction: int = 1
     ramp: float = 0.0
+    phi_amplitude: float = 0.0
+    phi_period: float | None = None
     kind = "circle"
 
     def __post_init__(self):
-        object.__setattr__(self, "center", _pt("center", self.center))
+        object.__setattr__(self, "center", _pt_or_pose("center", self.center))
+        object.__setattr__(self, "phi_amplitude", _nonneg("phi_amplitude", self.phi_amplitude))
+        if self.phi_period is not None:
+            object.__setattr__(self, "phi_period", _pos("phi_period", self.phi_period))
+        if len(self.center) == 2 and (self.phi_amplitude != 0.0 or self.phi_period is not None):
+            field = "phi_amplitude" if self.phi_amplitude != 0.0 else "phi_period"
+            raise ParameterError(
+                field,
+                getattr(self, field),
+                "only for a platform circle: give center = [px, py, phi] (m, m, rad)",
+            )
         for f in ("radius", "duration"):
             object.__setattr__(self, f, _pos(f, getattr(self, f)))
         object.__setattr__(self, "speed", _speed("speed", self.speed))
@@ -163,7 +216,24 @@ class Circle(Trajectory):
         qe = np.column_stack([self.center[0] + r * c, self.center[1] + r * s_])
         dqe = np.column_stack([-r * s_ * w, r * c * w])
         ddqe = np.column_stack([-r * s_ * dw - r * c * w**2, r * c * dw - r * s_ * w**2])
+        if len(self.center) == 3:
+            a = self.phi_amplitude
+            T = self.phi_period if self.phi_period is not None else 2 * math.pi * r / self.speed
+            om = 2 * math.pi / T
+            phi = self.center[2] + a * np.sin(om * t)
+            dphi = a * om * np.cos(om * t)
+            ddphi = -a * om * om * np.sin(om * t)
+            qe = np.column_stack([qe, phi])
+            dqe = np.column_stack([dqe, dphi])
+            ddqe = np.column_stack([ddqe, ddphi])
         return qe, dqe, ddqe
+
+    def settings(self) -> dict:
+        d = super().settings()
+        if len(self.center) == 2:  # a point circle's record as before orientation existed
+            d.pop("phi_amplitude", None)
+            d.pop("phi_period", None)
+        return d
 
 
 @dataclass(frozen=True)
@@ -176,10 +246,14 @@ class Line(Trajectory):
     (the quintic ramp mirrored, zero velocity and acceleration at ``end``) over the
     last ``stop`` s of the motion. The ramps must fit the line:
     ``speed * (ramp + stop) / 2 <= |end - start|``.
+
+    Platform poses ``[px, py, phi]``: ``speed`` and the length are the position's [m];
+    ``phi`` turns in proportion to the distance travelled (a pure rotation has no
+    length: use ``quintic``).
     """
 
-    start: tuple[float, float]
-    end: tuple[float, float]
+    start: tuple
+    end: tuple
     speed: float = 0.1
     duration: float = 1.0
     ramp: float = 0.0
@@ -187,15 +261,20 @@ class Line(Trajectory):
     kind = "line"
 
     def __post_init__(self):
-        object.__setattr__(self, "start", _pt("start", self.start))
-        object.__setattr__(self, "end", _pt("end", self.end))
-        if math.dist(self.start, self.end) == 0:
-            raise ParameterError("end", list(self.end), "must differ from start")
+        object.__setattr__(self, "start", _pt_or_pose("start", self.start))
+        object.__setattr__(self, "end", _pt_or_pose("end", self.end))
+        _same_dim("end", self.start, self.end)
+        if math.dist(self.start[:2], self.end[:2]) == 0:
+            raise ParameterError(
+                "end",
+                list(self.end),
+                "must differ from start in position (a pure rotation: use kind = 'quintic')",
+            )
         object.__setattr__(self, "speed", _speed("speed", self.speed))
         object.__setattr__(self, "duration", _duration(self.duration))
         object.__setattr__(self, "ramp", _nonneg("ramp", self.ramp))
         object.__setattr__(self, "stop", _nonneg("stop", self.stop))
-        L = math.dist(self.start, self.end)
+        L = math.dist(self.start[:2], self.end[:2])
         if self.speed * (self.ramp + self.stop) / 2 > L * (1 + 1e-12):
             raise ParameterError(
                 "stop",
@@ -207,13 +286,13 @@ class Line(Trajectory):
     @property
     def arrival_time(self) -> float:
         """When the motion reaches ``end`` [s]."""
-        L = math.dist(self.start, self.end)
+        L = math.dist(self.start[:2], self.end[:2])
         return L / self.speed + 0.5 * (self.ramp + self.stop)
 
     def _evaluate(self, t):
         a = np.array(self.start)
         u = np.array(self.end) - a
-        L = float(np.linalg.norm(u))
+        L = float(np.linalg.norm(u[:2]))
         u = u / L
         v0 = self.speed
         if self.stop > 0:
@@ -264,17 +343,19 @@ class Line(Trajectory):
 @dataclass(frozen=True)
 class PointToPoint(Trajectory):
     """Quintic point-to-point motion from ``start`` to ``end`` in ``move_time`` [s]
-    (zero velocity and acceleration at both ends), then held until ``duration``."""
+    (zero velocity and acceleration at both ends), then held until ``duration``; for
+    platform poses ``[px, py, phi]`` all three on the same quintic."""
 
-    start: tuple[float, float]
-    end: tuple[float, float]
+    start: tuple
+    end: tuple
     move_time: float = 0.5
     duration: float = 1.0
     kind = "quintic"
 
     def __post_init__(self):
-        object.__setattr__(self, "start", _pt("start", self.start))
-        object.__setattr__(self, "end", _pt("end", self.end))
+        object.__setattr__(self, "start", _pt_or_pose("start", self.start))
+        object.__setattr__(self, "end", _pt_or_pose("end", self.end))
+        _same_dim("end", self.start, self.end)
         object.__setattr__(self, "move_time", _pos("move_time", self.move_time))
         object.__setattr__(self, "duration", _duration(self.duration))
 
@@ -292,16 +373,17 @@ class PointToPoint(Trajectory):
 @dataclass(frozen=True)
 class FigureEight(Trajectory):
     """Lemniscate of Gerono about ``center``: ``x = cx + a sin(w t)``,
-    ``y = cy + (a / 2) sin(2 w t)``, ``w = 2 pi / period``."""
+    ``y = cy + (a / 2) sin(2 w t)``, ``w = 2 pi / period``; a platform centre
+    ``[px, py, phi]`` keeps ``phi`` constant."""
 
-    center: tuple[float, float] = (0.29, 0.25)
+    center: tuple = (0.29, 0.25)
     amplitude: float = 0.04
     period: float = 2.0
     duration: float = 2.0
     kind = "figure_eight"
 
     def __post_init__(self):
-        object.__setattr__(self, "center", _pt("center", self.center))
+        object.__setattr__(self, "center", _pt_or_pose("center", self.center))
         for f in ("amplitude", "period"):
             object.__setattr__(self, f, _pos(f, getattr(self, f)))
         object.__setattr__(self, "duration", _duration(self.duration))
@@ -314,6 +396,11 @@ class FigureEight(Trajectory):
         )
         dqe = np.column_stack([a * w * np.cos(w * t), a * w * np.cos(2 * w * t)])
         ddqe = np.column_stack([-a * w**2 * np.sin(w * t), -2 * a * w**2 * np.sin(2 * w * t)])
+        if len(self.center) == 3:
+            z = np.zeros_like(t)
+            qe = np.column_stack([qe, np.full_like(t, self.center[2])])
+            dqe = np.column_stack([dqe, z])
+            ddqe = np.column_stack([ddqe, z])
         return qe, dqe, ddqe
 
 
@@ -324,13 +411,13 @@ def workspace_circle(m: Mechanism, sample_time: float = 0.002, **changes) -> Cir
     :func:`check_trajectory`, the radius (and the speed with it) is halved until it
     does (down to 5 mm). For ``shang2009`` (home = the paper's centre) it is exactly
     :func:`paper_circle`. ``changes`` override any field (then no shrinking)."""
-    cx, cy = (float(v) for v in m.home)
+    center = tuple(float(v) for v in m.home)  # a platform's: [px, py, phi], phi held
     if changes:
-        return Circle(center=(cx, cy), **changes)
+        return Circle(center=changes.pop("center", center), **changes)
     r = 0.04
     last = None
     while r >= 0.005 - 1e-12:
-        c = Circle(center=(cx, cy), radius=r, speed=5.0 * r)
+        c = Circle(center=center, radius=r, speed=5.0 * r)
         try:
             check_trajectory(m, c, sample_time)
             return c
@@ -405,10 +492,15 @@ def check_trajectory(
     """Refuse a trajectory that leaves the workspace or nears a singularity.
 
     Checks every sample ``t_k = k sample_time`` in ``[0, duration]``; raises
-    :class:`TrajectoryError` naming the first bad instant, the point and the chain.
+    :class:`TrajectoryError` naming the first bad instant, the point and the chain. A
+    trajectory of another task dimension than the machine's is refused
+    (:class:`ParameterError` naming ``trajectory``); on a platform the check is the
+    mechanism's :meth:`~rapm.mechanism.BaseMechanism.check_path` (orientation included,
+    the scale-aware condition number).
     """
     if not _is_number(sample_time) or not (math.isfinite(sample_time) and sample_time > 0):
         raise ParameterError("sample_time", sample_time, "must be a finite number > 0 [s]")
+    check_dimension(m, traj)
     key = _passed_key(m, traj, sample_time, min_transmission, max_condition)
     if key is not None and key in _PASSED:
         return
@@ -427,12 +519,31 @@ _PASSED: dict = {}
 _PASSED_LOCK = threading.Lock()
 
 
+def check_dimension(m, traj) -> None:
+    """Refuse (:class:`ParameterError` naming ``trajectory``) a trajectory whose points
+    are not the machine's task coordinates (a point path on a platform or the reverse)."""
+    dim = getattr(traj, "dim", 2)
+    m_dim = getattr(m, "task_dim", 2)
+    if dim != m_dim:
+        want = "[px, py, phi] (m, m, rad)" if m_dim == 3 else "[x, y] (m)"
+        raise ParameterError(
+            "trajectory",
+            getattr(traj, "kind", type(traj).__name__),
+            f"has {dim}-D points but mechanism '{m.name}' is a {m.task} machine: its "
+            f"points are {want}",
+        )
+
+
+def _table(m):
+    return m.T if getattr(m, "task", "point") == "platform" else m.P
+
+
 def _passed_key(m, traj, sample_time, min_transmission, max_condition):
     try:
         hash(traj)
     except TypeError:
         return None
-    P = np.ascontiguousarray(m.P)
+    P = np.ascontiguousarray(_table(m))
     return (
         P.shape,
         P.tobytes(),
@@ -451,6 +562,9 @@ def _check_path(m, traj, sample_time, min_transmission, max_condition) -> None:
         t = np.arange(k0, min(n_samples, k0 + chunk)) * float(sample_time)
         qe, dqe, ddqe = traj.evaluate(t)
         _check_rates(t, dqe, ddqe)
+        if getattr(m, "task", "point") == "platform":
+            m.check_path(t, qe, min_transmission, max_condition)
+            continue
         k, kind, i, a, b = _par.check_path(
             m.P,
             np.ascontiguousarray(qe, dtype=float),

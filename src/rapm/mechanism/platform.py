@@ -169,7 +169,12 @@ class PlatformMechanism(BaseMechanism):
 
         Raises :class:`WorkspaceError` naming the chain that cannot reach ``qe`` (out
         of reach, or a slider or leg beyond its stroke)."""
-        return self._kinematics(qe).qa
+        qe = _vec("qe", qe, 3)
+        w = self.kernel_work()
+        bad, _ = _kink.kinematics_into(self._T, qe, w)
+        if bad >= 0:
+            self._kinematics(qe)  # raises naming the chain
+        return w.qa.copy()
 
     def chain_coordinates(self, qe) -> np.ndarray:
         """The open chains' coordinates ``theta`` (n, 2) at ``qe`` (the actuated one
@@ -191,7 +196,12 @@ class PlatformMechanism(BaseMechanism):
         """
         qa = _vec("qa", qa, self.n)
         g = self.home if guess is None else _vec("guess", guess, 3)
-        qe, r, it, status = _kin.forward_kinematics(self.params, qa, g, tol, max_iter)
+        w = self.kernel_work()
+        qe = np.empty(3)
+        it, status = _kink.forward_kinematics_into(
+            self._T, qa, g, float(tol), int(max_iter), w, qe
+        )
+        r = w.r.copy()
         if status == 1:
             raise WorkspaceError(
                 f"forward kinematics failed: the actuated coordinates qa = "
