@@ -78,7 +78,7 @@ def test_circle_position_is_the_point_circle_and_phi_is_constant_or_the_swing():
     np.testing.assert_array_equal(const[0][:, 2], C3[2])
     assert np.all(const[1][:, 2] == 0) and np.all(const[2][:, 2] == 0)
     np.testing.assert_allclose(
-        swing[0][:, 2], C3[2] + 0.3 * np.sin(2 * math.pi * t / 0.7), rtol=0, atol=1e-15
+        swing[0][:, 2], C3[2] + 0.3 * np.sin(2 * math.pi * t / 0.7), rtol=0, atol=1e-13
     )
     # the default swing period is one revolution: phi back where it started with the point
     c = POSES["circle_swing_default_period"]

@@ -154,8 +154,10 @@ class Circle(Trajectory):
 
     A platform circle has ``center = [px, py, phi]``: ``phi`` stays at ``center[2]``
     [rad], or with ``phi_amplitude`` [rad] > 0 swings as
-    ``center[2] + phi_amplitude sin(2 pi t / phi_period)`` (``phi_period`` [s], default
-    one revolution, ``2 pi radius / speed``). A point circle takes neither.
+    ``center[2] + phi_amplitude sin(2 pi s(t) / phi_period)`` (``phi_period`` [s],
+    default one revolution, ``2 pi radius / speed``), on the circle's clock ``s(t)`` =
+    the angle travelled over the full angular rate (``s = t`` without a ramp; with one,
+    the swing starts from rest with the motion). A point circle takes neither.
     """
 
     center: tuple = (0.29, 0.25)
@@ -217,12 +219,18 @@ class Circle(Trajectory):
         dqe = np.column_stack([-r * s_ * w, r * c * w])
         ddqe = np.column_stack([-r * s_ * dw - r * c * w**2, r * c * dw - r * s_ * w**2])
         if len(self.center) == 3:
+            # the swing runs on the circle's own clock s(t) = angle / w0 (= t without a
+            # ramp): with a ramp it starts from rest with the motion along the circle
             a = self.phi_amplitude
             T = self.phi_period if self.phi_period is not None else 2 * math.pi * r / self.speed
             om = 2 * math.pi / T
-            phi = self.center[2] + a * np.sin(om * t)
-            dphi = a * om * np.cos(om * t)
-            ddphi = -a * om * om * np.sin(om * t)
+            sc = ang / w0
+            ds = self.direction * w / w0
+            dds = self.direction * dw / w0
+            cs, sn = np.cos(om * sc), np.sin(om * sc)
+            phi = self.center[2] + a * sn
+            dphi = a * om * cs * ds
+            ddphi = a * om * (cs * dds - om * sn * ds * ds)
             qe = np.column_stack([qe, phi])
             dqe = np.column_stack([dqe, dphi])
             ddqe = np.column_stack([ddqe, ddphi])

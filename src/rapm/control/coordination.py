@@ -251,4 +251,5 @@ class Coordination(Law):
         )
 
     def initial_state(self):
-        return CoordinationState(np.zeros(2), np.zeros(2), np.ones(1))
+        m = getattr(self.model, "task_dim", 2)
+        return CoordinationState(np.zeros(m), np.zeros(m), np.ones(1))

@@ -257,9 +257,16 @@ class Law:
             getattr(p, "cutoff_hz", 100.0),
         )
         self.ref = Reference(model, trajectory, self.sample_time)
-        self._layout = signal_layout((*OBSERVER_SIGNALS, *self.signals_spec), self.n)
+        self._platform = getattr(model, "task", "point") == "platform"
+        self._layout = signal_layout(
+            (*OBSERVER_SIGNALS, *self.signals_spec), self.n, getattr(model, "task_dim", 2)
+        )
         self._nsig = max((s.stop for s in self._layout.values()), default=0)
-        self._kparams = self.kernel_params()
+        if not self._platform:
+            from .platform_laws import check_point_gains
+
+            check_point_gains(self)
+        self._kparams = _platform_params(self) if self._platform else self.kernel_params()
         self.state = self.initial_state()
         self._tau = np.zeros(self.n)
         self._sig = np.full(self._nsig, np.nan)
@@ -326,6 +333,10 @@ class Law:
         law's kernel bound), or None if the law runs in Python."""
         if _python_law(type(self)):
             return None
+        if self._platform:  # the law's platform kernel (rapm.control.platform_laws)
+            from .platform_laws import platform_compiled_step
+
+            return platform_compiled_step(type(self))
         return specialize(controller_step, inline=True, LAW=type(self).kernel)
 
     def python_step(self, steps: int | None = None):
@@ -357,14 +368,20 @@ class Law:
         the reference must cover."""
         grew = self.ref.extend(steps) if steps is not None else False
         if self._data is None or grew:
+            if self._platform:
+                from .platform_laws import platform_kernel_model, platform_observer_work
+
+                km, ow = platform_kernel_model(self.model), platform_observer_work(self.n)
+            else:
+                km, ow = kernel_model(self.model), observer_work(self.n)
             self._data = LawData(
-                kernel_model(self.model),
+                km,
                 self.observer.data,
                 self.observer.estimate,
                 self.ref.table,
                 self._kparams,
                 self.state,
-                observer_work(self.n),
+                ow,
             )
         return self._data
 
@@ -428,6 +445,26 @@ class Law:
         other._boxed = None
         other._entry = None
         return other
+
+
+def _platform_params(law):
+    """The kernel parameters of ``law`` on a platform machine: a built-in law's with its
+    gains made 3x3 (:func:`rapm.control.platform_laws.platform_gain`); a compiled law
+    without a platform kernel is refused naming ``controller``; a Python law keeps its
+    own."""
+    if _python_law(type(law)):
+        return law.kernel_params()
+    from .platform_laws import platform_entry
+
+    entry = platform_entry(type(law))
+    if entry is None:
+        raise ParameterError(
+            "controller",
+            law.name,
+            "has a compiled kernel for point machines only; on a platform machine a law "
+            "defines law(self, k, est, ref) in Python (3-vector est.qe, ref.qe)",
+        )
+    return entry[1](law)
 
 
 def _python_law(cls) -> bool:

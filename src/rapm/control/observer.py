@@ -157,7 +157,8 @@ class EncoderObserver:
             if self.params.velocity == "filtered"
             else 0.0
         )
-        n, m = model.n, 2
+        n, m = model.n, getattr(model, "task_dim", 2)
+        self._platform = getattr(model, "task", "point") == "platform"
         self.data = ObserverData(self.alpha, self.dt, np.zeros(n), np.zeros(n), np.zeros(m))
         self.estimate = Estimate(np.zeros(m), np.zeros(m), np.zeros(n), np.zeros(n), np.zeros(n))
 
@@ -177,9 +178,12 @@ class EncoderObserver:
         d, e = self.data, self.estimate
         # what observe_into does, with array arguments only (records of arrays are slow
         # to pass from Python to a compiled function)
-        qe, r, dqa, dqe, st = observe(
-            self.model.P, qa, d.qa_prev, d.qe_prev, d.dqa_prev, d.dt, d.alpha
-        )
+        if self._platform:  # the platform's kernels (rapm.control.platform_laws)
+            qe, r, dqa, dqe, st = _platform_update(self.model, qa, d)
+        else:
+            qe, r, dqa, dqe, st = observe(
+                self.model.P, qa, d.qa_prev, d.qe_prev, d.dqa_prev, d.dt, d.alpha
+            )
         if st == 1:
             raise WorkspaceError(
                 f"the encoder readings qa = {np.round(qa, 6).tolist()} rad do not assemble"
@@ -187,3 +191,11 @@ class EncoderObserver:
         e.qa[:], e.dqa[:], e.inconsistency[:], e.qe[:], e.dqe[:] = qa, dqa, r, qe, dqe
         d.qa_prev[:], d.dqa_prev[:], d.qe_prev[:] = qa, dqa, qe
         return e.qe.copy(), e.inconsistency.copy(), e.dqa.copy(), e.dqe.copy()
+
+
+def _platform_update(model, qa, d):
+    from .platform_laws import platform_observe, platform_observer_work
+
+    w = platform_observer_work(model.n)
+    st = platform_observe(model.T, qa, d.qa_prev, d.qe_prev, d.dqa_prev, d.dt, d.alpha, w)
+    return w.x.copy(), w.pw.r.copy(), w.dqa.copy(), w.dqe.copy(), st

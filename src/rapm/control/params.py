@@ -94,12 +94,23 @@ def check_choice(name: str, value, allowed: tuple) -> int:
     return allowed.index(value)
 
 
+def _shape(value) -> tuple:
+    """``np.shape(value)``, or ``()`` for what is not an array (a string, a ragged list)."""
+    if isinstance(value, (str, bytes, dict)):
+        return ()
+    try:
+        return np.shape(value)
+    except (ValueError, TypeError):
+        return ()
+
+
 def _validate(name: str, hint, value, meta: dict):
     """``value`` checked (and normalised) against the annotation ``hint``."""
     origin = typing.get_origin(hint)
     args = typing.get_args(hint)
-    if hint is Gain:
-        return tuple(tuple(float(x) for x in row) for row in gain_matrix(value, name))
+    if hint is Gain:  # 3 numbers or a 3x3 matrix: a platform's gain (m = 3)
+        size = 3 if _shape(value) in ((3,), (3, 3)) else TASK_DIM
+        return tuple(tuple(float(x) for x in row) for row in gain_matrix(value, name, size))
     if origin is Literal:
         check_choice(name, value, tuple(args))
         return value

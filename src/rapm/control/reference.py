@@ -45,6 +45,10 @@ def _grid_key(model: Mechanism, trajectory: Trajectory, sample_time: float):
         hash(trajectory)
     except TypeError:  # a trajectory that cannot be a key is evaluated every time
         return None
+    if getattr(model, "task", "point") == "platform":
+        T = np.ascontiguousarray(model.T)
+        pose = (T.shape, T.tobytes(), model.pl.tobytes())
+        return ("platform", *pose, type(trajectory), trajectory, sample_time)
     P = np.ascontiguousarray(model.P)
     return (P.shape, P.tobytes(), float(model.me), type(trajectory), trajectory, sample_time)
 
@@ -52,7 +56,14 @@ def _grid_key(model: Mechanism, trajectory: Trajectory, sample_time: float):
 def _compute_grid(model: Mechanism, trajectory: Trajectory, sample_time: float, steps: int):
     t = np.arange(steps) * sample_time
     qe, dqe, ddqe = (np.ascontiguousarray(a) for a in trajectory.evaluate(t))
-    qa, dqa, bad = joint_reference(model.P, qe, dqe)
+    if (
+        getattr(model, "task", "point") == "platform"
+    ):  # IK and S of the platform kernels, row by row
+        from ..kinematics.platform_kernels import joint_reference as platform_reference
+
+        qa, dqa, bad = platform_reference(model.T, qe, dqe, model.kernel_work())
+    else:
+        qa, dqa, bad = joint_reference(model.P, qe, dqe)
     return Grid(qe, dqe, ddqe, qa, dqa, reference_table(qe, dqe, ddqe, qa, dqa), int(bad))
 
 

@@ -432,3 +432,22 @@ def forward_kinematics_into(T, qa, guess, tol, max_iter, w, x):
     if step_norm < 1e-10:
         return max_iter, 0
     return max_iter, 2
+
+
+@kernel
+def joint_reference(T, qe, dqe, w):
+    """Nominal joint references on a grid: ``qa_d = IK(qe_d)`` and ``dqa_d = S(qe_d)
+    dqe_d``, each (N, n), for ``qe, dqe`` (N, 3); and the first row whose pose some
+    chain cannot reach (-1 if none; the rows from there on are NaN)."""
+    N = qe.shape[0]
+    n = T.shape[0]
+    qa_d = np.full((N, n), np.nan)
+    dqa_d = np.full((N, n), np.nan)
+    for k in range(N):
+        bad, _ = kinematics_into(T, qe[k], w)
+        if bad >= 0:
+            return qa_d, dqa_d, k
+        for i in range(n):
+            qa_d[k, i] = w.qa[i]
+            dqa_d[k, i] = w.S[i, 0] * dqe[k, 0] + w.S[i, 1] * dqe[k, 1] + w.S[i, 2] * dqe[k, 2]
+    return qa_d, dqa_d, -1

@@ -198,9 +198,7 @@ class PlatformMechanism(BaseMechanism):
         g = self.home if guess is None else _vec("guess", guess, 3)
         w = self.kernel_work()
         qe = np.empty(3)
-        it, status = _kink.forward_kinematics_into(
-            self._T, qa, g, float(tol), int(max_iter), w, qe
-        )
+        it, status = _kink.forward_kinematics_into(self._T, qa, g, float(tol), int(max_iter), w, qe)
         r = w.r.copy()
         if status == 1:
             raise WorkspaceError(

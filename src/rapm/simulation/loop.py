@@ -36,7 +36,7 @@ from ..control.reference import grid_reference
 from ..control.wrappers import ControllerWrapper, delay_push, saturate
 from ..errors import ParameterError, RapmError
 from ..mechanism import Mechanism
-from ..trajectories import Trajectory
+from ..trajectories import Trajectory, check_dimension
 from .base import PlantFailure
 from .result import RunResult
 from .wrappers import PlantWrapper, quantize
@@ -95,7 +95,6 @@ def loop_sample(plant, ctl, drv, rec, qe_d, max_err, dt, k, qa, u, qe, dqe):
     rec_qa, rec_qe, rec_dqe, rec_tau, rec_sig, rec_closure = rec
     resolution, pending, limit = drv
     N1 = qe_d.shape[0]
-    m = qe.shape[0]
     st = PLANT_MEASURE(plant, qa)  # noqa: F821
     if st != -1:
         return MEASURE_FAILED, st, 0.0
@@ -114,13 +113,8 @@ def loop_sample(plant, ctl, drv, rec, qe_d, max_err, dt, k, qa, u, qe, dqe):
         if not math.isfinite(u[i]):  # this sample is not kept
             return NONFINITE_TORQUE, -1, 0.0
     copy_row(rec_tau, k, u)
-    if m == 2:
-        err = math.hypot(qe_d[k, 0] - qe[0], qe_d[k, 1] - qe[1])
-    else:
-        err = 0.0
-        for j in range(m):
-            err += (qe_d[k, j] - qe[j]) ** 2
-        err = math.sqrt(err)
+    # the position error [m] (a platform's orientation is not mixed into it)
+    err = math.hypot(qe_d[k, 0] - qe[0], qe_d[k, 1] - qe[1])
     if err > max_err:
         return DIVERGED, -1, err
     if k < N1 - 1:
@@ -395,14 +389,14 @@ def simulate(
     drives = Drives(
         resolution, np.zeros((delay, n)), np.full(n, np.inf) if limit is None else limit
     )
-    plant.reset(qe_d[0], np.zeros(2))
+    m = getattr(model, "task_dim", 2)
+    plant.reset(qe_d[0], np.zeros(m))
 
     pk = inner_plant.kernels() if hasattr(inner_plant, "kernels") else None
     step = inner_ctl.compiled_step() if hasattr(inner_ctl, "compiled_step") else None
     fast = pk is not None and step is not None and compiled
     plant_h = _PythonPlant(inner_plant)
     ctl_h = _PythonController(inner_ctl, t, n)
-    m = 2
     rec = Record(
         np.full((N + 1, n), np.nan),
         np.full((N + 1, m), np.nan),
@@ -479,6 +473,7 @@ def sample_grid(trajectory, model, sample_time, duration, max_task_error, pairs=
         raise ParameterError("duration", duration, "must be a finite number > 0 [s]")
     if not (isinstance(max_task_error, (int, float)) and max_task_error > 0):
         raise ParameterError("max_task_error", max_task_error, "must be a number > 0 [m]")
+    check_dimension(model, trajectory)
     for plant, controller in pairs:
         check_compatible(plant, controller, model, Ts)
     N = round(T / Ts)
@@ -500,7 +495,7 @@ def run_result(g: Grid, controller, inner_ctl, step, rec, ctl_h, last, failure) 
     keep = slice(0, last + 1)
     signals, units = _signals(inner_ctl, step, rec, ctl_h, last + 1)
     inc = signals.get("inconsistency", np.full((last + 1, n), np.nan))
-    qe_hat = signals.get("qe_hat", np.full((last + 1, 2), np.nan))
+    qe_hat = signals.get("qe_hat", np.full((last + 1, rec.qe.shape[1]), np.nan))
     settings_fn = getattr(controller, "settings", None)
     return RunResult(
         controller=getattr(controller, "name", type(controller).__name__),

@@ -126,6 +126,15 @@ class RigidPlant:
     integration stays accurate through velocity reversals.
     """
 
+    def __new__(cls, mechanism=None, *args, **kwargs):
+        # the rigid plant of a platform machine is its own class (the pose state and
+        # kernels of rapm.simulation.platform_plant)
+        if cls is RigidPlant and getattr(mechanism, "task", "point") == "platform":
+            from .platform_plant import PlatformRigidPlant
+
+            return object.__new__(PlatformRigidPlant)
+        return object.__new__(cls)
+
     def __init__(
         self,
         mechanism: Mechanism,
