@@ -81,6 +81,7 @@ def run_cmd(args) -> int:
 
 
 def _run(args, rd) -> int:
+    from ..errors import ParameterError
     from ..experiments.run import load_experiment, run
     from ..mechanism import load_mechanism
     from ..results.report import metrics_table
@@ -90,7 +91,9 @@ def _run(args, rd) -> int:
 
     formats, dpi = figure_options(args)
     exp = load_experiment(args.experiment)  # checks the work too
-    model = load_mechanism(exp.model or exp.mechanism)
+    model = load_mechanism(exp.model or exp.mechanism, task="any")
+    if args.fair and model.task != "point":
+        raise ParameterError("--fair", True, "is for point machines only so far")
     fair = None
     if args.fair:
         exp, fair = _fair(args, exp, model)
@@ -98,8 +101,9 @@ def _run(args, rd) -> int:
     with progress(round(T / exp.sample_time) + 1, "simulate", "sample") as update:
         r = run(exp, model, progress=update)
     name = r.controller
-    m = metrics(r, model.P)
-    ms = metrics(r, model.P, after=STEADY_AFTER)
+    P = model.P if model.task == "point" else None  # the internal torque: point machines
+    m = metrics(r, P)
+    ms = metrics(r, P, after=STEADY_AFTER)
     title = (
         f"{Path(args.experiment).name}: {exp.mechanism}, {exp.trajectory.kind}, {name}, "
         f"T_s = {exp.sample_time * 1e3:g} ms, scenario {exp.scenario.name}, "
@@ -116,6 +120,19 @@ def _run(args, rd) -> int:
                 "",
                 metrics_table({name: ms}),
                 "",
+                *(
+                    [
+                        "Orientation error (platform angle phi, wrapped): RMS "
+                        f"{m['rms_orientation_error_rad'] * 1e3:.3g} mrad, max "
+                        f"{m['max_orientation_error_rad'] * 1e3:.3g} mrad (whole run); RMS "
+                        f"{ms['rms_orientation_error_rad'] * 1e3:.3g} mrad, max "
+                        f"{ms['max_orientation_error_rad'] * 1e3:.3g} mrad (t ≥ {STEADY_AFTER} s)"
+                        "; the task error columns are the position's.",
+                        "",
+                    ]
+                    if "rms_orientation_error_rad" in m and "rms_orientation_error_rad" in ms
+                    else []
+                ),
                 f"Verdict: {m['verdict']} (whole run); {ms['verdict']} (t ≥ {STEADY_AFTER} s).",
                 "",
                 *([f"UNSTABLE: {r.failure}"] if not r.stable else []),

@@ -155,9 +155,9 @@ def plant_options(exp: Experiment) -> dict:
 
 def build(exp: Experiment, model: Mechanism | None = None):
     """``(model, plant, controller)`` for ``exp``, wrapped as its scenario says."""
-    nominal = model if model is not None else load_mechanism(exp.model or exp.mechanism)
+    nominal = model if model is not None else load_mechanism(exp.model or exp.mechanism, task="any")
     check_trajectory(nominal, exp.trajectory, exp.sample_time)
-    true = exp.scenario.true_mechanism(load_mechanism(exp.mechanism), exp.seed)
+    true = exp.scenario.true_mechanism(load_mechanism(exp.mechanism, task="any"), exp.seed)
     plant = exp.scenario.wrap_plant(make_plant(exp.plant, true, **plant_options(exp)))
     ctl = make_controller(
         exp.controller, nominal, exp.trajectory, exp.sample_time, **exp.controller_options
@@ -221,7 +221,7 @@ def load_experiment(path: str | Path) -> Experiment:
         if not isinstance(faults, list):
             raise ParameterError("fault", faults, "must be an array of tables [[fault]]")
         faults = tuple(fault_from_dict(f, f"fault[{j}]") for j, f in enumerate(faults))
-        check_chains(faults, load_mechanism(e.get("mechanism", "shang2009")).n)
+        check_chains(faults, load_mechanism(e.get("mechanism", "shang2009"), task="any").n)
         tolerance = e.pop("fault_tolerance", "off")
         th = e.pop("fault_thresholds", None)
         if th is not None:
@@ -245,10 +245,9 @@ def load_experiment(path: str | Path) -> Experiment:
             )
         check_experiment_work(exp)  # before the trajectory check, which evaluates it
         # the trajectory first: its error names the first bad instant
-        check_trajectory(load_mechanism(exp.model or exp.mechanism), traj, exp.sample_time)
-        make_controller(
-            kind, load_mechanism(exp.model or exp.mechanism), traj, exp.sample_time, **c
-        )
+        nominal = load_mechanism(exp.model or exp.mechanism, task="any")
+        check_trajectory(nominal, traj, exp.sample_time)
+        make_controller(kind, nominal, traj, exp.sample_time, **c)
     except RapmError as exc:
         if isinstance(exc, MechanismFileError) and exc.path == str(path):
             raise

@@ -12,6 +12,7 @@ length) chains; ``tau`` is in N m or N accordingly. The model
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -37,6 +38,13 @@ from .base import (
 SINGULAR_CONDITION = 1e8
 
 _UNITS = {"RRR": ("rad", "N m"), "PRR": ("m", "N"), "RPR": ("m", "N")}
+
+
+class _Checked(NamedTuple):
+    """What the singularity checks read of the kinematics: ``S`` and the transmissions."""
+
+    S: np.ndarray
+    transmission: np.ndarray
 
 
 def _pose_text(qe) -> str:
@@ -143,6 +151,17 @@ class PlatformMechanism(BaseMechanism):
                 chain=i,
             ) from None
 
+    def _fast_kinematics(self, qe) -> _kink.PlatformWork:
+        """The compiled kinematics at ``qe`` (``S``, ``tr``, ``qa`` ... of a fresh
+        :class:`~rapm.kinematics.platform_kernels.PlatformWork`), or the NumPy model's
+        :class:`WorkspaceError` naming the chain that does not reach ``qe``."""
+        qe = _vec("qe", qe, 3)
+        w = self.kernel_work()
+        bad, _ = _kink.kinematics_into(self._T, qe, w)
+        if bad >= 0:
+            self._kinematics(qe)  # raises naming the chain
+        return w
+
     def _check_singular(self, qe, kin, min_transmission: float) -> None:
         """A chain's own singularity (as the point machine checks in every call)."""
         i = int(np.argmin(kin.transmission))
@@ -220,7 +239,8 @@ class PlatformMechanism(BaseMechanism):
     def jacobian(self, qe, min_transmission: float = DEFAULT_MIN_TRANSMISSION) -> np.ndarray:
         """``S`` (n, 3) at ``qe``: ``dqa = S dqe`` (rows in rad or m per [m, m, rad])."""
         min_transmission = _transmission_floor(min_transmission)
-        kin = self._kinematics(qe)
+        w = self._fast_kinematics(qe)
+        kin = _Checked(w.S.copy(), w.tr.copy())
         self._check_singular(qe, kin, min_transmission)
         self._check_parallel(qe, kin)
         return kin.S
@@ -234,7 +254,7 @@ class PlatformMechanism(BaseMechanism):
     def transmission(self, qe) -> np.ndarray:
         """Per chain transmission in [0, 1]
         (:func:`rapm.kinematics.platform.chain_transmission`)."""
-        return self._kinematics(qe).transmission
+        return self._fast_kinematics(qe).tr.copy()
 
     def condition_number(self, qe) -> float:
         """Raw ``cond(S)`` (mixes 1/m with rad/rad: about 10 for a lab-size platform)."""
@@ -254,13 +274,13 @@ class PlatformMechanism(BaseMechanism):
         min_transmission = _transmission_floor(min_transmission)
         max_condition = _max_condition(max_condition)
         qe = _vec("qe", qe, 3)
-        try:
-            kin = _kin.kinematics(self.params, qe)
-        except _kin.PlatformReachError:
+        w = self.kernel_work()
+        bad, _ = _kink.kinematics_into(self._T, qe, w)
+        if bad >= 0:
             return False
-        if np.min(kin.transmission) < min_transmission:
+        if np.min(w.tr) < min_transmission:
             return False
-        sv = _kin.scaled_singular_values(kin.S, self.characteristic_length())
+        sv = _kin.scaled_singular_values(w.S, self.characteristic_length())
         return bool(sv[-1] > 0 and sv[0] / sv[-1] <= max_condition)
 
     # ---------------------------------------------------------------- dynamics

@@ -80,7 +80,11 @@ class RunResult:
 
     @property
     def e_task(self) -> np.ndarray:
-        return self.qe_d - self.qe
+        """``qe_d - qe`` (N, m); a platform's angle (m = 3) wrapped to (-pi, pi]."""
+        d = self.qe_d - self.qe
+        if d.ndim == 2 and d.shape[1] == 3:
+            d[:, 2] = np.arctan2(np.sin(d[:, 2]), np.cos(d[:, 2]))
+        return d
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(getattr(self, k)) for k in SERIES}
@@ -141,7 +145,8 @@ def metrics(r: RunResult, model_P=None, after: float = 0.0) -> dict:
     k0 = int(np.argmax(sel))  # t increases: the window is the slice from k0
     e = r.e_a[k0:]  # once: each property evaluation wraps the whole series again
     eps = coordination_errors(e)  # r.eps_a over the window, from the same e_a
-    et = np.linalg.norm(r.e_task[k0:], axis=1)
+    e_task = r.e_task[k0:]
+    et = np.linalg.norm(e_task[:, :2], axis=1)  # the position error [m] (m = 2 or 3)
     tau = r.tau[k0:]
     n = e.shape[1]
     # one pass for the per-joint columns of e, eps and tau (the same column sums)
@@ -165,6 +170,9 @@ def metrics(r: RunResult, model_P=None, after: float = 0.0) -> dict:
         "rms_encoder_inconsistency_rad": float(_rms(np.linalg.norm(r.inconsistency[k0:], axis=1))),
         "max_closure_residual_m": float(np.max(r.closure_residual[k0:])),
     }
+    if e_task.shape[1] == 3:  # a platform: the orientation error apart [rad]
+        m["rms_orientation_error_rad"] = float(_rms(e_task[:, 2]))
+        m["max_orientation_error_rad"] = float(np.max(np.abs(e_task[:, 2])))
     if model_P is not None and r.tau.shape[1] > 2:
         it = internal_torque(model_P, r.qe_hat[k0:], tau)
         m["rms_internal_torque_Nm"] = float(_rms(it))

@@ -119,7 +119,7 @@ def chatter(tau, sample_time, th: VerdictThresholds = DEFAULT_THRESHOLDS):
 def verdicts(r, after: float = 0.0, th: VerdictThresholds = DEFAULT_THRESHOLDS) -> dict:
     """The verdicts of run ``r`` over ``t >= after`` [s] (see the module)."""
     sel = r.t >= after - 1e-12
-    et = np.linalg.norm(r.e_task[sel], axis=1) if np.any(sel) else np.zeros(0)
+    et = np.linalg.norm(r.e_task[sel][:, :2], axis=1) if np.any(sel) else np.zeros(0)
     return window_verdicts(r, r.tau[sel], et, th)
 
 
