@@ -48,7 +48,6 @@ def test_platform_examples_write_position_and_orientation_errors(tmp_path, name)
 @pytest.mark.parametrize(
     ("edit", "field"),
     [
-        (('scenario = "ideal"', 'scenario = "realistic"'), "scenario."),
         (("center = [0.3, 0.3, 0.0]", "center = [0.3, 0.3]"), "trajectory"),
         (("radius = 0.03", "radius = 0.3"), "at t = "),
         (('kind = "apd"', 'kind = "apd"\nKp = [1.0, 2.0]'), "Kp"),

@@ -177,36 +177,22 @@ class Scenario:
 
     def true_mechanism(self, nominal: Mechanism, seed: int) -> Mechanism:
         if getattr(nominal, "task", "point") == "platform":
-            return self._platform_true(nominal)
+            return self._platform_true(nominal, seed)
         return Mechanism(self.true_parameters(nominal.params, seed))
 
-    #: The model-mismatch fields (drawn into the true machine), not yet drawn for a
-    #: platform machine.
-    _MISMATCH = (
-        "parameter_error",
-        "friction_error",
-        "stribeck_ratio",
-        "stribeck_velocity",
-        "base_error",
-        "length_error",
-        "offset_error",
-    )
+    def _platform_true(self, nominal, seed: int):
+        """A platform's true machine: the mismatch drawn on its parameters
+        (:func:`.platform_scenario.platform_true_parameters`); the nominal machine itself
+        when the scenario has none."""
+        from ..mechanism.platform import PlatformMechanism
+        from .platform_scenario import platform_true_parameters
 
-    def _platform_true(self, nominal):
-        """A platform's true machine: the nominal one (the drives and sensors of the
-        scenario -- encoder resolution, delay, torque limit -- apply as wrappers); a
-        model mismatch is refused naming the field, not silently dropped."""
         ideal = Scenario()
-        for f in self._MISMATCH:
-            if getattr(self, f) != getattr(ideal, f):
-                raise ParameterError(
-                    f"scenario.{f}",
-                    getattr(self, f),
-                    f"a model mismatch of platform machines is not available yet ('{nominal.name}' "
-                    "is a platform): on a platform a scenario may set encoder_resolution, "
-                    "delay_samples and torque_limit only",
-                )
-        return nominal
+        fields = (*_PART_FIELDS["parameters"], *_PART_FIELDS["friction"])
+        fields += _PART_FIELDS["calibration"]
+        if not any(getattr(self, f) != getattr(ideal, f) for f in fields):
+            return nominal
+        return PlatformMechanism(platform_true_parameters(self, nominal.params, seed))
 
     def wrap_plant(self, plant):
         """The plant as the controller sees it: actuator faults on the machine, encoder
