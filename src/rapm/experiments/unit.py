@@ -35,7 +35,7 @@ class _Setup:
     def model(self, name: str) -> Mechanism:
         with self._lock:
             if name not in self._models:
-                self._models[name] = load_mechanism(name)
+                self._models[name] = load_mechanism(name, task="any")
             return self._models[name]
 
     def controller(self, exp: Experiment, nominal: Mechanism):
@@ -153,7 +153,7 @@ def run_one(
     """One run's metrics dict (the unit of work of :func:`run_batch`, picklable)."""
     setup = _PROCESS_SETUP if setup is None else setup
     r = setup.run(exp)
-    P = setup.model(exp.model or exp.mechanism).P if internal_torque else None
+    P = _table_P(setup.model(exp.model or exp.mechanism)) if internal_torque else None
     return _summarise(r, exp, index, keep_series, P, after)
 
 
@@ -176,8 +176,14 @@ def run_lanes(
         ]
     results = setup.run_lanes(list(exps))
     e0 = exps[0]
-    P = setup.model(e0.model or e0.mechanism).P if internal_torque else None
+    P = _table_P(setup.model(e0.model or e0.mechanism)) if internal_torque else None
     return [
         _summarise(r, e, i, keep_series, P, after)
         for r, e, i in zip(results, exps, indices, strict=True)
     ]
+
+
+def _table_P(model):
+    """The point machine's packed parameters for the internal-torque metric (None for a
+    platform: that metric is the point machine's so far)."""
+    return model.P if getattr(model, "task", "point") == "point" else None

@@ -233,7 +233,7 @@ def _run_lanes(g, plants, controllers) -> list[RunResult]:
     for b, (_, _, lim) in enumerate(inner):
         limit[b] = np.inf if lim is None else lim
     for p in plants:
-        p.reset(qe_d[0], np.zeros(2))
+        p.reset(qe_d[0], np.zeros(m))
     inner_ctls = [c for c, _, _ in inner]
     pks = [p.kernels() for p, _ in sensors]
     step = inner_ctls[0].compiled_step()

@@ -231,7 +231,7 @@ class Sweep:
             raise ParameterError("after", a, f"must be a number in [0, {T:g}) [s] (the duration)")
         set_(self, "after", float(a))
         b = self.base
-        model = load_mechanism(b.model or b.mechanism)
+        model = load_mechanism(b.model or b.mechanism, task="any")
         for opts in self.combinations():
             make_controller(
                 b.controller, model, b.trajectory, b.sample_time, **{**b.controller_options, **opts}
