@@ -184,10 +184,10 @@ def test_dimension_mismatch_is_refused_in_one_line():
     point = load_mechanism("shang2009")
     with pytest.raises(ParameterError) as ei:
         check_trajectory(plat, Circle(center=(0.3, 0.3)), SAMPLE)
-    assert ei.value.field == "trajectory" and "[px, py, phi]" in str(ei.value)
+    assert ei.value.field == "trajectory.center" and "[px, py, phi]" in str(ei.value)
     with pytest.raises(ParameterError) as ei:
         check_trajectory(point, Circle(center=(0.29, 0.25, 0.0)), SAMPLE)
-    assert ei.value.field == "trajectory" and "\n" not in str(ei.value)
+    assert ei.value.field == "trajectory.center" and "\n" not in str(ei.value)
 
 
 def test_workspace_circle_on_a_platform_holds_the_home_orientation():

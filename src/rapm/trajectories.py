@@ -528,16 +528,18 @@ _PASSED_LOCK = threading.Lock()
 
 
 def check_dimension(m, traj) -> None:
-    """Refuse (:class:`ParameterError` naming ``trajectory``) a trajectory whose points
+    """Refuse (:class:`ParameterError` naming ``trajectory.center`` or ``.start``) a
+    trajectory whose points
     are not the machine's task coordinates (a point path on a platform or the reverse)."""
     dim = getattr(traj, "dim", 2)
     m_dim = getattr(m, "task_dim", 2)
     if dim != m_dim:
         want = "[px, py, phi] (m, m, rad)" if m_dim == 3 else "[x, y] (m)"
+        key = next((f for f in ("center", "start") if hasattr(traj, f)), None)
         raise ParameterError(
-            "trajectory",
-            getattr(traj, "kind", type(traj).__name__),
-            f"has {dim}-D points but mechanism '{m.name}' is a {m.task} machine: its "
+            f"trajectory.{key}" if key else "trajectory",
+            list(getattr(traj, key)) if key else getattr(traj, "kind", type(traj).__name__),
+            f"has {dim} numbers but mechanism '{m.name}' is a {m.task} machine: its "
             f"points are {want}",
         )
 
