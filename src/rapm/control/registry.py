@@ -192,13 +192,16 @@ def parameters(cls) -> dict | None:
 
 
 def check_model(model, field: str = "model") -> None:
-    """Refuse anything but a :class:`rapm.Mechanism` where one is wanted (a preset's name,
-    a path, a parameter record: an ``AttributeError`` deep in a law otherwise)."""
-    from ..mechanism import Mechanism
+    """Refuse anything but a machine of :mod:`rapm.mechanism` (a point ``Mechanism`` or a
+    ``PlatformMechanism``) where one is wanted (a preset's name, a path, a parameter
+    record: an ``AttributeError`` deep in a law otherwise)."""
+    from ..mechanism import BaseMechanism
 
-    if not isinstance(model, Mechanism):
+    if not isinstance(model, BaseMechanism):
         hint = f" (load it: rapm.load_mechanism({model!r}))" if isinstance(model, str) else ""
-        raise ParameterError(field, type(model).__name__, f"must be a rapm.Mechanism{hint}")
+        raise ParameterError(
+            field, type(model).__name__, f"must be a rapm mechanism (point or platform){hint}"
+        )
 
 
 def make_controller(kind, model, trajectory, sample_time: float, /, **params):

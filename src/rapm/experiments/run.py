@@ -159,9 +159,9 @@ def build(exp: Experiment, model: Mechanism | None = None):
         check_model(model)
     if not isinstance(exp, Experiment):
         raise ParameterError("exp", type(exp).__name__, "must be a rapm Experiment")
-    nominal = model if model is not None else load_mechanism(exp.model or exp.mechanism)
+    nominal = model if model is not None else load_mechanism(exp.model or exp.mechanism, task="any")
     check_trajectory(nominal, exp.trajectory, exp.sample_time)
-    true = exp.scenario.true_mechanism(load_mechanism(exp.mechanism), exp.seed)
+    true = exp.scenario.true_mechanism(load_mechanism(exp.mechanism, task="any"), exp.seed)
     plant = exp.scenario.wrap_plant(make_plant(exp.plant, true, **plant_options(exp)))
     ctl = make_controller(
         exp.controller, nominal, exp.trajectory, exp.sample_time, **exp.controller_options
@@ -230,7 +230,7 @@ def load_experiment(path: str | Path) -> Experiment:
                     f"fault[{j}].chain", None, "is required: the 1-based chain the fault hits"
                 )
         faults = tuple(fault_from_dict(f, f"fault[{j}]") for j, f in enumerate(faults))
-        check_chains(faults, load_mechanism(e.get("mechanism", "shang2009")).n)
+        check_chains(faults, load_mechanism(e.get("mechanism", "shang2009"), task="any").n)
         tolerance = e.pop("fault_tolerance", "off")
         th = e.pop("fault_thresholds", None)
         if th is not None:
@@ -262,10 +262,9 @@ def load_experiment(path: str | Path) -> Experiment:
             )
         check_experiment_work(exp)  # before the trajectory check, which evaluates it
         # the trajectory first: its error names the first bad instant
-        check_trajectory(load_mechanism(exp.model or exp.mechanism), traj, exp.sample_time)
-        make_controller(
-            kind, load_mechanism(exp.model or exp.mechanism), traj, exp.sample_time, **c
-        )
+        nominal = load_mechanism(exp.model or exp.mechanism, task="any")
+        check_trajectory(nominal, traj, exp.sample_time)
+        make_controller(kind, nominal, traj, exp.sample_time, **c)
     except RapmError as exc:
         if isinstance(exc, MechanismFileError) and exc.path == str(path):
             raise

@@ -12,13 +12,16 @@ length) chains; ``tau`` is in N m or N accordingly. The model
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from ..dynamics import friction as _fric
 from ..dynamics import platform as _dyn
+from ..dynamics import platform_kernels as _dynk
 from ..errors import MechanismFileError, ParameterError, SingularityError, WorkspaceError
 from ..kinematics import platform as _kin
+from ..kinematics import platform_kernels as _kink
 from ..model.platform import PlatformMechanismParameters
 from .base import (
     DEFAULT_MIN_TRANSMISSION,
@@ -35,6 +38,13 @@ from .base import (
 SINGULAR_CONDITION = 1e8
 
 _UNITS = {"RRR": ("rad", "N m"), "PRR": ("m", "N"), "RPR": ("m", "N")}
+
+
+class _Checked(NamedTuple):
+    """What the singularity checks read of the kinematics: ``S`` and the transmissions."""
+
+    S: np.ndarray
+    transmission: np.ndarray
 
 
 def _pose_text(qe) -> str:
@@ -56,6 +66,23 @@ class PlatformMechanism(BaseMechanism):
                 "params", type(self.params).__name__, "must be a PlatformMechanismParameters"
             )
         object.__setattr__(self, "_friction_P", _dyn.friction_table(self.params))
+        object.__setattr__(self, "_T", _kink.platform_table(self.params))
+        object.__setattr__(self, "_pl", _kink.platform_vector(self.params))
+
+    @property
+    def T(self) -> np.ndarray:
+        """The packed chain table (n, PCOL) of the compiled platform kernels
+        (:mod:`rapm.kinematics.platform_kernels`), read-only."""
+        return self._T
+
+    @property
+    def pl(self) -> np.ndarray:
+        """The packed platform vector (6,) of the compiled kernels, read-only."""
+        return self._pl
+
+    def kernel_work(self) -> _kink.PlatformWork:
+        """Fresh scratch for the compiled kernels of this machine."""
+        return _kink.platform_work(self.n)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -124,6 +151,17 @@ class PlatformMechanism(BaseMechanism):
                 chain=i,
             ) from None
 
+    def _fast_kinematics(self, qe) -> _kink.PlatformWork:
+        """The compiled kinematics at ``qe`` (``S``, ``tr``, ``qa`` ... of a fresh
+        :class:`~rapm.kinematics.platform_kernels.PlatformWork`), or the NumPy model's
+        :class:`WorkspaceError` naming the chain that does not reach ``qe``."""
+        qe = _vec("qe", qe, 3)
+        w = self.kernel_work()
+        bad, _ = _kink.kinematics_into(self._T, qe, w)
+        if bad >= 0:
+            self._kinematics(qe)  # raises naming the chain
+        return w
+
     def _check_singular(self, qe, kin, min_transmission: float) -> None:
         """A chain's own singularity (as the point machine checks in every call)."""
         i = int(np.argmin(kin.transmission))
@@ -150,7 +188,12 @@ class PlatformMechanism(BaseMechanism):
 
         Raises :class:`WorkspaceError` naming the chain that cannot reach ``qe`` (out
         of reach, or a slider or leg beyond its stroke)."""
-        return self._kinematics(qe).qa
+        qe = _vec("qe", qe, 3)
+        w = self.kernel_work()
+        bad, _ = _kink.kinematics_into(self._T, qe, w)
+        if bad >= 0:
+            self._kinematics(qe)  # raises naming the chain
+        return w.qa.copy()
 
     def chain_coordinates(self, qe) -> np.ndarray:
         """The open chains' coordinates ``theta`` (n, 2) at ``qe`` (the actuated one
@@ -172,7 +215,10 @@ class PlatformMechanism(BaseMechanism):
         """
         qa = _vec("qa", qa, self.n)
         g = self.home if guess is None else _vec("guess", guess, 3)
-        qe, r, it, status = _kin.forward_kinematics(self.params, qa, g, tol, max_iter)
+        w = self.kernel_work()
+        qe = np.empty(3)
+        it, status = _kink.forward_kinematics_into(self._T, qa, g, float(tol), int(max_iter), w, qe)
+        r = w.r.copy()
         if status == 1:
             raise WorkspaceError(
                 f"forward kinematics failed: the actuated coordinates qa = "
@@ -193,7 +239,8 @@ class PlatformMechanism(BaseMechanism):
     def jacobian(self, qe, min_transmission: float = DEFAULT_MIN_TRANSMISSION) -> np.ndarray:
         """``S`` (n, 3) at ``qe``: ``dqa = S dqe`` (rows in rad or m per [m, m, rad])."""
         min_transmission = _transmission_floor(min_transmission)
-        kin = self._kinematics(qe)
+        w = self._fast_kinematics(qe)
+        kin = _Checked(w.S.copy(), w.tr.copy())
         self._check_singular(qe, kin, min_transmission)
         self._check_parallel(qe, kin)
         return kin.S
@@ -207,7 +254,7 @@ class PlatformMechanism(BaseMechanism):
     def transmission(self, qe) -> np.ndarray:
         """Per chain transmission in [0, 1]
         (:func:`rapm.kinematics.platform.chain_transmission`)."""
-        return self._kinematics(qe).transmission
+        return self._fast_kinematics(qe).tr.copy()
 
     def condition_number(self, qe) -> float:
         """Raw ``cond(S)`` (mixes 1/m with rad/rad: about 10 for a lab-size platform)."""
@@ -227,13 +274,13 @@ class PlatformMechanism(BaseMechanism):
         min_transmission = _transmission_floor(min_transmission)
         max_condition = _max_condition(max_condition)
         qe = _vec("qe", qe, 3)
-        try:
-            kin = _kin.kinematics(self.params, qe)
-        except _kin.PlatformReachError:
+        w = self.kernel_work()
+        bad, _ = _kink.kinematics_into(self._T, qe, w)
+        if bad >= 0:
             return False
-        if np.min(kin.transmission) < min_transmission:
+        if np.min(w.tr) < min_transmission:
             return False
-        sv = _kin.scaled_singular_values(kin.S, self.characteristic_length())
+        sv = _kin.scaled_singular_values(w.S, self.characteristic_length())
         return bool(sv[-1] > 0 and sv[0] / sv[-1] <= max_condition)
 
     # ---------------------------------------------------------------- dynamics
@@ -277,13 +324,26 @@ class PlatformMechanism(BaseMechanism):
     def forward_dynamics(
         self, qe, dqe, tau, friction: bool = True, smoothing: float = 0.0
     ) -> np.ndarray:
-        """``ddqe`` (3,) [m/s^2, m/s^2, rad/s^2] under the actuator efforts ``tau`` (n,)."""
-        kin, Me, Ce, g = self._terms(qe, dqe)
-        dqe = _vec("dqe", dqe, 3)
+        """``ddqe`` (3,) [m/s^2, m/s^2, rad/s^2] under the actuator efforts ``tau`` (n,)
+        (the compiled kernel :func:`rapm.dynamics.platform_kernels.forward_dynamics_into`;
+        the NumPy model of :mod:`rapm.dynamics.platform` names what is wrong when it
+        fails)."""
+        qe_v = _vec("qe", qe, 3)
+        dqe_v = _vec("dqe", dqe, 3)
         f = _vec("tau", tau, self.n)
         if friction:
-            f = f - self.friction(kin.S @ dqe, smoothing)
-        return np.linalg.solve(Me, kin.S.T @ f - Ce @ dqe - g)
+            self.friction(np.zeros(self.n), smoothing)  # validates smoothing
+        w = self.kernel_work()
+        out = np.empty(3)
+        bad, st = _dynk.forward_dynamics_into(
+            self._T, self._pl, qe_v, dqe_v, f, bool(friction), float(smoothing), w, out
+        )
+        if bad >= 0 or st != 0 or np.min(w.tr) < DEFAULT_MIN_TRANSMISSION:
+            kin, Me, Ce, g = self._terms(qe_v, dqe_v)  # raises naming the chain
+            if friction:
+                f = f - self.friction(kin.S @ dqe_v, smoothing)
+            return np.linalg.solve(Me, kin.S.T @ f - Ce @ dqe_v - g)
+        return out
 
     def inverse_dynamics(
         self,

@@ -176,7 +176,23 @@ class Scenario:
         )
 
     def true_mechanism(self, nominal: Mechanism, seed: int) -> Mechanism:
+        if getattr(nominal, "task", "point") == "platform":
+            return self._platform_true(nominal, seed)
         return Mechanism(self.true_parameters(nominal.params, seed))
+
+    def _platform_true(self, nominal, seed: int):
+        """A platform's true machine: the mismatch drawn on its parameters
+        (:func:`.platform_scenario.platform_true_parameters`); the nominal machine itself
+        when the scenario has none."""
+        from ..mechanism.platform import PlatformMechanism
+        from .platform_scenario import platform_true_parameters
+
+        ideal = Scenario()
+        fields = (*_PART_FIELDS["parameters"], *_PART_FIELDS["friction"])
+        fields += _PART_FIELDS["calibration"]
+        if not any(getattr(self, f) != getattr(ideal, f) for f in fields):
+            return nominal
+        return PlatformMechanism(platform_true_parameters(self, nominal.params, seed))
 
     def wrap_plant(self, plant):
         """The plant as the controller sees it: actuator faults on the machine, encoder

@@ -248,7 +248,7 @@ class Sweep:
                     f"grid.{KIND}", list(vals), "must be controller names or 'module:Class'"
                 )
         b = self.base
-        model = load_mechanism(b.model or b.mechanism)
+        model = load_mechanism(b.model or b.mechanism, task="any")
         for opts in self.combinations():
             kind, options = self.controller_of(opts)
             make_controller(kind, model, b.trajectory, b.sample_time, **options)
