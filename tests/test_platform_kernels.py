@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rapm.check_platform import sample_poses
 
+from rapm.check.platform import sample_poses
 from rapm.dynamics import platform_kernels as dk
 from rapm.kinematics import platform as _kin
 from rapm.kinematics import platform_kernels as kk

@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 import pytest
-from rapm.check_platform import sample_poses
 
+from rapm.check.platform import sample_poses
 from rapm.control.apd import APD
 from rapm.control.computed_torque import ComputedTorque
 from rapm.control.coordination import Coordination

@@ -605,7 +605,7 @@ def test_the_animation_frames_every_link(results_folder):
 
     runs, _ = load_runs(results_folder)
     mech = rapm.load_mechanism("shang2009")
-    fig, _ = _figure(runs, mech, "")
+    fig = _figure(runs, mech, "")[0]  # (figure, update, animated artists)
     try:
         ax = fig.axes[0]
         bases, l1 = _geometry(mech)

@@ -490,7 +490,16 @@ def sample_grid(trajectory, model, sample_time, duration, max_task_error, pairs=
     if 0 <= ref.bad <= N:
         model.inverse_kinematics(ref.qe[ref.bad])  # raises WorkspaceError naming the chain
     qe_d, dqe_d, qa_d = ref.qe[: N + 1], ref.dqe[: N + 1], ref.qa[: N + 1]
-    return Grid(Ts, N, t, qe_d, dqe_d, qa_d, float(max_task_error), model.P)
+    return Grid(
+        Ts,
+        N,
+        t,
+        qe_d,
+        dqe_d,
+        qa_d,
+        float(max_task_error),
+        model.P if getattr(model, "task", "point") == "point" else None,
+    )
 
 
 def run_result(g: Grid, controller, inner_ctl, step, rec, ctl_h, last, failure) -> RunResult:
