@@ -115,3 +115,44 @@ def test_missing_mujoco_in_the_api(no_mujoco):
         compile_mjcf("<mujoco/>")
     assert isinstance(MujocoNotInstalledError(), rapm.RapmError)
     assert "<connect" in mechanism_to_mjcf(m)  # generating the text needs no MuJoCo
+
+
+@pytest.mark.parametrize("preset", ["4rrr", "3rrr", "3prr", "4rpr"])
+def test_export_of_a_platform_loads_in_mujoco_at_its_home_pose(run_cli, tmp_path, preset):
+    """A platform's file: the pose on the first three joints, two joints and one motor per
+    chain, one closure per chain, the keyframe at the home pose; the file is the text
+    compile_mechanism checked assembled."""
+    mujoco = pytest.importorskip("mujoco")
+    from rapm.mechanism import load_mechanism
+    from rapm.mujoco import compile_mechanism
+
+    m = load_mechanism(preset, task="any")
+    out = tmp_path / f"{preset}.xml"
+    assert run_cli("export-mjcf", preset, "-o", str(out)) == 0
+    model = mujoco.MjModel.from_xml_path(str(out))  # as MuJoCo's viewer loads it
+    assert (model.nq, model.nu, model.neq) == (3 + 2 * m.n, m.n, m.n)
+    key = model.key("assembled").id
+    np.testing.assert_allclose(model.key_qpos[key][:3], m.home, atol=1e-12)
+    assert out.read_text() == compile_mechanism(m)[1]
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [(["--at", "0.3", "0.3"], "--at"), (["--friction", "native"], "--friction")],
+)
+def test_export_of_a_platform_refuses_a_point_pose_and_native_friction(
+    run_cli, tmp_path, capsys, args, field
+):
+    out = tmp_path / "x.xml"
+    assert run_cli("export-mjcf", "4rrr", "-o", str(out), *args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"rapm export-mjcf: error: {field} = "), err
+    assert not out.exists()
+
+
+def test_export_of_a_point_machine_refuses_a_pose(run_cli, tmp_path, capsys):
+    assert (
+        run_cli("export-mjcf", "shang2009", "-o", str(tmp_path / "x.xml"), "--at", "1", "2", "3")
+        == 2
+    )
+    assert "--at = [1.0, 2.0, 3.0]: must be 2 numbers" in capsys.readouterr().err

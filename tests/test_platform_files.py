@@ -126,9 +126,11 @@ def test_center_of_a_platform_circle(capsys, tmp_path):
 def test_a_consumer_refuses_a_platform_in_one_line(capsys, tmp_path):
     """The commands above the model take point machines only so far: one line naming
     the mechanism, before any work."""
-    out = tmp_path / "out.xml"
-    extra = ("-o", str(out))
-    _refused(capsys, tmp_path, RRR4, "mechanism", "platform", command=("export-mjcf",), extra=extra)
+    out = tmp_path / "out"
+    command = ("stability", "--mechanism")
+    _refused(
+        capsys, tmp_path, RRR4, "mechanism", "platform", command=command, extra=("--out", str(out))
+    )
     assert not out.exists()
 
 

@@ -22,11 +22,12 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, metavar="FILE.xml", help="file to write")
     p.add_argument(
         "--at",
-        nargs=2,
+        nargs="+",
         type=float,
-        metavar=("X", "Y"),
+        metavar="X Y [PHI]",
         default=None,
-        help="assembled configuration of the keyframe [m] (default: the home)",
+        help="assembled configuration of the keyframe: X Y [m] for a point machine, "
+        "X Y PHI [m, m, rad] for a platform (default: the home)",
     )
     p.add_argument("--timestep", type=float, default=2e-4, help="MuJoCo time step [s] (2e-4)")
     p.add_argument(
@@ -55,9 +56,9 @@ def register(sub) -> None:
     p.add_argument(
         "--friction",
         choices=("native", "none"),
-        default="native",
+        default=None,
         help="joint friction in the file: MuJoCo's damping (viscous) + frictionloss "
-        "(Coulomb), or none (default native)",
+        "(Coulomb), or none (default native; a platform's export has none only so far)",
     )
     p.set_defaults(func=run)
 
@@ -68,9 +69,16 @@ def run(args) -> int:
     from ..results.writing import claim_output_file
 
     out = claim_output_file(args.output, "--output")
+    from ..errors import ParameterError
     from ..mujoco import MjcfOptions, compile_mechanism
 
-    m = load_mechanism(args.mechanism)
+    m = load_mechanism(args.mechanism, task="any")
+    if args.at is not None and len(args.at) != m.task_dim:
+        want = "X Y [m]" if m.task_dim == 2 else "X Y PHI [m, m, rad]"
+        raise ParameterError("--at", args.at, f"must be {m.task_dim} numbers for {m.name}: {want}")
+    if m.task != "point" and args.friction == "native":
+        raise ParameterError("--friction", "native", "a platform's export has 'none' only so far")
+    friction = args.friction or ("native" if m.task == "point" else "none")
     opts = {
         "timestep": args.timestep,
         "integrator": args.integrator,
@@ -80,7 +88,7 @@ def run(args) -> int:
     if args.closure_solimp is not None:
         opts["closure_solimp"] = tuple(args.closure_solimp)
     options = MjcfOptions(**opts)
-    model, xml = compile_mechanism(m, options, qe=args.at, joint_friction=args.friction)
+    model, xml = compile_mechanism(m, options, qe=args.at, joint_friction=friction)
     try:
         atomic_write_text(out, xml)
     except OSError as exc:
@@ -88,7 +96,7 @@ def run(args) -> int:
 
         raise OutputPathError("--output", args.output, exc.strerror or str(exc)) from None
     print(
-        f"wrote {args.output}: {m.name}, {m.n} chains, {model.nq} hinges, {model.neq} loop "
+        f"wrote {args.output}: {m.name}, {m.n} chains, {model.nq} joints, {model.neq} loop "
         f"closures, {model.nu} motors; keyframe 'assembled'"
     )
     return 0
