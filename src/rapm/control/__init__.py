@@ -7,6 +7,7 @@ at each sample. It estimates ``qe`` by least-squares forward kinematics over all
 chains and velocities with a named estimator (:mod:`.observer`), then applies its law.
 """
 
+from . import platform_builtins  # noqa: F401  (registers the built-in laws' platform kernels)
 from .adaptive import Adaptive
 from .apd import APD
 from .computed_torque import ComputedTorque

@@ -68,6 +68,13 @@ from .observer import (
     observer_work,
 )
 from .params import LawParams, ObserverParams, check_sample_time
+from .platform_laws import (
+    check_point_gains,
+    platform_compiled_step,
+    platform_entry,
+    platform_kernel_model,
+    platform_observer_work,
+)
 from .reference import Reference
 
 
@@ -351,8 +358,6 @@ class Law:
         )
         self._nsig = max((s.stop for s in self._layout.values()), default=0)
         if not self._platform:
-            from .platform_laws import check_point_gains
-
             check_point_gains(self)
         self._kparams = _platform_params(self) if self._platform else self.kernel_params()
         self.state = self.initial_state()
@@ -421,9 +426,7 @@ class Law:
         law's kernel bound), or None if the law runs in Python."""
         if _python_law(type(self)):
             return None
-        if self._platform:  # the law's platform kernel (rapm.control.platform_laws)
-            from .platform_laws import platform_compiled_step
-
+        if self._platform:  # the law's registered platform kernel (.platform_laws)
             return platform_compiled_step(type(self))
         return specialize(controller_step, inline=True, LAW=type(self).kernel)
 
@@ -457,8 +460,6 @@ class Law:
         grew = self.ref.extend(steps) if steps is not None else False
         if self._data is None or grew:
             if self._platform:
-                from .platform_laws import platform_kernel_model, platform_observer_work
-
                 km, ow = platform_kernel_model(self.model), platform_observer_work(self.n)
             else:
                 km, ow = kernel_model(self.model), observer_work(self.n)
@@ -542,15 +543,14 @@ def _platform_params(law):
     own."""
     if _python_law(type(law)):
         return law.kernel_params()
-    from .platform_laws import platform_entry
-
     entry = platform_entry(type(law))
     if entry is None:
         raise ParameterError(
             "controller",
             law.name,
             "has a compiled kernel for point machines only; on a platform machine a law "
-            "defines law(self, k, est, ref) in Python (3-vector est.qe, ref.qe)",
+            "defines law(self, k, est, ref) in Python (3-vector est.qe, ref.qe), or "
+            "registers a platform kernel (rapm.control.platform_laws.register_platform_kernel)",
         )
     return entry[1](law)
 

@@ -26,6 +26,7 @@ from ..kinematics.chain import wrap_angle
 from ..kinematics.parallel import gauss_newton_into, jacobian_into, solve_normal_2_terms
 from ..mechanism import Mechanism
 from .params import ObserverParams, check_sample_time
+from .platform_laws import platform_observe, platform_observer_work
 
 
 @kernel
@@ -194,8 +195,6 @@ class EncoderObserver:
 
 
 def _platform_update(model, qa, d):
-    from .platform_laws import platform_observe, platform_observer_work
-
     w = platform_observer_work(model.n)
     st = platform_observe(model.T, qa, d.qa_prev, d.qe_prev, d.dqa_prev, d.dt, d.alpha, w)
     return w.x.copy(), w.pw.r.copy(), w.dqa.copy(), w.dqe.copy(), st

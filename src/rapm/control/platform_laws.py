@@ -25,6 +25,11 @@ What changes against the point machine (docs/controllers.md, "On a platform"):
 * the coordination controller's ``eps_a`` (n neighbour differences of the joint
   errors) is unchanged; ``eps_e = S^T eps_a`` or ``S^+ eps_a`` is 3-D, and so are
   ``e_cc``, ``s``, ``qe_r``.
+
+Which point law runs on a platform with which of these kernels is registered
+(:func:`register_platform_kernel`; the built-in laws' in
+:mod:`rapm.control.platform_builtins`): this module imports no law, so the laws
+(:mod:`.law` and the modules above it) import it and never the reverse.
 """
 
 from __future__ import annotations
@@ -448,66 +453,33 @@ def check_point_gains(law) -> None:
             )
 
 
-def _pd_params(law, force: bool):
-    from .apd import PDGains
-    from .params import FRICTION_VELOCITY
-
-    p = law.params
-    L = law.model.characteristic_length()
-    s = L * L if force else 1.0
-    return PDGains(
-        platform_gain(p.Kp, "Kp", s),
-        platform_gain(p.Kv, "Kv", s),
-        FRICTION_VELOCITY.index(p.friction_velocity),
-    )
+#: The registered platform variants: a law's point kernel -> ``(platform kernel,
+#: params)`` (:func:`register_platform_kernel`).
+_VARIANTS: dict = {}
 
 
-def _coordination_params(law):
-    from .coordination import EPS_RATES, FRICTION_PLACES, CoordinationGains
-    from .params import FRICTION_VELOCITY
-
-    p = law.params
-    L = law.model.characteristic_length()
-    return CoordinationGains(
-        platform_gain(p.R, "R", 1.0 if p.map == "pinv" else 1.0 / (L * L)),
-        platform_gain(p.P, "P", 1.0),
-        platform_gain(p.Kd, "Kd", L * L),
-        p.map == "pinv",
-        EPS_RATES.index(p.eps_rate),
-        FRICTION_PLACES.index(p.friction),
-        FRICTION_VELOCITY.index(p.friction_velocity),
-        law.sample_time,
-    )
-
-
-def _platform_laws():
-    """``{point kernel: (platform kernel, params(law))}`` of the built-in laws."""
-    from .apd import apd_step
-    from .computed_torque import computed_torque_step
-    from .coordination import coordination_step
-    from .params import FRICTION_VELOCITY
-    from .pd import JointPDGains, joint_pd_step
-
-    return {
-        apd_step: (apd_platform_step, lambda law: _pd_params(law, True)),
-        computed_torque_step: (
-            computed_torque_platform_step,
-            lambda law: _pd_params(law, False),
-        ),
-        coordination_step: (coordination_platform_step, _coordination_params),
-        joint_pd_step: (
-            joint_pd_platform_step,
-            lambda law: JointPDGains(
-                law.params.Kp, law.params.Kd, FRICTION_VELOCITY.index(law.params.friction_velocity)
-            ),
-        ),
-    }
+def register_platform_kernel(point_kernel, platform_kernel, params) -> None:
+    """Run the compiled law whose kernel is ``point_kernel`` on platform machines with
+    ``platform_kernel`` (same signature ``kernel(model, params, state, est, ref, tau,
+    sig)``, ``model`` a :class:`PlatformKernelModel`, 3-vector ``est.qe`` and
+    ``ref.qe``), whose parameters ``params(law)`` makes from the law object (e.g. with
+    :func:`platform_gain`). The built-in laws' are registered by
+    :mod:`rapm.control.platform_builtins` (imported with :mod:`rapm.control`); a user's
+    compiled law registers its own the same way. This module imports no law: the laws
+    sit above it, so a law's platform variant is known to it by registration."""
+    if point_kernel is None or platform_kernel is None or not callable(params):
+        raise ParameterError(
+            "platform kernel",
+            (point_kernel, platform_kernel, params),
+            "must be (a law's point kernel, its platform kernel, a function law -> params)",
+        )
+    _VARIANTS[point_kernel] = (platform_kernel, params)
 
 
 def platform_entry(law_cls):
-    """``(platform kernel, params function)`` of a compiled law class on a platform,
-    or None if the law has no platform kernel."""
-    return _platform_laws().get(getattr(law_cls, "kernel", None))
+    """``(platform kernel, params function)`` of a compiled law class on a platform
+    (:func:`register_platform_kernel`), or None if the law has no platform kernel."""
+    return _VARIANTS.get(getattr(law_cls, "kernel", None))
 
 
 def platform_compiled_step(law_cls):

@@ -6,7 +6,8 @@ sharing the plant's state array).
 
 State ``x = [qe, dqe]`` (6,): the pose ``[px, py, phi]`` (m, m, rad) and its rates;
 the encoders read ``qa = IK(qe)`` (rad for RRR chains, m for PRR and RPR).
-:class:`~.rigid.RigidPlant` of a platform mechanism is this class.
+:class:`~.rigid.RigidPlant` of a platform mechanism is this class (the dispatch sits in
+:mod:`.rigid`, above both plants; what they share is :mod:`.rigid_base`).
 """
 
 from __future__ import annotations
@@ -16,11 +17,10 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import inline_kernel, specialize
-from ..errors import ParameterError
 from ..kinematics.platform_kernels import PlatformWork, kinematics_into, platform_work
 from .base import PlantFailure, PlantKernels
 from .platform_integrators import NOT_SPD, PLATFORM_INTEGRATORS
-from .rigid import INTEGRATOR_SUBSTEPS, RigidPlant, rigid_closure, rigid_truth
+from .rigid_base import RigidPlantBase, check_substeps, rigid_closure, rigid_truth
 
 
 class PlatformRigidData(NamedTuple):
@@ -72,7 +72,7 @@ PLATFORM_PLANT_STATUS = {
 }
 
 
-class PlatformRigidPlant(RigidPlant):
+class PlatformRigidPlant(RigidPlantBase):
     """A rigid platform machine integrated by ``integrator`` (``"rk4"``, ``"dopri5"``,
     ``"bs3"``) with ``substeps`` per ``advance``; friction on the actuated coordinates
     with the tanh smoothing ``smoothing`` [rad/s or m/s] (default 1e-3). ``mechanism``
@@ -86,16 +86,9 @@ class PlatformRigidPlant(RigidPlant):
         smoothing: float = 1e-3,
         integrator: str = "bs3",
     ):
-        if not isinstance(integrator, str) or integrator not in PLATFORM_INTEGRATORS:
-            raise ParameterError(
-                "integrator",
-                integrator,
-                f"must be one of {tuple(PLATFORM_INTEGRATORS)} on a platform machine",
-            )
-        if substeps is None:
-            substeps = INTEGRATOR_SUBSTEPS[integrator]
-        if isinstance(substeps, bool) or int(substeps) != substeps or int(substeps) < 1:
-            raise ValueError(f"substeps = {substeps!r}: must be an integer >= 1")
+        substeps = check_substeps(
+            integrator, PLATFORM_INTEGRATORS, substeps, " on a platform machine"
+        )
         if not smoothing >= 0:
             raise ValueError(f"smoothing = {smoothing!r}: must be >= 0 [rad/s or m/s]")
         self.mechanism = mechanism

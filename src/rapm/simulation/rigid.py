@@ -16,32 +16,21 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import inline_kernel, specialize
-from ..errors import ParameterError
 from ..kinematics.chain import chain_directions, encoder_reading, inverse_kinematics
 from ..mechanism import Mechanism
 from ..model.derived import chain_constants
 from .base import PlantFailure, PlantKernels
 from .integrators import INTEGRATORS, INTEGRATORS_INTO
-
-#: The default integrator (a key of :data:`.integrators.INTEGRATORS`): Bogacki-Shampine
-#: 3(2) with error control, chosen by the accuracy-cost curve of docs/performance.md
-#: (on the paper run 65x more accurate in one sample than RK4 with 10 substeps, and the
-#: only default that meets the 1e-6 rad contract in closed loop too, for ~4x less work).
-DEFAULT_INTEGRATOR = "bs3"
-
-#: RK4 (and semi-implicit) substeps per controller sample when not given (0.2 ms at
-#: T_s = 2 ms; see the accuracy contract, rapm.studies.accuracy).
-DEFAULT_SUBSTEPS = 10
-
-#: ``substeps`` when not given, per integrator: fixed-step schemes take
-#: :data:`DEFAULT_SUBSTEPS`; the error-controlled pairs start with one trial step per
-#: sample and shorten it only where needed.
-INTEGRATOR_SUBSTEPS = {
-    "rk4": DEFAULT_SUBSTEPS,
-    "semi_implicit": DEFAULT_SUBSTEPS,
-    "dopri5": 1,
-    "bs3": 1,
-}
+from .platform_plant import PlatformRigidPlant
+from .rigid_base import (  # noqa: F401  (DEFAULT_SUBSTEPS, INTEGRATOR_SUBSTEPS: re-exported)
+    DEFAULT_INTEGRATOR,
+    DEFAULT_SUBSTEPS,
+    INTEGRATOR_SUBSTEPS,
+    RigidPlantBase,
+    check_substeps,
+    rigid_closure,
+    rigid_truth,
+)
 
 
 class RigidData(NamedTuple):
@@ -89,27 +78,11 @@ def rigid_advance(plant, tau, dt):
     return -1
 
 
-@inline_kernel
-def rigid_truth(plant, qe, dqe):
-    """The true task position and velocity into ``qe``, ``dqe`` (m,)."""
-    x = plant.x
-    m = qe.shape[0]
-    for j in range(m):
-        qe[j] = x[j]
-        dqe[j] = x[m + j]
-
-
-@inline_kernel
-def rigid_closure(plant):
-    """Loop-closure residual [m]: 0, the rigid model is closed by construction."""
-    return 0.0
-
-
 #: Messages of the plant kernels' negative statuses.
 PLANT_STATUS = {-2: "the plant state became non-finite"}
 
 
-class RigidPlant:
+class RigidPlant(RigidPlantBase):
     """A rigid mechanism integrated by ``integrator`` (a name of
     :data:`~.integrators.INTEGRATORS`: ``"rk4"``, ``"semi_implicit"``, ``"dopri5"``,
     ``"bs3"``) with ``substeps`` steps per ``advance`` (default
@@ -127,12 +100,11 @@ class RigidPlant:
     """
 
     def __new__(cls, mechanism=None, *args, **kwargs):
-        # the rigid plant of a platform machine is its own class (the pose state and
-        # kernels of rapm.simulation.platform_plant)
+        # the rigid plant of a platform machine is its own class beside this one (the
+        # pose state and kernels of rapm.simulation.platform_plant), made here whole:
+        # it is no RigidPlant, so Python does not run __init__ on it again
         if cls is RigidPlant and getattr(mechanism, "task", "point") == "platform":
-            from .platform_plant import PlatformRigidPlant
-
-            return object.__new__(PlatformRigidPlant)
+            return PlatformRigidPlant(mechanism, *args, **kwargs)
         return object.__new__(cls)
 
     def __init__(
@@ -143,12 +115,7 @@ class RigidPlant:
         smoothing: float = 1e-3,
         integrator: str = DEFAULT_INTEGRATOR,
     ):
-        if not isinstance(integrator, str) or integrator not in INTEGRATORS:
-            raise ParameterError("integrator", integrator, f"must be one of {tuple(INTEGRATORS)}")
-        if substeps is None:
-            substeps = INTEGRATOR_SUBSTEPS[integrator]
-        if isinstance(substeps, bool) or int(substeps) != substeps or int(substeps) < 1:
-            raise ValueError(f"substeps = {substeps!r}: must be an integer >= 1")
+        substeps = check_substeps(integrator, INTEGRATORS, substeps)
         if not smoothing >= 0:
             raise ValueError(f"smoothing = {smoothing!r}: must be >= 0 [rad/s]")
         self.mechanism = mechanism
@@ -159,11 +126,6 @@ class RigidPlant:
         self.friction = bool(friction)
         self.smoothing = float(smoothing)
         self._x = np.concatenate([mechanism.home, np.zeros(2)])
-
-    @property
-    def description(self) -> str:
-        """What this plant is called in messages: "the rigid plant (bs3)"."""
-        return f"the rigid plant ({self.integrator})"
 
     def _data(self) -> RigidData:
         m = self.mechanism
@@ -221,6 +183,3 @@ class RigidPlant:
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         return self._x[:2].copy(), self._x[2:].copy()
-
-    def closure_residual(self) -> float:
-        return 0.0
