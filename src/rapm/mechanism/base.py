@@ -5,8 +5,10 @@ interface only; the task dimension ``m = task_dim`` comes from the machine (2 fo
 point machine, ``qe = [x, y]``; 3 for a platform, ``qe = [px, py, phi]``), the chain
 count ``n`` from its file. The kernels behind each class are its own business: the
 point machine keeps its compiled kernels on the packed array ``m.P``
-(:mod:`rapm.mechanism.point`), a platform has NumPy kernels
-(:mod:`rapm.mechanism.platform`).
+(:mod:`rapm.mechanism.point`), a platform its own on the table ``m.T``
+(:mod:`rapm.mechanism.platform`); a compiled consumer reaches them through the kernel
+contract :mod:`rapm.mechanism.kernels` (``m.kernels`` is its class's set), never
+through :mod:`rapm.kinematics` or :mod:`rapm.dynamics`.
 
 Vocabulary and units (SI, radians): ``qe, dqe, ddqe`` task position, velocity and
 acceleration (m, and rad for a platform's angle ``phi``); ``qa, dqa`` the actuated
@@ -27,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ParameterError, RapmError, TrajectoryError
+from .kernels import kernel_set
 
 #: A chain whose transmission (``|sin(phi - qa)|`` for an RR/RRR chain) falls below this
 #: is reported as singular.
@@ -125,6 +128,14 @@ class BaseMechanism(abc.ABC):
     @abc.abstractmethod
     def home(self) -> np.ndarray:
         """An assembled configuration (m,)."""
+
+    @property
+    def kernels(self):
+        """The kernel set of this machine's class: :mod:`rapm.mechanism.kernels.point`
+        (on ``self.P``, ``self.me``) or :mod:`rapm.mechanism.kernels.platform` (on
+        ``self.T``, ``self.pl``), the compiled kernels behind these methods and their
+        contract (the module docstrings), for code that must choose by class."""
+        return kernel_set(self.task)
 
     @property
     def angular(self) -> np.ndarray:
