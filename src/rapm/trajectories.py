@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError, TrajectoryError
-from .kinematics import parallel as _par
 from .mechanism import Mechanism
+from .mechanism.kernels import point as _par
 
 #: Largest desired end-effector speed [m/s] and acceleration [m/s^2] accepted: sanity
 #: bounds far above any planar manipulator of this size, not physics.

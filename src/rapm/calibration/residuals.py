@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kinematics.parallel import forward_kinematics
+from ..mechanism.kernels.point import forward_kinematics
 from ..model.layout import AX, AY, L1, L2, MODE
 from .geometry import NPAR
 

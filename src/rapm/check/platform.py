@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics import platform as _dyn
 from ..errors import MechanismCheckError, RapmError
+from ..mechanism.kernels import platform as _dyn
 from .report import CheckReport, _fail
 
 IDENTITIES = (

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics import task as _task
 from ..errors import MechanismCheckError
 from ..mechanism import Mechanism
+from ..mechanism.kernels import point as _task
 from ..simulation.integrators import rk4_advance
 from .report import CheckReport, _fail
 

@@ -47,8 +47,7 @@ from typing import ClassVar, Literal, NamedTuple
 import numpy as np
 
 from .._jit import inline_kernel, kernel
-from ..dynamics.task import chain_task_core
-from ..kinematics.chain import chain_directions
+from ..mechanism.kernels.point import chain_directions, chain_task_core
 from ..model.derived import chain_inertia_constants
 from ..model.layout import FC, FV, L1, L2
 from .law import Law, Signal

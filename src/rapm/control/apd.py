@@ -16,9 +16,8 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 
 from .._jit import inline_kernel, kernel
-from ..dynamics.distribution import distribute_min_norm_into
-from ..dynamics.friction import add_compensation
-from ..dynamics.task import task_terms_into
+from ..mechanism.kernels.actuators import add_compensation, distribute_min_norm_into
+from ..mechanism.kernels.point import task_terms_into
 from .law import Law
 from .params import FRICTION_VELOCITY, FrictionVelocity, Gain, ObserverParams, gain_array
 

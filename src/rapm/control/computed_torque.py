@@ -17,10 +17,9 @@ from typing import ClassVar
 import numpy as np
 
 from .._jit import inline_kernel, kernel
-from ..dynamics.distribution import distribute_min_norm_into
-from ..dynamics.friction import add_compensation
-from ..dynamics.task import task_terms_into
 from ..errors import ParameterError
+from ..mechanism.kernels.actuators import add_compensation, distribute_min_norm_into
+from ..mechanism.kernels.point import task_terms_into
 from .apd import pd_gains
 from .law import Law
 from .params import FrictionVelocity, Gain, ObserverParams, gain_matrix

@@ -33,11 +33,8 @@ from typing import ClassVar, Literal, NamedTuple
 import numpy as np
 
 from .._jit import inline_kernel, kernel, llvm_inline_kernel
-from ..dynamics.distribution import distribute_min_norm_into
-from ..dynamics.friction import friction_one
-from ..dynamics.task import task_terms_into
-from ..kinematics.chain import wrap_angle
-from ..kinematics.parallel import solve_normal_2_terms
+from ..mechanism.kernels.actuators import distribute_min_norm_into, friction_one
+from ..mechanism.kernels.point import solve_normal_2_terms, task_terms_into, wrap_angle
 from .law import Law, Signal
 from .params import FRICTION_VELOCITY, FrictionVelocity, Gain, ObserverParams, gain_array
 

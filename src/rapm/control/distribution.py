@@ -40,9 +40,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import describe, kernel, specialize
-from ..dynamics import distribution as dist
 from ..errors import ParameterError
-from ..kinematics.parallel import jacobian_into
+from ..mechanism.kernels import actuators as dist
+from ..mechanism.kernels.point import jacobian_into
 from .law import Signal, box_data, boxed_step, did_you_mean, signal_layout
 from .wrappers import ControllerWrapper
 

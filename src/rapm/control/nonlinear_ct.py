@@ -27,7 +27,7 @@ from typing import ClassVar, Literal, NamedTuple
 import numpy as np
 
 from .._jit import inline_kernel
-from ..dynamics.friction import add_compensation
+from ..mechanism.kernels.actuators import add_compensation
 from .computed_torque import ComputedTorqueParams
 from .law import Law, Signal
 from .params import FRICTION_VELOCITY, gain_array

@@ -22,9 +22,13 @@ import numpy as np
 
 from .._jit import inline_kernel, kernel, llvm_inline_kernel
 from ..errors import WorkspaceError
-from ..kinematics.chain import wrap_angle
-from ..kinematics.parallel import gauss_newton_into, jacobian_into, solve_normal_2_terms
 from ..mechanism import Mechanism
+from ..mechanism.kernels.point import (
+    gauss_newton_into,
+    jacobian_into,
+    solve_normal_2_terms,
+    wrap_angle,
+)
 from .params import ObserverParams, check_sample_time
 from .platform_laws import platform_observe, platform_observer_work
 

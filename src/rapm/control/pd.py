@@ -16,8 +16,8 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import inline_kernel, kernel
-from ..dynamics.friction import add_compensation
-from ..kinematics.chain import wrap_angle
+from ..mechanism.kernels.actuators import add_compensation
+from ..mechanism.kernels.point import wrap_angle
 from .law import Law
 from .params import FRICTION_VELOCITY, FrictionVelocity, ObserverParams
 

@@ -40,10 +40,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import inline_kernel, kernel, specialize
-from ..dynamics.friction import add_compensation, friction_one
-from ..dynamics.platform_kernels import task_terms_into
 from ..errors import ParameterError
-from ..kinematics.platform_kernels import (
+from ..mechanism.kernels.actuators import add_compensation, friction_one
+from ..mechanism.kernels.platform import (
     KIND,
     RRR,
     PlatformWork,
@@ -52,6 +51,7 @@ from ..kinematics.platform_kernels import (
     normal_solve_into,
     platform_work,
     solve3_into,
+    task_terms_into,
 )
 
 M = 3  # the platform's task dimension

@@ -10,8 +10,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..kinematics.parallel import joint_reference
 from ..mechanism import Mechanism
+from ..mechanism.kernels.point import joint_reference
 from ..trajectories import Trajectory
 
 
@@ -59,7 +59,7 @@ def _compute_grid(model: Mechanism, trajectory: Trajectory, sample_time: float, 
     if (
         getattr(model, "task", "point") == "platform"
     ):  # IK and S of the platform kernels, row by row
-        from ..kinematics.platform_kernels import joint_reference as platform_reference
+        from ..mechanism.kernels.platform import joint_reference as platform_reference
 
         qa, dqa, bad = platform_reference(model.T, qe, dqe, model.kernel_work())
     else:

@@ -29,7 +29,7 @@ from typing import ClassVar, Literal, NamedTuple
 import numpy as np
 
 from .._jit import inline_kernel
-from ..dynamics.friction import add_compensation
+from ..mechanism.kernels.actuators import add_compensation
 from .law import Law, Signal
 from .params import FRICTION_VELOCITY, FrictionVelocity, Gain, ObserverParams, gain_array
 from .task_space import TaskScratch, distribute_into, task_dim, task_matrices_into, task_scratch

@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import inline_kernel
-from ..dynamics.task import task_terms_into
+from ..mechanism.kernels.point import task_terms_into
 from .params import TASK_DIM
 
 

@@ -32,11 +32,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..dynamics.friction import friction
-from ..dynamics.task import task_terms
 from ..errors import ParameterError
-from ..kinematics.chain import inverse_kinematics
-from ..kinematics.parallel import forward_kinematics
+from ..mechanism.kernels.actuators import friction
+from ..mechanism.kernels.point import forward_kinematics, inverse_kinematics, task_terms
 
 
 @dataclass(frozen=True)

@@ -37,9 +37,8 @@ from collections import deque
 import numpy as np
 
 from ..control.wrappers import ControllerWrapper
-from ..dynamics.task import task_terms
 from ..errors import ParameterError, RapmError
-from ..kinematics.chain import inverse_kinematics
+from ..mechanism.kernels.point import inverse_kinematics, task_terms
 from .detect import (
     MomentumResidual,
     Thresholds,

@@ -13,8 +13,14 @@ from __future__ import annotations
 import math
 
 from .._jit import kernel
-from ..kinematics.chain import inverse_kinematics, reach_margin, wrap_angle
-from ..kinematics.parallel import forward_kinematics, jacobian_from_angles, singular_values
+from ..mechanism.kernels.point import (
+    forward_kinematics,
+    inverse_kinematics,
+    jacobian_from_angles,
+    reach_margin,
+    singular_values,
+    wrap_angle,
+)
 
 OK = 0
 # reading checks

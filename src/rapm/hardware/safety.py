@@ -39,9 +39,9 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from ..control.wrappers import ControllerWrapper
-from ..dynamics import distribution as _dist
 from ..errors import ParameterError, RapmError
 from ..mechanism import Mechanism
+from ..mechanism.kernels import actuators as _dist
 from ..trajectories import Trajectory
 from . import checks as C
 from .robot import RefusedToEnable

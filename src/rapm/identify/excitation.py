@@ -27,10 +27,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .._jit import kernel
-from ..dynamics.distribution import distribute_min_norm
-from ..dynamics.friction import friction as _friction
-from ..dynamics.task import task_model
 from ..errors import ParameterError, TrajectoryError
+from ..mechanism.kernels.actuators import distribute_min_norm
+from ..mechanism.kernels.actuators import friction as _friction
+from ..mechanism.kernels.point import task_model
 from ..model.layout import FC, FV
 from ..trajectories import Trajectory, check_trajectory
 from .inertial import find_base_parameters, nominal_inertial

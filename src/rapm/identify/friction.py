@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ParameterError
-from ..kinematics.parallel import forward_kinematics
+from ..mechanism.kernels.point import forward_kinematics
 from .differentiate import Differentiator
 from .inertial import IdentificationError, find_base_parameters, nominal_inertial
 from .logs import Log, LogError

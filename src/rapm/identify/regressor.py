@@ -27,9 +27,7 @@ import math
 import numpy as np
 
 from .._jit import kernel
-from ..dynamics.task import task_model
-from ..kinematics.chain import link_angle
-from ..kinematics.parallel import chain_inverse_jacobian
+from ..mechanism.kernels.point import chain_inverse_jacobian, link_angle, task_model
 from ..model.derived import chain_inertia_constants
 from ..model.layout import L1, L2
 

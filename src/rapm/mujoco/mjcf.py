@@ -42,8 +42,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from ..errors import ParameterError, SingularityError, WorkspaceError
-from ..kinematics.chain import inverse_kinematics, transmission, wrap_angle
 from ..mechanism import Mechanism
+from ..mechanism.kernels.point import inverse_kinematics, transmission, wrap_angle
 from ..model.layout import OFF
 from .mjcf_base import (
     ASSEMBLY_TOLERANCE,

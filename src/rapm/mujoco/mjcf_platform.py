@@ -57,7 +57,7 @@ def joint_values(mechanism, qe, dqe=None) -> tuple[np.ndarray, np.ndarray]:
     theta = mechanism.chain_coordinates(qe)
     S_rows = np.zeros((mechanism.n, 2))
     if np.any(dqe):
-        from ..kinematics import platform as _kin
+        from ..mechanism.kernels import platform as _kin
 
         S_rows = _kin.chain_rates(_kin.kinematics(mechanism.params, qe), dqe)
     qpos = [*qe]

@@ -30,9 +30,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..dynamics.friction import friction as _friction
 from ..errors import ParameterError
 from ..mechanism import Mechanism
+from ..mechanism.kernels.actuators import friction as _friction
 from ..model.derived import chain_inertia_constants
 from ..model.layout import FC, FS, FV, L1, L2, OFF, VS
 from ..simulation.base import PlantFailure

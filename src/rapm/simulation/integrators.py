@@ -44,9 +44,8 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import inline_kernel, kernel
-from ..dynamics.friction import friction_core_slope
-from ..dynamics.task import chain_task_core, forward_dynamics_k
-from ..kinematics.chain import chain_directions_k
+from ..mechanism.kernels.actuators import friction_core_slope
+from ..mechanism.kernels.point import chain_directions_k, chain_task_core, forward_dynamics_k
 from ..model.derived import KDFS, KFC, KFV, KH, KIVS, KJ1, KJ2, KL1, KL2, chain_constants
 
 

@@ -27,7 +27,7 @@ from ..faults.records import (
     SEIZED_STIFFNESS,
     Fault,
 )
-from ..kinematics.chain import wrap_angle
+from ..mechanism.kernels.point import wrap_angle
 from .wrappers import PlantWrapper
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import inline_kernel, kernel
-from ..dynamics.platform_kernels import forward_dynamics_into
+from ..mechanism.kernels.platform import forward_dynamics_into
 from .integrators import BS3_A, BS3_E, BS3_TOL, DOPRI5_TOL, DP5_A, DP5_E, ERK_MAX_STEPS
 
 #: Status of a stage where ``Me`` was not positive definite.

@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import inline_kernel, specialize
-from ..kinematics.platform_kernels import PlatformWork, kinematics_into, platform_work
+from ..mechanism.kernels.platform import PlatformWork, kinematics_into, platform_work
 from .base import PlantFailure, PlantKernels
 from .platform_integrators import NOT_SPD, PLATFORM_INTEGRATORS
 from .rigid_base import RigidPlantBase, check_substeps, rigid_closure, rigid_truth

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._jit import kernel
-from ..dynamics.distribution import distribution_work, internal_torque_norm
-from ..kinematics.parallel import jacobian_into
+from ..mechanism.kernels.actuators import distribution_work, internal_torque_norm
+from ..mechanism.kernels.point import jacobian_into
 
 SERIES = (
     "t",

@@ -16,8 +16,8 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import inline_kernel, specialize
-from ..kinematics.chain import chain_directions, encoder_reading, inverse_kinematics
 from ..mechanism import Mechanism
+from ..mechanism.kernels.point import chain_directions, encoder_reading, inverse_kinematics
 from ..model.derived import chain_constants
 from .base import PlantFailure, PlantKernels
 from .integrators import INTEGRATORS, INTEGRATORS_INTO

@@ -27,8 +27,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..experiments.run import Experiment, build
-from ..kinematics.chain import inverse_kinematics
 from ..mechanism import load_mechanism
+from ..mechanism.kernels.point import inverse_kinematics
 from ..simulation.loop import simulate
 from ..simulation.rigid import RigidPlant
 

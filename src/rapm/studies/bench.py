@@ -28,10 +28,10 @@ import numpy as np
 
 from .._jit import JIT_ENABLED, kernel, specialize
 from ..control.observer import observe
-from ..dynamics.task import task_model
 from ..experiments.batch import run_batch, seeded
 from ..experiments.run import Experiment, build, run
 from ..mechanism import load_mechanism
+from ..mechanism.kernels.point import task_model
 from ..results.output import provenance
 from ..simulation.integrators import BS3_TOL, bs3_advance_tol, rk4_advance
 from ..simulation.loop import simulate

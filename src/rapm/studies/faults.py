@@ -342,7 +342,7 @@ def controllability_map(model: Mechanism, points: int = 81, margin: float = 0.02
     y = np.linspace(lo[1] - margin, hi[1] + margin, points)
     full = np.full((points, points), np.nan)
     lost = np.full((model.n, points, points), np.nan)
-    from ..dynamics.task import task_terms
+    from ..mechanism.kernels.point import task_terms
 
     for a, yy in enumerate(y):
         for b, xx in enumerate(x):

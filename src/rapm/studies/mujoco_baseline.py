@@ -59,7 +59,7 @@ def _compile_callback():
     from numba import types
     from numba.extending import intrinsic
 
-    from ..dynamics.friction import friction_core_slope
+    from ..mechanism.kernels.actuators import friction_core_slope
 
     @intrinsic
     def _ptr(typingctx, addr):
