@@ -46,7 +46,7 @@ def test_experiment_file_names_it_and_bad_parameters_are_refused():
 def test_its_joint_error_signal_is_wrapped_where_qa2_crosses_pi():
     """On the paper's circle qa_2 crosses +-pi: the law's e_a signal is the wrapped
     difference (rapm.kinematics.chain.wrap_angle), small everywhere, never a 2 pi jump."""
-    from rapm.kinematics.chain import wrap_angle
+    from rapm.mechanism.kernels.point import wrap_angle
 
     r = run(Experiment(controller="sliding_mode", scenario=IDEAL))
     assert r.stable, r.failure

@@ -26,9 +26,8 @@ from numba import njit
 
 from rapm.control import Gain, Law, ObserverParams, Signal
 from rapm.control.params import gain_array
-from rapm.dynamics.distribution import distribute_min_norm
-from rapm.dynamics.task import task_terms
-from rapm.kinematics.chain import wrap_angle
+from rapm.mechanism.kernels.actuators import distribute_min_norm
+from rapm.mechanism.kernels.point import task_terms, wrap_angle
 from rapm.model.layout import FC, FV
 
 

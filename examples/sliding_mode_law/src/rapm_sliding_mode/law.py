@@ -25,7 +25,7 @@ import numpy as np
 
 from rapm.control import Gain, Law, ObserverParams, Signal
 from rapm.control.params import gain_array
-from rapm.kinematics.chain import wrap_angle
+from rapm.mechanism.kernels.point import wrap_angle
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
