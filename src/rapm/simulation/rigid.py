@@ -6,6 +6,10 @@ trial step per sample).
 Besides the plant protocol it supplies compiled kernels of itself (:meth:`RigidPlant.kernels`:
 measure, advance, truth, closure on a :class:`RigidData` record that shares the plant's
 state array), so the closed loop runs compiled end to end on it.
+
+``RigidPlant(mechanism)`` of a platform machine (``mechanism.task == "platform"``) is a
+:class:`~.platform_plant.PlatformRigidPlant`: this module sits above the platform plant
+and dispatches to it; what both plants share is :mod:`.rigid_base`.
 """
 
 from __future__ import annotations
