@@ -37,8 +37,8 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = tuple(
         ("faults", {"rapm.faults"}),
         ("simulation", {"rapm.simulation"}),
         ("machines", {"rapm.hardware", "rapm.mujoco", "rapm.check"}),
-        ("plots", {"rapm.plots"}),
         ("front", {"rapm"}),  # rapm/__init__.py: the errors, the lazy public names
+        ("plots", {"rapm.plots"}),
         ("experiments", {"rapm.experiments", "rapm.identify"}),
         ("results", {"rapm.results"}),
         ("studies", {"rapm.studies"}),
