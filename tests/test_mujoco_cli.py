@@ -133,16 +133,14 @@ def test_export_of_a_platform_loads_in_mujoco_at_its_home_pose(run_cli, tmp_path
     assert (model.nq, model.nu, model.neq) == (3 + 2 * m.n, m.n, m.n)
     key = model.key("assembled").id
     np.testing.assert_allclose(model.key_qpos[key][:3], m.home, atol=1e-12)
-    assert out.read_text() == compile_mechanism(m)[1]
+    assert out.read_text() == compile_mechanism(m, joint_friction="native")[1]
 
 
 @pytest.mark.parametrize(
     ("args", "field"),
-    [(["--at", "0.3", "0.3"], "--at"), (["--friction", "native"], "--friction")],
+    [(["--at", "0.3", "0.3"], "--at"), (["--at", "0.3", "0.3", "0.0", "1"], "--at")],
 )
-def test_export_of_a_platform_refuses_a_point_pose_and_native_friction(
-    run_cli, tmp_path, capsys, args, field
-):
+def test_export_of_a_platform_refuses_a_point_pose(run_cli, tmp_path, capsys, args, field):
     out = tmp_path / "x.xml"
     assert run_cli("export-mjcf", "4rrr", "-o", str(out), *args) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -58,7 +58,7 @@ def register(sub) -> None:
         choices=("native", "none"),
         default=None,
         help="joint friction in the file: MuJoCo's damping (viscous) + frictionloss "
-        "(Coulomb), or none (default native; a platform's export has none only so far)",
+        "(Coulomb) on each actuated joint, or none (default native)",
     )
     p.set_defaults(func=run)
 
@@ -76,9 +76,7 @@ def run(args) -> int:
     if args.at is not None and len(args.at) != m.task_dim:
         want = "X Y [m]" if m.task_dim == 2 else "X Y PHI [m, m, rad]"
         raise ParameterError("--at", args.at, f"must be {m.task_dim} numbers for {m.name}: {want}")
-    if m.task != "point" and args.friction == "native":
-        raise ParameterError("--friction", "native", "a platform's export has 'none' only so far")
-    friction = args.friction or ("native" if m.task == "point" else "none")
+    friction = args.friction or "native"
     opts = {
         "timestep": args.timestep,
         "integrator": args.integrator,

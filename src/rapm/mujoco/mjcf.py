@@ -117,13 +117,9 @@ def mechanism_to_mjcf(
     if joint_friction not in JOINT_FRICTION:
         raise ParameterError("joint_friction", joint_friction, f"must be one of {JOINT_FRICTION}")
     if getattr(mechanism, "task", "point") == "platform":
-        if joint_friction != "none":
-            raise ParameterError(
-                "joint_friction", joint_friction, "a platform's export has 'none' only so far"
-            )
         from .mjcf_platform import platform_to_mjcf
 
-        return platform_to_mjcf(mechanism, options, qe=qe)
+        return platform_to_mjcf(mechanism, options, qe=qe, joint_friction=joint_friction)
     qe, qa, qb = assembled_angles(mechanism, qe)
     p = mechanism.params
 
@@ -331,11 +327,7 @@ def compile_mechanism(
     if getattr(mechanism, "task", "point") == "platform":
         from .mjcf_platform import compile_platform
 
-        if joint_friction != "none":
-            raise ParameterError(
-                "joint_friction", joint_friction, "a platform's export has 'none' only so far"
-            )
-        return compile_platform(mechanism, options, qe=qe)
+        return compile_platform(mechanism, options, qe=qe, joint_friction=joint_friction)
     xml = mechanism_to_mjcf(mechanism, options, qe=qe, joint_friction=joint_friction)
     model = compile_mjcf(xml)
     check_assembled(model, mechanism.n, f"mechanism '{mechanism.name}'")

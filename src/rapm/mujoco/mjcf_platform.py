@@ -28,9 +28,16 @@ The model (names in brackets; ``i`` counts chains from 1):
   ``ref`` equal to its value there, so ``qpos0`` and the keyframe ``assembled`` are that
   pose; the machine's in-plane ``gravity`` is MuJoCo's gravity.
 
-No friction is written (a consumer applies the model's friction law itself, as the
-point machine's plant does); contacts are disabled. The closure stiffness, step and
-integrator are :class:`~rapm.mujoco.mjcf.MjcfOptions`.
+Friction (``joint_friction``): ``"none"`` (default; the MuJoCo plant then applies the
+model's friction law itself, as the point machine's plant does), or ``"native"``: on
+each actuated joint MuJoCo's ``damping`` = the viscous coefficient (N m s/rad, N s/m)
+and ``frictionloss`` = the Coulomb level (N m, N) -- MuJoCo's dry friction is a soft
+constraint, with no tanh smoothing and no Stribeck term (a Stribeck term of the
+machine is not written, as for the point machine's export; the MuJoCo plant refuses
+``friction="native"`` on such a machine), so the file shows friction in MuJoCo's own
+viewer; it equals rapm's law only in the limit smoothing -> 0 without a Stribeck term.
+Contacts are disabled. The closure stiffness, step and integrator are
+:class:`~rapm.mujoco.mjcf.MjcfOptions`.
 """
 
 from __future__ import annotations
@@ -41,7 +48,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from ..errors import ParameterError, WorkspaceError
-from .mjcf_base import MIN_INERTIA, MjcfOptions, MujocoAssemblyError, _f, _vec
+from .mjcf_base import JOINT_FRICTION, MIN_INERTIA, MjcfOptions, MujocoAssemblyError, _f, _vec
 
 
 def _wrap(a: float) -> float:
@@ -76,9 +83,22 @@ def joint_values(mechanism, qe, dqe=None) -> tuple[np.ndarray, np.ndarray]:
     return np.array(qpos), np.array(qvel)
 
 
-def platform_to_mjcf(mechanism, options: MjcfOptions | None = None, *, qe=None) -> str:
+def platform_to_mjcf(
+    mechanism, options: MjcfOptions | None = None, *, qe=None, joint_friction: str = "none"
+) -> str:
     """The MJCF text of the platform machine ``mechanism`` (see the module docstring)."""
     options = MjcfOptions() if options is None else options
+    if joint_friction not in JOINT_FRICTION:
+        raise ParameterError("joint_friction", joint_friction, f"must be one of {JOINT_FRICTION}")
+
+    def native(c) -> dict:
+        if joint_friction != "native":
+            return {}
+        return {
+            "damping": _f(c.viscous_friction),
+            "frictionloss": _f(c.coulomb_friction),
+        }
+
     qe = mechanism.home if qe is None else np.asarray(qe, dtype=float)
     if qe.shape != (3,) or not np.all(np.isfinite(qe)):
         raise ParameterError("qe", qe, "must be a pose of 3 finite numbers [px, py, phi]")
@@ -178,6 +198,7 @@ def platform_to_mjcf(mechanism, options: MjcfOptions | None = None, *, qe=None) 
                 type="hinge",
                 ref=_f(a),
                 armature=_f(c.rotor_inertia),
+                **native(c),
             )
             _inertial(b1, c.active_com, c.active_mass, c.active_inertia)
             _link(b1, c.active_length, "0.2 0.45 0.8 1")
@@ -220,6 +241,7 @@ def platform_to_mjcf(mechanism, options: MjcfOptions | None = None, *, qe=None) 
                 type="slide",
                 axis="1 0 0",
                 ref=_f(a),
+                **native(c),
             )
             _inertial(b1, 0.0, c.slider_mass, 0.0)
             ET.SubElement(b1, "geom", type="box", size="0.02 0.012 0.008", rgba="0.2 0.45 0.8 1")
@@ -246,7 +268,13 @@ def platform_to_mjcf(mechanism, options: MjcfOptions | None = None, *, qe=None) 
             _link(b1, c.stroke[0], "0.2 0.45 0.8 1", size="0.012")
             b2 = ET.SubElement(b1, "body", name=f"chain{i}_rod", pos=_vec(rho, 0, 0))
             ET.SubElement(
-                b2, "joint", name=f"chain{i}_leg", type="slide", axis="1 0 0", ref=_f(rho)
+                b2,
+                "joint",
+                name=f"chain{i}_leg",
+                type="slide",
+                axis="1 0 0",
+                ref=_f(rho),
+                **native(c),
             )
             _inertial(b2, -c.rod_com, c.rod_mass, c.rod_inertia)
             ET.SubElement(
@@ -307,13 +335,15 @@ def closure_gap(model, data, n: int) -> float:
     return float(max(gaps))
 
 
-def compile_platform(mechanism, options: MjcfOptions | None = None, *, qe=None):
+def compile_platform(
+    mechanism, options: MjcfOptions | None = None, *, qe=None, joint_friction: str = "none"
+):
     """``(model, xml)``: the compiled ``mujoco.MjModel`` and its MJCF text, checked to
     be closed at its keyframe (every tip within 1e-9 m of its attachment)."""
     from .mjcf_base import ASSEMBLY_TOLERANCE, compile_mjcf, require_mujoco
 
     mujoco = require_mujoco()
-    xml = platform_to_mjcf(mechanism, options, qe=qe)
+    xml = platform_to_mjcf(mechanism, options, qe=qe, joint_friction=joint_friction)
     model = compile_mjcf(xml)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)

@@ -106,6 +106,16 @@ class MujocoPlant:
     :meth:`joint_state`.
     """
 
+    def __new__(cls, mechanism=None, *args, **kwargs):
+        # a platform machine's MuJoCo plant is its own class (the pose read from the
+        # platform's joints, prismatic drives; rapm.mujoco.plant_platform), chosen here so
+        # that every caller of MujocoPlant -- the experiment key plant = "mujoco" -- gets it
+        if cls is MujocoPlant and getattr(mechanism, "task", "point") == "platform":
+            from .plant_platform import PlatformMujocoPlant
+
+            return object.__new__(PlatformMujocoPlant)
+        return object.__new__(cls)
+
     def __init__(
         self,
         mechanism: Mechanism,
@@ -209,13 +219,14 @@ class MujocoPlant:
             self._apply_joint_forces()
             mj.mj_step(m, d)
             # site_xpos is of the state at the start of this step
-            peak = max(peak, tip_separation(d.site_xpos, self._tips))
+            peak = max(peak, self._separation())
         self.time += duration
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
             raise PlantFailure(f"the MuJoCo state became non-finite at t = {self.time:.6g} s")
         mj.mj_kinematics(m, d)
-        peak = max(peak, tip_separation(d.site_xpos, self._tips))
+        peak = max(peak, self._separation())
         self.peak_closure_residual = peak
+        self._check_reach()
         r = self.closure_residual()
         if r > self.max_closure_residual:
             raise PlantFailure(
@@ -240,7 +251,15 @@ class MujocoPlant:
     def closure_residual(self) -> float:
         """Largest separation [m] between the chains' tips now."""
         self._mj.mj_kinematics(self.model, self.data)
+        return self._separation()
+
+    def _separation(self) -> float:
+        """The loops' gap [m] in the current ``site_xpos`` (no kinematics run)."""
         return tip_separation(self.data.site_xpos, self._tips)
+
+    def _check_reach(self) -> None:
+        """Raise :class:`PlantFailure` if the state left what the machine can reach
+        (nothing to check here: a closed RR loop cannot leave its reach)."""
 
     # ------------------------------------------------------------------ extras
     def _apply_joint_forces(self) -> None:

@@ -1,0 +1,237 @@
+"""The MuJoCo plant of a platform machine: the :class:`~rapm.simulation.base.Plant`
+protocol on the exported platform MJCF (:mod:`rapm.mujoco.mjcf_platform`) of the *true*
+mechanism, stepped by MuJoCo.
+
+``MujocoPlant(mechanism)`` of a :class:`~rapm.mechanism.PlatformMechanism` is this class
+(as ``RigidPlant`` of one is the rigid platform plant), so an experiment's
+``plant = "mujoco"`` selects it with no other change.
+
+* state: the pose ``qe = [px, py, phi]`` (m, m, rad) and ``dqe`` are the platform's own
+  three joints (``qpos[:3]``, ``qvel[:3]`` of the export);
+* encoders: the actuated joint of each chain (the motors' joints, in chain order): an
+  RRR chain's active hinge plus its ``encoder_offset``, wrapped to (-pi, pi] [rad], a
+  PRR slider's position ``s`` along its guide [m], an RPR leg's length ``rho`` [m] --
+  what the rigid platform plant's inverse kinematics reads;
+* efforts ``tau`` (n,): N m on a hinge, N on a slider or leg (the motors have gear 1);
+* friction on the actuated joints (``friction=``), as on the point machine's plant
+  (:mod:`rapm.mujoco.plant`): ``"applied"`` (default) the model's own law
+  (:mod:`rapm.dynamics.friction`: tanh-smoothed Coulomb, viscous, Stribeck; the rigid
+  platform plant's at the same smoothing, in rad/s or m/s), evaluated every MuJoCo step
+  and linearised about the step's velocity (slope into the joint ``damping``, the rest
+  into ``qfrc_applied``); ``"native"`` MuJoCo's ``damping`` (viscous) and
+  ``frictionloss`` (Coulomb as a soft constraint, no tanh, no Stribeck term) written
+  into the file; ``"none"``;
+* a slider or leg beyond its ``stroke`` raises :class:`PlantFailure` naming the chain,
+  as the rigid platform plant does (the file has no joint limits: the machine would run
+  through them silently).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from ..dynamics.friction import friction as _friction
+from ..dynamics.platform import friction_table
+from ..errors import ParameterError
+from ..model.layout import FC, FS, FV, VS
+from ..simulation.base import PlantFailure
+from .mjcf_base import MjcfOptions, require_mujoco
+from .mjcf_platform import compile_platform, joint_values
+from .plant import (
+    DEFAULT_MAX_CLOSURE_RESIDUAL,
+    FRICTION_MODES,
+    RK4_FRICTION_LIMIT,
+    MujocoPlant,
+    friction_slope,
+)
+
+
+class PlatformMujocoPlant(MujocoPlant):
+    """The platform machine ``mechanism`` (the *true* machine) simulated by MuJoCo.
+
+    Arguments as :class:`~rapm.mujoco.plant.MujocoPlant`'s; the rates of ``smoothing``
+    are rad/s on a hinge and m/s on a slider or leg. ``max_closure_residual`` [m]: the
+    largest accepted gap between a chain's tip and its platform attachment.
+
+    Beyond the protocol: ``model``, ``data``, ``xml``, ``time``,
+    ``peak_closure_residual``, :meth:`task_acceleration`, :meth:`joint_state`.
+    """
+
+    def __init__(
+        self,
+        mechanism,
+        options: MjcfOptions | None = None,
+        friction: str = "applied",
+        smoothing: float = 1e-3,
+        extra_torque: Callable[[float, np.ndarray, np.ndarray], np.ndarray] | None = None,
+        max_closure_residual: float = DEFAULT_MAX_CLOSURE_RESIDUAL,
+    ):
+        mujoco = require_mujoco()
+        if friction not in FRICTION_MODES:
+            raise ParameterError("friction", friction, f"must be one of {FRICTION_MODES}")
+        if not (math.isfinite(smoothing) and smoothing >= 0):
+            raise ParameterError(
+                "smoothing", smoothing, "must be a finite number >= 0 [rad/s or m/s]"
+            )
+        self._P = friction_table(mechanism.params)  # FC, FV, FS, VS columns
+        if friction == "native" and np.any(self._P[:, VS] > 0):
+            raise ParameterError(
+                "friction",
+                friction,
+                "MuJoCo's native joint friction has no Stribeck term, and the mechanism has "
+                "one (stribeck_velocity > 0); use friction='applied'",
+            )
+        self.options = MjcfOptions() if options is None else options
+        self._mj = mujoco
+        self.mechanism = mechanism
+        self.n = mechanism.n
+        self.task_dim = 3
+        self.friction = friction
+        self.smoothing = float(smoothing)
+        self.extra_torque = extra_torque
+        self.max_closure_residual = float(max_closure_residual)
+        self.model, self.xml = compile_platform(
+            mechanism, self.options, joint_friction="native" if friction == "native" else "none"
+        )
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        obj = mujoco.mjtObj
+        name2id = mujoco.mj_name2id
+        pose = [name2id(m, obj.mjOBJ_JOINT, f"platform_{j}") for j in ("x", "y", "phi")]
+        self._pose_q = m.jnt_qposadr[pose].copy()
+        self._pose_v = m.jnt_dofadr[pose].copy()
+        ja = m.actuator_trnid[:, 0]  # motor{i} drives chain i's actuated joint
+        self._qa_adr = m.jnt_qposadr[ja].copy()
+        self._va_adr = m.jnt_dofadr[ja].copy()
+        chains = mechanism.params.chains
+        self._angular = np.array([c.kind == "RRR" for c in chains])
+        self._offset = np.array([c.encoder_offset if c.kind == "RRR" else 0.0 for c in chains])
+        self._stroke = np.array(
+            [c.stroke if c.kind != "RRR" else (-np.inf, np.inf) for c in chains], dtype=float
+        )
+        self._tips = np.array(
+            [name2id(m, obj.mjOBJ_SITE, f"chain{i}_tip") for i in range(1, self.n + 1)]
+        )
+        self._atts = np.array(
+            [name2id(m, obj.mjOBJ_SITE, f"platform_att{i}") for i in range(1, self.n + 1)]
+        )
+        self._damping0 = m.dof_damping.copy()
+        self.time = 0.0
+        self.peak_closure_residual = 0.0
+        self.reset(mechanism.home, np.zeros(3))
+        if friction == "applied" and self.options.integrator == "RK4":
+            self._check_explicit_friction()
+
+    # ---------------------------------------------------------------- protocol
+    def reset(self, qe, dqe) -> None:
+        """Assemble the true machine at the pose ``qe`` (3,) moving at ``dqe`` (3,)
+        (exactly closed, joint rates from the chains' Jacobians). Raises
+        :class:`~rapm.WorkspaceError` naming the chain if ``qe`` is out of its reach."""
+        mj, m, d = self._mj, self.model, self.data
+        qpos, qvel = joint_values(self.mechanism, qe, dqe)
+        mj.mj_resetData(m, d)
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        m.dof_damping[:] = self._damping0
+        mj.mj_forward(m, d)
+        self.time = 0.0
+        self.peak_closure_residual = self._separation()
+
+    def measure(self) -> np.ndarray:
+        """Encoder readings ``qa`` (n,): rad (RRR, wrapped, with the offset) or m (PRR
+        slider, RPR leg)."""
+        return self._encoders()
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The true pose ``qe`` (3,) [m, m, rad] and its rate ``dqe`` (3,)."""
+        d = self.data
+        return d.qpos[self._pose_q].copy(), d.qvel[self._pose_v].copy()
+
+    # ------------------------------------------------------------------ extras
+    def _separation(self) -> float:
+        x = self.data.site_xpos
+        g = x[self._tips] - x[self._atts]
+        return float(np.sqrt(np.max(np.sum(g * g, axis=1))))
+
+    def _check_reach(self) -> None:
+        q = self.data.qpos[self._qa_adr]
+        out = np.nonzero((q < self._stroke[:, 0]) | (q > self._stroke[:, 1]))[0]
+        if out.size:
+            i = int(out[0])
+            lo, hi = self._stroke[i]
+            raise PlantFailure(
+                f"the plant left the reach of chain {i + 1} at t = {self.time:.6g} s "
+                f"(actuated coordinate {q[i]:.6g} m beyond its stroke [{lo:g}, {hi:g}] m)"
+            )
+
+    def _encoders(self) -> np.ndarray:
+        q = self.data.qpos[self._qa_adr] + self._offset
+        return np.where(self._angular, np.arctan2(np.sin(q), np.cos(q)), q)
+
+    def _apply_joint_forces(self) -> None:
+        """Friction (``"applied"``) and ``extra_torque`` at the current velocity."""
+        if self.friction != "applied" and self.extra_torque is None:
+            return
+        m, d, va = self.model, self.data, self._va_adr
+        dqa = d.qvel[va].copy()
+        q = np.zeros(self.n)
+        if self.friction == "applied":
+            f = _friction(self._P, dqa, self.smoothing)
+            slope = np.maximum(friction_slope(self._P, dqa, self.smoothing), 0.0)
+            m.dof_damping[va] = slope  # the part MuJoCo integrates: -slope * v
+            q += slope * dqa - f  # so that the total at v = dqa is -f(dqa)
+        if self.extra_torque is not None:
+            q += np.asarray(self.extra_torque(d.time, self._encoders(), dqa), dtype=float)
+        d.qfrc_applied[va] = q
+
+    def _check_explicit_friction(self) -> None:
+        """Refuse a smoothing too small for the explicit RK4 at this step: the stiff
+        part of the friction, slopes ``s_i = max(F_s, F_c) / smoothing + F_v``, has the
+        rate ``lambda_max(D^1/2 W_aa D^1/2)`` [1/s] (``D = diag(s)``, ``W_aa`` the
+        actuated block of the closed machine's mobility ``W = M^-1 - M^-1 J^T (J M^-1
+        J^T)^-1 J M^-1`` at home, ``M`` MuJoCo's tree mass matrix, ``J`` the closures'
+        Jacobian: the rigid loop's inverse inertia as the friction sees it)."""
+        if self.smoothing <= 0:
+            raise ParameterError(
+                "smoothing",
+                self.smoothing,
+                "must be > 0 with friction='applied' (the sign function cannot be integrated "
+                "by a fixed step); a typical value is 1e-3 rad/s or m/s",
+            )
+        mj, m, d = self._mj, self.model, self.data
+        M = np.zeros((m.nv, m.nv))
+        mj.mj_fullM(m, d, M)
+        Minv = np.linalg.inv(M)
+        J = d.efc_J.reshape(d.nefc, m.nv)
+        J = J[np.abs(J).sum(axis=1) > 0]  # the planar connects' z rows are empty
+        W = Minv - Minv @ J.T @ np.linalg.solve(J @ Minv @ J.T, J @ Minv)
+        Waa = W[np.ix_(self._va_adr, self._va_adr)]
+        P = self._P
+        s = np.sqrt(np.maximum(P[:, FS], P[:, FC]) / self.smoothing + P[:, FV])
+        rate = float(np.max(np.linalg.eigvalsh(s[:, None] * Waa * s[None, :])))
+        h = self.options.timestep
+        if h * rate > RK4_FRICTION_LIMIT:
+            raise ParameterError(
+                "smoothing",
+                self.smoothing,
+                f"is too small for the explicit RK4 integrator at timestep {h:g} s "
+                f"(timestep * friction slope / inertia = {h * rate:.3g} > "
+                f"{RK4_FRICTION_LIMIT}); use MjcfOptions(integrator='implicitfast'), a "
+                "smaller timestep or a larger smoothing",
+            )
+
+    def task_acceleration(self, tau) -> np.ndarray:
+        """MuJoCo's pose acceleration ``ddqe`` (3,) [m/s^2, m/s^2, rad/s^2] at the
+        current state under ``tau`` (n,) (with this plant's friction), without stepping."""
+        mj, m, d = self._mj, self.model, self.data
+        d.ctrl[:] = np.asarray(tau, dtype=float)
+        self._apply_joint_forces()
+        mj.mj_forward(m, d)
+        return d.qacc[self._pose_v].copy()
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(qpos, qvel)`` of every joint of the export (its module docstring's order)."""
+        return self.data.qpos.copy(), self.data.qvel.copy()
