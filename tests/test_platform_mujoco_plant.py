@@ -1,0 +1,249 @@
+"""The MuJoCo plant on platform machines (issue 21 item 5): the plant protocol on the
+exported platform MJCF, rapm's friction on the actuated joints (applied, or MuJoCo's
+native), the experiment key ``plant = "mujoco"``, and the cross-validation against the
+rigid platform plant by the point machine's measure (the worst one-sample error from
+reference states, rapm.studies.accuracy).
+
+Physics only: every tolerance is derived below from the model (MuJoCo's closure
+regulariser, the friction's per-step linearisation, the plants' shared law), none is a
+number copied from a run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+from rapm.errors import ParameterError, WorkspaceError  # noqa: E402
+from rapm.experiments.run import Experiment, run  # noqa: E402
+from rapm.mechanism import load_mechanism  # noqa: E402
+from rapm.model.layout import FC, FS, FV  # noqa: E402
+from rapm.model.loading import platform_preset_names  # noqa: E402
+from rapm.mujoco import MjcfOptions, MujocoPlant, compile_mechanism  # noqa: E402
+from rapm.mujoco.crossval import (  # noqa: E402
+    platform_circle,
+    platform_closed_loop_gap,
+    platform_closed_loop_reference,
+    platform_one_sample_errors,
+    platform_open_loop_reference,
+)
+from rapm.mujoco.plant_platform import PlatformMujocoPlant  # noqa: E402
+from rapm.simulation.base import Plant, PlantFailure  # noqa: E402
+from rapm.simulation.rigid import RigidPlant  # noqa: E402
+
+PRESETS = platform_preset_names()
+TS = 0.002
+#: MuJoCo caps a constraint's impedance at d = 0.9999: the regulariser (1 - d)/d A lets
+#: ~1e-4 of an effort's internal (null-space) part act as if the loop were open
+#: (tests/test_platform_mujoco.py, docs/mujoco.md).
+LEAK = 1e-4
+
+
+def _m(name):
+    return load_mechanism(name, task="any")
+
+
+def _states(m, count, seed):
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < count:
+        qe = m.home + rng.uniform(-0.02, 0.02, 3) * np.array([1.0, 1.0, 5.0])
+        if m.in_workspace(qe, 0.2, 10.0):
+            out.append((qe, rng.normal(0.0, 0.2, 3), rng.normal(0.0, 1.0, m.n)))
+    return out
+
+
+def _mobility(plant):
+    """``(W_tree, W_closed)``: the actuated block of MuJoCo's inverse mass matrix of the
+    open tree and of the closed machine (``M^-1 - M^-1 J^T (J M^-1 J^T)^-1 J M^-1``) at
+    the plant's current state [1/(kg m^2) or 1/kg]."""
+    m, d = plant.model, plant.data
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    Mi = np.linalg.inv(M)
+    J = d.efc_J.reshape(d.nefc, m.nv)
+    J = J[np.abs(J).sum(axis=1) > 0]
+    W = Mi - Mi @ J.T @ np.linalg.solve(J @ Mi @ J.T, J @ Mi)
+    ix = np.ix_(plant._va_adr, plant._va_adr)
+    return Mi[ix], W[ix]
+
+
+# ------------------------------------------------------------------ the protocol
+@pytest.mark.parametrize("name", PRESETS)
+def test_the_plant_reads_the_rigid_plants_encoders_and_pose(name):
+    """Reset at a seeded moving state: the pose and its rate are MuJoCo's platform
+    joints exactly, the encoders what the model's inverse kinematics reads (rad, or m on
+    a slider or leg), the loops closed to round-off."""
+    m = _m(name)
+    p = MujocoPlant(m)
+    assert type(p) is PlatformMujocoPlant and isinstance(p, Plant) and p.n == m.n
+    for qe, dqe, _ in _states(m, 3, 5):
+        p.reset(qe, dqe)
+        a, b = p.state()
+        np.testing.assert_allclose(a, qe, atol=1e-15)
+        np.testing.assert_allclose(b, dqe, atol=1e-15)
+        np.testing.assert_allclose(p.measure(), m.inverse_kinematics(qe), atol=1e-12)
+        assert p.closure_residual() < 1e-12
+        # the actuated joints' rates are S dqe
+        np.testing.assert_allclose(p.data.qvel[p._va_adr], m.jacobian(qe) @ dqe, atol=1e-12)
+    with pytest.raises(WorkspaceError):
+        p.reset(m.home + np.array([5.0, 0.0, 0.0]), np.zeros(3))
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_applied_friction_gives_the_models_forward_dynamics(name):
+    """With rapm's friction applied at the smoothing of the rigid plant, MuJoCo's pose
+    acceleration is ``Mechanism.forward_dynamics(..., friction=True)`` within the
+    regulariser's 5e-4 relative (the frictionless bound of tests/test_platform_mujoco.py:
+    friction is a joint effort, it adds no closure error). Dropping the friction, its
+    sign or its joint would move the acceleration by Fc * |W| ~ 5-100 % here."""
+    m = _m(name)
+    p = MujocoPlant(m, friction="applied", smoothing=0.05)
+    for qe, dqe, tau in _states(m, 6, 11):
+        p.reset(qe, dqe)
+        got = p.task_acceleration(tau)
+        want = m.forward_dynamics(qe, dqe, tau, friction=True, smoothing=0.05)
+        free = m.forward_dynamics(qe, dqe, tau, friction=False)
+        assert np.linalg.norm(want - free) > 0.02 * np.linalg.norm(want)  # friction matters
+        assert np.linalg.norm(got - want) <= 5e-4 * np.linalg.norm(want)
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_native_friction_is_written_on_the_actuated_joints(name):
+    """``joint_friction="native"``: MuJoCo's damping = the viscous coefficient and
+    frictionloss = the Coulomb level on each chain's actuated joint (the motor's), nothing
+    on the passive joints or the platform; a viscous-only machine then gives the model's
+    forward dynamics (MuJoCo's damping is exactly viscous friction)."""
+    m = _m(name)
+    model, _ = compile_mechanism(m, joint_friction="native")
+    act = model.jnt_dofadr[model.actuator_trnid[:, 0]]
+    chains = m.params.chains
+    np.testing.assert_array_equal(model.dof_damping[act], [c.viscous_friction for c in chains])
+    np.testing.assert_array_equal(model.dof_frictionloss[act], [c.coulomb_friction for c in chains])
+    rest = np.setdiff1d(np.arange(model.nv), act)
+    assert not np.any(model.dof_damping[rest]) and not np.any(model.dof_frictionloss[rest])
+    viscous = m.with_params(
+        m.params.replace(
+            chains=tuple(c.replace(coulomb_friction=0.0, static_friction=0.0) for c in chains)
+        )
+    )
+    p = MujocoPlant(viscous, friction="native")
+    assert not np.any(p.model.dof_frictionloss)
+    for qe, dqe, tau in _states(m, 4, 3):
+        p.reset(qe, dqe)
+        want = viscous.forward_dynamics(qe, dqe, tau, friction=True)
+        assert np.linalg.norm(p.task_acceleration(tau) - want) <= 5e-4 * np.linalg.norm(want)
+
+
+def test_a_slider_beyond_its_stroke_fails_the_plant_naming_the_chain():
+    """The file has no joint limits; the plant checks the stroke as the rigid plant's
+    inverse kinematics does: a 3-PRR whose chain 1 has 1 mm of stroke left, driven
+    along it, fails on both plants naming chain 1."""
+    m = _m("3prr")
+    s1 = m.inverse_kinematics(m.home)[0]
+    c = m.params.chains
+    narrow = m.with_params(
+        m.params.replace(chains=(c[0].replace(stroke=(s1 - 1e-3, s1 + 1e-3)), *c[1:]))
+    )
+    S = narrow.jacobian(narrow.home)
+    dqe = np.linalg.lstsq(S, np.array([-0.2, 0.0, 0.0]), rcond=None)[0]  # chain 1 at 0.2 m/s
+    for plant in (MujocoPlant(narrow, friction="none"), RigidPlant(narrow, friction=False)):
+        plant.reset(narrow.home, dqe)
+        with pytest.raises(PlantFailure, match="chain 1"):
+            for _ in range(10):  # 1 mm at 0.2 m/s: 5 ms
+                plant.advance(np.zeros(3), TS)
+
+
+def test_rk4_refuses_a_smoothing_too_stiff_for_its_step():
+    """Under the explicit RK4 the friction's zero-speed layer is a mode of rate
+    ``slope * W`` (slope ``max(F_s, F_c) / smoothing + F_v``); RK4 is stable to
+    ``h * rate`` = 2.785. At the default 1e-3 rad/s the 4-RRR's largest is below 2.5 and
+    accepted; 1e-5 rad/s is ~100x that and refused naming ``smoothing``; the implicit
+    integrators take it."""
+    m = _m("4rrr")
+    p = MujocoPlant(m)
+    P = p._P
+    assert np.all(P[:, FC] > 0)
+    _, W = _mobility(p)
+    slope = np.maximum(P[:, FS], P[:, FC]) / 1e-3 + P[:, FV]
+    assert 2e-4 * np.max(slope * np.diag(W)) < 2.5
+    slope = np.maximum(P[:, FS], P[:, FC]) / 1e-5 + P[:, FV]
+    assert 2e-4 * np.max(slope * np.diag(W)) > 2.785
+    with pytest.raises(ParameterError) as ei:
+        MujocoPlant(m, smoothing=1e-5)
+    assert ei.value.field == "smoothing"
+    MujocoPlant(m, MjcfOptions(integrator="implicitfast"), smoothing=1e-5)
+
+
+# ------------------------------------------------------------- the experiment key
+def test_an_experiment_with_plant_mujoco_runs_a_platform():
+    """``plant = "mujoco"`` of a 4-RRR experiment: the same loop, a MuJoCo plant, and a
+    run whose encoders agree with the rigid plant's to a small part of the tracking
+    error (the full bound is the cross-validation test below)."""
+    traj = platform_circle(_m("4rrr"), duration=0.3)
+    opts = {"friction_velocity": "desired"}
+    kw = dict(mechanism="4rrr", trajectory=traj, controller="apd", controller_options=opts)
+    a = run(Experiment(plant="rigid", **kw))
+    b = run(Experiment(plant="mujoco", **kw))
+    assert a.stable and b.stable, (a.failure, b.failure)
+    assert b.settings["experiment"]["plant"] == "mujoco"
+    assert np.nanmax(b.closure_residual) < 1e-8  # the stiff closure [m]
+    e_a = np.max(np.abs(a.qa - a.qa_d))
+    assert np.max(np.abs(a.qa - b.qa)) <= 0.01 * e_a
+
+
+# ------------------------------------------------------------ cross-validation
+@pytest.mark.parametrize("name", PRESETS)
+def test_one_sample_errors_without_friction_are_the_closures_leak(name):
+    """Open loop, frictionless, from the states of a converged reference (RK4 x 200 per
+    sample) under seeded efforts: MuJoCo's one sample (RK4, 10 steps of 0.2 ms, both
+    fourth order) differs from the reference by the closure's leak only -- 1e-4 of what
+    the efforts would do to the open tree in one sample, ``LEAK * |tau| W_tree T^2 / 2``
+    (rad or m) -- bounded here with the largest effort and mobility."""
+    m = _m(name)
+    ref = platform_open_loop_reference(m, duration=0.2, friction=False)
+    p = MujocoPlant(m, friction="none")
+    W_tree, _ = _mobility(p)
+    bound = LEAK * np.max(np.abs(ref.tau)) * np.max(np.abs(W_tree).sum(axis=1)) * TS**2 / 2
+    e = platform_one_sample_errors(ref, p)
+    assert np.all(np.isfinite(e)) and e.max() <= bound, (e.max(), bound)
+
+
+@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("loop", ["open", "closed"])
+def test_one_sample_errors_with_friction_are_its_per_step_linearisation(name, loop):
+    """With friction, open loop (seeded efforts of 2x the Coulomb level: the joints
+    reverse) and under APD: the MuJoCo plant evaluates the law once per MuJoCo step,
+    linearised about the step's start, where the reference evaluates it at every stage.
+    Across the zero-speed layer the linearised effort is off by at most the layer's jump
+    ``2 F_s``, for at most one step ``h`` per crossing, so one sample's coordinate is off
+    by at most ``2 F_s W h T`` (``W`` the closed machine's mobility at the joint): about
+    2-4e-6 rad or m here. Friction left out, or of the wrong sign, would cost
+    ``F_c W T^2 / 2`` and more: about 2x and 4x that."""
+    m = _m(name)
+    make = platform_open_loop_reference if loop == "open" else platform_closed_loop_reference
+    kw = {"duration": 0.3} if loop == "open" else {"trajectory": platform_circle(m, 0.4)}
+    ref = make(m, friction=True, **kw)
+    p = MujocoPlant(m)
+    _, W = _mobility(p)
+    P = p._P
+    bound = 2.0 * np.max(np.maximum(P[:, FS], P[:, FC]) * np.diag(W)) * 2e-4 * TS
+    e = platform_one_sample_errors(ref, p)
+    assert np.all(np.isfinite(e)) and e.max() <= bound, (e.max(), bound)
+    # and the rigid platform plant's own default (bs3) meets the 1e-6 contract there
+    assert platform_one_sample_errors(ref, RigidPlant(m)).max() <= 1e-6
+
+
+@pytest.mark.parametrize("name", ["4rrr", "3rrr", "3prr"])
+def test_closed_loop_apd_on_both_plants_agrees(name):
+    """APD on the circle (friction compensated at the desired rates, a law without a
+    discontinuity at rest) on the rigid platform plant and on MuJoCo: both stable, the
+    encoders differ by at most 1 % of the run's own largest joint error -- the engines
+    agree on what the experiment measures -- and the loops stay closed to 1e-8 m."""
+    g = platform_closed_loop_gap(_m(name), friction_velocity="desired")
+    assert g["stable"]
+    assert g["qa"] <= 0.01 * g["e_a"], g
+    assert g["closure"] < 1e-8
