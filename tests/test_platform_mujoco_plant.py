@@ -11,11 +11,15 @@ number copied from a run.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+from rapm.cli.main import main  # noqa: E402
 from rapm.errors import ParameterError, WorkspaceError  # noqa: E402
 from rapm.experiments.run import Experiment, run  # noqa: E402
 from rapm.mechanism import load_mechanism  # noqa: E402
@@ -247,3 +251,41 @@ def test_closed_loop_apd_on_both_plants_agrees(name):
     assert g["stable"]
     assert g["qa"] <= 0.01 * g["e_a"], g
     assert g["closure"] < 1e-8
+
+
+# ------------------------------------------------------------------- the commands
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def test_rapm_simulate_runs_a_4rrr_experiment_on_mujoco(tmp_path):
+    """The shipped 4-RRR example with ``plant = "mujoco"`` and the realistic scenario
+    (parameter errors, friction, quantized encoders, delay): the command writes the
+    result set, the run is stable, the loops stay closed (the stiff closure: 1e-8 m is
+    100x below a 17-bit encoder count at 0.3 m), and the settings say which plant ran."""
+    text = (EXAMPLES / "4rrr_apd_circle.toml").read_text()
+    text = text.replace("duration = 1.4", "duration = 0.3")
+    text = text.replace('scenario = "ideal"', 'scenario = "realistic"\nplant = "mujoco"')
+    exp = tmp_path / "exp.toml"
+    exp.write_text(text)
+    out = tmp_path / "o"
+    assert main(["simulate", str(exp), "--out", str(out)]) == 0
+    data = json.loads((out / "metrics.json").read_text())
+    (m,) = data["controllers"].values()
+    assert m["stable"] is True
+    assert 0 < m["max_closure_residual_m"] < 1e-8
+    assert "plant mujoco" in (out / "metrics.md").read_text()
+
+
+def test_export_mjcf_writes_a_platforms_friction(tmp_path, capsys):
+    """``--friction native`` (the default, as for point machines) writes MuJoCo's damping
+    and frictionloss on the actuated joints; ``--friction none`` writes none."""
+    m = _m("3prr")
+    for flag, want in ((None, True), ("native", True), ("none", False)):
+        out = tmp_path / f"{flag}.xml"
+        extra = [] if flag is None else ["--friction", flag]
+        args = ["export-mjcf", "3prr", "-o", str(out), *extra]
+        assert main(args) == 0
+        model = mujoco.MjModel.from_xml_path(str(out))
+        act = model.jnt_dofadr[model.actuator_trnid[:, 0]]
+        coulomb = [c.coulomb_friction for c in m.params.chains]
+        np.testing.assert_array_equal(model.dof_frictionloss[act], coulomb if want else 0.0)
