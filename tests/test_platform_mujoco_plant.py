@@ -5,8 +5,8 @@ rigid platform plant by the point machine's measure (the worst one-sample error 
 reference states, rapm.studies.accuracy).
 
 Physics only: every tolerance is derived below from the model (MuJoCo's closure
-regulariser, the friction's per-step linearisation, the plants' shared law), none is a
-number copied from a run.
+regulariser, the plants' shared law and integrator order, the integrators' accuracy
+contract), none is a number copied from a run.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 from rapm.cli.main import main  # noqa: E402
-from rapm.errors import ParameterError, WorkspaceError  # noqa: E402
+from rapm.errors import ParameterError, RapmError, WorkspaceError  # noqa: E402
 from rapm.experiments.run import Experiment, run  # noqa: E402
 from rapm.mechanism import load_mechanism  # noqa: E402
 from rapm.model.layout import FC, FS, FV  # noqa: E402
@@ -36,6 +36,7 @@ from rapm.mujoco.crossval import (  # noqa: E402
 from rapm.mujoco.plant_platform import PlatformMujocoPlant  # noqa: E402
 from rapm.simulation.base import Plant, PlantFailure  # noqa: E402
 from rapm.simulation.rigid import RigidPlant  # noqa: E402
+from rapm.studies.accuracy import CONTRACT  # noqa: E402
 
 PRESETS = platform_preset_names()
 TS = 0.002
@@ -98,14 +99,18 @@ def test_the_plant_reads_the_rigid_plants_encoders_and_pose(name):
 
 
 @pytest.mark.parametrize("name", PRESETS)
-def test_applied_friction_gives_the_models_forward_dynamics(name):
-    """With rapm's friction applied at the smoothing of the rigid plant, MuJoCo's pose
-    acceleration is ``Mechanism.forward_dynamics(..., friction=True)`` within the
-    regulariser's 5e-4 relative (the frictionless bound of tests/test_platform_mujoco.py:
-    friction is a joint effort, it adds no closure error). Dropping the friction, its
-    sign or its joint would move the acceleration by Fc * |W| ~ 5-100 % here."""
+@pytest.mark.parametrize("integrator", ["RK4", "implicitfast"])
+def test_applied_friction_gives_the_models_forward_dynamics(name, integrator):
+    """With rapm's friction applied at the smoothing of the rigid plant -- per stage by
+    the passive callback under RK4, linearised into damping + applied force under
+    implicitfast -- MuJoCo's pose acceleration is ``forward_dynamics(...,
+    friction=True)`` within the regulariser's 5e-4 relative (the frictionless bound of
+    tests/test_platform_mujoco.py: friction is a joint effort, it adds no closure
+    error). Dropping the friction, its sign or its joint would move the acceleration by
+    Fc * |W| ~ 5-100 % here."""
     m = _m(name)
-    p = MujocoPlant(m, friction="applied", smoothing=0.05)
+    p = MujocoPlant(m, MjcfOptions(integrator=integrator), friction="applied", smoothing=0.05)
+    assert p.stage_friction == (integrator == "RK4")
     for qe, dqe, tau in _states(m, 6, 11):
         p.reset(qe, dqe)
         got = p.task_acceleration(tau)
@@ -218,27 +223,40 @@ def test_one_sample_errors_without_friction_are_the_closures_leak(name):
 
 @pytest.mark.parametrize("name", PRESETS)
 @pytest.mark.parametrize("loop", ["open", "closed"])
-def test_one_sample_errors_with_friction_are_its_per_step_linearisation(name, loop):
+def test_one_sample_errors_with_friction_meet_the_rk4_contract(name, loop):
     """With friction, open loop (seeded efforts of 2x the Coulomb level: the joints
-    reverse) and under APD: the MuJoCo plant evaluates the law once per MuJoCo step,
-    linearised about the step's start, where the reference evaluates it at every stage.
-    Across the zero-speed layer the linearised effort is off by at most the layer's jump
-    ``2 F_s``, for at most one step ``h`` per crossing, so one sample's coordinate is off
-    by at most ``2 F_s W h T`` (``W`` the closed machine's mobility at the joint): about
-    2-4e-6 rad or m here. Friction left out, or of the wrong sign, would cost
-    ``F_c W T^2 / 2`` and more: about 2x and 4x that."""
+    reverse and break away) and under APD: under RK4 the MuJoCo plant evaluates the law
+    at every stage (its passive callback), as the rigid plant's RK4 does, so what is left
+    is fourth-order truncation at 0.2 ms across the friction's tanh layer -- which the
+    rigid plant's RK4 at that step is contracted to keep below 1e-6 rad per sample
+    (rapm.studies.accuracy.CONTRACT["rk4"]; here rad or m). A friction left out costs
+    ``F_c W T^2 / 2`` ~ 6e-6 and more on the samples where it acts."""
     m = _m(name)
     make = platform_open_loop_reference if loop == "open" else platform_closed_loop_reference
     kw = {"duration": 0.3} if loop == "open" else {"trajectory": platform_circle(m, 0.4)}
     ref = make(m, friction=True, **kw)
     p = MujocoPlant(m)
-    _, W = _mobility(p)
-    P = p._P
-    bound = 2.0 * np.max(np.maximum(P[:, FS], P[:, FC]) * np.diag(W)) * 2e-4 * TS
+    assert p.stage_friction
     e = platform_one_sample_errors(ref, p)
-    assert np.all(np.isfinite(e)) and e.max() <= bound, (e.max(), bound)
-    # and the rigid platform plant's own default (bs3) meets the 1e-6 contract there
-    assert platform_one_sample_errors(ref, RigidPlant(m)).max() <= 1e-6
+    assert np.all(np.isfinite(e)) and e.max() <= CONTRACT["rk4"][0], e.max()
+    assert mujoco.get_mjcb_passive() is None  # installed only while the plant stepped
+    # and the rigid platform plant's own default (bs3) meets its contract there too
+    assert platform_one_sample_errors(ref, RigidPlant(m)).max() <= CONTRACT["bs3"][0]
+
+
+def test_the_friction_callback_is_not_shared_with_a_foreign_one():
+    """MuJoCo has one passive callback per process: a foreign one installed when the
+    plant steps is refused (not silently replaced, not silently left out)."""
+    m = _m("3rrr")
+    p = MujocoPlant(m)
+    mujoco.set_mjcb_passive(lambda model, data: None)
+    try:
+        with pytest.raises(RapmError, match="mjcb_passive"):
+            p.advance(np.zeros(m.n), TS)
+    finally:
+        mujoco.set_mjcb_passive(None)
+    p.reset(m.home, np.zeros(3))
+    p.advance(np.zeros(m.n), TS)  # fine again
 
 
 @pytest.mark.parametrize("name", ["4rrr", "3rrr", "3prr"])

@@ -13,14 +13,21 @@ mechanism, stepped by MuJoCo.
   PRR slider's position ``s`` along its guide [m], an RPR leg's length ``rho`` [m] --
   what the rigid platform plant's inverse kinematics reads;
 * efforts ``tau`` (n,): N m on a hinge, N on a slider or leg (the motors have gear 1);
-* friction on the actuated joints (``friction=``), as on the point machine's plant
-  (:mod:`rapm.mujoco.plant`): ``"applied"`` (default) the model's own law
-  (:mod:`rapm.dynamics.friction`: tanh-smoothed Coulomb, viscous, Stribeck; the rigid
-  platform plant's at the same smoothing, in rad/s or m/s), evaluated every MuJoCo step
-  and linearised about the step's velocity (slope into the joint ``damping``, the rest
-  into ``qfrc_applied``); ``"native"`` MuJoCo's ``damping`` (viscous) and
-  ``frictionloss`` (Coulomb as a soft constraint, no tanh, no Stribeck term) written
-  into the file; ``"none"``;
+* friction on the actuated joints (``friction=``), the point machine's plant's three
+  modes (:mod:`rapm.mujoco.plant`):
+
+  - ``"applied"`` (default): the model's own law (:mod:`rapm.dynamics.friction`:
+    tanh-smoothed Coulomb, viscous, Stribeck; the rigid platform plant's at the same
+    smoothing, in rad/s or m/s). Under ``RK4`` it is evaluated by MuJoCo at every force
+    evaluation (each RK4 stage, as the rigid plant's RK4 does) through MuJoCo's
+    ``mjcb_passive`` callback (:func:`_passive`, a Python function installed only while
+    this plant steps); under ``Euler``/``implicit``/``implicitfast`` once per MuJoCo
+    step, linearised about the step's velocity (slope into the joint ``damping``, which
+    those integrators treat implicitly, the rest into ``qfrc_applied``), as the point
+    plant does under every integrator;
+  - ``"native"``: MuJoCo's ``damping`` (viscous) and ``frictionloss`` (Coulomb as a soft
+    constraint, no tanh, no Stribeck term) written into the file;
+  - ``"none"``;
 * a slider or leg beyond its ``stroke`` raises :class:`PlantFailure` naming the chain,
   as the rigid platform plant does (the file has no joint limits: the machine would run
   through them silently).
@@ -29,13 +36,14 @@ mechanism, stepped by MuJoCo.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable
 
 import numpy as np
 
 from ..dynamics.friction import friction as _friction
 from ..dynamics.platform import friction_table
-from ..errors import ParameterError
+from ..errors import ParameterError, RapmError
 from ..model.layout import FC, FS, FV, VS
 from ..simulation.base import PlantFailure
 from .mjcf_base import MjcfOptions, require_mujoco
@@ -47,6 +55,71 @@ from .plant import (
     MujocoPlant,
     friction_slope,
 )
+
+# ------------------------------------------------- the per-stage friction callback
+# MuJoCo has one passive-force callback per process. The plants that need it register
+# their model here while they step (a count per model, under a lock, so that plants
+# stepping in several threads share the one dispatcher); it is installed while any is
+# registered and removed after the last, restoring nothing else: a callback of someone
+# else's that is installed when a plant starts is refused, and one that replaces this
+# while a plant steps is detected after the step (the plant then fails rather than
+# having run without friction).
+_LOCK = threading.Lock()
+_STEPPING: dict[int, tuple] = {}  # id(model) -> (plant, count)
+
+
+def _passive(model, data) -> None:
+    """MuJoCo's ``mjcb_passive``: rapm's friction law on the actuated joints of the
+    stepping platform plant whose model this is (other models are left alone)."""
+    entry = _STEPPING.get(id(model))
+    if entry is None:
+        return
+    plant = entry[0]
+    va = plant._va_adr
+    data.qfrc_passive[va] -= _friction(plant._P, data.qvel[va], plant.smoothing)
+
+
+class _StageFriction:
+    """Context: ``plant``'s model registered with :func:`_passive`, installed."""
+
+    def __init__(self, plant):
+        self.plant = plant
+
+    def __enter__(self):
+        mj = self.plant._mj
+        key = id(self.plant.model)
+        with _LOCK:
+            if not _STEPPING:
+                current = mj.get_mjcb_passive()
+                if current is not None and current is not _passive:
+                    raise RapmError(
+                        "another MuJoCo passive-force callback (mjcb_passive) is installed "
+                        "in this process; the platform MuJoCo plant's friction needs it: "
+                        "remove it, or use MjcfOptions(integrator='implicitfast')"
+                    )
+                mj.set_mjcb_passive(_passive)
+            count = _STEPPING.get(key, (self.plant, 0))[1]
+            _STEPPING[key] = (self.plant, count + 1)
+        return self
+
+    def __exit__(self, *exc):
+        mj = self.plant._mj
+        key = id(self.plant.model)
+        with _LOCK:
+            replaced = mj.get_mjcb_passive() is not _passive
+            plant, count = _STEPPING[key]
+            if count > 1:
+                _STEPPING[key] = (plant, count - 1)
+            else:
+                del _STEPPING[key]
+            if not _STEPPING and not replaced:
+                mj.set_mjcb_passive(None)
+        if replaced and exc[0] is None:
+            raise PlantFailure(
+                "MuJoCo's passive-force callback was replaced while the plant stepped: "
+                "its friction was not applied"
+            )
+        return False
 
 
 class PlatformMujocoPlant(MujocoPlant):
@@ -119,6 +192,8 @@ class PlatformMujocoPlant(MujocoPlant):
             [name2id(m, obj.mjOBJ_SITE, f"platform_att{i}") for i in range(1, self.n + 1)]
         )
         self._damping0 = m.dof_damping.copy()
+        #: friction "applied" at every RK4 stage (the callback), else once per step
+        self.stage_friction = friction == "applied" and self.options.integrator == "RK4"
         self.time = 0.0
         self.peak_closure_residual = 0.0
         self.reset(mechanism.home, np.zeros(3))
@@ -139,6 +214,14 @@ class PlatformMujocoPlant(MujocoPlant):
         mj.mj_forward(m, d)
         self.time = 0.0
         self.peak_closure_residual = self._separation()
+
+    def advance(self, tau, duration: float) -> None:
+        """Hold ``tau`` (n,) [N m or N] on the motors for ``duration`` [s] (the point
+        plant's stepping; friction per stage under RK4, see the module docstring)."""
+        if not self.stage_friction:
+            return super().advance(tau, duration)
+        with _StageFriction(self):
+            super().advance(tau, duration)
 
     def measure(self) -> np.ndarray:
         """Encoder readings ``qa`` (n,): rad (RRR, wrapped, with the offset) or m (PRR
@@ -172,13 +255,15 @@ class PlatformMujocoPlant(MujocoPlant):
         return np.where(self._angular, np.arctan2(np.sin(q), np.cos(q)), q)
 
     def _apply_joint_forces(self) -> None:
-        """Friction (``"applied"``) and ``extra_torque`` at the current velocity."""
-        if self.friction != "applied" and self.extra_torque is None:
+        """Friction (``"applied"`` once per step, when not per stage) and
+        ``extra_torque`` at the current velocity."""
+        per_step = self.friction == "applied" and not self.stage_friction
+        if not per_step and self.extra_torque is None:
             return
         m, d, va = self.model, self.data, self._va_adr
         dqa = d.qvel[va].copy()
         q = np.zeros(self.n)
-        if self.friction == "applied":
+        if per_step:
             f = _friction(self._P, dqa, self.smoothing)
             slope = np.maximum(friction_slope(self._P, dqa, self.smoothing), 0.0)
             m.dof_damping[va] = slope  # the part MuJoCo integrates: -slope * v
@@ -229,7 +314,11 @@ class PlatformMujocoPlant(MujocoPlant):
         mj, m, d = self._mj, self.model, self.data
         d.ctrl[:] = np.asarray(tau, dtype=float)
         self._apply_joint_forces()
-        mj.mj_forward(m, d)
+        if self.stage_friction:
+            with _StageFriction(self):
+                mj.mj_forward(m, d)
+        else:
+            mj.mj_forward(m, d)
         return d.qacc[self._pose_v].copy()
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
