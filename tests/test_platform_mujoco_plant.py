@@ -307,3 +307,16 @@ def test_export_mjcf_writes_a_platforms_friction(tmp_path, capsys):
         act = model.jnt_dofadr[model.actuator_trnid[:, 0]]
         coulomb = [c.coulomb_friction for c in m.params.chains]
         np.testing.assert_array_equal(model.dof_frictionloss[act], coulomb if want else 0.0)
+
+
+def test_bench_reports_the_platform_mujoco_ratio():
+    """``rapm bench``'s platform row (quick: a 0.1 s run): both plants timed on the same
+    experiment, the ratio their quotient (a smoke test, not a timing)."""
+    from rapm.studies.bench import platform_mujoco_run, table
+
+    r = platform_mujoco_run(quick=True)
+    assert r["platform_mujoco_run_ms"] > 0 and r["platform_rigid_run_ms"] > 0
+    assert r["platform_mujoco_ratio"] == pytest.approx(
+        r["platform_mujoco_run_ms"] / r["platform_rigid_run_ms"]
+    )
+    assert "`platform_mujoco_ratio`" in table(r)

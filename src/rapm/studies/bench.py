@@ -361,6 +361,33 @@ def _thread_time(fn, repeats: int) -> tuple[float, float]:
     return statistics.median(cpu), statistics.median(wall)
 
 
+def platform_mujoco_run(quick: bool) -> dict:
+    """The 4-RRR platform's APD example (examples/4rrr_apd_circle.toml's circle, the
+    realistic scenario) on MujocoPlant (Python loop; rapm's friction per RK4 stage from
+    Python) and on the rigid platform plant (fast engine): both run times [ms] and their
+    ratio (median wall time, setup included, as ``mujoco_run_ms``)."""
+    from ..trajectories import Circle
+
+    T = 0.1 if quick else 1.4
+    traj = Circle(center=(0.3, 0.3, 0.0), radius=0.03, speed=0.15, duration=T, ramp=0.2 * T / 1.4)
+    exp = Experiment(mechanism="4rrr", trajectory=traj, scenario=REALISTIC, plant="mujoco")
+    try:
+        import rapm.mujoco  # noqa: F401
+
+        build(exp)
+    except Exception as exc:  # not importable / not installed: say so, never fake it
+        return {"platform_mujoco_ratio": None, "platform_mujoco_note": f"unavailable: {exc}"}
+    reps = 1 if quick else 3
+    t_mj = _median_time(lambda: run(exp), reps, warmup=1)
+    t_rg = _median_time(lambda: run(replace(exp, plant="rigid")), reps, warmup=1)
+    return {
+        "platform_mujoco_run_ms": t_mj * 1e3,
+        "platform_rigid_run_ms": t_rg * 1e3,
+        "platform_mujoco_ratio": t_mj / t_rg,
+        "platform_mujoco_note": f"4rrr APD circle, realistic, {T:g} s",
+    }
+
+
 def mujoco_comparison(quick: bool, log=None) -> dict:
     """rapm single thread against a plain MuJoCo loop single thread
     (:mod:`rapm.studies.mujoco_baseline`: exported MJCF, the controller from Python every 2 ms,
@@ -619,6 +646,8 @@ def bench(quick: bool = False, log=None) -> dict:
     res.update(summary)
     log("mujoco run (MujocoPlant, Python loop) ...")
     res.update(mujoco_run(quick))
+    log("platform (4rrr) run on MujocoPlant against the rigid platform plant ...")
+    res.update(platform_mujoco_run(quick))
     log("plain MuJoCo loop against rapm, single thread each ...")
     res.update(mujoco_comparison(quick, log))
     log("start-up: rapm --help, first run with an empty kernel cache ...")
@@ -650,6 +679,11 @@ def table(res: dict) -> str:
         ),
         ("batch_cpu_ms_per_run", "CPU time per batch run (all threads)", "ms"),
         ("mujoco_run_ms", "the same run on MujocoPlant (Python loop, Python per step)", "ms"),
+        (
+            "platform_mujoco_ratio",
+            "4-RRR platform APD run (realistic): MujocoPlant / rigid platform plant (wall)",
+            "×",
+        ),
         (
             "mujoco_ratio_same_integrator",
             "plain MuJoCo loop / rapm, RK4 at 0.2 ms both, 1 thread each (CPU time)",
