@@ -320,3 +320,33 @@ def test_bench_reports_the_platform_mujoco_ratio():
         r["platform_mujoco_run_ms"] / r["platform_rigid_run_ms"]
     )
     assert "`platform_mujoco_ratio`" in table(r)
+
+
+def test_plants_stepping_in_threads_share_the_friction_callback():
+    """Two platform plants stepping at once in two threads (the batch runner's default
+    backend) each get their own friction through the one process-wide callback: the
+    threaded runs equal the sequential ones bit for bit, and the callback is removed
+    after the last."""
+    import threading
+
+    def replay(name, out):
+        m = _m(name)
+        p = MujocoPlant(m)
+        rng = np.random.default_rng(1)
+        p.reset(m.home, np.array([0.02, -0.01, 0.1]))
+        fc = np.array([c.coulomb_friction for c in m.params.chains])
+        for _ in range(60):
+            p.advance(rng.normal(0.0, 2.0, m.n) * fc, TS)
+        out[name] = np.concatenate(p.state())
+
+    alone, together = {}, {}
+    for name in ("4rrr", "3prr"):
+        replay(name, alone)
+    threads = [threading.Thread(target=replay, args=(n, together)) for n in ("4rrr", "3prr")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for name in ("4rrr", "3prr"):
+        np.testing.assert_array_equal(together[name], alone[name])
+    assert mujoco.get_mjcb_passive() is None

@@ -5,7 +5,9 @@
   ``connect`` equalities, assembled keyframe, one motor per active joint), with the
   closure stiffness, time step and integrator as :class:`MjcfOptions`;
 * :class:`MujocoPlant`: the :class:`~rapm.simulation.base.Plant` protocol on it, so
-  every controller and scenario runs on it unchanged;
+  every controller and scenario runs on it unchanged (of a platform machine it is
+  :class:`~rapm.mujoco.plant_platform.PlatformMujocoPlant`, on the export of
+  :mod:`.mjcf_platform`);
 * :mod:`rapm.mujoco.crossval`: the measurements comparing it with the rigid plant
   (``python -m rapm.mujoco.crossval``).
 
