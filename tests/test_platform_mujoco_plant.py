@@ -350,3 +350,24 @@ def test_plants_stepping_in_threads_share_the_friction_callback():
     for name in ("4rrr", "3prr"):
         np.testing.assert_array_equal(together[name], alone[name])
     assert mujoco.get_mjcb_passive() is None
+
+
+def test_bad_plant_options_are_refused_naming_the_field():
+    """An unknown friction mode, a negative smoothing, and native friction on a machine
+    with a Stribeck term (MuJoCo's frictionloss has none: refused, not simplified)."""
+    m = _m("3rrr")
+    for kw, field in (
+        ({"friction": "dry"}, "friction"),
+        ({"smoothing": -1.0}, "smoothing"),
+    ):
+        with pytest.raises(ParameterError) as ei:
+            MujocoPlant(m, **kw)
+        assert ei.value.field == field
+    c = m.params.chains
+    stribeck = m.with_params(
+        m.params.replace(chains=(c[0].replace(stribeck_velocity=0.01), *c[1:]))
+    )
+    with pytest.raises(ParameterError, match="Stribeck") as ei:
+        MujocoPlant(stribeck, friction="native")
+    assert ei.value.field == "friction"
+    MujocoPlant(stribeck)  # the applied law has it
