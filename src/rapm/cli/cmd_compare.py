@@ -21,21 +21,32 @@ def register(sub) -> None:
         "Writes compare.md (per metric mean and 95%% CI, the fraction of draws where each "
         "beats each, whether the budget holds), comparison.png, wins.png, the tuned "
         "experiment files and compare.json into DIR; the studies go to DIR/studies/ "
-        "(an interrupted comparison continues from them).",
+        "(an interrupted comparison continues from them). --protocol benchmark runs "
+        "the benchmark of docs/benchmark.md: every built-in single-trial law (plus "
+        "--laws) on ideal, realistic, friction-mismatch and sensor-noise.",
+    )
+    p.add_argument(
+        "--protocol",
+        default=None,
+        metavar="NAME",
+        help="a named protocol's defaults: 'benchmark' (scenarios ideal, realistic, "
+        "friction-mismatch, sensor-noise; every built-in law that runs a single trial, "
+        "--laws added to them; --seeds 5 --heldout 12 --trials 60); flags given override",
     )
     p.add_argument(
         "--scenario",
         action="append",
         default=[],
         metavar="S",
-        help="repeatable (default: ideal and realistic)",
+        help="repeatable (default: ideal and realistic; the protocol's with --protocol)",
     )
     p.add_argument(
         "--laws",
         default=None,
         help="comma list of laws: registered names or module:Class (a law with variants "
-        "gives one row each; NAME_VARIANT one), each tuned over its search_space "
-        "(default: every built-in law that declares one)",
+        "gives one row each; NAME_VARIANT one; 'builtin' every built-in single-trial "
+        "law), each tuned over its search_space (default: every built-in law that "
+        "declares one; with --protocol: added to the protocol's laws)",
     )
     p.add_argument(
         "--budget",
@@ -53,40 +64,66 @@ def register(sub) -> None:
         "is ignored); default: the paper's",
     )
     add_common(p, "90", "10")
+    # None: not given, so the protocol's size or the plain default (PLAIN) applies
+    p.set_defaults(seeds=None, heldout=None, trials=None)
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=run_cmd)
+
+
+#: The sizes without a protocol (the defaults ``rapm compare`` always had).
+PLAIN = {"seeds": "10", "heldout": "20", "trials": "90"}
+
+
+def spec_from_args(args):
+    """The :class:`~rapm.studies.compare.CompareSpec` of the command line: a
+    ``--protocol``'s scenarios, laws (``--laws`` added) and sizes, any flag given
+    overriding; refused in one line naming the flag before any work."""
+    from ..errors import ParameterError
+    from ..experiments.run import Experiment, load_experiment
+    from ..studies.compare import DEFAULT_BUDGET, CompareSpec, protocol
+    from ..studies.tuning import Budget
+    from .cmd_tune import _float, _int
+
+    proto = None if args.protocol is None else protocol(args.protocol)
+    base = Experiment() if args.experiment is None else load_experiment(args.experiment)
+    laws = () if args.laws is None else tuple(x.strip() for x in args.laws.split(","))
+    if args.laws is not None and not all(laws):
+        raise ParameterError("--laws", args.laws, "must be a comma list of law names")
+    if proto is not None:
+        laws = (*proto.laws, *laws)
+    scenarios = tuple(args.scenario) or (proto.scenarios if proto else ("ideal", "realistic"))
+
+    def size(name):
+        v = getattr(args, name)
+        return v if v is not None else (getattr(proto, name) if proto else PLAIN[name])
+
+    budget = DEFAULT_BUDGET if args.budget is None else args.budget
+    return CompareSpec(
+        base=base,
+        scenarios=scenarios,
+        laws=laws,
+        objective=args.objective,
+        statistic=args.statistic,
+        budget=None if budget == "none" else Budget.parse(budget),
+        seeds=_int("--seeds", size("seeds"), 1),
+        heldout=_int("--heldout", size("heldout"), 2),
+        trials=_int("--trials", size("trials"), 1),
+        optimiser=args.optimiser,
+        root_seed=base.seed,
+        after=_float("--after", args.after),
+        margin=_float("--margin", args.margin),
+        protocol=args.protocol or "",
+    )
 
 
 def run_cmd(args) -> int:
     from tqdm import tqdm
 
-    from ..errors import ParameterError
-    from ..experiments.run import Experiment, load_experiment
     from ..results.compare_report import compare_md
-    from ..studies.compare import DEFAULT_BUDGET, CompareSpec, run_compare
-    from ..studies.tuning import Budget
-    from .cmd_tune import _float, _int, runner_for
+    from ..studies.compare import run_compare
+    from .cmd_tune import _int, runner_for
 
-    base = Experiment() if args.experiment is None else load_experiment(args.experiment)
-    laws = () if args.laws is None else tuple(x.strip() for x in args.laws.split(","))
-    if args.laws is not None and not all(laws):
-        raise ParameterError("--laws", args.laws, "must be a comma list of law names")
-    budget = DEFAULT_BUDGET if args.budget is None else args.budget
-    spec = CompareSpec(
-        base=base,
-        scenarios=tuple(args.scenario) or ("ideal", "realistic"),
-        laws=laws,
-        objective=args.objective,
-        statistic=args.statistic,
-        budget=None if budget == "none" else Budget.parse(budget),
-        seeds=_int("--seeds", args.seeds, 1),
-        heldout=_int("--heldout", args.heldout, 2),
-        trials=_int("--trials", args.trials, 1),
-        optimiser=args.optimiser,
-        root_seed=base.seed,
-        after=_float("--after", args.after),
-        margin=_float("--margin", args.margin),
-    )
+    spec = spec_from_args(args)
     from ..results.writing import claim_output
 
     workers = None if args.workers is None else _int("--workers", args.workers, 1)
@@ -125,7 +162,6 @@ def write_compare(rd, res, cmd: str, workers) -> list[str]:
     from ..plots.tuning import comparison_figure, paired_figure, wins_figure
     from ..results.compare_report import compare_md, compare_summary, figure_tables
     from ..results.output import provenance, write_json
-    from ..studies.compare import COMPARED
     from ..studies.tune import TuneResult, experiment_toml
 
     s = res.spec
@@ -141,7 +177,7 @@ def write_compare(rd, res, cmd: str, workers) -> list[str]:
                 )
     comparison_figure(
         table,
-        list(COMPARED),
+        list(res.COMPARED),
         rd.path("comparison.png"),
         "held-out draws, mean and 95 % bootstrap interval; budget "
         + (s.budget.text() if s.budget else "none"),
@@ -149,7 +185,7 @@ def write_compare(rd, res, cmd: str, workers) -> list[str]:
     if diffs:
         paired_figure(
             diffs,
-            list(COMPARED),
+            list(res.COMPARED),
             rd.path("paired.png"),
             ref_row,
             f"held-out draws: paired difference to {ref_row}, mean and 95 % CI (Student t)",

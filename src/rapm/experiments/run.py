@@ -162,7 +162,9 @@ def build(exp: Experiment, model: Mechanism | None = None):
     nominal = model if model is not None else load_mechanism(exp.model or exp.mechanism, task="any")
     check_trajectory(nominal, exp.trajectory, exp.sample_time)
     true = exp.scenario.true_mechanism(load_mechanism(exp.mechanism, task="any"), exp.seed)
-    plant = exp.scenario.wrap_plant(make_plant(exp.plant, true, **plant_options(exp)))
+    plant = exp.scenario.wrap_plant(
+        make_plant(exp.plant, true, **plant_options(exp)), seed=exp.seed
+    )
     ctl = make_controller(
         exp.controller, nominal, exp.trajectory, exp.sample_time, **exp.controller_options
     )

@@ -67,7 +67,9 @@ class _Setup:
         nominal = self.model(exp.model or exp.mechanism)
         ctl = exp.scenario.wrap_controller(self.controller(exp, nominal))
         true = exp.scenario.true_mechanism(self.model(exp.mechanism), exp.seed)
-        plant = exp.scenario.wrap_plant(make_plant(exp.plant, true, **plant_options(exp)))
+        plant = exp.scenario.wrap_plant(
+            make_plant(exp.plant, true, **plant_options(exp)), seed=exp.seed
+        )
         return nominal, plant, ctl
 
     def run(self, exp: Experiment) -> RunResult:

@@ -37,11 +37,25 @@ def compare_md(res, cmd: str) -> str:
     paired differences to :meth:`~.CompareResult.reference_row` and the win fractions.
     ``cmd`` is the command line it came from."""
     s = res.spec
+    proto = s.settings()["protocol"] if getattr(s, "protocol", "") else None
     L = [
         "# Tuned comparison: every law at its best under the same budget",
         "",
         f"`{cmd}`",
         "",
+    ]
+    if proto:
+        L += [
+            f"Protocol `{proto['name']}`: scenarios "
+            + ", ".join(f"`{x.name}`" for x in s.scenarios)
+            + "; laws "
+            + ", ".join(f"`{law}`" for law in s.laws)
+            + ".",
+            "",
+        ]
+    for law, why in s.skipped().items():
+        L += [f"Not in this comparison: `{law}` — {why}.", ""]
+    L += [
         f"- each law tuned by `{s.optimiser}` for {s.trials} trials × {s.seeds} training draws "
         f"(the same draws for every law): minimise the {s.statistic} of `{s.objective}` "
         f"(t ≥ {s.after:g} s) subject to "
@@ -109,11 +123,14 @@ def compare_md(res, cmd: str) -> str:
             "acceptable",
             *[f"{m} ({res.unit(m)[1]})" for m in res.COMPARED],
             "budget holds",
+            "bad verdicts (draws)",
         ]
         L += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         tab = res.table(name)
+        bad = res.verdicts(name)
         for row, d in tab.items():
             holds = res.budget_holds(name, row)
+            verdicts = ", ".join(f"{v} {c}/{d['n']}" for v, c in bad.get(row, {}).items())
             L.append(
                 "| "
                 + " | ".join(
@@ -122,13 +139,14 @@ def compare_md(res, cmd: str) -> str:
                         f"{d['n_ok']}/{d['n']}",
                         *[_ci(d[m], res.unit(m)[0]) for m in res.COMPARED],
                         "—" if holds is None else ("yes" if holds else "**no**"),
+                        verdicts or "none",
                     ]
                 )
                 + " |"
             )
         for law in res.infeasible(name):
             cells = ["—"] * len(res.COMPARED)
-            L.append(f"| {law} tuned | **none feasible** | " + " | ".join(cells) + " | — |")
+            L.append(f"| {law} tuned | **none feasible** | " + " | ".join(cells) + " | — | — |")
         tuned_rows = [r for r in tab if r.endswith("tuned")]
         ref_row = res.reference_row(name)
         if ref_row is not None:
@@ -186,7 +204,8 @@ def compare_md(res, cmd: str) -> str:
 def compare_summary(res) -> dict:
     """The comparison as JSON-ready data: per scenario the tunings (a failed one as
     ``{"infeasible": why}``), the held-out rows (a failed law's tuned row as
-    ``{"infeasible": why}``), the budget limit and the win fractions."""
+    ``{"infeasible": why}``; every other with ``bad_verdicts``: verdict -> draws), the
+    budget limit and the win fractions."""
     s = res.spec
     summary = {}
     for sc in s.scenarios:
@@ -207,6 +226,7 @@ def compare_summary(res) -> dict:
                             for m in res.COMPARED
                         },
                         "budget_holds": res.budget_holds(name, row),
+                        "bad_verdicts": res.verdicts(name).get(row, {}),
                     }
                     for row, d in tab.items()
                 },
@@ -215,6 +235,7 @@ def compare_summary(res) -> dict:
                 },
             },
             "heldout_budget_limit": res.limits.get(name),
+            "skipped": s.skipped(),
             "reference_row": res.reference_row(name),
             "wins": {
                 m: {f"{a} vs {b}": v for (a, b), v in res.wins(name, m).items()}

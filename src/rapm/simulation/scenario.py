@@ -25,6 +25,24 @@ part                   what                                       realistic (est
 The encoder-offset error (0.5 mrad, about ten counts of a 17-bit encoder: the
 repeatability of homing to a reference mark) is an estimate, like the rest; it has
 its own random stream, so it leaves every other draw unchanged.
+
+``encoder_noise`` [rad] adds white Gaussian noise to every encoder reading (no part of
+``realistic``; the ``sensor-noise`` scenario's), drawn per seed and chain from the
+stream of an ``encoder_noise`` fault record (:func:`rapm.faults.kinds.stream`), so it
+leaves every other draw unchanged too.
+
+:data:`NAMED` holds the scenarios of the benchmark protocol besides ``ideal`` and
+``realistic`` (docs/scenarios.md, "Named scenarios"), each one effect on the ideal plant:
+
+=====================  ==================================================================
+name                   what (estimates)
+=====================  ==================================================================
+``friction-mismatch``  the plant's friction differs from the model's exactly as in
+                       ``realistic`` (the ``friction`` part alone): Coulomb and viscous
+                       x (1 + N(0, 20 %)), a Stribeck peak 1.3 F_c over 0.02 rad/s
+``sensor-noise``       white Gaussian noise of std 1e-4 rad (about two counts of a 17-bit
+                       encoder) on every encoder reading, nothing else
+=====================  ==================================================================
 """
 
 from __future__ import annotations
@@ -70,6 +88,7 @@ class Scenario:
     base_error: float = 0.0  # std of each base coordinate error [m]
     length_error: float = 0.0  # std of each link length error [m]
     offset_error: float = 0.0  # std of each encoder zero offset [rad]
+    encoder_noise: float = 0.0  # std of white Gaussian noise on each encoder reading [rad]
     #: :class:`rapm.faults.Fault` records injected into the plant (docs/faults.md).
     faults: tuple = ()
     #: ``"off"`` or a :data:`rapm.faults.MODES` mode of the fault-tolerant wrapper.
@@ -86,6 +105,7 @@ class Scenario:
             "base_error",
             "length_error",
             "offset_error",
+            "encoder_noise",
         ):
             v = getattr(self, f)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -127,7 +147,8 @@ class Scenario:
         parts = [
             p for p in PARTS if any(getattr(self, f) != getattr(ideal, f) for f in _PART_FIELDS[p])
         ]
-        return parts + (["faults"] if self.faults else [])
+        noise = ["noise"] if self.encoder_noise > 0 else []
+        return parts + noise + (["faults"] if self.faults else [])
 
     # ----------------------------------------------------------------- draws
     def true_parameters(self, nominal: MechanismParameters, seed: int) -> MechanismParameters:
@@ -194,13 +215,29 @@ class Scenario:
             return nominal
         return PlatformMechanism(platform_true_parameters(self, nominal.params, seed))
 
-    def wrap_plant(self, plant):
+    def wrap_plant(self, plant, seed: int = 0):
         """The plant as the controller sees it: actuator faults on the machine, encoder
+        noise (``encoder_noise``, its stream drawn from ``seed``, the run's), encoder
         quantization, then encoder faults (:mod:`rapm.simulation.plant_faults`)."""
         plant = apply_actuator_faults(plant, self.faults)
+        if self.encoder_noise > 0:
+            plant = apply_encoder_faults(plant, self.noise_faults(plant.n, seed))
         if self.encoder_resolution > 0:
             plant = QuantizedEncoders(plant, self.encoder_resolution)
         return apply_encoder_faults(plant, self.faults)
+
+    def noise_faults(self, n: int, seed: int) -> tuple:
+        """The ``encoder_noise`` of this scenario as fault records on chains ``1..n``,
+        active from t = 0 for the whole run, their streams drawn from ``seed``
+        (:class:`rapm.simulation.plant_faults.EncoderNoise`); empty without noise."""
+        if self.encoder_noise <= 0:
+            return ()
+        from ..faults import Fault
+
+        return tuple(
+            Fault("encoder_noise", chain=i, start=0.0, magnitude=self.encoder_noise, seed=seed)
+            for i in range(1, n + 1)
+        )
 
     def wrap_controller(self, controller):
         """The controller as the drives see it: the fault-tolerant wrapper (if
@@ -236,6 +273,18 @@ REALISTIC = Scenario(
 )
 
 
+#: The named scenarios of the benchmark protocol besides ``ideal`` and ``realistic``
+#: (see the module docstring; every value an estimate, docs/scenarios.md).
+NAMED = {
+    "friction-mismatch": replace(
+        IDEAL,
+        name="friction-mismatch",
+        **{f: getattr(REALISTIC, f) for f in _PART_FIELDS["friction"]},
+    ),
+    "sensor-noise": replace(IDEAL, name="sensor-noise", encoder_noise=1.0e-4),
+}
+
+
 def only(part: str) -> Scenario:
     """The ideal plant with one realistic effect switched on (for ablations)."""
     if part not in PARTS:
@@ -244,14 +293,17 @@ def only(part: str) -> Scenario:
 
 
 def from_spec(spec: str) -> Scenario:
-    """``"ideal"``, ``"realistic"``, ``"realistic-PART"`` (all but one effect) or a
-    comma-separated list of parts (``"friction,delay"``)."""
+    """``"ideal"``, ``"realistic"``, a :data:`NAMED` scenario (``"friction-mismatch"``,
+    ``"sensor-noise"``), ``"realistic-PART"`` (all but one effect) or a comma-separated
+    list of parts (``"friction,delay"``)."""
     if not isinstance(spec, str) or not spec:
         raise ParameterError("scenario", spec, "must be a non-empty string")
     if spec == "ideal":
         return IDEAL
     if spec == "realistic":
         return REALISTIC
+    if spec in NAMED:
+        return NAMED[spec]
     if spec.startswith("realistic-"):
         part = spec[len("realistic-") :]
         if part not in PARTS:
@@ -264,6 +316,7 @@ def from_spec(spec: str) -> Scenario:
             "scenario",
             spec,
             f"unknown part {bad[0]!r}: use 'ideal', 'realistic', "
+            f"{', '.join(repr(k) for k in NAMED)}, "
             f"'realistic-PART' or a comma list of {PARTS}",
         )
     fields = {}

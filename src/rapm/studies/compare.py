@@ -22,6 +22,19 @@ negative), and whether the budget holds on the held-out draws (up to the budget'
 relative tolerance, :func:`.tuning.within_budget`). A law for which no candidate met the
 budget is reported as such (:meth:`CompareResult.infeasible`), never dropped silently.
 
+The **benchmark protocol** (:data:`PROTOCOLS`, ``rapm compare --protocol benchmark``,
+docs/benchmark.md) is a comparison with fixed defaults: every built-in law that runs a
+single trial (:func:`builtin_entries`: each variant, and the law at its own defaults
+where no variant is that, e.g. ``adaptive`` beside ``adaptive_no_adaptation``; a law
+that learns across trials, ``ilc``, is left out for the reason :data:`LEARNS_REASON`
+gives), plus any laws named, on the
+scenarios ``ideal`` (nominal), ``realistic``, ``friction-mismatch`` and ``sensor-noise``
+(:data:`rapm.simulation.scenario.NAMED`). The name ``builtin`` in a list of laws stands
+for the same built-in set. Besides the figures above every row carries the count of
+each bad verdict over its held-out draws (:meth:`CompareResult.verdicts`); on a
+platform machine the orientation error [rad] is compared apart from the position
+error [m] (:meth:`CompareSpec.compared`).
+
 Pure: no printing; the studies go where ``study_dir`` says (``rapm compare``).
 """
 
@@ -35,12 +48,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.registry import Entry, comparable, entries
+from ..control.registry import BUILTINS, Entry, comparable, entries, parameters, resolve
 from ..errors import ParameterError
 from ..experiments.batch import run_batch
 from ..experiments.budget import Estimate, check, runs_estimate, samples
 from ..experiments.run import Experiment
 from ..simulation.scenario import Scenario, from_spec
+from ..simulation.verdicts import BAD as VERDICTS  # the bad verdicts counted per row
 from .tune import TuneResult, run_tuning
 from .tuning import (
     SCALARS,
@@ -58,33 +72,122 @@ from .tuning import (
 #: The default budget: the peak torque of the paper's baseline law at the paper's gains.
 DEFAULT_BUDGET = "peak_torque<=apd-paper"
 
-#: The metrics compared on the held-out draws (all non-negative).
-COMPARED = ("rms_e_a", "rms_eps_a", "rms_task_error", "max_task_error", "peak_torque", "energy")
+#: The metrics compared on the held-out draws (all non-negative): joint tracking RMS
+#: and max, coordination RMS, task (position) RMS and max, torque RMS and max, internal
+#: torque RMS, control energy.
+COMPARED = (
+    "rms_e_a",
+    "max_e_a",
+    "rms_eps_a",
+    "rms_task_error",
+    "max_task_error",
+    "rms_torque",
+    "peak_torque",
+    "rms_internal_torque",
+    "energy",
+)
+
+#: Compared figures that are not :data:`.tuning.SCALARS` (not tunable objectives):
+#: name -> (metrics key, display scale, unit). The internal torque is the RMS of the
+#: torque's component in the null space of ``S^T`` (point machines; a platform run
+#: has none yet, so its cell stays empty).
+EXTRA_SCALARS = {
+    "rms_internal_torque": ("rms_internal_torque_Nm", 1.0, "N·m"),
+    "rms_orientation_error": ("rms_orientation_error_rad", 1e3, "10⁻³ rad"),
+    "max_orientation_error": ("max_orientation_error_rad", 1e3, "10⁻³ rad"),
+}
+
+#: What a platform machine's comparison adds: the orientation error [rad], apart from
+#: the position error [m] (``rms_task_error``, ``max_task_error``).
+PLATFORM_COMPARED = ("rms_orientation_error", "max_orientation_error")
+
+#: Figures taken over the whole run (the budget's kind: torques, energy), not from ``after``.
+WHOLE_RUN = ("peak_torque", "energy", "rms_torque", "rms_internal_torque")
+
+#: Why a comparison of single trials leaves out a law that learns from trial to trial
+#: (a law class with an ``end_trial`` method, e.g. ``ilc``).
+LEARNS_REASON = (
+    "it learns from trial to trial on the same path (its class has end_trial); its first "
+    "trial is its wrapped law with no learned feed-forward (u_0 = 0), so a one-trial "
+    "comparison would show the wrapped law twice. Its benchmark is `rapm learn` "
+    "(the learning curve over N trials), not this table"
+)
+
 
 #: Resamples of the bootstrap interval (:func:`mean_ci_positive`) and its seed.
 BOOTSTRAP_RESAMPLES = 4000
 BOOTSTRAP_SEED = 20090612
 
 
+def learns_across_trials(cls) -> bool:
+    """Whether the law ``cls`` learns between trials (it has ``end_trial``)."""
+    return callable(getattr(cls, "end_trial", None))
+
+
+def single_trial_skips() -> dict[str, str]:
+    """Built-in law -> why a single-trial comparison leaves it out: every built-in law
+    that learns across trials (:func:`learns_across_trials`), with :data:`LEARNS_REASON`."""
+    return {k: LEARNS_REASON for k in BUILTINS if learns_across_trials(resolve(k))}
+
+
 def deterministic(scenario: Scenario) -> bool:
-    """Whether every seed gives the same plant (no parameter, friction or calibration
-    error is drawn)."""
+    """Whether every seed gives the same plant and sensors (no parameter, friction or
+    calibration error, no encoder noise is drawn)."""
     return not any(
         getattr(scenario, f)
-        for f in ("parameter_error", "friction_error", "base_error", "length_error")
+        for f in (
+            "parameter_error",
+            "friction_error",
+            "base_error",
+            "length_error",
+            "offset_error",
+            "encoder_noise",
+        )
     )
 
 
+def builtin_entries() -> tuple[Entry, ...]:
+    """The rows of every built-in law that runs a single trial (not
+    :func:`single_trial_skips`), in
+    :data:`~rapm.control.registry.BUILTINS` order: each of a law's variants, preceded by
+    the law at its own defaults when no variant fixes exactly those (``adaptive``, whose
+    only variant is ``no_adaptation``); a law without variants as one row (``pd``, over
+    its derived search space)."""
+    out = []
+    skips = single_trial_skips()
+    for kind in BUILTINS:
+        if kind in skips:
+            continue
+        found = entries(kind)
+        cls = resolve(kind)
+        variants = getattr(cls, "variants", {}) or {}
+        defaults = parameters(cls) or {}
+        covered = any(all(defaults.get(k) == v for k, v in o.items()) for o in variants.values())
+        if variants and not covered:
+            name = getattr(cls, "name", None) or kind
+            out.append(Entry(name, kind, {}, cls))
+        out.extend(found)
+    return tuple(out)
+
+
 def law_entries(names: Sequence[str] = ()) -> tuple[Entry, ...]:
-    """The rows of a comparison of ``names`` (empty: :func:`comparable`), each with a
-    search space; a row named twice, or a law with nothing to tune, is refused."""
+    """The rows of a comparison of ``names`` (empty: :func:`comparable`; ``builtin``:
+    :func:`builtin_entries`), each with a search space; a row named twice, or a law with
+    nothing to tune, is refused."""
+    return tuple(e for e, _ in _law_rows(names))
+
+
+def _law_rows(names: Sequence[str] = ()) -> list[tuple[Entry, bool]]:
+    """:func:`law_entries` with, per row, whether it was named itself (False: it came
+    from a default set, ``builtin`` or :func:`comparable`)."""
+    implicit = not tuple(names)
     names = tuple(names) or tuple(comparable())
     if not names:
         raise ParameterError("laws", "", "name at least one law")
-    out: dict[str, Entry] = {}
+    out: dict[str, tuple[Entry, bool]] = {}
     for name in names:
         try:
-            found = entries(name)
+            found = builtin_entries() if name == "builtin" else entries(name)
         except ParameterError as exc:
             if exc.field == "laws":
                 raise
@@ -102,8 +205,8 @@ def law_entries(names: Sequence[str] = ()) -> tuple[Entry, ...]:
                     "parameter -> (low, high)) and no fair_gains with positive defaults, "
                     "so there is nothing to tune",
                 )
-            out[e.name] = e
-    return tuple(out.values())
+            out[e.name] = (e, not implicit and name != "builtin")
+    return list(out.values())
 
 
 @dataclass(frozen=True)
@@ -124,13 +227,34 @@ class CompareSpec:
     root_seed: int = 0
     after: float = 0.3
     margin: float = 0.0
+    #: The :data:`PROTOCOLS` name this comparison follows ("" for none): recorded in
+    #: its settings and reports (the protocol's defaults are applied by the caller).
+    protocol: str = ""
     _entries: tuple = field(default=(), init=False, repr=False, compare=False)
+    _skipped: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self):
+        if self.protocol:
+            protocol(self.protocol)
         if isinstance(self.laws, str):
             raise ParameterError("laws", self.laws, "must be a sequence of law names")
-        ents = law_entries(self.laws)
+        platform = _is_platform(self.base.mechanism)
+        names = tuple(self.laws) or (("builtin",) if platform else ())
+        rows = _law_rows(names)
+        skipped = single_trial_skips() if "builtin" in names else {}
+        if platform:  # a default row the machine cannot run is skipped, a named one refused
+            for e, named in rows:
+                why = None if named else _platform_refusal(self.base, e)
+                if why is not None:
+                    skipped[e.name] = why
+            rows = [(e, n) for e, n in rows if e.name not in skipped]
+            if not rows:
+                raise ParameterError(
+                    "laws", ",".join(names), "no law of these runs on a platform machine"
+                )
+        ents = tuple(e for e, _ in rows)
         object.__setattr__(self, "_entries", ents)
+        object.__setattr__(self, "_skipped", skipped)
         object.__setattr__(self, "laws", tuple(e.name for e in ents))
         specs = (self.scenarios,) if isinstance(self.scenarios, (str, Scenario)) else self.scenarios
         scs = tuple(s if isinstance(s, Scenario) else from_spec(s) for s in specs)
@@ -143,6 +267,17 @@ class CompareSpec:
         object.__setattr__(self, "scenarios", scs)
         for law in self.laws:  # validates everything once, before any run
             self.tune_spec(law, scs[0])
+
+    def compared(self) -> tuple[str, ...]:
+        """The figures compared: :data:`COMPARED`, and on a platform machine the
+        orientation error apart (:data:`PLATFORM_COMPARED`)."""
+        return COMPARED + (PLATFORM_COMPARED if _is_platform(self.base.mechanism) else ())
+
+    def skipped(self) -> dict[str, str]:
+        """row or law -> why it is not in this comparison: :func:`single_trial_skips`
+        where the built-in set was asked for, and on a platform machine each default row whose law
+        has no platform step (a law named explicitly is refused instead)."""
+        return dict(self._skipped)
 
     def entry(self, law: str) -> Entry:
         """The registry :class:`~rapm.control.registry.Entry` of the row ``law``."""
@@ -239,24 +374,71 @@ class CompareSpec:
             "margin": self.margin,
             "ci": f"mean: {BOOTSTRAP_RESAMPLES}-resample expanded percentile bootstrap "
             f"interval (seed {BOOTSTRAP_SEED}); paired differences: Student t",
+            "compared": list(self.compared()),
+            "skipped": self.skipped(),
+            "protocol": PROTOCOLS[self.protocol].settings() if self.protocol else None,
         }
+
+
+def _is_platform(mechanism) -> bool:
+    from ..mechanism import load_mechanism
+
+    return getattr(load_mechanism(mechanism, task="any"), "task", "point") == "platform"
+
+
+def _platform_refusal(base: Experiment, e: Entry) -> str | None:
+    """Why the row ``e`` cannot run on ``base``'s platform machine (its law, at its
+    reference options, refused by :func:`~rapm.control.registry.make_controller`: a
+    compiled law with no platform kernel), or None."""
+    from ..control.registry import make_controller
+    from ..mechanism import load_mechanism
+
+    model = load_mechanism(base.model or base.mechanism, task="any")
+    _, opts = e.reference()
+    try:
+        make_controller(e.kind, model, base.trajectory, base.sample_time, **opts)
+    except ParameterError as exc:
+        if exc.field == "controller":
+            return f"{exc.value} {exc.allowed}"
+        raise
+    return None
 
 
 @dataclass
 class LawRows:
-    """One law's held-out draws: per metric the per-draw values, and which are acceptable."""
+    """One law's held-out draws: per metric the per-draw values, which are acceptable,
+    and per draw the bad verdicts it earned (``bad``; a failed run is ``diverged``)."""
 
     ok: list
     values: dict  # metric -> list per draw
+    bad: list = field(default_factory=list)  # per draw: tuple of bad verdict names
+
+
+def compared_scalar(m: dict, name: str) -> float:
+    """The compared figure ``name`` of one run's metrics (NaN where it has none)."""
+    if name in EXTRA_SCALARS:
+        v = m.get(EXTRA_SCALARS[name][0])
+        return float(v) if v is not None else math.nan
+    return scalar(m, name)
+
+
+def bad_verdicts(m: dict) -> tuple[str, ...]:
+    """The bad verdicts of one run's metrics (``diverged`` for a run that failed
+    without any, e.g. a controller error)."""
+    v = m.get("verdicts")
+    bad = tuple(v.get("bad", ())) if isinstance(v, dict) else ()
+    if not bad and not m.get("stable", True):
+        bad = ("diverged",)
+    return bad
 
 
 def _rows_of(rows) -> LawRows:
     ok = [acceptable(m) for m, _ in rows]
     vals = {}
-    for name in COMPARED:
-        window_whole = name in ("peak_torque", "energy", "rms_torque")  # budget-type: whole run
-        vals[name] = [scalar(w if (window_whole and w is not None) else m, name) for m, w in rows]
-    return LawRows(ok, vals)
+    for name in (*COMPARED, *PLATFORM_COMPARED):
+        whole = name in WHOLE_RUN  # budget-type: whole run
+        vals[name] = [compared_scalar(w if (whole and w is not None) else m, name) for m, w in rows]
+    return LawRows(ok, vals, [bad_verdicts(m) for m, _ in rows])
 
 
 def mean_ci(values: Sequence[float], level: float = 0.95):
@@ -332,6 +514,11 @@ class CompareResult:
     #: The compared metrics, their display scale and unit, the paired difference: what
     #: a report builder (:mod:`rapm.results.compare_report`) reads from the result.
     COMPARED = COMPARED
+    #: The bad verdicts :meth:`verdicts` counts.
+    VERDICTS = VERDICTS
+
+    def __post_init__(self):
+        self.COMPARED = self.spec.compared()  # the platform's orientation error apart
 
     @staticmethod
     def unit(metric: str):
@@ -347,9 +534,18 @@ class CompareResult:
         out = {}
         for row, lr in self.heldout[scenario].items():
             d = {"n_ok": sum(lr.ok), "n": len(lr.ok)}
-            for m in COMPARED:
+            for m in self.COMPARED:
                 d[m] = mean_ci_positive([v for v, g in zip(lr.values[m], lr.ok, strict=True) if g])
             out[row] = d
+        return out
+
+    def verdicts(self, scenario: str) -> dict:
+        """row -> bad verdict -> the number of held-out draws that earned it (only the
+        verdicts some draw earned; empty: every draw fine)."""
+        out = {}
+        for row, lr in self.heldout[scenario].items():
+            counts = {v: sum(v in b for b in lr.bad) for v in VERDICTS}
+            out[row] = {v: c for v, c in counts.items() if c}
         return out
 
     def infeasible(self, scenario: str) -> dict[str, str]:
@@ -476,5 +672,53 @@ def _reference_rows(
 
 
 def unit(metric: str):
+    if metric in EXTRA_SCALARS:
+        _, scale, u = EXTRA_SCALARS[metric]
+        return scale, u
     _, _, scale, u = SCALARS[metric]
     return scale, u
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A named comparison's defaults (``rapm compare --protocol NAME``): its scenarios,
+    its laws (names as :func:`law_entries` takes them; laws named on the command line
+    are added to these) and its sizes. Any size or scenario given explicitly overrides."""
+
+    name: str
+    scenarios: tuple
+    laws: tuple
+    seeds: int
+    heldout: int
+    trials: int
+
+    def settings(self) -> dict:
+        return {
+            "name": self.name,
+            "scenarios": list(self.scenarios),
+            "laws": list(self.laws),
+            "seeds": self.seeds,
+            "heldout": self.heldout,
+            "trials": self.trials,
+        }
+
+
+#: The named protocols. ``benchmark`` (docs/benchmark.md): every built-in single-trial
+#: law on nominal (``ideal``), ``realistic``, ``friction-mismatch`` and ``sensor-noise``.
+PROTOCOLS = {
+    "benchmark": Protocol(
+        "benchmark",
+        scenarios=("ideal", "realistic", "friction-mismatch", "sensor-noise"),
+        laws=("builtin",),
+        seeds=5,
+        heldout=12,
+        trials=60,
+    )
+}
+
+
+def protocol(name: str) -> Protocol:
+    """The :data:`PROTOCOLS` entry ``name``, or one line naming the allowed ones."""
+    if name not in PROTOCOLS:
+        raise ParameterError("--protocol", name, f"must be one of {', '.join(PROTOCOLS)}")
+    return PROTOCOLS[name]
