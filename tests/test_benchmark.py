@@ -189,7 +189,6 @@ def test_the_protocol_on_a_tiny_size_runs_every_law_on_every_scenario(short, tmp
     out = tmp_path / "bench"
     argv = ["compare", "--protocol", "benchmark", "--laws", SM, "--experiment", str(short)]
     argv += ["--trials", "2", "--seeds", "1", "--heldout", "2", "--after", "0.1"]
-    argv += ["--budget", "peak_torque<=1000"]  # a 0.2 s run's start: loose, so rows tune
     assert main([*argv, "--workers", "1", "--out", str(out)]) == 0
     capsys.readouterr()
     js = json.loads((out / "compare.json").read_text())
@@ -224,6 +223,14 @@ def test_the_protocol_on_a_tiny_size_runs_every_law_on_every_scenario(short, tmp
                     assert row[m]["mean"] >= 0, (sc, law, m)
                 assert row["max_e_a"]["mean"] >= row["rms_e_a"]["mean"]
                 assert row["peak_torque"]["mean"] >= row["rms_torque"]["mean"]
+    # one budget for every scenario: APD at the paper's gains on the nominal plant, whose
+    # held-out run there (the same plant: ideal draws nothing) has exactly that peak
+    limits = {js["scenarios"][sc]["heldout_budget_limit"] for sc in want}
+    (limit,) = limits
+    assert "measured once on `ideal`" in js["budget_note"]
+    apd_ideal = js["scenarios"]["ideal"]["heldout"]["apd paper"]["peak_torque"]["mean"]
+    assert apd_ideal == limit
+    assert st["budget"] == f"peak_torque<={limit:g}"
     # the noisy and friction draws differ from draw to draw; the ideal plant has one draw
     assert js["scenarios"]["ideal"]["heldout"]["apd paper"]["n"] == 1
     assert js["scenarios"]["sensor-noise"]["heldout"]["apd paper"]["n"] == 2

@@ -31,7 +31,9 @@ def register(sub) -> None:
         metavar="NAME",
         help="a named protocol's defaults: 'benchmark' (scenarios ideal, realistic, "
         "friction-mismatch, sensor-noise; every built-in law that runs a single trial, "
-        "--laws added to them; --seeds 5 --heldout 12 --trials 60); flags given override",
+        "--laws added to them; --seeds 5 --heldout 12 --trials 60; the budget "
+        "peak_torque<=apd-paper measured once on ideal, one number for every scenario); "
+        "flags given override",
     )
     p.add_argument(
         "--scenario",
@@ -98,6 +100,8 @@ def spec_from_args(args):
         return v if v is not None else (getattr(proto, name) if proto else PLAIN[name])
 
     budget = DEFAULT_BUDGET if args.budget is None else args.budget
+    # the protocol's default budget is measured once, where the protocol says
+    budget_on = proto.budget_on if (proto is not None and args.budget is None) else ""
     return CompareSpec(
         base=base,
         scenarios=scenarios,
@@ -113,6 +117,7 @@ def spec_from_args(args):
         after=_float("--after", args.after),
         margin=_float("--margin", args.margin),
         protocol=args.protocol or "",
+        budget_on=budget_on,
     )
 
 
@@ -201,6 +206,7 @@ def write_compare(rd, res, cmd: str, workers) -> list[str]:
             "provenance": provenance(),
             "runs": res.runs,
             "resumed": res.resumed,
+            "budget_note": res.budget_note or None,
             "wall_s": res.wall_s,
             "scenarios": compare_summary(res),
         },

@@ -70,7 +70,8 @@ def compare_md(res, cmd: str) -> str:
             if s.margin
             else ""
         )
-        + "; an unstable run makes a candidate infeasible",
+        + "; an unstable run makes a candidate infeasible"
+        + (f"; the budget: {res.budget_note}" if getattr(res, "budget_note", "") else ""),
         f"- compared on {s.heldout} held-out draws (disjoint from the training draws, the same "
         "for every law); per metric: mean over the acceptable held-out draws [95 % expanded "
         "percentile bootstrap interval of the mean, within the draws' range]; paired differences: "

@@ -40,6 +40,7 @@ Pure: no printing; the studies go where ``study_dir`` says (``rapm compare``).
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Sequence
@@ -230,12 +231,22 @@ class CompareSpec:
     #: The :data:`PROTOCOLS` name this comparison follows ("" for none): recorded in
     #: its settings and reports (the protocol's defaults are applied by the caller).
     protocol: str = ""
+    #: A scenario spec ("" for none): the budget's named reference is run once on it
+    #: (its training draws, the whole run) and its figure, a number, is the budget of
+    #: every scenario (:func:`fixed_budget`); else each scenario measures its own.
+    budget_on: str = ""
     _entries: tuple = field(default=(), init=False, repr=False, compare=False)
     _skipped: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         if self.protocol:
             protocol(self.protocol)
+        if self.budget_on:
+            from_spec(self.budget_on)
+            if self.budget is None or not isinstance(self.budget.ref, str):
+                raise ParameterError(
+                    "budget_on", self.budget_on, "needs a budget with a named reference"
+                )
         if isinstance(self.laws, str):
             raise ParameterError("laws", self.laws, "must be a sequence of law names")
         platform = _is_platform(self.base.mechanism)
@@ -374,6 +385,7 @@ class CompareSpec:
             "margin": self.margin,
             "ci": f"mean: {BOOTSTRAP_RESAMPLES}-resample expanded percentile bootstrap "
             f"interval (seed {BOOTSTRAP_SEED}); paired differences: Student t",
+            "budget_on": self.budget_on or None,
             "compared": list(self.compared()),
             "skipped": self.skipped(),
             "protocol": PROTOCOLS[self.protocol].settings() if self.protocol else None,
@@ -507,6 +519,8 @@ class CompareResult:
     tuned: dict = field(default_factory=dict)  # scenario -> law -> TuneResult | str (failure)
     heldout: dict = field(default_factory=dict)  # scenario -> row name -> LawRows
     limits: dict = field(default_factory=dict)  # scenario -> held-out budget limit
+    #: How a fixed budget was measured (:func:`fixed_budget`), or "".
+    budget_note: str = ""
     runs: int = 0  # runs made by this invocation
     resumed: int = 0  # study entries answered from existing studies
     wall_s: float = 0.0
@@ -589,19 +603,57 @@ def parse_q(text):
     return parse_statistic(text)
 
 
+def fixed_budget(spec: CompareSpec, runner=None, progress=None) -> tuple[Budget, str]:
+    """``(budget, note)``: ``spec.budget``'s named reference run on the training draws
+    of ``spec.budget_on`` (one draw on a scenario that draws nothing), its statistic of
+    the whole-run figure as a number -- the same budget for every scenario -- and a
+    sentence saying so. A reference not acceptable on those draws is refused."""
+    from ..control.registry import reference
+
+    b = spec.budget
+    sc = from_spec(spec.budget_on)
+    ts = spec.tune_spec(spec.laws[0], sc)
+    kind, opts = reference(b.ref)
+    base = replace(ts.base, controller=kind, controller_options=dict(opts))
+    rows = run_draws([replace(base, seed=s) for s in ts.seed_values], spec.after, runner, progress)
+    lr = _rows_of(rows)
+    if not all(lr.ok):
+        raise TuningError(
+            f"budget reference {b.ref!r} is not acceptable on {lr.ok.count(False)} of "
+            f"{len(lr.ok)} draws of {sc.name!r}"
+        )
+    limit = statistic(lr.values[b.metric], parse_q(spec.statistic))
+    scale, u = unit(b.metric)
+    note = (
+        f"`{b.text()}` measured once on `{sc.name}` ({len(lr.ok)} draw"
+        f"{'s' if len(lr.ok) > 1 else ''}, whole run): {b.metric} {spec.statistic} = "
+        f"{limit * scale:.4g} {u}, the same number in every scenario"
+    )
+    return Budget(b.metric, limit), note
+
+
 def run_compare(
     spec: CompareSpec, study_dir=None, runner=None, progress=None, on_law=None
 ) -> CompareResult:
-    """Tune every law on every scenario, then run all on the held-out draws."""
+    """Tune every law on every scenario, then run all on the held-out draws (with
+    ``spec.budget_on``, under :func:`fixed_budget`'s number)."""
     t0 = time.perf_counter()
-    res = CompareResult(spec)
     base_runner = run_batch if runner is None else runner
+    made = [0]  # the runs of this invocation
 
     def counting(exps, **kw):
         rows = base_runner(exps, **kw)
-        res.runs += len(rows)
+        made[0] += len(rows)
         return rows
 
+    note = ""
+    if spec.budget_on:
+        budget, note = fixed_budget(spec, counting, progress)
+        spec = copy.copy(spec)  # not replace(): that would resolve the row names again
+        object.__setattr__(spec, "budget", budget)
+        object.__setattr__(spec, "budget_on", "")
+    res = CompareResult(spec)
+    res.budget_note = note
     for sc in spec.scenarios:
         res.tuned[sc.name] = {}
         res.heldout[sc.name] = {}
@@ -647,6 +699,7 @@ def run_compare(
                 )
                 lim = statistic(ref.values[b.metric], parse_q(spec.statistic))
             res.limits[sc.name] = lim
+    res.runs = made[0]
     res.wall_s = time.perf_counter() - t0
     return res
 
@@ -691,6 +744,9 @@ class Protocol:
     seeds: int
     heldout: int
     trials: int
+    #: Where the default budget's reference is measured, once, for every scenario
+    #: (:attr:`CompareSpec.budget_on`; "" for each scenario its own).
+    budget_on: str = ""
 
     def settings(self) -> dict:
         return {
@@ -700,11 +756,15 @@ class Protocol:
             "seeds": self.seeds,
             "heldout": self.heldout,
             "trials": self.trials,
+            "budget_on": self.budget_on or None,
         }
 
 
 #: The named protocols. ``benchmark`` (docs/benchmark.md): every built-in single-trial
-#: law on nominal (``ideal``), ``realistic``, ``friction-mismatch`` and ``sensor-noise``.
+#: law on nominal (``ideal``), ``realistic``, ``friction-mismatch`` and ``sensor-noise``,
+#: under one number for every scenario: APD's whole-run peak torque at the paper's gains
+#: on the nominal plant (under sensor noise APD at the paper's gains itself chatters on
+#: some draws, so a reference measured there would leave no law feasible).
 PROTOCOLS = {
     "benchmark": Protocol(
         "benchmark",
@@ -713,6 +773,7 @@ PROTOCOLS = {
         seeds=5,
         heldout=12,
         trials=60,
+        budget_on="ideal",
     )
 }
 
