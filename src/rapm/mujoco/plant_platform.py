@@ -41,9 +41,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..dynamics.friction import friction as _friction
-from ..dynamics.platform import friction_table
 from ..errors import ParameterError, RapmError
+from ..mechanism.kernels.actuators import friction as _friction
+from ..mechanism.kernels.platform import friction_table
 from ..model.layout import FC, FS, FV, VS
 from ..simulation.base import PlantFailure
 from .mjcf_base import MjcfOptions, require_mujoco

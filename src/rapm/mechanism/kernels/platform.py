@@ -42,7 +42,7 @@ And the per-actuator kernels of :mod:`.actuators` (friction on ``T``, distributi
 
 # ruff: noqa: F401  (this module is the contract: every name is re-exported)
 
-from ...dynamics.platform import chain_bodies, task_terms
+from ...dynamics.platform import chain_bodies, friction_table, task_terms
 from ...dynamics.platform_kernels import forward_dynamics_into, task_terms_into
 from ...kinematics.platform import (
     PlatformKinematics,
