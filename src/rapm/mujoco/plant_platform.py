@@ -48,11 +48,11 @@ from ..model.layout import FC, FS, FV, VS
 from ..simulation.base import PlantFailure
 from .mjcf_base import MjcfOptions, require_mujoco
 from .mjcf_platform import compile_platform, joint_values
-from .plant import (
+from .plant_base import (
     DEFAULT_MAX_CLOSURE_RESIDUAL,
     FRICTION_MODES,
     RK4_FRICTION_LIMIT,
-    MujocoPlant,
+    MujocoPlantBase,
     friction_slope,
 )
 
@@ -122,7 +122,7 @@ class _StageFriction:
         return False
 
 
-class PlatformMujocoPlant(MujocoPlant):
+class PlatformMujocoPlant(MujocoPlantBase):
     """The platform machine ``mechanism`` (the *true* machine) simulated by MuJoCo.
 
     Arguments as :class:`~rapm.mujoco.plant.MujocoPlant`'s; the rates of ``smoothing``
