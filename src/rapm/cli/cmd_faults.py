@@ -71,7 +71,8 @@ def _study(args, rd, seeds, margin) -> int:
     from ..simulation.scenario import from_spec
     from ..studies import faults as F
 
-    model = load_mechanism(args.mechanism)
+    model = load_mechanism(args.mechanism, task="any")
+    platform = getattr(model, "task", "point") == "platform"
     study = F.FaultStudy(
         mechanism=args.mechanism, scenario=from_spec(args.scenario), seeds=seeds, margin=margin
     )
@@ -98,11 +99,14 @@ def _study(args, rd, seeds, margin) -> int:
     rows = [F.case_row(c, study) for c in cases]
     cmap = F.controllability_map(model)
     circ = F.circle_conditioning(model, traj)
+    measure = circ.get("measure", "cond")
     pts = traj.evaluate(np.linspace(0, traj.duration, 300))[0]
     head = (
         f"{model.name}, {study.controller} {study.controller_options}, "
         f"scenario {study.scenario.name}"
     )
+    cap = F.reconfiguration_capacity(model)
+    unit = "rad" if not platform or "RRR" in model.kinds else "m"
     lines = [
         f"# Fault study: {head}",
         "",
@@ -114,14 +118,37 @@ def _study(args, rd, seeds, margin) -> int:
         "largest peak on held-out seeds |",
         "|---|---|---|---|---|",
     ]
-    for key, name, thr in (
-        ("encoder_rad", "FK inconsistency change (rad)", th.encoder),
-        ("encoder_rate_rad_s", "encoder rate inconsistency (rad/s)", th.encoder_rate),
-        ("momentum_N", "momentum residual (N)", th.momentum),
+    for key, name, thr, field in (
+        ("encoder_rad", f"FK inconsistency change ({unit})", th.encoder, "encoder"),
+        (
+            "encoder_rate_rad_s",
+            f"encoder rate inconsistency ({unit}/s)",
+            th.encoder_rate,
+            "encoder_rate",
+        ),
+        ("momentum_N", "momentum residual (N)", th.momentum, "momentum"),
     ):
         p, h = cal["peaks"][key], cal["held_out_peaks"][key]
-        lines.append(f"| {name} | {max(p):.3g} | {np.median(p):.3g} | {thr:.3g} | {max(h):.3g} |")
+        shown = "disarmed" if field in cal["unmeasurable"] else f"{thr:.3g}"
+        lines.append(f"| {name} | {max(p):.3g} | {np.median(p):.3g} | {shown} | {max(h):.3g} |")
     fa = cal["false_alarms"]
+    if cal["unmeasurable"]:
+        lines += [
+            "",
+            f"Disarmed: {', '.join(cal['unmeasurable'])} -- identically zero on every "
+            f"fault-free run: with n = {model.n} encoders and m = {cap['m']} task coordinates "
+            "the encoders cannot disagree, so an encoder fault is not detectable from their "
+            "consistency (only through the dynamics residual).",
+        ]
+    if platform:
+        lines += [
+            "",
+            f"Platform (m = 3): the momentum residual's size is |(Fx, Fy, M / L)| [N] with "
+            f"L = {model.characteristic_length():.4g} m (a moment counted as the force at the "
+            "characteristic distance); the encoder statistics are in the chains' units "
+            f"({unit}); the RMS errors below are the platform's position [mm], its "
+            "orientation error is in faults.json (rms_orientation_after_rad).",
+        ]
     lines += [
         "",
         f"False alarms on {fa['runs']} held-out fault-free runs: {fa['runs_with_alarm']} runs "
@@ -167,9 +194,13 @@ def _study(args, rd, seeds, margin) -> int:
         "",
         "## Reduced machine along the path",
         "",
-        f"cond(S) of the full machine: at most {circ['full_max']:.3g}.",
+        f"What the reconfiguration can still do with one actuator lost "
+        f"({cap['verdict']}): {cap['text']}.",
         "",
-        "| actuator lost | min cond(S_H) | max cond(S_H) |",
+        f"{measure}(S) of the full machine: at most {circ['full_max']:.3g} (the "
+        f"reconfiguration stops safely above {study.max_condition:g}).",
+        "",
+        f"| actuator lost | min {measure}(S_H) | max {measure}(S_H) |",
         "|---|---|---|",
     ]
     for i, c in circ["lost"].items():
@@ -182,7 +213,8 @@ def _study(args, rd, seeds, margin) -> int:
         cmap,
         pts,
         study.max_condition,
-        f"{model.name}: reduced machine",
+        f"{model.name}: reduced machine"
+        + (f" ({measure}, phi = {cmap['phi']:.3g} rad)" if platform else ""),
         rd.path("workspace_map.png"),
     )
     rd.path("faults.md").write_text(text)
@@ -195,6 +227,7 @@ def _study(args, rd, seeds, margin) -> int:
             "detection": delays,
             "cases": rows,
             "path_conditioning": circ,
+            "reconfiguration": cap,
             "provenance": provenance(),
         },
     )

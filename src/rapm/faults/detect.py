@@ -32,8 +32,6 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..dynamics.friction import friction
-from ..dynamics.task import task_terms
 from ..errors import ParameterError
 from ..kinematics.chain import inverse_kinematics
 from ..kinematics.parallel import forward_kinematics
@@ -148,34 +146,48 @@ def extrapolate(history, lag: int, span: int = 5):
     return q0 + lag * (q0 - q1) / span
 
 
-def isolate_encoder(loo_now, loo_pred, candidates):
+def isolate_encoder(loo_now, loo_pred, candidates, distance=None):
     """``(i, distances)``: the candidate encoder whose leave-one-out estimate (row ``i`` of
-    ``loo_now`` (n, 2) [m]) moved as predicted from before the fault (``loo_pred``): the
+    ``loo_now`` (n, m)) moved as predicted from before the fault (``loo_pred``): the
     estimate without the faulty encoder is the one the fault did not disturb.
     Comparing each subset with its *own* prediction cancels the offsets between the
-    subsets that calibration errors cause."""
+    subsets that calibration errors cause. ``distance(d)`` measures a task-space
+    difference (default ``hypot`` of a point's [m]; a platform's view counts the
+    rotation as the arc at the characteristic length)."""
     d = np.full(loo_now.shape[0], np.inf)
     for i in candidates:
-        v = float(np.hypot(*(loo_now[i] - loo_pred[i])))
+        diff = loo_now[i] - loo_pred[i]
+        v = float(np.hypot(*diff)) if distance is None else float(distance(diff))
         if np.isfinite(v):
             d[i] = v
     return int(np.argmin(d)), d
 
 
-def isolate_actuator(rho, g, candidates):
-    """``(i, a, misfit)``: the actuator whose filtered contribution ``g[i]`` (2,) [N]
-    explains the momentum residual ``rho`` (2,) [N] best as ``rho = -a g_i``.
+def isolate_actuator(rho, g, candidates, scale=None):
+    """``(i, a, misfit)``: the actuator whose filtered contribution ``g[i]`` (m,) [N]
+    explains the momentum residual ``rho`` (m,) [N] best as ``rho = -a g_i``.
 
     ``a`` is the fitted share of actuator ``i``'s commanded torque that did not arrive
-    (1: lost); ``misfit = |rho + a g_i| / |rho|`` (0: fully explained)."""
+    (1: lost); ``misfit = |rho + a g_i| / |rho|`` (0: fully explained). ``scale`` (m,)
+    weights the task directions of the fit (a platform: ``(1, 1, 1/L)``, a moment
+    counted as the force at the characteristic distance L); None: unweighted (m = 2)."""
+    if scale is not None:
+        rho = np.asarray(rho, float) * scale
+        g = np.asarray(g, float) * scale
+        norm = np.linalg.norm
+    else:
+
+        def norm(v):
+            return np.hypot(*v)
+
     best = (-1, 0.0, np.inf)
-    nr = float(np.hypot(*rho))
+    nr = float(norm(rho))
     for i in candidates:
         gg = float(g[i] @ g[i])
         if gg <= 0 or nr == 0:
             continue
         a = -float(rho @ g[i]) / gg
-        mis = float(np.hypot(*(rho + a * g[i]))) / nr
+        mis = float(norm(rho + a * g[i])) / nr
         if a > 0 and mis < best[2]:
             best = (int(i), a, mis)
     return best
@@ -185,17 +197,20 @@ class MomentumResidual:
     """The generalised-momentum residual of the nominal task-space model (see module).
 
     Per sample ``k``: ``observe(qe, dqe)`` with the estimated state returns ``rho_k``
-    (2,) [N] (integrating the model over the last sample); then ``hold(dqa, tau)``
-    records the torques applied from ``t_k`` to ``t_{k+1}`` (what the drives will
-    really output: delayed, clipped). It also keeps ``g`` (n, 2): each actuator's
-    contribution ``S_i tau_i`` through the same filter ``K/(s + K)``, for
-    :func:`isolate_actuator`.
+    (m,) [N, and N m for a platform's rotation] (integrating the model over the last
+    sample); then ``hold(dqa, tau)`` records the torques applied from ``t_k`` to
+    ``t_{k+1}`` (what the drives will really output: delayed, clipped). It also keeps
+    ``g`` (n, m): each actuator's contribution ``S_i tau_i`` through the same filter
+    ``K/(s + K)``, for :func:`isolate_actuator`. On a platform with gravity the model's
+    ``dp/dt`` carries ``- g(qe)`` as well.
     """
 
     def __init__(self, model, sample_time: float, gain: float, smoothing: float = 1e-3):
-        self.P = model.P
-        self.me = model.me
+        from .views import view
+
+        self.view = view(model)
         self.n = model.n
+        self.m = self.view.m
         self.dt = float(sample_time)
         self.K = float(gain)
         self.smoothing = float(smoothing)
@@ -203,8 +218,8 @@ class MomentumResidual:
 
     def reset(self) -> None:
         """Restart the observer at the next sample (e.g. after the estimate changed)."""
-        self.rho = np.zeros(2)
-        self.g = np.zeros((self.n, 2))
+        self.rho = np.zeros(self.m)
+        self.g = np.zeros((self.n, self.m))
         self._p0 = None
         self._now = None
         self._prev = None
@@ -212,26 +227,30 @@ class MomentumResidual:
     def observe(self, qe, dqe) -> np.ndarray:
         qe = np.ascontiguousarray(qe, float)
         dqe = np.ascontiguousarray(dqe, float)
-        Me, Ce, S, _, _, bad, _ = task_terms(self.P, self.me, qe, dqe)
-        if bad >= 0 or not np.all(np.isfinite(S)) or not np.all(np.isfinite(dqe)):
+        terms = self.view.terms(qe, dqe)
+        if terms is None or not np.all(np.isfinite(dqe)):
             self._now = None
             return self.rho
+        Me, Ce, S, grav = terms
         p = Me @ dqe
         if self._p0 is None:
             self._p0 = p.copy()
-            self._integral = np.zeros(2)
+            self._integral = np.zeros(self.m)
         elif self._prev is not None:
-            S_, Ce_, dqe_, tau_, f_ = self._prev
-            self._integral += self.dt * (S_.T @ (tau_ - f_) + Ce_.T @ dqe_ + self.rho)
+            S_, Ce_, dqe_, grav_, tau_, f_ = self._prev
+            rate = S_.T @ (tau_ - f_) + Ce_.T @ dqe_ + self.rho
+            if grav_ is not None:
+                rate = rate - grav_
+            self._integral += self.dt * rate
             a = np.exp(-self.K * self.dt)
             self.g = a * self.g + (1 - a) * (S_ * tau_[:, None])
             self.rho = self.K * (p - self._p0 - self._integral)
-        self._now = (S, Ce, dqe)
+        self._now = (S, Ce, dqe, grav)
         return self.rho
 
     def hold(self, dqa, tau_applied) -> None:
         if self._now is None:
             self._prev = None
             return
-        f = friction(self.P, np.ascontiguousarray(dqa, float), self.smoothing)
+        f = self.view.friction(dqa, self.smoothing)
         self._prev = (*self._now, np.array(tau_applied, float), f)

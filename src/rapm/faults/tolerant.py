@@ -37,19 +37,15 @@ from collections import deque
 import numpy as np
 
 from ..control.wrappers import ControllerWrapper
-from ..dynamics.task import task_terms
 from ..errors import ParameterError, RapmError
-from ..kinematics.chain import inverse_kinematics
 from .detect import (
     MomentumResidual,
     Thresholds,
-    encoder_residual,
     extrapolate,
     isolate_actuator,
     isolate_encoder,
-    leave_one_out,
-    substitute_encoders,
 )
+from .views import view
 
 MODES = ("monitor", "stop", "reconfigure")
 
@@ -117,7 +113,11 @@ class FaultTolerant(ControllerWrapper):
         self.delay_samples = int(delay_samples)
         self.torque_limit = float(torque_limit)
         self.max_condition = float(max_condition)
-        self.P = self.model.P
+        self.view = view(self.model)
+        #: The task dimension m: with fewer than m healthy drives the machine is
+        #: under-actuated (a platform of n = 3 chains after one loss, a point machine
+        #: of n = 2).
+        self.m = self.view.m
         self.momentum = MomentumResidual(self.model, self.dt, self.thresholds.momentum_gain)
 
     # ------------------------------------------------------------------ protocol
@@ -153,23 +153,23 @@ class FaultTolerant(ControllerWrapper):
     def _encoders(self, t, qa, armed):
         """Encoder check; returns ``(qe, qa_use, stat_e, stat_v, pending)``."""
         th = self.thresholds
+        V = self.view
         H = [i for i in range(self.n) if i not in self.bad_encoders]
-        PH = np.ascontiguousarray(self.P[H])
-        qe, rh = encoder_residual(PH, qa[H], self._qe)
+        qe, rh = V.fk(H, qa[H], self._qe)
         if not np.all(np.isfinite(qe)):
             raise SafeStop(f"the encoder readings do not assemble at t = {t:.4f} s")
-        redundant = len(H) >= 3
+        redundant = len(H) > V.m  # more encoders than task coordinates: they can disagree
         stat_e = stat_v = 0.0
         loo = None
         if redundant:
             if self._r_base is None:
                 self._r_base = rh.copy()
             stat_e = float(np.linalg.norm(rh - self._r_base))
-            _, _, S, _, _, bad, _ = task_terms(PH, self.model.me, qe, np.zeros(2))
+            S = V.jacobian(H, qe)
             dqa = _wrap(qa[H] - self._qa_raw_prev[H]) / self.dt
-            if bad < 0:
+            if S is not None:
                 stat_v = float(np.linalg.norm(dqa - S @ np.linalg.lstsq(S, dqa, rcond=None)[0]))
-            loo = leave_one_out(self.P, qa, H, self._qe)
+            loo = self._leave_one_out(qa, H)
         self._qa_raw_prev = qa.copy()
         pending = armed and (stat_e > th.encoder or stat_v > th.encoder_rate)
         self._cnt_e = self._cnt_e + 1 if pending else 0
@@ -177,10 +177,7 @@ class FaultTolerant(ControllerWrapper):
             a = self.dt / th.baseline_time
             self._r_base += a * (rh - self._r_base)
             implied = np.array(
-                [
-                    inverse_kinematics(self.P, q)[0][i] if np.all(np.isfinite(q)) else qa[i]
-                    for i, q in enumerate(loo)
-                ]
+                [V.ik_all(q)[i] if np.all(np.isfinite(q)) else qa[i] for i, q in enumerate(loo)]
             )
             off = _wrap(qa - implied)
             self._offset = off if self._offset is None else self._offset + a * (off - self._offset)
@@ -192,12 +189,12 @@ class FaultTolerant(ControllerWrapper):
             # evidence over the pending samples: each subset against its own prediction
             # from before the alarm began (one sample of margin)
             pred = extrapolate(list(self._loo_hist)[:-1], self._cnt_e + 1)
-            self._d_acc = self._d_acc + isolate_encoder(loo, pred, H)[1]
+            self._d_acc = self._d_acc + isolate_encoder(loo, pred, H, V.distance)[1]
         if self._cnt_e >= th.persistence and not self._latched_e and redundant:
             i = int(np.argmin(self._d_acc)) if np.any(np.isfinite(self._d_acc)) else H[0]
             if not np.any(self._d_acc > 0):  # no history yet (alarm right after arming)
                 pred = extrapolate(list(self._loo_hist)[:-1], 1)
-                i = isolate_encoder(loo, pred, H)[0]
+                i = isolate_encoder(loo, pred, H, V.distance)[0]
             self._event(t, "detected", "encoder", i, residual_rad=stat_e, rate_residual=stat_v)
             if self.mode == "stop":
                 raise SafeStop(f"encoder {i + 1} fault detected at t = {t:.4f} s")
@@ -216,7 +213,7 @@ class FaultTolerant(ControllerWrapper):
                 pending = False
         qa_use = qa
         if self.bad_encoders:
-            qa_use, qe = substitute_encoders(self.P, qa, self.bad_encoders, self._qe)
+            qa_use, qe = self._substitute(qa)
             for i in self.bad_encoders:
                 qa_use[i] += self._offset_frozen[i]
         elif pending and self.mode == "reconfigure":
@@ -225,6 +222,31 @@ class FaultTolerant(ControllerWrapper):
             qa_use = self._qa_prev + _wrap(self._qa_prev - self._qa_prev2)
             qe = self.model.forward_kinematics_lsq(qa_use, self._qe).qe
         return qe, qa_use, stat_e, stat_v, pending
+
+    def _leave_one_out(self, qa, candidates) -> np.ndarray:
+        """(n, m): row ``i`` the least-squares FK of the candidate encoders without ``i``
+        (NaN for non-candidates, or with fewer than m left)."""
+        V = self.view
+        out = np.full((self.n, V.m), np.nan)
+        for i in candidates:
+            keep = [j for j in candidates if j != i]
+            if len(keep) >= V.m:
+                out[i] = V.fk(keep, qa[keep], self._qe)[0]
+        return out
+
+    def _substitute(self, qa):
+        """``(qa', qe)``: the readings of the isolated encoders replaced by the ones
+        implied by the least-squares FK ``qe`` of the healthy encoders (``IK_i(qe)``)."""
+        V = self.view
+        keep = [i for i in range(self.n) if i not in self.bad_encoders]
+        qe = V.fk(keep, qa[keep], self._qe)[0]
+        q = np.array(qa, dtype=float)
+        if np.all(np.isfinite(qe)):
+            qik = V.ik(qe)
+            if qik is not None:
+                for i in self.bad_encoders:
+                    q[i] = qik[i]
+        return q, qe
 
     def step(self, k, t, qa) -> np.ndarray:
         th = self.thresholds
@@ -235,12 +257,15 @@ class FaultTolerant(ControllerWrapper):
         dqa = _wrap(qa_use - self._qa_prev) / self.dt
         self._qa_prev2 = self._qa_prev
         self._qa_prev = qa_use
-        _, _, S, _, _, bad, _ = task_terms(self.P, self.model.me, qe, np.zeros(2))
-        if bad >= 0:
-            raise SafeStop(f"the estimated pose left chain {bad + 1}'s reach at t = {t:.4f} s")
+        V = self.view
+        S = V.jacobian(range(self.n), qe)
+        if S is None:
+            raise SafeStop(
+                f"the estimated pose left chain {V.unreachable(qe) + 1}'s reach at t = {t:.4f} s"
+            )
         dqe = np.linalg.lstsq(S, dqa, rcond=None)[0]
         rho = self.momentum.observe(qe, dqe)
-        stat_m = float(np.hypot(*rho))
+        stat_m = V.force_norm(rho)
         if self._hold > 0 or pending:  # an encoder alarm explains a dynamics residual
             self._hold = max(self._hold - 1, 0)
             self._cnt_m = 0
@@ -248,7 +273,7 @@ class FaultTolerant(ControllerWrapper):
             self._cnt_m = self._cnt_m + 1 if armed and stat_m > th.momentum else 0
         healthy = [i for i in range(self.n) if i not in self.lost]
         if self._cnt_m >= th.persistence and not self._latched_m:
-            i, a, mis = isolate_actuator(rho, self.momentum.g, healthy)
+            i, a, mis = isolate_actuator(rho, self.momentum.g, healthy, V.fit_scale)
             self._event(
                 t, "detected", "actuator", i, residual_N=stat_m, share=a, misfit=round(mis, 4)
             )
@@ -272,8 +297,11 @@ class FaultTolerant(ControllerWrapper):
                     action = f"isolation revised: drive {back + 1} given back"
                 self.lost.append(i)
                 healthy.remove(i)
-                if len(healthy) < 2:
-                    raise SafeStop(f"only {len(healthy)} actuator(s) left at t = {t:.4f} s")
+                if len(healthy) < self.m:
+                    raise SafeStop(
+                        f"only {len(healthy)} actuator(s) left at t = {t:.4f} s: "
+                        f"under-actuated (the task has {self.m} coordinates)"
+                    )
                 self._event(t, "reconfigured", "actuator", i, action=action)
                 self._t_reconf = t
                 self.momentum.reset()
@@ -284,11 +312,11 @@ class FaultTolerant(ControllerWrapper):
         c = 1.0
         if self.lost:
             SH = S[healthy]
-            c = float(np.linalg.cond(SH))
+            c = V.condition(SH)
             if not c <= self.max_condition:
                 raise SafeStop(
                     f"the remaining chains {[h + 1 for h in healthy]} cannot hold the task at "
-                    f"t = {t:.4f} s: cond(S_H) = {c:.3g} > {self.max_condition:g}"
+                    f"t = {t:.4f} s: {V.cond_name}(S_H) = {c:.3g} > {self.max_condition:g}"
                 )
             F = S.T @ tau
             out = np.zeros(self.n)

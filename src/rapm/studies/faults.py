@@ -30,18 +30,77 @@ from ..simulation.loop import simulate
 from ..simulation.result import RunResult, metrics
 from ..simulation.rigid import RigidPlant
 from ..simulation.scenario import REALISTIC, Scenario
-from ..trajectories import Circle, Trajectory, check_trajectory, paper_circle
+from ..trajectories import Circle, Trajectory, check_trajectory, paper_circle, workspace_circle
 
 #: Disarmed detectors (calibration runs): thresholds no statistic reaches.
 _DISARMED = dict(encoder=1e9, encoder_rate=1e9, momentum=1e9)
 
 
+def _platform(model) -> bool:
+    return getattr(model, "task", "point") == "platform"
+
+
+def _model_P(model):
+    """The point machine's packed ``P`` for the metrics (None on a platform)."""
+    return None if _platform(model) else model.P
+
+
 def study_trajectory(model: Mechanism) -> Trajectory:
     """The paper's circle for shang2009; elsewhere the same circle (r = 0.04 m, 0.2 m/s)
-    about the mechanism's home point."""
+    about the mechanism's home point; on a platform the circle of
+    :func:`rapm.trajectories.workspace_circle` (about ``home``, ``phi`` held at
+    ``home[2]``, the radius halved until the path passes the workspace check)."""
     if model.name == "shang2009":
         return paper_circle()
+    if _platform(model):
+        return workspace_circle(model)
     return Circle(center=tuple(float(v) for v in model.home))
+
+
+def reconfiguration_capacity(model) -> dict:
+    """What the reconfiguration can still do after one actuator is lost, from n and m
+    alone (the measured side, the conditioning along the path, is
+    :func:`circle_conditioning`): ``redundancy_left = n - 1 - m`` and a ``verdict`` --
+
+    * ``"redundant"`` (``n - 1 > m``): the healthy drives still outnumber the task
+      coordinates; the task force is distributed by minimum norm and a preload (an
+      internal force) is still possible;
+    * ``"square"`` (``n - 1 = m``, e.g. a 4-RRR platform or shang2009): ``S_H`` is square,
+      so the distribution ``tau_H = S_H^-T F`` is unique -- no freedom left for a preload
+      or for minimising torques -- and the reduced machine is singular where ``S_H`` is,
+      closer to the path than the full machine's singular set;
+    * ``"under-actuated"`` (``n - 1 < m``, e.g. a 3-RRR platform): the remaining drives
+      cannot hold every task coordinate: the fault-tolerant controller stops safely.
+    """
+    n, m = model.n, getattr(model, "task_dim", 2)
+    left = n - 1 - m
+    if left > 0:
+        verdict, text = (
+            "redundant",
+            (
+                f"n - 1 = {n - 1} > m = {m}: {left} degree(s) of redundancy left; the task force "
+                "is redistributed by minimum norm and a preload is still possible"
+            ),
+        )
+    elif left == 0:
+        verdict, text = (
+            "square",
+            (
+                f"n - 1 = m = {m}: no redundancy left. S_H is square, so the distribution "
+                "tau_H = S_H^-T F is unique (no preload, no torque minimisation), and the reduced "
+                "machine's singular set (where S_H is singular) lies closer to the path than "
+                "the full machine's"
+            ),
+        )
+    else:
+        verdict, text = (
+            "under-actuated",
+            (
+                f"n - 1 = {n - 1} < m = {m}: the remaining drives cannot hold every task "
+                "coordinate; the fault-tolerant controller stops safely on a lost actuator"
+            ),
+        )
+    return {"n": n, "m": m, "redundancy_left": left, "verdict": verdict, "text": text}
 
 
 @dataclass(frozen=True)
@@ -106,7 +165,7 @@ def run_case(
     """One run: the study's law in :class:`FaultTolerant` (``mode``, ``thresholds``),
     then the scenario's delay and saturation, on the true plant of ``seed`` with
     ``faults`` injected."""
-    nominal = model if model is not None else load_mechanism(study.mechanism)
+    nominal = model if model is not None else load_mechanism(study.mechanism, task="any")
     traj = study_trajectory(nominal)
     sc = replace(study.scenario, faults=tuple(faults), fault_tolerance=mode)
     exp = Experiment(
@@ -135,7 +194,7 @@ def run_case(
     ctl = replace(sc, fault_tolerance="off").wrap_controller(ft)
     r = simulate(plant, ctl, traj, nominal, study.sample_time)
     r.settings = {"experiment": exp.settings(), "controller": r.settings}
-    return Case(name, tuple(faults), mode, seed, r, ft, metrics(r, nominal.P))
+    return Case(name, tuple(faults), mode, seed, r, ft, metrics(r, _model_P(nominal)))
 
 
 def _peaks(case: Case, arm_time: float) -> tuple[float, float, float]:
@@ -150,7 +209,7 @@ def calibrate(
     """Thresholds from the fault-free runs of the calibration seeds, then false alarms
     on the held-out seeds (see the module). Returns a dict with ``thresholds``
     (:class:`Thresholds`), the per-run ``peaks`` and the held-out ``false_alarms``."""
-    model = model if model is not None else load_mechanism(study.mechanism)
+    model = model if model is not None else load_mechanism(study.mechanism, task="any")
     cal, held = study.seed_values()
     base = Thresholds()
     off = replace(base, **_DISARMED)
@@ -161,11 +220,17 @@ def calibrate(
         if progress:
             progress(1)
     P = np.array(peaks)
+    # a statistic that is identically zero cannot be thresholded: with n <= m encoders
+    # (a 3-RRR platform, a five-bar) they cannot disagree, so the encoder detectors stay
+    # disarmed and say so (``unmeasurable``)
+    names = ("encoder", "encoder_rate", "momentum")
+    unmeasurable = [f for j, f in enumerate(names) if not float(P[:, j].max()) > 0]
     th = replace(
         base,
-        encoder=study.margin * float(P[:, 0].max()),
-        encoder_rate=study.margin * float(P[:, 1].max()),
-        momentum=study.margin * float(P[:, 2].max()),
+        **{
+            f: (study.margin * float(P[:, j].max()) if f not in unmeasurable else _DISARMED[f])
+            for j, f in enumerate(names)
+        },
     )
     alarms, exceed, samples, held_peaks = [], np.zeros(3), 0, []
     for s in held:
@@ -184,6 +249,7 @@ def calibrate(
         "thresholds": th,
         "rule": f"threshold = {study.margin:g} x the largest per-run peak over "
         f"{len(cal)} fault-free seeds (t >= {th.arm_time:g} s)",
+        "unmeasurable": unmeasurable,
         "calibration_seeds": cal,
         "held_out_seeds": held,
         "peaks": {
@@ -213,11 +279,13 @@ def calibrate(
     }
 
 
-def _window_rms(r: RunResult, lo: float, hi: float) -> float:
+def _window_rms(r: RunResult, lo: float, hi: float, cols=slice(0, 2)) -> float:
+    """RMS over ``lo <= t < hi`` of the task error's columns ``cols``: the position [m]
+    by default (a platform's orientation, column 2 [rad], apart)."""
     sel = (r.t >= lo - 1e-12) & (r.t < hi - 1e-12)
     if not np.any(sel):
         return math.nan
-    return float(np.sqrt(np.mean(np.sum(r.e_task[sel] ** 2, axis=1))))
+    return float(np.sqrt(np.mean(np.sum(r.e_task[sel][:, cols] ** 2, axis=1))))
 
 
 def case_row(case: Case, study: FaultStudy) -> dict:
@@ -225,12 +293,12 @@ def case_row(case: Case, study: FaultStudy) -> dict:
     verdict."""
     r, tf = case.result, study.fault_time
     after = r.t >= tf - 1e-12
-    et = np.linalg.norm(r.e_task, axis=1)
+    et = np.linalg.norm(r.e_task[:, :2], axis=1)  # the position error [m]
     det = [e for e in case.tolerant.events if e["event"] == "detected"]
     rec = [e for e in case.tolerant.events if e["event"] == "reconfigured"]
     f = case.faults[0] if case.faults else None
     t_end = float(r.t[-1]) + study.sample_time if len(r.t) else tf
-    return {
+    row = {
         "case": case.name,
         "fault": f.kind if f else "none",
         "chain": f.chain if f else None,
@@ -251,6 +319,9 @@ def case_row(case: Case, study: FaultStudy) -> dict:
         "ok": case.metrics["ok"],
         "failure": r.failure,
     }
+    if r.e_task.shape[1] == 3:  # a platform: the orientation error apart [rad]
+        row["rms_orientation_after_rad"] = _window_rms(r, tf, t_end, slice(2, 3))
+    return row
 
 
 def campaign(
@@ -262,7 +333,7 @@ def campaign(
 ) -> list[Case]:
     """Each actuator lost at ``fault_time`` without (``monitor``: detected, not acted on)
     and with reconfiguration, each encoder frozen (both modes), each joint seized."""
-    model = model if model is not None else load_mechanism(study.mechanism)
+    model = model if model is not None else load_mechanism(study.mechanism, task="any")
     cases = []
     plan = []
     for kind, modes in (
@@ -291,7 +362,7 @@ def delay_study(
     """Per fault kind and chain, over the held-out seeds with reconfiguration:
     detection delays [s], how often the right chain is isolated, the RMS task error
     after the fault [m] and the verdicts."""
-    model = model if model is not None else load_mechanism(study.mechanism)
+    model = model if model is not None else load_mechanism(study.mechanism, task="any")
     _, held = study.seed_values()
     out = {}
     for kind in kinds:
@@ -321,6 +392,18 @@ def delay_study(
                     "median": float(np.nanmedian([r["rms_after_m"] for r in rows])),
                     "max": float(np.nanmax([r["rms_after_m"] for r in rows])),
                 },
+                **(
+                    {
+                        "rms_orientation_after_rad": {
+                            "median": float(
+                                np.nanmedian([r["rms_orientation_after_rad"] for r in rows])
+                            ),
+                            "max": float(np.nanmax([r["rms_orientation_after_rad"] for r in rows])),
+                        }
+                    }
+                    if rows and "rms_orientation_after_rad" in rows[0]
+                    else {}
+                ),
                 "ok": sum(1 for r in rows if r["ok"]),
                 "stopped_safely": sum(1 for r in rows if r["failure"].startswith("stopped")),
                 "share": [r["share"] for r in rows if r["share"] is not None],
@@ -332,7 +415,14 @@ def delay_study(
 def controllability_map(model: Mechanism, points: int = 81, margin: float = 0.02) -> dict:
     """``cond(S_H)`` of the reduced machine with each actuator lost, on a grid over the
     box of the chains' reach: ``{"x", "y", "full", "lost": [(points, points) per
-    chain]}``; NaN where some chain cannot reach or the full machine is singular."""
+    chain]}``; NaN where some chain cannot reach or the full machine is singular.
+
+    On a platform the grid is the platform origin's ``(px, py)`` at the orientation
+    ``phi = home[2]``, over the box of the bases, and the measure is the scale-aware
+    ``cond(S diag(1, 1, 1/L))`` (``"phi"`` and ``"measure"`` say so); with n = m a
+    lost actuator leaves ``S_H`` of rank < 3: ``inf`` (under-actuated)."""
+    if _platform(model):
+        return _platform_map(model, points, margin)
     P = model.P
     bases = np.array([c.base for c in model.params.chains])
     reach = max(c.active_length + c.passive_length for c in model.params.chains)
@@ -355,12 +445,53 @@ def controllability_map(model: Mechanism, points: int = 81, margin: float = 0.02
     return {"x": x, "y": y, "full": full, "lost": lost}
 
 
+def _reduced_condition(V, S, i) -> float:
+    """The detectors' measure of ``S`` without row ``i`` (inf when fewer rows than m)."""
+    SH = np.delete(S, i, axis=0)
+    return V.condition(SH) if SH.shape[0] >= S.shape[1] else float("inf")
+
+
+def _platform_map(model, points: int, margin: float) -> dict:
+    from ..errors import RapmError
+    from ..faults.views import view
+
+    V = view(model)
+    bases = np.array([c.base for c in model.params.chains])
+    lo, hi = bases.min(axis=0), bases.max(axis=0)
+    x = np.linspace(lo[0] - margin, hi[0] + margin, points)
+    y = np.linspace(lo[1] - margin, hi[1] + margin, points)
+    phi = float(model.home[2])
+    full = np.full((points, points), np.nan)
+    lost = np.full((model.n, points, points), np.nan)
+    for a, yy in enumerate(y):
+        for b, xx in enumerate(x):
+            try:
+                S = model.jacobian(np.array([xx, yy, phi]))
+            except RapmError:
+                continue
+            full[a, b] = V.condition(S)
+            for i in range(model.n):
+                lost[i, a, b] = _reduced_condition(V, S, i)
+    return {"x": x, "y": y, "full": full, "lost": lost, "phi": phi, "measure": V.cond_name}
+
+
 def circle_conditioning(model: Mechanism, trajectory: Trajectory, samples: int = 400) -> dict:
     """Along ``trajectory``: max ``cond(S)`` and, per lost chain, min / max
-    ``cond(S_H)``."""
+    ``cond(S_H)`` (on a platform the scale-aware measure, ``inf`` when a lost actuator
+    leaves fewer drives than task coordinates)."""
     t = np.linspace(0, trajectory.duration, samples)
     qe, _, _ = trajectory.evaluate(t)
     S = np.array([model.jacobian(p) for p in qe])
+    if _platform(model):
+        from ..faults.views import view
+
+        V = view(model)
+        out = {"full_max": float(max(V.condition(s) for s in S)), "lost": {}}
+        out["measure"] = V.cond_name
+        for i in range(model.n):
+            c = [_reduced_condition(V, s, i) for s in S]
+            out["lost"][i + 1] = {"min": float(min(c)), "max": float(max(c))}
+        return out
     out = {"full_max": float(max(np.linalg.cond(s) for s in S)), "lost": {}}
     for i in range(model.n):
         c = [np.linalg.cond(np.delete(s, i, axis=0)) for s in S]
