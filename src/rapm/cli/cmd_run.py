@@ -166,7 +166,7 @@ def run_cmd(args) -> int:
     )
     exp = load_experiment(args.experiment)
     check_experiment(exp)
-    model = load_mechanism(exp.model or exp.mechanism)
+    model = load_mechanism(exp.model or exp.mechanism, task="any")
     check_trajectory(model, exp.trajectory, exp.sample_time)
     T = args.duration if args.duration is not None else exp.duration
     if T is None:
@@ -269,8 +269,9 @@ def write_run(
     verdict = hr.verdict()
     r = hr.result
     name = r.controller
-    m = metrics(r, model.P)
-    ms = metrics(r, model.P, after=STEADY_AFTER)
+    P = model.P if getattr(model, "task", "point") == "point" else None  # a platform has none
+    m = metrics(r, P)
+    ms = metrics(r, P, after=STEADY_AFTER)
     src = "the virtual robot's true plant state" if hr.truth else "least-squares FK of the encoders"
     title = (
         f"{experiment_name} on {robot_name}: {name}, T_s = "

@@ -23,10 +23,14 @@ def _pair(kind):
 
 def _xy(s):
     try:
-        x, y = (float(v) for v in s.split(","))
-        return x, y
+        v = tuple(float(v) for v in s.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{s!r}: expected X,Y in metres") from None
+        v = ()
+    if len(v) not in (2, 3):
+        raise argparse.ArgumentTypeError(
+            f"{s!r}: expected X,Y in metres (a platform: X,Y,PHI, PHI in rad)"
+        )
+    return v
 
 
 def parse_fault(text: str):
@@ -105,7 +109,7 @@ def check_args(args) -> None:
         number("--freeze", args.freeze[1], 0, 1e6, "time must be in [0, 1e6] [s]")
     if args.at is not None and not all(math.isfinite(v) for v in args.at):
         at = ",".join(map(str, args.at))
-        raise ParameterError("--at", at, "must be two finite numbers X,Y [m]")
+        raise ParameterError("--at", at, "must be finite numbers X,Y [m] (a platform: X,Y,PHI)")
     if args.offset is not None:
         number("--offset", args.offset[1], -math.pi, math.pi, "angle must be in [-pi, pi] [rad]")
     if args.port:  # in use? (checked again when it binds)
@@ -143,7 +147,9 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="draw of the true machine (0)")
     p.add_argument("--port", type=int, default=9870, help="UDP port (9870; 0 = any free one)")
     p.add_argument("--period", type=float, default=0.002, help="sample period T_s [s] (0.002)")
-    p.add_argument("--at", type=_xy, help="start position X,Y [m] (default: the mechanism's home)")
+    p.add_argument("--at", type=_xy,
+                   help="start position X,Y [m], on a platform the pose X,Y,PHI [m, m, rad] "
+                   "(default: the mechanism's home)")  # fmt: skip
     p.add_argument("--integrator", default="bs3",
                    help="the rigid plant's integrator: bs3 (default) | rk4 | dopri5 | "
                    "semi_implicit")  # fmt: skip
@@ -220,7 +226,11 @@ def run_cmd(args) -> int:
     from ..simulation.scenario import from_spec
 
     check_args(args)
-    nominal = load_mechanism(args.mechanism)
+    nominal = load_mechanism(args.mechanism, task="any")
+    m = getattr(nominal, "task_dim", 2)
+    if args.at is not None and len(args.at) != m:
+        what = "X,Y,PHI [m, m, rad] on a platform" if m == 3 else "X,Y [m] on a point machine"
+        raise ParameterError("--at", ",".join(map(str, args.at)), f"must be {what}")
     sc = with_faults(from_spec(args.scenario), args.fault, nominal.n)
     for name, v in (("--freeze", args.freeze), ("--offset", args.offset)):
         if v is not None and not (1 <= v[0] <= nominal.n):
@@ -273,7 +283,8 @@ def run_cmd(args) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     print(
         f"virtual robot {robot.name} on udp://127.0.0.1:{robot.port} "
-        f"(T_s = {args.period * 1e3:g} ms, at {list(map(float, at))} m)",
+        f"(T_s = {args.period * 1e3:g} ms, at {list(map(float, at))} "
+        f"{'(m, m, rad)' if m == 3 else 'm'})",
         flush=True,
     )
     with realtime(cpu=args.cpu) as setup:

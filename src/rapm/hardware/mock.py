@@ -70,17 +70,17 @@ class MockRobot:
         self.name = name
         self._owned = False
         self.counts = {"ticks": 0, "skipped": 0, "commands": 0}
-        plant.reset(self.at, np.zeros(2))
+        plant.reset(self.at, np.zeros(len(self.at)))
         plant.advance(np.zeros(self.n), self.period)  # compiled before the first tick
         plant.measure()
-        plant.reset(self.at, np.zeros(2))
+        plant.reset(self.at, np.zeros(len(self.at)))
 
     # ------------------------------------------------------------- the Robot interface
     def connect(self) -> RobotInfo:
         if self._owned:
             raise RobotError("the mock robot is owned by another runner")
         self._owned = True
-        self.plant.reset(self.at, np.zeros(2))
+        self.plant.reset(self.at, np.zeros(len(self.at)))
         self.mode, self.fault = P.DISABLED, P.NO_FAULT
         self.tau = np.zeros(self.n)
         self._next_tau = None

@@ -11,7 +11,8 @@ offset type field
 4      u8   version = 1
 5      u8   type (:data:`HELLO` ... :data:`PING`)
 6      u8   n, the number of joints (0 in HELLO)
-7      u8   flags (STATE: bit 0 = a truth block follows; others 0)
+7      u8   flags (STATE: bit 0 = a truth block follows, bit 1 = it is a platform
+                 pose's, 3 + 3 floats instead of 2 + 2; others 0)
 8      u32  session (0 until granted by WELCOME)
 12     u32  seq (STATE: robot tick; COMMAND: runner sample; else 0)
 ====== ==== =========================================================
@@ -71,6 +72,9 @@ FAULT_NAMES = {
 }
 
 FLAG_TRUTH = 0x01
+#: STATE flag (with :data:`FLAG_TRUTH`): the truth block is a platform's, ``qe[3]`` [m, m,
+#: rad] and ``dqe[3]`` [m/s, m/s, rad/s] (48 bytes) instead of a point's ``qe[2], dqe[2]``.
+FLAG_POSE = 0x02
 #: Header flag of an authenticated datagram: a 16-byte tag follows the message,
 #: ``HMAC-SHA256(key, datagram without the tag)[:16]`` (the flag set before signing).
 FLAG_AUTH = 0x80
@@ -241,7 +245,8 @@ class State:
     """One STATE message: the robot's tick ``seq``, its clock ``t_ns``, ``mode``,
     ``fault``, the seq of the command it applies, that command's latency [ns] (arrival
     minus the tick of the state it answered; -1 unknown), ``qa`` (n,) [rad] and, from a
-    simulated robot, the true ``qe, dqe`` (2,) each."""
+    simulated robot, the true ``qe, dqe``: (2,) each of a point machine, (3,) each of a
+    platform (the pose [m, m, rad] and its rates)."""
 
     seq: int
     t_ns: int
@@ -258,6 +263,8 @@ class State:
 
 def state(session: int, s: State) -> bytes:
     flags = FLAG_TRUTH if s.qe is not None else 0
+    if flags and len(s.qe) == 3:
+        flags |= FLAG_POSE
     n = len(s.qa)
     out = (
         _header(STATE, n, session, s.seq, flags)
@@ -285,8 +292,9 @@ def parse_state(data: bytes, h: Header) -> State:
     qa = _floats(data, off, h.n)
     qe = dqe = None
     if h.flags & FLAG_TRUTH:
-        x = _floats(data, off + 8 * h.n, 4)
-        qe, dqe = x[:2], x[2:]
+        m = 3 if h.flags & FLAG_POSE else 2
+        x = _floats(data, off + 8 * h.n, 2 * m)
+        qe, dqe = x[:m], x[m:]
     return State(h.seq, t_ns, mode, fault, applied, lat, qa, qe, dqe, drive, over)
 
 
@@ -316,13 +324,19 @@ def period_ns(period: float) -> int:
     return round(period * 1e9)
 
 
+def _truth_size(flags: int) -> int:
+    if not flags & FLAG_TRUTH:
+        return 0
+    return 48 if flags & FLAG_POSE else 32
+
+
 def expected_size(h: Header) -> int:
     """The exact size of a message with header ``h`` (without an authentication tag)."""
     n = h.n
     return {
         HELLO: HEADER.size + HELLO_BODY.size,
         WELCOME: HEADER.size + WELCOME_BODY.size + 8 * n,
-        STATE: HEADER.size + STATE_BODY.size + 8 * n + (32 if h.flags & FLAG_TRUTH else 0),
+        STATE: HEADER.size + STATE_BODY.size + 8 * n + _truth_size(h.flags),
         COMMAND: HEADER.size + COMMAND_BODY.size + 8 * n,
         CONTROL: HEADER.size + CONTROL_BODY.size,
     }.get(h.type, HEADER.size)

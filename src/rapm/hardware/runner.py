@@ -46,9 +46,10 @@ from ..simulation.result import RunResult
 from ..trajectories import Trajectory
 from . import protocol as P
 from .link import TickTracker, check_info, check_link, precheck_readings
+from .platform_safety import safety_layer_class
 from .realtime import DEFAULT_SPIN_NS, now_ns, realtime, wait_until
 from .robot import RefusedToEnable, RobotError
-from .safety import SafetyLayer, SafetyLimits, SafetyTrip
+from .safety import SafetyLimits, SafetyTrip
 
 #: Commands in a row the robot measured later than ``max_link_latency`` that trip the
 #: run (a slower first sample or a stall is not a late link; 10 is 20 ms at 2 ms).
@@ -218,7 +219,8 @@ def run_on_robot(
 
     # everything compiled and allocated before the robot is touched: build the safety
     # layer and call the law once on the nominal start (reset again before the run)
-    safety = SafetyLayer(controller, model, trajectory, Ts, limits, N + 1)
+    m = getattr(model, "task_dim", 2)  # the task dimension: 2 (a point), 3 (a platform)
+    safety = safety_layer_class(model)(controller, model, trajectory, Ts, limits, N + 1)
     safety.warm_up()
 
     info = robot.connect()
@@ -231,6 +233,11 @@ def run_on_robot(
         pre = safety.precheck([r.qa for r in got])
         pre["link"] = check_link(got, options, Ts_ns)
         truth = got[-1].qe is not None
+        if truth and len(got[-1].qe) != m:
+            raise RefusedToEnable(
+                f"the robot sends a true state of {len(got[-1].qe)} task coordinates, the "
+                f"mechanism file {model.name!r} has {m}"
+            )
         why = stop()
         if why:
             raise RobotError(f"interrupted by {why} before enabling (nothing was enabled)")
@@ -241,9 +248,9 @@ def run_on_robot(
     # ---- buffers (allocated once)
     qa = np.full((N + 1, n), np.nan)
     tau = np.full((N + 1, n), np.nan)
-    qe = np.full((N + 1, 2), np.nan)
-    dqe = np.full((N + 1, 2), np.nan)
-    qe_hat = np.full((N + 1, 2), np.nan)
+    qe = np.full((N + 1, m), np.nan)
+    dqe = np.full((N + 1, m), np.nan)
+    qe_hat = np.full((N + 1, m), np.nan)
     inc = np.full((N + 1, n), np.nan)
     tm = {
         k: np.full(N + 1, np.nan)

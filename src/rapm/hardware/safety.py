@@ -81,6 +81,9 @@ class SafetyLimits:
     rest_tolerance: float = 2e-4  # [rad], reading spread before enabling
     max_missed: int = 3  # consecutive missed deadlines
     max_internal_torque: float = math.inf  # [N m], |N tau| (inf: no cap)
+    # a platform's pose (docs/hardware.md, "On a platform"); unused on a point machine
+    start_orientation_tolerance: float = 0.01  # [rad], robot vs trajectory start angle
+    max_orientation_error: float = 0.1  # [rad], |phi_hat - phi_d|
 
     def __post_init__(self):
         for f in fields(self):
@@ -249,21 +252,28 @@ class SafetyLayer(ControllerWrapper):
                 f"(max_inconsistency {L.max_inconsistency:g} rad); check encoder offsets, signs, "
                 "units and the working mode"
             )
-        d = float(np.hypot(*(sol.qe - self.qe_d[0])))
-        if d > L.start_tolerance:
-            raise RefusedToEnable(
-                f"the robot is at qe = {np.round(sol.qe, 4).tolist()} m, the trajectory starts at "
-                f"{np.round(self.qe_d[0], 4).tolist()} m ({d * 1e3:.1f} mm > start_tolerance "
-                f"{L.start_tolerance * 1e3:g} mm): bring it to the start first"
-            )
+        start = self._check_start(sol.qe)
         self._check_workspace(sol.qe, 0, 0.0, RefusedToEnable)
         return {
             "qa": q.tolist(),
             "qe_hat": sol.qe.tolist(),
             "inconsistency_rad": float(np.max(inc)),
-            "start_error_m": d,
+            **start,
             "rest_spread_rad": spread,
         }
+
+    def _check_start(self, qe) -> dict:
+        """Refuse unless the estimate ``qe`` is within ``start_tolerance`` [m] of the
+        trajectory's start; ``{"start_error_m": distance}``."""
+        L = self.limits
+        d = float(np.hypot(*(qe - self.qe_d[0])))
+        if d > L.start_tolerance:
+            raise RefusedToEnable(
+                f"the robot is at qe = {np.round(qe, 4).tolist()} m, the trajectory starts at "
+                f"{np.round(self.qe_d[0], 4).tolist()} m ({d * 1e3:.1f} mm > start_tolerance "
+                f"{L.start_tolerance * 1e3:g} mm): bring it to the start first"
+            )
+        return {"start_error_m": d}
 
     # ---------------------------------------------------------------- the protocol
     def reset(self, qa) -> None:

@@ -180,7 +180,7 @@ class VirtualRobot:
         and a compilation inside :meth:`serve` (under ``SCHED_FIFO``) would stall its core
         for seconds."""
         zeros = np.zeros(self.n)
-        self.plant.reset(self.at, np.zeros(2))
+        self.plant.reset(self.at, np.zeros(len(self.at)))
         try:
             self.plant.advance(zeros, self.Ts)
             self.plant.advance(zeros, 0.5 * self.Ts)  # a command inside the sample
@@ -188,7 +188,7 @@ class VirtualRobot:
             self.plant.state()
         except PlantFailure:
             pass  # reported by the first tick that meets it
-        self.plant.reset(self.at, np.zeros(2))
+        self.plant.reset(self.at, np.zeros(len(self.at)))
 
     # ------------------------------------------------------------- messages
     def _sendto(self, data: bytes, addr) -> None:
@@ -314,7 +314,7 @@ class VirtualRobot:
             self.applied_seq, self.cmd_latency_ns = 0, -1
             self.stats["sessions"] += 1
             if self.reset_on_session:
-                self.plant.reset(self.at, np.zeros(2))
+                self.plant.reset(self.at, np.zeros(len(self.at)))
         if status == P.OK:
             session = self.session
             self._heard = now
@@ -389,7 +389,7 @@ class VirtualRobot:
                                duration_ns * 1e-9)  # fmt: skip
         except PlantFailure:
             self._fault(P.PLANT_FAILURE)
-            self.plant.reset(self.at, np.zeros(2))
+            self.plant.reset(self.at, np.zeros(len(self.at)))
 
     def _apply_pending(self, tick_ns: int, effective_ns: int) -> None:
         seq, state_seq, tau, arrival = self._pending
