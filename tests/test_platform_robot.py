@@ -137,6 +137,25 @@ def test_safety_layer_offline_on_4rrr_and_the_scale_aware_cap():
     assert not r.stable and "scale-aware cond(S)" in r.failure
 
 
+@pytest.mark.realtime
+@pytest.mark.flaky(reruns=2, reruns_delay=1)
+def test_mock_robot_runs_a_platform_in_process():
+    """The in-process mock robot on a platform preset, through the runner and the
+    platform safety layer: the run completes and its series are 3-D poses."""
+    from rapm.hardware.mock import MockRobot
+    from rapm.hardware.runner import COMPLETED, run_on_robot
+
+    m = _m("4rrr")
+    traj = _traj(m, 0.3)
+    start = traj.evaluate(np.zeros(1))[0][0]
+    law = make_controller("apd", m, traj, TS)
+    lim = SafetyLimits(stale_samples=10, max_missed=10, torque_limit=200.0)
+    hr = run_on_robot(MockRobot(mechanism="4rrr", at=start), law, m, traj, TS, 0.3, lim)
+    assert hr.status == COMPLETED, hr.reason
+    assert hr.truth and hr.result.qe.shape == (151, 3)
+    assert np.max(np.abs(hr.result.e_task[:, 2])) < 0.01  # the orientation held [rad]
+
+
 # ------------------------------------------------------------- over UDP, real time
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 ENV = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}

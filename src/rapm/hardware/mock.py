@@ -55,10 +55,14 @@ class MockRobot:
         if not torque_limit > 0:
             raise ParameterError("torque_limit", torque_limit, "must be > 0 [N m] (inf: none)")
         if plant is None:
-            from ..mechanism import Mechanism, load_mechanism
+            from ..mechanism import BaseMechanism, load_mechanism
             from ..simulation.rigid import RigidPlant
 
-            model = mechanism if isinstance(mechanism, Mechanism) else load_mechanism(mechanism)
+            model = (
+                mechanism
+                if isinstance(mechanism, BaseMechanism)
+                else load_mechanism(mechanism, task="any")  # a point machine or a platform
+            )
             plant = RigidPlant(model)
         self.plant = plant
         self.n = plant.n
