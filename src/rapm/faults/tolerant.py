@@ -22,9 +22,16 @@ Per sample the wrapper
 
 It stops safely — zero torque from that sample on, the run ends with
 ``"stopped safely: REASON"`` — when the reduced machine is near its singular set
-(``cond(S_H) > max_condition``), when fewer than two actuators remain, or when an
+(``cond(S_H) > max_condition``), when fewer actuators than task coordinates m remain
+(under-actuated: fewer than two on a point machine, three on a platform), or when an
 actuator fault is not explained by a lost or weakened drive (a seized joint). With
 ``mode="stop"`` it stops at the first alarm, with ``mode="monitor"`` it only records.
+
+On a platform (m = 3) the same steps run on the platform's kernels through
+:mod:`.views`: ``cond`` is then the scale-aware ``cond(S_H diag(1, 1, 1/L))``, the
+momentum residual's size ``|(Fx, Fy, M/L)|`` [N], and encoders can disagree only with
+n > 3 (docs/faults.md, "On a platform"). With n - 1 = m after a loss ``S_H`` is square:
+the redistribution is the unique ``tau_H = S_H^-T F`` (no preload left).
 
 Everything it decided is in ``events`` and in ``settings()["fault_tolerance"]``.
 """
