@@ -171,6 +171,9 @@ def test_rapm_faults_on_4rrr(tmp_path):
     for f, key in (("encoder", "encoder_rad"), ("momentum", "momentum_N")):
         assert th[f] == pytest.approx(1.5 * max(peaks[key]))
     assert d["path_conditioning"]["measure"] == "scale-aware cond"
+    sd = d["singular_distance"]
+    closer = [v is not None and (sd["full"] is None or v < sd["full"]) for v in sd["lost"].values()]
+    assert all(closer)
     cases = {c["case"]: c for c in d["cases"]}
     assert len(cases) == 5 * 4
     for i in range(1, 5):
@@ -180,3 +183,23 @@ def test_rapm_faults_on_4rrr(tmp_path):
     text = (out / "faults.md").read_text()
     assert "no redundancy left" in text and "S_H is square" in text
     assert "scale-aware cond(S_H)" in text
+
+
+def test_singular_distance_on_a_grid_and_on_the_4rrr():
+    """The closest approach is the plain distance to the nearest bad grid point; on the
+    4-RRR each reduced machine's bad set (scale-aware cond > 10) comes closer to the
+    circle than the full machine's."""
+    from rapm.studies.faults import controllability_map, singular_distance
+
+    x = np.linspace(0.0, 1.0, 11)
+    full = np.ones((11, 11))
+    lost = np.ones((1, 11, 11))
+    lost[0, 3, 7] = 50.0  # y = 0.3, x = 0.7
+    lost[0, 0, 0] = np.nan  # out of reach: not "bad"
+    d = singular_distance({"x": x, "y": x, "full": full, "lost": lost}, [[0.7, 0.7]], 10.0)
+    assert d["full"] is None and d["lost"][1] == pytest.approx(0.4)
+    m = _m("4rrr")
+    tr = study_trajectory(m)
+    pts = tr.evaluate(np.linspace(0, tr.duration, 100))[0]
+    d = singular_distance(controllability_map(m, points=41), pts, 10.0)
+    assert all(v is not None and (d["full"] is None or v < d["full"]) for v in d["lost"].values())

@@ -101,6 +101,7 @@ def _study(args, rd, seeds, margin) -> int:
     circ = F.circle_conditioning(model, traj)
     measure = circ.get("measure", "cond")
     pts = traj.evaluate(np.linspace(0, traj.duration, 300))[0]
+    sing = F.singular_distance(cmap, pts, study.max_condition)
     head = (
         f"{model.name}, {study.controller} {study.controller_options}, "
         f"scenario {study.scenario.name}"
@@ -205,6 +206,17 @@ def _study(args, rd, seeds, margin) -> int:
     ]
     for i, c in circ["lost"].items():
         lines.append(f"| {i} | {c['min']:.3g} | {c['max']:.3g} |")
+
+    def _mm(v):
+        return "none in reach" if v is None else f"{v * 1e3:.0f} mm"
+
+    lines += [
+        "",
+        f"Closest approach of the path to where {measure} > {study.max_condition:g} (the "
+        f"map's grid, {sing['grid_m'] * 1e3:.0f} mm): full machine {_mm(sing['full'])}; "
+        + "; ".join(f"actuator {i} lost {_mm(v)}" for i, v in sing["lost"].items())
+        + ".",
+    ]
     lines.append("")
     text = "\n".join(lines)
     for c in cases:
@@ -227,6 +239,7 @@ def _study(args, rd, seeds, margin) -> int:
             "detection": delays,
             "cases": rows,
             "path_conditioning": circ,
+            "singular_distance": sing,
             "reconfiguration": cap,
             "provenance": provenance(),
         },

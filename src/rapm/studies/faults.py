@@ -445,6 +445,31 @@ def controllability_map(model: Mechanism, points: int = 81, margin: float = 0.02
     return {"x": x, "y": y, "full": full, "lost": lost}
 
 
+def singular_distance(cmap: dict, path_xy, max_condition: float) -> dict:
+    """How close the path comes to where each machine of the map is too ill-conditioned:
+    per panel (``"full"``, then each lost chain 1..n), the smallest distance [m] from the
+    path's points ``path_xy`` (k, 2) to a grid point of ``cmap``
+    (:func:`controllability_map`) whose measure exceeds ``max_condition`` (where the
+    fault-tolerant controller would stop), or None if no reachable grid point does.
+    Resolved to the grid's spacing (``"grid_m"``)."""
+    x, y = np.meshgrid(cmap["x"], cmap["y"])
+    pts = np.asarray(path_xy, float)[:, :2]
+
+    def dist(c):
+        bad = np.isfinite(c) & (c > max_condition) | np.isposinf(c)
+        if not np.any(bad):
+            return None
+        q = np.column_stack([x[bad], y[bad]])
+        d = np.sqrt(((q[:, None, :] - pts[None, :, :]) ** 2).sum(axis=2))
+        return float(d.min())
+
+    out = {"full": dist(cmap["full"]), "lost": {}, "max_condition": float(max_condition)}
+    for i, c in enumerate(cmap["lost"]):
+        out["lost"][i + 1] = dist(c)
+    out["grid_m"] = float(max(np.diff(cmap["x"]).max(), np.diff(cmap["y"]).max()))
+    return out
+
+
 def _reduced_condition(V, S, i) -> float:
     """The detectors' measure of ``S`` without row ``i`` (inf when fewer rows than m)."""
     SH = np.delete(S, i, axis=0)
