@@ -55,10 +55,14 @@ class MockRobot:
         if not torque_limit > 0:
             raise ParameterError("torque_limit", torque_limit, "must be > 0 [N m] (inf: none)")
         if plant is None:
-            from ..mechanism import Mechanism, load_mechanism
+            from ..mechanism import BaseMechanism, load_mechanism
             from ..simulation.rigid import RigidPlant
 
-            model = mechanism if isinstance(mechanism, Mechanism) else load_mechanism(mechanism)
+            model = (
+                mechanism
+                if isinstance(mechanism, BaseMechanism)
+                else load_mechanism(mechanism, task="any")  # a point machine or a platform
+            )
             plant = RigidPlant(model)
         self.plant = plant
         self.n = plant.n
@@ -70,17 +74,17 @@ class MockRobot:
         self.name = name
         self._owned = False
         self.counts = {"ticks": 0, "skipped": 0, "commands": 0}
-        plant.reset(self.at, np.zeros(2))
+        plant.reset(self.at, np.zeros(len(self.at)))
         plant.advance(np.zeros(self.n), self.period)  # compiled before the first tick
         plant.measure()
-        plant.reset(self.at, np.zeros(2))
+        plant.reset(self.at, np.zeros(len(self.at)))
 
     # ------------------------------------------------------------- the Robot interface
     def connect(self) -> RobotInfo:
         if self._owned:
             raise RobotError("the mock robot is owned by another runner")
         self._owned = True
-        self.plant.reset(self.at, np.zeros(2))
+        self.plant.reset(self.at, np.zeros(len(self.at)))
         self.mode, self.fault = P.DISABLED, P.NO_FAULT
         self.tau = np.zeros(self.n)
         self._next_tau = None

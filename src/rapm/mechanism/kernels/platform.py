@@ -43,7 +43,7 @@ And the per-actuator kernels of :mod:`.actuators` (friction on ``T``, distributi
 # ruff: noqa: F401  (this module is the contract: every name is re-exported)
 
 from ...dynamics.platform import chain_bodies, friction_table, task_terms
-from ...dynamics.platform_kernels import forward_dynamics_into, task_terms_into
+from ...dynamics.platform_kernels import forward_dynamics_into, friction_into, task_terms_into
 from ...kinematics.platform import (
     PlatformKinematics,
     PlatformReachError,
@@ -53,7 +53,16 @@ from ...kinematics.platform import (
     scaled_singular_values,
 )
 from ...kinematics.platform_kernels import (
+    ALPHA,
+    AX,
+    AY,
+    CX,
+    CY,
+    HI,
     KIND,
+    L1,
+    L2,
+    LO,
     PRR,
     RPR,
     RRR,
