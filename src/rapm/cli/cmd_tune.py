@@ -92,7 +92,8 @@ def add_common(p, trials_default: str, seeds_default: str) -> None:
         default="rms_e_a",
         help="the metric to minimise: rms_e_a, "
         "max_e_a, rms_eps_a, max_eps_a, rms_task_error, max_task_error, rms_torque, "
-        "peak_torque, energy (or a metrics key) (default rms_e_a)",
+        "peak_torque, energy, on a platform rms_orientation_error, max_orientation_error "
+        "(the task errors are then the position's) (or a metrics key) (default rms_e_a)",
     )
     p.add_argument(
         "--statistic",
@@ -216,7 +217,7 @@ def make_spec(args, exp):
     from ..mechanism import load_mechanism
     from ..studies.tuning import make_controller
 
-    model = load_mechanism(exp.model or exp.mechanism)
+    model = load_mechanism(exp.model or exp.mechanism, task="any")
     probe = {}
     for p in params:  # an unknown option (or a law without it) fails here, naming it
         v = exp.controller_options.get(p)
@@ -353,7 +354,7 @@ def write_tuning(rd, study: Path, res, args) -> list[str]:
     from ..results.output import provenance, write_json
     from ..studies.tune import experiment_toml
     from ..studies.tune_report import history_csv, report_md, sensitivity_csv
-    from ..studies.tuning import SCALARS
+    from ..studies.tuning import SCALARS, platform_gain_note
 
     s = res.spec
     _, _, scale, unit = SCALARS[s.objective]
@@ -386,6 +387,7 @@ def write_tuning(rd, study: Path, res, args) -> list[str]:
             "provenance": provenance(),
             **res.summary(),
             "flat_objective": flat_objective(res),
+            "platform_gains": platform_gain_note(s.base.model or s.base.mechanism),
         },
     )
     return rd.commit()

@@ -196,7 +196,10 @@ def experiment_toml(exp: Experiment, header: str = "") -> str:
     lines = [f"# {line}" for line in header.splitlines()] + ["[experiment]"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in e.items()]
     lines += ["", "[trajectory]"]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in exp.trajectory.settings().items()]
+    # TOML has no null: a setting left at None (a platform circle's ``phi_period``, one
+    # revolution) is left out, which the loader reads back as the same default
+    traj = exp.trajectory.settings().items()
+    lines += [f"{k} = {_toml_value(v)}" for k, v in traj if v is not None]
     lines += ["", "[controller]", f"kind = {_toml_value(exp.controller)}"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in exp.controller_options.items()]
     return "\n".join(lines) + "\n"

@@ -6,7 +6,7 @@ import csv
 import io
 import math
 
-from .tuning import SCALARS
+from .tuning import SCALARS, platform_gain_note
 
 
 def _f(x) -> str:
@@ -98,6 +98,11 @@ def report_md(res, command: str) -> str:
         f"× {s.seeds} draws, {sum(c.feasible for c in res.history)} feasible; best within 1 % "
         f"from trial {res.convergence_trial}; {res.runs} runs in {res.wall_s:.1f} s this "
         f"invocation ({res.resumed} study entries resumed)",
+    ]
+    note = platform_gain_note(s.base.model or s.base.mechanism)
+    if note is not None:
+        L.append(f"- {note}")
+    L += [
         "",
         "| parameter | low | high | scale | start | tuned |",
         "|---|---|---|---|---|---|",

@@ -70,6 +70,27 @@ def law_default(kind: str, name: str):
     return value
 
 
+def platform_gain_note(mechanism) -> str | None:
+    """What a tuned gain means on a platform machine (task dimension m = 3), as one
+    sentence; None on a point machine. The built-in laws apply an option given as one
+    number ``k`` as ``diag(k, k, s k)`` over ``[px, py, phi]`` (rapm.control.platform_laws):
+    ``s = L^2`` for a stiffness or damping in force units, ``1`` for a rate, ``1/L^2``
+    for the transpose map's ``R``; ``L`` is the machine's characteristic length [m]."""
+    model = load_mechanism(mechanism, task="any")
+    if model.task_dim == 2:
+        return None
+    L = model.characteristic_length()
+    return (
+        f"{model.name} is a platform machine (pose [px, py, phi], m = 3): a gain tuned as one "
+        f"number k acts on the built-in laws as diag(k, k, s k) over [px, py, phi] -- "
+        f"s = L^2 = {L * L:.4g} m^2 for the force-unit gains (APD Kp [N/m] -> rotation "
+        f"k L^2 [N m/rad], APD Kv, coordination Kd), s = 1 for the rates (computed "
+        f"torque's Kp, Kv; coordination P, and R with map = pinv), s = 1/L^2 for R with "
+        f"map = transpose; L = {L:.4g} m, the characteristic length (docs/controllers.md, "
+        f'"On a platform"); the search space is the law\'s own, in these units'
+    )
+
+
 class TuningError(RapmError):
     """A tuning cannot deliver what was asked (e.g. no candidate meets the budget)."""
 
@@ -106,7 +127,13 @@ SCALARS = {
     "rms_torque": ("rms_torque_Nm", _rms, 1.0, "N·m"),
     "peak_torque": ("peak_torque_Nm", _max, 1.0, "N·m"),
     "energy": ("control_energy", _num, 1.0, "N²·m²·s"),
+    # a platform's orientation error [rad] (rms_task_error/max_task_error are then the
+    # position's [m]); a point machine has none and is refused naming the field
+    "rms_orientation_error": ("rms_orientation_error_rad", _num, 1e3, "10⁻³ rad"),
+    "max_orientation_error": ("max_orientation_error_rad", _num, 1e3, "10⁻³ rad"),
 }
+#: The scalars only a platform machine (task dimension m = 3) has.
+PLATFORM_SCALARS = ("rms_orientation_error", "max_orientation_error")
 #: The metrics keys accepted as well, as the scalar they name.
 _ALIASES = {key: name for name, (key, *_) in SCALARS.items()}
 
@@ -288,7 +315,17 @@ class TuneSpec:
         if isinstance(a, bool) or not isinstance(a, (int, float)) or not 0 <= a < T:
             raise ParameterError("after", a, f"must be a number in [0, {T:g}) [s]")
         b = self.base
-        model = load_mechanism(b.model or b.mechanism)
+        model = load_mechanism(b.model or b.mechanism, task="any")
+        if model.task_dim == 2:
+            for fname, name in (("objective", self.objective), ("budget", self.budget)):
+                name = getattr(name, "metric", name)
+                if name in PLATFORM_SCALARS:
+                    raise ParameterError(
+                        fname,
+                        name,
+                        f"is a platform's orientation error; mechanism {b.mechanism!r} is a "
+                        "point machine (no orientation): use rms_task_error or max_task_error",
+                    )
         make_controller(
             b.controller, model, b.trajectory, b.sample_time, **self.options(self.center())
         )
