@@ -88,10 +88,14 @@ def run(args) -> int:
             raise ParameterError("--controller", bad[0], f"must be one of {sorted(runs)}")
         runs = {c: runs[c] for c in args.controller}
     mech_name = args.mechanism or settings.get("mechanism") or "shang2009"
-    mech = load_mechanism(mech_name)
+    mech = load_mechanism(mech_name, task="any")  # a platform: drawn as one
     n = next(iter(runs.values())).qa.shape[1]
     if mech.n != n:
         raise ParameterError("--mechanism", mech_name, f"must have {n} chains like the runs")
+    m = next(iter(runs.values())).qe.shape[1]
+    if mech.task_dim != m:
+        kind = "a platform machine (pose [px, py, phi])" if m == 3 else "a point machine"
+        raise ParameterError("--mechanism", mech_name, f"must be {kind}, like the runs")
     T = max(float(r.t[-1]) for r in runs.values())
     count = frame_count(T, fps, frames, speed)
     field, value = ("--frames", frames) if frames is not None else ("--fps / --speed", args.fps)

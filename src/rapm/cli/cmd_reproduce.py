@@ -14,8 +14,10 @@ def register(sub) -> None:
         sub,
         "reproduce",
         description="Runs APD (eq. 24), coordination with eps_e = S^T eps_a (eq. 8) and with "
-        "eps_e = S^+ eps_a on the paper's 0.2 m/s circle at T_s = 2 ms, writes fig3-5.png, "
-        "results.npz, metrics.json and metrics.md into DIR, and prints the table.",
+        "eps_e = S^+ eps_a on the paper's 0.2 m/s circle at T_s = 2 ms (a platform machine: "
+        "on its own circle about its home pose), writes fig3-6.png (a platform: and fig7, "
+        "its angle), results.npz, metrics.json and metrics.md into DIR, and prints the "
+        "table.",
     )
     p.add_argument("--out", default="results", help="output folder (default: results)")
     p.add_argument(
@@ -35,6 +37,14 @@ def register(sub) -> None:
         metavar="SECONDS",
         help="start the circle with a smooth speed ramp of this length instead of the "
         "printed velocity step (0)",
+    )
+    p.add_argument(
+        "--phi-amplitude",
+        type=float,
+        default=0.0,
+        metavar="RAD",
+        help="a platform machine only: swing its angle by this much [rad] once per "
+        "revolution of its circle (0: held at the home pose's)",
     )
     p.add_argument(
         "--fair",
@@ -84,10 +94,11 @@ def run(args) -> int:
 
 
 def _run(args, rd) -> int:
-    from ..results.report import ablation_table, fairness_notes, metrics_table
+    from ..results.report import ablation_table, fairness_notes, metrics_table, platform_table
     from ..results.writing import write_result_set
     from ..simulation.scenario import PARTS, from_spec
     from ..studies.reproduce import PAPER_CONTROLLERS, reproduce, seed_study, seed_table
+    from ..studies.tuning import platform_gain_note
     from ._progress import progress
 
     formats, dpi = figure_options(args)
@@ -101,8 +112,15 @@ def _run(args, rd) -> int:
     if args.seed < 0:
         raise ParameterError("--seed", args.seed, "must be an integer >= 0")
     from ..mechanism import load_mechanism
+    from ..studies.reproduce import study_circle
 
-    load_mechanism(args.mechanism)
+    model = load_mechanism(args.mechanism, task="any")
+    try:  # a swing on a point machine, or one out of reach: refused before any run
+        circle = study_circle(model, args.sample_time, args.ramp, args.phi_amplitude)
+    except ParameterError as exc:
+        if exc.field == "phi_amplitude":
+            raise ParameterError("--phi-amplitude", args.phi_amplitude, exc.allowed) from None
+        raise
     check_work(args)
     n_runs = len(PAPER_CONTROLLERS) * (1 + (0 if args.no_ablation else len(PARTS) + 1))
     steps = round(1.4 / args.sample_time) + 1
@@ -117,9 +135,19 @@ def _run(args, rd) -> int:
             progress=update,
             ramp=args.ramp,
             fair=args.fair,
+            phi_amplitude=args.phi_amplitude,
         )
+    platform = model.task_dim == 3
+    where = (
+        f"its circle about home {[round(float(v), 4) for v in circle.center]} "
+        f"(r = {circle.radius:g} m, {circle.speed:g} m/s"
+        + (f", φ swing ±{args.phi_amplitude:g} rad" if args.phi_amplitude else ", φ held")
+        + ")"
+        if platform
+        else "paper circle 0.2 m/s"
+    )
     title = (
-        f"{args.mechanism}, paper circle 0.2 m/s"
+        f"{args.mechanism}, {where}"
         + (f" (ramp {args.ramp:g} s)" if args.ramp else "")
         + f", T_s = {args.sample_time * 1e3:g} ms, "
         f"scenario {scenario.name}, plant {args.plant}, seed {args.seed}"
@@ -134,6 +162,18 @@ def _run(args, rd) -> int:
         f"After the start-up transient (t ≥ {rep.experiment['steady_state_after_s']} s):",
         "",
         metrics_table(rep.steady),
+    ]
+    if platform:
+        md += [
+            "",
+            "The platform's position and orientation errors apart (t ≥ "
+            f"{rep.experiment['steady_state_after_s']} s; whole run in brackets):",
+            "",
+            platform_table(rep.steady, rep.metrics),
+            "",
+            platform_gain_note(args.mechanism),
+        ]
+    md += [
         "",
         "Torque used, against APD (the paper's fairness rule):",
         *fairness_notes(rep.metrics),
@@ -163,6 +203,7 @@ def _run(args, rd) -> int:
                 mechanism=args.mechanism,
                 progress=update,
                 ramp=args.ramp,
+                phi_amplitude=args.phi_amplitude,
             )
         md += ["", f"Seed study, scenario {scenario.name}:", "", seed_table(study)]
     text = "\n".join(md) + "\n"

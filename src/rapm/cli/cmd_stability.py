@@ -63,7 +63,7 @@ def _run(args, rd) -> int:
     from ._progress import progress
 
     formats, dpi = figure_options(args)
-    mech = load_mechanism(args.mechanism)  # a bad file fails here, in one line
+    mech = load_mechanism(args.mechanism, task="any")  # a bad file fails here, in one line
     R = _floats("--R", args.R)
     Ts = [v * 1e-3 for v in _floats("--Ts", args.Ts)]
     if any(not (0 < t <= 0.1) for t in Ts):
@@ -91,6 +91,7 @@ def _run(args, rd) -> int:
         "paper circle"
         if args.mechanism == "shang2009"
         else f"circle about ({tr['center'][0]:g}, {tr['center'][1]:g}) m, r = {tr['radius']:g} m"
+        + (f", φ = {tr['center'][2]:g} rad held" if len(tr["center"]) == 3 else "")
     )
     title = (
         f"coordination controller, {mech.name}, {circle}, P = 100, Kd = 210, "
@@ -112,6 +113,11 @@ def _run(args, rd) -> int:
                     "stable": sm.stable[m],
                     "rms_tracking_error_rad": sm.rms_error[m],
                     "failure": sm.failure[m],
+                    **(
+                        {"rms_orientation_error_rad": sm.rms_orientation_error[m]}
+                        if mech.task_dim == 3
+                        else {}
+                    ),
                 }
                 for m in sm.maps
             },

@@ -6,7 +6,10 @@ beside live joint and coordination errors, one column per controller.
 chosen by the file's suffix, atomically. It reads only run results and the mechanism's
 geometry (bases and active link lengths: the elbow of chain ``i`` is
 ``A_i + l1_i (cos qa_i, sin qa_i)``, drawn from the encoder angles; the end effector
-is the true ``qe``).
+is the true ``qe``). A platform machine (pose ``[px, py, phi]``) is drawn at its true
+pose: the platform as an outline through its attachments ``C_i = p + R(phi) c_i``, each
+chain from its base through its middle joint (the mechanism's inverse kinematics at
+that pose) to its attachment, the trail of the platform frame's origin.
 
 Frames are blitted (:class:`_Blitter`): the figure is drawn in full once, then each frame
 redraws only the moving artists onto that background, and the writers take the
@@ -55,6 +58,47 @@ def _geometry(mechanism):
     bases = np.array([c.base for c in mechanism.params.chains], dtype=float)
     l1 = np.array([c.active_length for c in mechanism.params.chains], dtype=float)
     return bases, l1
+
+
+def _platform_points(mechanism, qe) -> tuple[np.ndarray, np.ndarray]:
+    """A platform machine's drawing at the poses ``qe`` (N, 3): the chains' middle
+    joints (N, n, 2) [m] -- an RRR chain's elbow ``A_i + l1 u(theta_i)``, a PRR chain's
+    slider ``A_i + s_i u(axis_i)``, an RPR leg's none (its base: the leg is drawn
+    straight) -- and the attachments ``C_i = p + R(phi) c_i`` (N, n, 2), from the
+    mechanism's own inverse kinematics at each pose (NaN where it has none, e.g. a
+    diverged run's last samples)."""
+    chains = mechanism.params.chains
+    n, N = len(chains), len(qe)
+    mid = np.full((N, n, 2), np.nan)
+    att = np.full((N, n, 2), np.nan)
+    for k in range(N):
+        x = qe[k]
+        if not np.all(np.isfinite(x)):
+            continue
+        try:
+            theta = mechanism.chain_coordinates(x)
+        except RapmError:
+            continue
+        att[k] = mechanism.attachment_points(x)
+        for i, c in enumerate(chains):
+            A = np.asarray(c.base, dtype=float)
+            a = theta[i, 0]
+            if c.kind == "RRR":
+                mid[k, i] = A + c.active_length * np.array([np.cos(a), np.sin(a)])
+            elif c.kind == "PRR":
+                mid[k, i] = A + a * np.array([np.cos(c.axis_angle), np.sin(c.axis_angle)])
+            else:
+                mid[k, i] = A
+    return mid, att
+
+
+def _polygon_order(mechanism) -> np.ndarray:
+    """The attachments' order around the platform (by angle about their centroid in
+    the platform frame), closed: the outline drawn through them."""
+    c = np.array([ch.attachment for ch in mechanism.params.chains], dtype=float)
+    d = c - c.mean(axis=0)
+    order = np.argsort(np.arctan2(d[:, 1], d[:, 0]))
+    return np.append(order, order[0])
 
 
 def animate(
@@ -231,17 +275,24 @@ def _figure(runs, mechanism, title):
     n = next(iter(runs.values())).qa.shape[1]
     fig = plt.figure(figsize=(4.0 * k, 7.6), layout="constrained")
     gs = fig.add_gridspec(3, k, height_ratios=[2.2, 1, 1])
-    bases, l1 = _geometry(mechanism)
+    platform = getattr(mechanism, "task_dim", 2) == 3
     first = runs[names[0]]
-    # every point drawn sets the limits: the elbows too (links reaching out right of
-    # the bases were clipped when only the bases and the paths counted)
-    elbows = [
-        (
-            bases[None, :, :] + l1[None, :, None] * np.stack([np.cos(r.qa), np.sin(r.qa)], -1)
-        ).reshape(-1, 2)
-        for r in runs.values()
-    ]
-    pts = np.vstack([bases, first.qe_d, *[r.qe for r in runs.values()], *elbows])
+    if platform:  # the chains to the attachments, the platform an outline through them
+        bases = np.array([c.base for c in mechanism.params.chains], dtype=float)
+        drawn = {name: _platform_points(mechanism, r.qe) for name, r in runs.items()}
+        outline = _polygon_order(mechanism)
+        elbows = [np.vstack([m.reshape(-1, 2), a.reshape(-1, 2)]) for m, a in drawn.values()]
+    else:
+        bases, l1 = _geometry(mechanism)
+        # every point drawn sets the limits: the elbows too (links reaching out right of
+        # the bases were clipped when only the bases and the paths counted)
+        elbows = [
+            (
+                bases[None, :, :] + l1[None, :, None] * np.stack([np.cos(r.qa), np.sin(r.qa)], -1)
+            ).reshape(-1, 2)
+            for r in runs.values()
+        ]
+    pts = np.vstack([bases, first.qe_d[:, :2], *[r.qe[:, :2] for r in runs.values()], *elbows])
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     pad = 0.08 * max(hi - lo) + 0.02
@@ -266,6 +317,9 @@ def _figure(runs, mechanism, title):
         ax.plot(r.qe_d[:, 0], r.qe_d[:, 1], "k:", lw=1.2, label="desired")
         ax.plot(bases[:, 0], bases[:, 1], "ks", ms=6)
         links = [ax.plot([], [], "-o", color="0.35", lw=2.5, ms=4)[0] for _ in range(n)]
+        if platform:
+            body = ax.plot([], [], "-", color=color, lw=2.0, alpha=0.8)[0]
+            links.append(body)  # drawn last: the platform over the chains' ends
         trail = ax.plot([], [], color=color, lw=1.2, label=label)[0]
         tip = ax.plot([], [], "o", color=color, ms=6)[0]
         clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=8)
@@ -296,19 +350,29 @@ def _figure(runs, mechanism, title):
             if j == 0:
                 animated.append(a.legend(fontsize=6, loc="upper right", ncol=n))
             animated += [ln for ln in err_lines[-1][1]] + list(a.spines.values())
-        artists.append((r, links, trail, tip, clock, err_lines))
+        artists.append((name, r, links, trail, tip, clock, err_lines))
         animated += [*links, trail, tip, clock, *ax.spines.values()]
     if title:
         fig.suptitle(wrap_title(title, 4.0 * k), fontsize=9)
 
     def update(t):
-        for r, links, trail, tip, clock, err_lines in artists:
+        for name, r, links, trail, tip, clock, err_lines in artists:
             kk = int(min(np.searchsorted(r.t, t + 1e-12, side="right") - 1, len(r.t) - 1))
             kk = max(kk, 0)
             qe = r.qe[kk]
-            elbows = bases + l1[:, None] * np.column_stack([np.cos(r.qa[kk]), np.sin(r.qa[kk])])
-            for i, ln in enumerate(links):
-                ln.set_data([bases[i, 0], elbows[i, 0], qe[0]], [bases[i, 1], elbows[i, 1], qe[1]])
+            if platform:
+                mid, att = drawn[name][0][kk], drawn[name][1][kk]
+                for i in range(n):
+                    links[i].set_data(
+                        [bases[i, 0], mid[i, 0], att[i, 0]], [bases[i, 1], mid[i, 1], att[i, 1]]
+                    )
+                links[n].set_data(att[outline, 0], att[outline, 1])
+            else:
+                elbows = bases + l1[:, None] * np.column_stack([np.cos(r.qa[kk]), np.sin(r.qa[kk])])
+                for i, ln in enumerate(links):
+                    ln.set_data(
+                        [bases[i, 0], elbows[i, 0], qe[0]], [bases[i, 1], elbows[i, 1], qe[1]]
+                    )
             trail.set_data(r.qe[: kk + 1, 0], r.qe[: kk + 1, 1])
             tip.set_data([qe[0]], [qe[1]])
             clock.set_text(f"t = {r.t[kk]:.3f} s")

@@ -108,3 +108,38 @@ def ablation_table(ablation: dict[str, dict[str, dict]]) -> str:
                 )
         rows.append(f"| {part} | " + " | ".join(cells) + " |")
     return "\n".join(rows)
+
+
+def platform_table(steady: dict[str, dict], whole: dict[str, dict] | None = None) -> str:
+    """A platform's runs (metrics with ``rms_orientation_error_rad``): position error
+    [mm] and orientation error [10⁻³ rad] apart, RMS and max, over the window of
+    ``steady`` (the whole run's in brackets when ``whole`` is given), torques, energy,
+    internal torque and the verdict."""
+    rows = [
+        "| controller | verdict | RMS position err (mm) | max position err (mm) "
+        "| RMS orientation err (10⁻³ rad) | max orientation err (10⁻³ rad) "
+        "| RMS τ (N·m) | peak τ (N·m) | ∫τᵀτ dt | RMS internal τ (N·m) |",
+        "|" + "---|" * 10,
+    ]
+
+    def cell(name, key, scale, fmt="{:.3f}"):
+        a = _f(steady[name].get(key), scale, fmt)
+        if whole is None or name not in whole:
+            return a
+        return f"{a} ({_f(whole[name].get(key), scale, fmt)})"
+
+    for name, m in steady.items():
+        if m.get("rms_tracking_error_rad") is None:
+            rows.append(f"| {name} | {verdict_cell(m)} | " + "— | " * 8)
+            continue
+        tau_rms = float(np.sqrt(np.mean(np.square(m["rms_torque_Nm"]))))
+        rows.append(
+            f"| {name} | {verdict_cell(m)} "
+            f"| {cell(name, 'rms_task_error_m', 1e3)} | {cell(name, 'max_task_error_m', 1e3)} "
+            f"| {cell(name, 'rms_orientation_error_rad', 1e3)} "
+            f"| {cell(name, 'max_orientation_error_rad', 1e3)} "
+            f"| {_f(tau_rms, 1, '{:.2f}')} | {_f(max(m['peak_torque_Nm']), 1, '{:.2f}')} "
+            f"| {_f(m['control_energy'], 1, '{:.3g}')} "
+            f"| {_f(m.get('rms_internal_torque_Nm'), 1, '{:.2f}')} |"
+        )
+    return "\n".join(rows)

@@ -5,17 +5,26 @@ APD (eq. 24, paper gains), the coordination controller with the literal map
 at T_s = 2 ms, on one plant drawn from a scenario and a seed. With ``ablation`` the
 APD and coordination runs are repeated on the ideal plant with one realistic effect at
 a time, to say which mismatch any difference comes from.
+
+On a platform machine (task ``[px, py, phi]``, m = 3) the protocol is the same on the
+machine's own circle (:func:`study_circle`: centre = the home pose, the paper's radius
+0.04 m and 0.2 m/s where the workspace check accepts them, else halved), with the
+orientation held at the home pose's or, with ``phi_amplitude`` [rad] > 0, swung once
+per revolution; the paper's gains given as one number act as ``diag(k, k, s k)``
+(:mod:`rapm.control.platform_laws`).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
+from ..errors import ParameterError
 from ..experiments.run import Experiment, run
 from ..mechanism import load_mechanism
 from ..simulation.result import RunResult, metrics
 from ..simulation.scenario import PARTS, Scenario, only
-from ..trajectories import paper_circle
+from ..trajectories import check_trajectory, paper_circle, workspace_circle
 from .fair import match_peak_torque
 
 #: The three controllers of the reproduction: name -> (kind, options).
@@ -30,6 +39,40 @@ PAPER_CONTROLLERS = {
 
 #: Metrics are also reported after the start-up transient of the velocity step [s].
 STEADY_AFTER = 0.3
+
+
+def nominal_table(model):
+    """The packed point-machine parameters the metrics' internal torque reads
+    (``model.P``), or None on a platform (whose internal torque is not wired)."""
+    return model.P if model.task_dim == 2 else None
+
+
+def study_circle(model, sample_time: float = 0.002, ramp: float = 0.0, phi_amplitude=0.0):
+    """The circle of the reproduction on ``model``: the paper's circle (:func:`paper_circle`,
+    whatever the point machine, as always) or, on a platform, the machine's own
+    (:func:`rapm.trajectories.workspace_circle`: centre = home [px, py, phi], r = 0.04 m
+    at 0.2 m/s, halved until the workspace check passes), starting with the speed
+    ``ramp`` [s] (0: the printed velocity step), its angle swinging by
+    ``phi_amplitude`` [rad] once per revolution (0: held). A swing on a point machine
+    is refused naming ``phi_amplitude``; a swing the workspace check refuses raises
+    its :class:`~rapm.errors.TrajectoryError`."""
+    a = phi_amplitude
+    if isinstance(a, bool) or not isinstance(a, (int, float)) or not 0 <= a < math.pi:
+        raise ParameterError("phi_amplitude", a, "must be a number in [0, pi) [rad]")
+    if model.task_dim == 2:
+        if a:
+            raise ParameterError(
+                "phi_amplitude",
+                a,
+                f"is a platform's orientation swing; mechanism '{model.name}' is a point "
+                "machine (no orientation): leave it at 0",
+            )
+        return paper_circle(ramp=ramp)
+    c = workspace_circle(model, sample_time)
+    if ramp or a:
+        c = replace(c, ramp=float(ramp), phi_amplitude=float(a))
+        check_trajectory(model, c, sample_time)
+    return c
 
 
 @dataclass
@@ -52,12 +95,16 @@ def reproduce(
     progress=None,
     ramp: float = 0.0,
     fair: bool = False,
+    phi_amplitude: float = 0.0,
 ) -> Reproduction:
     """``ramp`` [s] > 0 starts the circle smoothly instead of with the printed velocity
     step (see :class:`rapm.trajectories.Circle`). With ``fair``, a fourth run,
-    ``coordination_pinv_fair``, applies the paper's fairness rule (see :func:`fair_scale`)."""
-    model = load_mechanism(mechanism)
-    traj = paper_circle(ramp=ramp)
+    ``coordination_pinv_fair``, applies the paper's fairness rule (see :func:`fair_scale`).
+    ``mechanism`` may be a platform (the circle: :func:`study_circle`, its angle swung
+    by ``phi_amplitude`` [rad])."""
+    model = load_mechanism(mechanism, task="any")
+    traj = study_circle(model, sample_time, ramp, phi_amplitude)
+    P = nominal_table(model)
     base = Experiment(
         mechanism=mechanism,
         trajectory=traj,
@@ -73,8 +120,8 @@ def reproduce(
         r = run(exp, model, progress=progress)
         r.controller = name
         runs[name] = r
-        mets[name] = metrics(r, model.P)
-        steady[name] = metrics(r, model.P, after=STEADY_AFTER)
+        mets[name] = metrics(r, P)
+        steady[name] = metrics(r, P, after=STEADY_AFTER)
     controllers = {k: {"kind": v[0], **v[1]} for k, v in PAPER_CONTROLLERS.items()}
     if fair:
         peak = max(mets["apd"]["peak_torque_Nm"])
@@ -83,8 +130,8 @@ def reproduce(
         r = run(exp, model, progress=progress)
         r.controller = "coordination_pinv_fair"
         runs[r.controller] = r
-        mets[r.controller] = metrics(r, model.P)
-        steady[r.controller] = metrics(r, model.P, after=STEADY_AFTER)
+        mets[r.controller] = metrics(r, P)
+        steady[r.controller] = metrics(r, P, after=STEADY_AFTER)
         controllers[r.controller] = {
             "kind": "coordination",
             **opts,
@@ -103,7 +150,7 @@ def reproduce(
             out.ablation[part] = {}
             for name, (kind, opts) in PAPER_CONTROLLERS.items():
                 exp = replace(base, controller=kind, controller_options=dict(opts), scenario=sc)
-                out.ablation[part][name] = metrics(run(exp, model, progress=progress), model.P)
+                out.ablation[part][name] = metrics(run(exp, model, progress=progress), P)
     return out
 
 
@@ -127,6 +174,15 @@ SEED_METRICS = (
     ("peak_torque_Nm", 1.0, "peak τ (N·m)"),
     ("control_energy", 1.0, "∫τᵀτ dt"),
 )
+#: A platform's too: the orientation error [rad] (the task errors are the position's).
+PLATFORM_SEED_METRICS = (
+    ("rms_orientation_error_rad", 1e3, "RMS orientation error (10⁻³ rad)"),
+    ("max_orientation_error_rad", 1e3, "max orientation error (10⁻³ rad)"),
+)
+
+
+def seed_metrics(platform: bool) -> tuple:
+    return SEED_METRICS + (PLATFORM_SEED_METRICS if platform else ())
 
 
 def _scalar(m, key):
@@ -151,14 +207,17 @@ def seed_study(
     after: float = STEADY_AFTER,
     progress=None,
     ramp: float = 0.0,
+    phi_amplitude: float = 0.0,
 ) -> dict:
     """The three paper controllers on ``seeds`` plant draws (seeds 0..seeds-1): per
     controller and figure of merit, the mean, standard deviation, and how often each
-    coordination variant beats APD on the same draw (over ``t >= after``)."""
-    model = load_mechanism(mechanism)
+    coordination variant beats APD on the same draw (over ``t >= after``); on a
+    platform on :func:`study_circle`, with the orientation errors too."""
+    model = load_mechanism(mechanism, task="any")
+    P = nominal_table(model)
     base = Experiment(
         mechanism=mechanism,
-        trajectory=paper_circle(ramp=ramp),
+        trajectory=study_circle(model, sample_time, ramp, phi_amplitude),
         scenario=scenario,
         sample_time=sample_time,
         plant=plant,
@@ -167,14 +226,14 @@ def seed_study(
     for seed in range(seeds):
         for name, (kind, opts) in PAPER_CONTROLLERS.items():
             exp = replace(base, controller=kind, controller_options=dict(opts), seed=seed)
-            per[name].append(metrics(run(exp, model), model.P, after=after))
+            per[name].append(metrics(run(exp, model), P, after=after))
             if progress is not None:
                 progress(1)
     out = {"seeds": seeds, "window_start_s": after, "controllers": {}}
     for name, ms in per.items():
         stable = [m["stable"] for m in ms]
         row = {"stable_fraction": sum(stable) / len(ms)}
-        for key, _, _ in SEED_METRICS:
+        for key, _, _ in seed_metrics(model.task_dim == 3):
             vals = [_scalar(m, key) for m, s in zip(ms, stable, strict=True) if s]
             row[key] = {
                 "mean": sum(vals) / len(vals) if vals else None,
@@ -207,7 +266,8 @@ def seed_table(study: dict) -> str:
         + " | ".join(f"{100 * study['controllers'][n]['stable_fraction']:.0f} %" for n in names)
         + " |",
     ]
-    for key, scale, label in SEED_METRICS:
+    first = next(iter(study["controllers"].values()), {})
+    for key, scale, label in seed_metrics("rms_orientation_error_rad" in first):
         cells = []
         for n in names:
             c = study["controllers"][n][key]

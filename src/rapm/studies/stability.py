@@ -7,6 +7,12 @@ feedback, backward-difference velocities, the chosen scenario). A cell is *stabl
 the run completes its 1.4 s without diverging (task error below
 ``max_task_error``); for stable cells the RMS joint tracking error after the start-up
 transient is recorded. The RK4 step of the plant is kept at <= 0.2 ms.
+
+On a platform machine (pose ``[px, py, phi]``) the same map on its circle about the
+home pose, the angle held; ``R``, ``P`` and ``Kd`` given as one number act as
+``diag(k, k, s k)`` (:mod:`rapm.control.platform_laws`: ``R``'s ``s`` is 1 with the
+``pinv`` map and ``1/L^2`` with ``transpose``); the RMS orientation error of each
+stable cell is recorded too (``rms_orientation_error``, NaN on a point machine).
 """
 
 from __future__ import annotations
@@ -36,6 +42,9 @@ class StabilityMap:
     rms_error: dict[str, np.ndarray]  # map -> mean RMS e_a after the transient [rad]
     failure: dict[str, list[list[str]]]
     settings: dict
+    #: map -> mean RMS orientation error after the transient [rad] (a platform's; NaN
+    #: on a point machine)
+    rms_orientation_error: dict[str, np.ndarray] | None = None
 
 
 def stability_map(
@@ -50,7 +59,7 @@ def stability_map(
     after: float = 0.3,
     progress=None,
 ) -> StabilityMap:
-    model = load_mechanism(mechanism)
+    model = load_mechanism(mechanism, task="any")  # a platform: its circle about home
     sc = scenario or Scenario()
     base = Experiment(
         mechanism=mechanism,
@@ -60,10 +69,11 @@ def stability_map(
         seed=seed,
         integrator="rk4",  # fixed steps of at most MAX_RK4_STEP at every sample time
     )
-    stable, rms, fail = {}, {}, {}
+    stable, rms, fail, ori = {}, {}, {}, {}
     for mp in maps:
         st = np.zeros((len(R), len(Ts)), dtype=bool)
         er = np.full((len(R), len(Ts)), np.nan)
+        eo = np.full((len(R), len(Ts)), np.nan)
         fl = [["" for _ in Ts] for _ in R]
         for i, r_gain in enumerate(R):
             for j, ts in enumerate(Ts):
@@ -77,10 +87,12 @@ def stability_map(
                 st[i, j] = res.stable
                 fl[i][j] = res.failure
                 if res.stable:
-                    er[i, j] = float(np.mean(metrics(res, after=after)["rms_tracking_error_rad"]))
+                    m = metrics(res, after=after)
+                    er[i, j] = float(np.mean(m["rms_tracking_error_rad"]))
+                    eo[i, j] = m.get("rms_orientation_error_rad", np.nan)
                 if progress is not None:
                     progress(1)
-        stable[mp], rms[mp], fail[mp] = st, er, fl
+        stable[mp], rms[mp], fail[mp], ori[mp] = st, er, fl, eo
     settings = {
         **base.settings(),
         "P": P,
@@ -91,7 +103,7 @@ def stability_map(
     for k in ("sample_time", "substeps", "controller_options"):
         settings.pop(k)
     return StabilityMap(
-        list(map(float, R)), list(map(float, Ts)), list(maps), stable, rms, fail, settings
+        list(map(float, R)), list(map(float, Ts)), list(maps), stable, rms, fail, settings, ori
     )
 
 

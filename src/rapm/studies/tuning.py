@@ -81,8 +81,8 @@ def platform_gain_note(mechanism) -> str | None:
         return None
     L = model.characteristic_length()
     return (
-        f"{model.name} is a platform machine (pose [px, py, phi], m = 3): a gain tuned as one "
-        f"number k acts on the built-in laws as diag(k, k, s k) over [px, py, phi] -- "
+        f"{model.name} is a platform machine (pose [px, py, phi], m = 3): a gain given (or tuned) "
+        f"as one number k acts on the built-in laws as diag(k, k, s k) over [px, py, phi] -- "
         f"s = L^2 = {L * L:.4g} m^2 for the force-unit gains (APD Kp [N/m] -> rotation "
         f"k L^2 [N m/rad], APD Kv, coordination Kd), s = 1 for the rates (computed "
         f"torque's Kp, Kv; coordination P, and R with map = pinv), s = 1/L^2 for R with "
