@@ -127,7 +127,7 @@ def test_a_consumer_refuses_a_platform_in_one_line(capsys, tmp_path):
     """The commands above the model take point machines only so far: one line naming
     the mechanism, before any work."""
     out = tmp_path / "out"
-    command = ("stability", "--mechanism")
+    command = ("faults", "--mechanism")
     _refused(
         capsys, tmp_path, RRR4, "mechanism", "platform", command=command, extra=("--out", str(out))
     )
