@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -160,3 +161,95 @@ def test_stability_on_a_platform_cell_equals_its_run(tmp_path):
         cell["rms_orientation_error_rad"][0][0], alone["rms_orientation_error_rad"], rel_tol=1e-12
     )
     assert (out / "stability.png").is_file()
+
+
+def _fake_runs(m: int, seed: int = 0):
+    """Two runs' series (seeded), with the attributes the paper figures read."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(seed)
+    N, n = 101, 4
+    t = np.arange(N) * 0.002
+    out = {}
+    for name in ("apd", "coordination_pinv"):
+        qe_d = np.column_stack([0.3 + 0.04 * np.cos(5 * t), 0.3 + 0.04 * np.sin(5 * t)])
+        if m == 3:
+            qe_d = np.column_stack([qe_d, 0.2 * np.sin(5 * t)])
+        qe = qe_d + 1e-4 * rng.standard_normal((N, m))
+        out[name] = SimpleNamespace(
+            t=t,
+            qe=qe,
+            qe_d=qe_d,
+            e_task=qe_d - qe,
+            e_a=1e-4 * rng.standard_normal((N, n)),
+            eps_a=1e-4 * rng.standard_normal((N, n)),
+            tau=rng.standard_normal((N, n)),
+            stable=True,
+            controller=name,
+            color="",
+            label="",
+        )
+    return out
+
+
+def test_the_figures_plot_position_and_angle_apart(tmp_path, monkeypatch):
+    """fig3's error is the position's on a platform (the old figure took the norm of
+    [ex, ey, ephi], metres and radians together); fig7 plots phi and its error; a point
+    machine's runs get no fig7."""
+    import rapm.plots.paper as paper
+
+    figs = {}
+
+    def capture(fig, path, formats=None, dpi=None):
+        figs[Path(path).name] = fig
+        return [Path(path).name + ".png"]
+
+    monkeypatch.setattr(paper, "save_figure", capture)
+    runs = _fake_runs(3)
+    names = paper.paper_figures(runs, tmp_path, "t")
+    assert names == ["fig3.png", "fig4.png", "fig5.png", "fig6.png", "fig7.png"]
+    err_ax = figs["fig3"].axes[1]
+    for line, r in zip(err_ax.lines, runs.values(), strict=True):
+        np.testing.assert_array_equal(
+            line.get_ydata(), 1e3 * np.linalg.norm(r.e_task[:, :2], axis=1)
+        )
+    phi_ax, ephi_ax = figs["fig7"].axes[:2]
+    np.testing.assert_array_equal(phi_ax.lines[0].get_ydata(), runs["apd"].qe_d[:, 2])
+    for line, r in zip(ephi_ax.lines, runs.values(), strict=True):
+        np.testing.assert_array_equal(line.get_ydata(), 1e3 * r.e_task[:, 2])
+    figs.clear()
+    assert paper.paper_figures(_fake_runs(2), tmp_path, "t") == [
+        "fig3.png",
+        "fig4.png",
+        "fig5.png",
+        "fig6.png",
+    ]
+
+
+STUDY = Path(__file__).resolve().parents[1] / "docs" / "platform_study"
+
+
+def test_the_committed_study_is_what_its_commands_say():
+    """docs/platform_study: every tuning's settings are run.sh's (trials, budget,
+    objective, draws), its tuned file holds tune.json's options, summary.json scored
+    those options, and the page carries summary.md as it is."""
+    from rapm.experiments.run import load_experiment
+
+    summary = json.loads((STUDY / "summary.json").read_text())
+    page = (STUDY.parent / "platform_study.md").read_text()
+    assert (STUDY / "summary.md").read_text() in page
+    run_sh = (STUDY / "run.sh").read_text()
+    assert "--trials 40" in run_sh and "peak_torque<=apd-paper" in run_sh
+    for case, got in summary["cases"].items():
+        plant = case.split("_")[0]
+        for law, e in got["laws"].items():
+            d = json.loads((STUDY / case / law / "tune.json").read_text())
+            s = d["settings"]
+            assert s["trials"] == 40 and s["budget"] == "peak_torque<=apd-paper"
+            assert s["objective"] == "rms_e_a" and s["margin"] == 0
+            assert (s["seeds"], s["heldout"]) == ((1, 1) if plant == "ideal" else (4, 10))
+            assert s["base_experiment"]["scenario"]["name"] == plant
+            assert s["heldout_seed_values"] == got["heldout_seeds"]
+            tuned = load_experiment(STUDY / case / law / "tuned.toml")
+            assert tuned.controller_options == {**tuned.controller_options, **d["tuned_options"]}
+            assert e["tuned_options"] == d["tuned_options"]
