@@ -253,3 +253,32 @@ def test_the_committed_study_is_what_its_commands_say():
             tuned = load_experiment(STUDY / case / law / "tuned.toml")
             assert tuned.controller_options == {**tuned.controller_options, **d["tuned_options"]}
             assert e["tuned_options"] == d["tuned_options"]
+
+
+def test_internal_torque_through_the_interface():
+    """The interface's internal torque (studies.internal_torque) equals the point
+    machine's compiled kernel on shang2009, and on the 4-RRR (n - m = 1) the component
+    of tau along the unit null vector of S^T (from the SVD): |N tau| = |v . tau|; a
+    torque S (S^T S)^-1 f has none."""
+    from rapm.simulation.result import internal_torque
+    from rapm.studies.internal_torque import internal_torque_norms
+
+    rng = np.random.default_rng(7)
+    point = rapm.load_mechanism("shang2009")
+    qe = np.array([0.29, 0.25]) + 0.03 * rng.uniform(-1, 1, (20, 2))
+    tau = rng.standard_normal((20, 3))
+    np.testing.assert_allclose(
+        internal_torque_norms(point, qe, tau), internal_torque(point.P, qe, tau), rtol=1e-10
+    )
+    m = rapm.load_mechanism("4rrr", task="any")
+    poses = np.array([0.3, 0.3, 0.0]) + np.array([0.03, 0.03, 0.2]) * rng.uniform(-1, 1, (20, 3))
+    tau = rng.standard_normal((20, 4))
+    got = internal_torque_norms(m, poses, tau)
+    for k, x in enumerate(poses):
+        S = m.jacobian(x)
+        v = np.linalg.svd(S.T)[2][-1]  # the null direction of S^T (4 x 3 -> one)
+        np.testing.assert_allclose(S.T @ v, 0.0, atol=1e-12)
+        np.testing.assert_allclose(got[k], abs(v @ tau[k]), rtol=1e-10)
+        f = rng.standard_normal(3)
+        ranged = S @ np.linalg.solve(S.T @ S, f)
+        assert internal_torque_norms(m, x[None], ranged[None])[0] < 1e-12 * np.linalg.norm(ranged)

@@ -7,10 +7,11 @@ writes ``summary.md`` and ``summary.json`` into that folder.
 
 Every figure is measured over t >= 0.3 s (past the start-up transient of the printed
 velocity step), the peak torque over the whole run (the tuning's budget window). The
-internal torque is computed here (the run metrics carry it for point machines only):
-the RMS over samples of ``|N tau|``, ``N = I - S (S^T S)^-1 S^T`` the projector onto the
-null space of ``S^T`` of the nominal 4-RRR at the controller's estimate ``qe_hat`` --
-the torques' part that moves nothing and only loads the chains against each other.
+internal torque (the run metrics carry it for point machines only) is
+:func:`rapm.studies.internal_torque.rms_internal_torque`: the RMS over samples of
+``|N tau|``, ``N = I - S (S^T S)^-1 S^T`` the projector onto the null space of ``S^T`` of
+the nominal 4-RRR at the controller's estimate ``qe_hat`` -- the torques' part that
+moves nothing and only loads the chains against each other.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import rapm
 from rapm.experiments.batch import run_batch
 from rapm.experiments.run import load_experiment
 from rapm.simulation.result import metrics
+from rapm.studies.internal_torque import rms_internal_torque
 
 AFTER = 0.3
 CASES = (
@@ -47,18 +49,6 @@ PAPER = {
 }
 
 
-def internal_torque_rms(model, qe_hat, tau) -> float:
-    """RMS over samples of ``|N tau|`` [N m] (see the module docstring)."""
-    out = []
-    for q, t in zip(qe_hat, tau, strict=True):
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(t))):
-            continue
-        S = model.jacobian(q)
-        N = np.eye(len(t)) - S @ np.linalg.solve(S.T @ S, S.T)
-        out.append(float(np.linalg.norm(N @ t)))
-    return float(np.sqrt(np.mean(np.square(out)))) if out else float("nan")
-
-
 def evaluate(exp, seeds, model) -> list[dict]:
     """Per held-out draw: the figures of the table."""
     rows = run_batch([replace(exp, seed=s) for s in seeds], after=AFTER, keep_series=True)
@@ -66,7 +56,6 @@ def evaluate(exp, seeds, model) -> list[dict]:
     for seed, m in zip(seeds, rows, strict=True):
         r = m.pop("result")
         whole = metrics(r, after=0.0)
-        k0 = int(np.argmax(r.t >= AFTER - 1e-12))
         out.append(
             {
                 "seed": int(seed),
@@ -89,7 +78,7 @@ def evaluate(exp, seeds, model) -> list[dict]:
                 if whole["peak_torque_Nm"] is not None
                 else None,
                 "control_energy": m["control_energy"],
-                "rms_internal_torque_Nm": internal_torque_rms(model, r.qe_hat[k0:], r.tau[k0:])
+                "rms_internal_torque_Nm": rms_internal_torque(model, r, AFTER)
                 if r.stable
                 else None,
             }

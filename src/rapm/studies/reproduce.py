@@ -26,6 +26,7 @@ from ..simulation.result import RunResult, metrics
 from ..simulation.scenario import PARTS, Scenario, only
 from ..trajectories import check_trajectory, paper_circle, workspace_circle
 from .fair import match_peak_torque
+from .internal_torque import rms_internal_torque
 
 #: The three controllers of the reproduction: name -> (kind, options).
 PAPER_CONTROLLERS = {
@@ -39,6 +40,15 @@ PAPER_CONTROLLERS = {
 
 #: Metrics are also reported after the start-up transient of the velocity step [s].
 STEADY_AFTER = 0.3
+
+
+def _metrics(r, model, P, after: float = 0.0) -> dict:
+    """The run's metrics; on a platform (whose metrics carry no internal torque) with
+    ``rms_internal_torque_Nm`` from the mechanism interface (:mod:`.internal_torque`)."""
+    m = metrics(r, P, after=after)
+    if model.task_dim == 3 and m.get("rms_internal_torque_Nm") is None and r.stable:
+        m["rms_internal_torque_Nm"] = rms_internal_torque(model, r, after)
+    return m
 
 
 def nominal_table(model):
@@ -120,8 +130,8 @@ def reproduce(
         r = run(exp, model, progress=progress)
         r.controller = name
         runs[name] = r
-        mets[name] = metrics(r, P)
-        steady[name] = metrics(r, P, after=STEADY_AFTER)
+        mets[name] = _metrics(r, model, P)
+        steady[name] = _metrics(r, model, P, after=STEADY_AFTER)
     controllers = {k: {"kind": v[0], **v[1]} for k, v in PAPER_CONTROLLERS.items()}
     if fair:
         peak = max(mets["apd"]["peak_torque_Nm"])
@@ -130,8 +140,8 @@ def reproduce(
         r = run(exp, model, progress=progress)
         r.controller = "coordination_pinv_fair"
         runs[r.controller] = r
-        mets[r.controller] = metrics(r, P)
-        steady[r.controller] = metrics(r, P, after=STEADY_AFTER)
+        mets[r.controller] = _metrics(r, model, P)
+        steady[r.controller] = _metrics(r, model, P, after=STEADY_AFTER)
         controllers[r.controller] = {
             "kind": "coordination",
             **opts,
