@@ -38,8 +38,8 @@ def register(sub) -> None:
     p.add_argument(
         "--mechanism",
         default=None,
-        help=f"{preset_names()} or a TOML path (required with --log; "
-        "shang2009 with --plant): the nominal model",
+        help=f"{preset_names()} or a TOML path (required with --log, a point or a "
+        "platform machine; shang2009 with --plant, point machines only): the nominal model",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument(
@@ -131,13 +131,19 @@ def _write_outputs(
     import numpy as np
 
     from ..identify import IdentificationError, apply_friction
-    from ..mechanism import Mechanism
     from ..model.loading import dumps
     from ..plots.identification import fig_torques
     from ..results.output import write_json
 
     doc = result.to_dict()
     doc["mechanism"] = mech.name
+    if mech.task == "platform":
+        from ..identify.platform import platform_units
+
+        doc["task"] = "platform"
+        doc["units"] = platform_units(mech, result)
+        if result.base is not None:
+            doc["inertial_base"]["units"] = "see units.inertial_constants (names as in them)"
     doc["source"] = source
     try:
         params = apply_friction(mech.params, result)
@@ -174,7 +180,7 @@ def _write_outputs(
         title=np.array(title),
     )
     rd.path("torques.npz").write_bytes(buf.getvalue())
-    return Mechanism(params)
+    return mech.with_params(params)
 
 
 def _print_table(result, truth=None) -> None:
@@ -236,7 +242,7 @@ def _run(args, rd) -> int:
             raise ParameterError(
                 "--no-compare/--torque-noise", args.torque_noise, "apply to --plant only"
             )
-        mech = load_mechanism(args.mechanism)
+        mech = load_mechanism(args.mechanism, task="any")
         _check_log_work(args.log)
         log = read_log(args.log, n=mech.n, dt_tolerance=args.dt_tolerance)
         result = identify_log(

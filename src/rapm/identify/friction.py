@@ -202,7 +202,6 @@ def estimate(
     """
     qe, dqe, ddqe = (np.ascontiguousarray(a, dtype=float) for a in (qe, dqe, ddqe))
     tau = np.ascontiguousarray(tau, dtype=float)
-    n = mechanism.n
     N0 = qe.shape[0]
     t = np.arange(N0, dtype=float) if t is None else np.asarray(t, dtype=float)
     y, Yf, Yi, S, dqa, bad = regressor_rows(mechanism.P, mechanism.me, qe, dqe, ddqe, tau)
@@ -218,7 +217,41 @@ def estimate(
         StTau = prefilter(StTau)
         Yf = prefilter(Yf)
         tau = prefilter(tau)
-    fast = (np.abs(dqa) >= deadband) & usable[:, None]
+    keep = select_samples(dqa, usable, deadband, require_both_directions)
+    base = None
+    pi_nom = None
+    Yb = None
+    if inertial:
+        base = find_base_parameters(mechanism)
+        pi_nom = nominal_inertial(mechanism)
+        Yb = Yi[keep][:, :, list(base.independent)]
+    return fit(
+        S,
+        Yf,
+        Yb,
+        y,
+        StTau,
+        tau,
+        t,
+        keep,
+        base=base,
+        inertial_nominal=pi_nom,
+        hac_lags=hac_lags,
+        deadband=deadband,
+        differentiator=differentiator,
+        samples_total=int(samples_total if samples_total is not None else N0),
+    )
+
+
+def select_samples(dqa, usable, deadband, require_both_directions: bool = True, units=None):
+    """The samples ``keep`` (N,) bool in which every joint moves faster than its
+    ``deadband`` (a number, or (n,) per joint); with ``require_both_directions`` each
+    joint must move both ways in enough of them (:class:`LogError` naming it).
+    ``units`` (n,) the rate units for the messages (default rad/s)."""
+    n = dqa.shape[1]
+    db = np.broadcast_to(np.asarray(deadband, dtype=float), (n,))
+    units = ["rad/s"] * n if units is None else list(units)
+    fast = (np.abs(dqa) >= db[None, :]) & usable[:, None]
     if require_both_directions:
         Nu = int(usable.sum())
         for i in range(n):
@@ -230,23 +263,49 @@ def estimate(
                     raise LogError(
                         f"joint {i + 1} is not excited in the {word} direction: only {cnt} of "
                         f"{Nu} samples have {'dqa' if word == 'positive' else '-dqa'}{i + 1} >= "
-                        f"{deadband:g} rad/s (need {need}); its Coulomb and viscous friction "
+                        f"{db[i]:g} {units[i]} (need {need}); its Coulomb and viscous friction "
                         "cannot be separated. Use a motion that moves every joint both ways "
                         "(e.g. rapm.identify.excitation)"
                     )
     keep = np.all(fast, axis=1)
     if keep.sum() < 4 * n + 2:
-        raise LogError(
-            f"only {int(keep.sum())} samples have every joint faster than {deadband:g} rad/s"
+        what = (
+            f"{db[0]:g} {units[0]}"
+            if len(set(db)) == 1 and len(set(units)) == 1
+            else "its deadband"
         )
+        raise LogError(f"only {int(keep.sum())} samples have every joint faster than {what}")
+    return keep
+
+
+def fit(
+    S,
+    Yf,
+    Yb,
+    y,
+    StTau,
+    tau,
+    t,
+    keep,
+    *,
+    base=None,
+    inertial_nominal=None,
+    hac_lags: int = 0,
+    deadband=DEFAULT_DEADBAND,
+    differentiator: str = "exact (given)",
+    samples_total: int,
+) -> Identification:
+    """The weighted least-squares core of :func:`estimate`, for any task dimension m.
+
+    ``S`` (N, n, m); ``Yf`` (N, m, 2n) the friction regressor; ``Yb`` (Nk, m, b) the
+    inertial base-parameter regressor of the kept samples (``None``: inertia known);
+    ``y`` (N, m) = ``S^T tau`` minus the known model terms, ``StTau`` (N, m) = ``S^T
+    tau``; ``tau`` (N, n); ``t`` (N,); ``keep`` (N,) bool the samples that enter.
+    """
+    n = S.shape[1]
     W = whitening(S[keep])
     names = friction_names(n)
-    base = None
-    pi_nom = None
-    if inertial:
-        base = find_base_parameters(mechanism)
-        pi_nom = nominal_inertial(mechanism)
-        Yb = Yi[keep][:, :, list(base.independent)]
+    if Yb is not None:
         A = np.concatenate([Yb, Yf[keep]], axis=2)
         # b = S^T tau (the inertial terms move to the unknowns)
         b = StTau[keep]
@@ -295,9 +354,9 @@ def estimate(
         condition_number_scaled=cond_scaled,
         residual_rms=float(np.sqrt(np.mean(r * r))),
         samples_used=int(Nk),
-        samples_total=int(samples_total if samples_total is not None else N0),
+        samples_total=int(samples_total),
         hac_lags=int(hac_lags),
-        deadband=float(deadband),
+        deadband=float(np.max(deadband)),
         differentiator=differentiator,
         t=t[keep],
         measured=meas_task,
@@ -305,7 +364,7 @@ def estimate(
         tau=tau[keep],
         tau_predicted=tau[keep] - corr,
         base=base,
-        inertial_nominal=pi_nom,
+        inertial_nominal=inertial_nominal,
     )
 
 
@@ -371,7 +430,23 @@ def identify_log(
     (:meth:`Differentiator.correlation_samples`). With ``plausibility`` (default) the
     torques are first checked against the model's inverse dynamics on the logged motion
     (units, time shift: :func:`rapm.identify.plausibility.check_plausibility`).
+    A platform machine is identified by :func:`rapm.identify.platform.identify_platform_log`
+    (same options).
     """
+    if getattr(mechanism, "task", "point") == "platform":
+        from .platform import identify_platform_log
+
+        return identify_platform_log(
+            mechanism,
+            log,
+            differentiator=differentiator,
+            inertial=inertial,
+            deadband=deadband,
+            hac_lags=hac_lags,
+            parallel=parallel,
+            torque_timing=torque_timing,
+            plausibility=plausibility,
+        )
     if log.n != mechanism.n:
         raise LogError(
             f"{log.source}: the log has {log.n} joints, mechanism '{mechanism.name}' has "

@@ -101,14 +101,31 @@ def check_plausibility(
         rigid = np.einsum("kap,p->ka", Yi, nominal_inertial(mechanism))
         model = rigid + np.einsum("kap,p->ka", Yf, theta)
         measured = y + rigid
-        m, p = measured[use], model[use]
+    return judge(
+        mechanism.name, source, measured[use], model[use], dt, max_ratio, max_shift_samples
+    )
+
+
+def judge(
+    name: str,
+    source: str,
+    m: np.ndarray,
+    p: np.ndarray,
+    dt: float,
+    max_ratio: float = DEFAULT_MAX_RATIO,
+    max_shift_samples: int = DEFAULT_MAX_SHIFT_SAMPLES,
+) -> Plausibility:
+    """The verdict of :func:`check_plausibility` on the logged task-space efforts ``m``
+    (N, m_task) against the model's ``p`` (N, m_task) over the usable samples, for any
+    task dimension; ``name`` the mechanism's."""
+    with np.errstate(all="ignore"):
         rms_m = float(np.sqrt(np.mean(m * m))) if m.size else float("nan")
         rms_p = float(np.sqrt(np.mean(p * p))) if p.size else float("nan")
         ratio = rms_m / rms_p if rms_p > 0 else float("inf")
     if not np.isfinite(ratio) or not (1 / max_ratio <= ratio <= max_ratio):
         raise LogError(
             f"{source}: columns 'tau*': the logged torques are {ratio:.3g} x what the "
-            f"model '{mechanism.name}' needs for the logged motion (RMS of S^T tau "
+            f"model '{name}' needs for the logged motion (RMS of S^T tau "
             f"{rms_m:.3g} N against {rms_p:.3g} N; allowed 1/{max_ratio:g}..{max_ratio:g}): "
             "wrong unit (torques must be in N m, angles in rad) or wrong mechanism?"
         )

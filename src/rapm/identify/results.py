@@ -17,7 +17,8 @@ def apply_friction(
     unidentifiable directions kept nominal, :func:`apply_inertial`).
 
     Negative estimates (possible for a joint with negligible friction and noisy data)
-    are refused with the joint named.
+    are refused with the joint named. Point and platform machines (a platform's
+    friction in N m or N per chain, :mod:`.platform`).
     """
     fc, fv = result.coulomb, result.viscous
     for i in range(params.n):
@@ -42,5 +43,10 @@ def apply_friction(
     out = params.replace(chains=chains)
     if inertia and result.base is not None:
         pi = result.base.realize(result.inertial, result.inertial_nominal)
-        out = apply_inertial(out, np.asarray(pi))
+        if getattr(params, "task", "point") == "platform":
+            from .platform import apply_platform_inertial
+
+            out = apply_platform_inertial(out, np.asarray(pi))
+        else:
+            out = apply_inertial(out, np.asarray(pi))
     return out
