@@ -243,7 +243,9 @@ def _run_log(args, out) -> int:
     from ..mechanism import load_mechanism
     from ..results.output import ResultDir
 
-    mech = load_mechanism(args.mechanism)
+    mech = load_mechanism(args.mechanism, task="any")
+    if mech.task == "platform":
+        return _run_platform_log(args, out, mech)
     log = read_encoder_log(args.log, mech.n)
     pts = read_points(args.points, log) if args.points else None
     header = (
@@ -271,6 +273,58 @@ def _run_log(args, out) -> int:
         )
         res.commit()  # the files under their final names: the manifest lists them
     print(_summary_line(lc))
+    print(
+        f"wrote {out / 'calibrated.toml'}, {out / 'calibration.json'}, {out / 'inconsistency.png'}"
+    )
+    return 0
+
+
+def _run_platform_log(args, out, mech) -> int:
+    """``--log`` on a platform machine: encoders only (docs/calibration.md, "Platform
+    machines")."""
+    from ..calibration.data import read_encoder_log
+    from ..calibration.platform import calibrate_platform_log
+    from ..errors import ParameterError
+    from ..results.output import ResultDir
+
+    if args.points is not None:
+        raise ParameterError(
+            "--points",
+            args.points,
+            "is not read for platform machines yet (pose measurements: "
+            "rapm.calibration.platform.PosePoints from Python); calibrate from the encoders",
+        )
+    log = read_encoder_log(args.log, mech.n)
+    header = (
+        f"Platform machine '{mech.name}' with its geometry calibrated by rapm calibrate "
+        f"from {args.log} (encoders only: the gauge stays at the nominal values)"
+    )
+    with ResultDir(out) as res:
+        lc = calibrate_platform_log(mech, log, _min_step(args), args.encoder_sigma)
+        settings = {
+            "mechanism": args.mechanism,
+            "log": args.log,
+            "min_step": _min_step(args),
+            "encoder_sigma": args.encoder_sigma,
+        }
+        _write_calibration(
+            res,
+            lc,
+            "calibrated",
+            str(args.log),
+            header,
+            {"settings": settings},
+            json_name="calibration.json",
+            figure_name="inconsistency.png",
+        )
+        res.commit()
+    c = lc.calibration
+    d = lc.to_dict()["rms_inconsistency_along_log"]
+    print(
+        f"{c.poses} poses, rank {c.rank} of {c.theta.size}, null space "
+        f"{c.unidentifiable.shape[1]} (derived gauge {c.gauge_derived}); RMS inconsistency "
+        f"{d['before']:.3e} -> {d['after']:.3e} (rad or m)"
+    )
     print(
         f"wrote {out / 'calibrated.toml'}, {out / 'calibration.json'}, {out / 'inconsistency.png'}"
     )
