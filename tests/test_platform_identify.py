@@ -272,3 +272,25 @@ def test_cli_plant_refuses_a_platform(tmp_path, capsys):
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "mechanism" in err[0]
+
+
+def test_cli_plant_identifies_a_simulated_4rrr(tmp_path):
+    """``rapm identify --plant rigid --mechanism 4rrr``: the pose excitation under APD
+    (nominal model) on a plant whose parameters and friction the scenario drew off the
+    nominal ones (Stribeck included); the friction within 5 % of the plant's (measured
+    at most 2.6 %), the platform's base mass combination within 2 % (measured 0.5 %)."""
+    from rapm.cli.main import main
+
+    out = tmp_path / "out"
+    argv = ["identify", "--plant", "rigid", "--mechanism", "4rrr", "--scenario"]
+    argv += ["parameters,friction", "--inertial", "--no-compare", "--out", str(out)]
+    assert main(argv) == 0
+    rep = json.loads((out / "report.json").read_text())
+    c = rep["estimates_vs_truth"]
+    assert c["max_abs_error_percent"] < 5.0
+    ib = c["inertial_base"]
+    assert ib["names"][0].startswith("mp + ")
+    assert abs(ib["error_percent"][0]) < 2.0
+    assert rep["excitation"]["kind"] == "pose_sum_of_sines"
+    m = load_mechanism(out / "identified.toml", task="any")
+    np.testing.assert_allclose([ch.coulomb_friction for ch in m.params.chains], c["coulomb"])

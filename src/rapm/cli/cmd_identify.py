@@ -38,8 +38,8 @@ def register(sub) -> None:
     p.add_argument(
         "--mechanism",
         default=None,
-        help=f"{preset_names()} or a TOML path (required with --log, a point or a "
-        "platform machine; shang2009 with --plant, point machines only): the nominal model",
+        help=f"{preset_names()} or a TOML path (required with --log; shang2009 with "
+        "--plant; a point or a platform machine): the nominal model",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument(
@@ -266,7 +266,17 @@ def _run(args, rd) -> int:
     from ..results.output import write_json
     from ..simulation.scenario import from_spec
 
-    mech = load_mechanism(args.mechanism or "shang2009")
+    mech = load_mechanism(args.mechanism or "shang2009", task="any")
+    if mech.task == "platform" and args.excitation != "default":
+        raise ParameterError(
+            "--excitation",
+            args.excitation,
+            "a platform machine has the default excitation only so far",
+        )
+    if mech.task == "platform" and args.plant != "rigid":
+        raise ParameterError(
+            "--plant", args.plant, "a platform machine runs on the rigid plant only so far"
+        )
     scenario = from_spec(args.scenario)
     exp = run_plant_experiment(
         mech,

@@ -3,7 +3,8 @@
 See ``docs/identification.md``. Main entry points: :func:`identify_log` (a
 ``(t, qa, tau)`` log in, an :class:`Identification` out), :func:`estimate` (the
 least-squares core on a known task motion), :func:`read_log`, the excitation
-:class:`SumOfSines` and :func:`find_base_parameters`.
+:class:`SumOfSines` and :func:`find_base_parameters`; platform machines:
+:mod:`.platform` (:func:`identify_log` dispatches to it).
 """
 
 from .differentiate import Differentiator
@@ -17,6 +18,14 @@ from .inertial import (
     nominal_inertial,
 )
 from .logs import Log, LogError, read_log, validate_log, write_log
+from .platform import (
+    PoseSumOfSines,
+    estimate_platform,
+    find_platform_base_parameters,
+    identify_platform_log,
+    pose_excitation,
+    pose_synthetic_log,
+)
 from .regressor import friction_names, inertial_names, regressor_rows
 from .results import apply_friction
 
@@ -27,17 +36,23 @@ __all__ = [
     "IdentificationError",
     "Log",
     "LogError",
+    "PoseSumOfSines",
     "SumOfSines",
     "apply_friction",
     "apply_inertial",
     "check_excitation",
     "default_excitation",
     "estimate",
+    "estimate_platform",
     "find_base_parameters",
+    "find_platform_base_parameters",
     "friction_names",
     "identify_log",
+    "identify_platform_log",
     "inertial_names",
     "nominal_inertial",
+    "pose_excitation",
+    "pose_synthetic_log",
     "read_log",
     "regressor_rows",
     "synthetic_log",

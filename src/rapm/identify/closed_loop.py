@@ -139,9 +139,26 @@ def run_plant_experiment(
     circle for shang2009, the same circle about ``home`` otherwise) on a fresh true
     plant with the nominal and with the identified model, returning both runs' metrics
     for ``t >= STEADY_AFTER`` (and, under
-    ``whole_run``, for the whole run)."""
+    ``whole_run``, for the whole run). A platform machine (``task = "platform"``) is
+    excited along :func:`rapm.identify.platform.pose_excitation` (the only excitation
+    it has so far)."""
     sc = from_spec("friction") if scenario is None else scenario
     true = sc.true_mechanism(nominal, seed)
+    platform = getattr(nominal, "task", "point") == "platform"
+    if platform and isinstance(excitation, str) and excitation != "default":
+        from ..errors import ParameterError
+
+        raise ParameterError(
+            "excitation",
+            excitation,
+            "a platform machine has the default excitation only so far "
+            "(rapm.identify.platform.pose_excitation)",
+        )
+    if platform and (excitation is None or isinstance(excitation, str)):
+        from .platform import pose_excitation
+
+        traj = pose_excitation(nominal)
+        excitation = traj
     if excitation is None:
         traj = default_excitation(nominal)
     elif isinstance(excitation, str):
@@ -178,7 +195,7 @@ def run_plant_experiment(
     except IdentificationError:
         # inertia not realisable physically: keep the nominal inertia, use the friction
         params = apply_friction(nominal.params, result, inertia=False)
-    identified = Mechanism(params.replace(name=f"{nominal.name}-identified"))
+    identified = nominal.with_params(params.replace(name=f"{nominal.name}-identified"))
     tracking = {}
     if compare_tracking:
         circle = workspace_circle(nominal, sample_time)
@@ -195,19 +212,29 @@ def run_plant_experiment(
                 "rms_coordination_error_rad",
                 "rms_torque_Nm",
             )
-            whole = metrics(rr, model.P)
-            steady = metrics(rr, model.P, after=STEADY_AFTER)
+            model_P = None if platform else model.P  # a platform's own model (r.model_P)
+            whole = metrics(rr, model_P)
+            steady = metrics(rr, model_P, after=STEADY_AFTER)
             tracking[label] = {k: steady[k] for k in keys}
             tracking[label]["window_start_s"] = STEADY_AFTER
             tracking[label]["whole_run"] = {k: whole[k] for k in keys}
+    if platform:
+        from .platform import nominal_platform_inertial
+
+        truth_c = np.array([c.coulomb_friction for c in true.params.chains])
+        truth_v = np.array([c.viscous_friction for c in true.params.chains])
+        truth_pi = nominal_platform_inertial(true)
+    else:
+        truth_c, truth_v = true.P[:, FC].copy(), true.P[:, FV].copy()
+        truth_pi = nominal_inertial(true)
     return PlantExperiment(
         log=log,
-        truth_coulomb=true.P[:, FC].copy(),
-        truth_viscous=true.P[:, FV].copy(),
+        truth_coulomb=truth_c,
+        truth_viscous=truth_v,
         result=result,
         identified=identified,
         tracking=tracking,
         excitation=traj,
-        truth_inertial=nominal_inertial(true),
+        truth_inertial=truth_pi,
         tracking_trajectory=circle.settings() if compare_tracking else None,
     )
