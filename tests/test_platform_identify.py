@@ -263,15 +263,21 @@ def test_cli_refuses_a_log_of_another_machine(tmp_path, capsys):
     assert not out.exists() or not any(out.iterdir())
 
 
-def test_cli_plant_refuses_a_platform(tmp_path, capsys):
+@pytest.mark.parametrize(
+    ("extra", "field"),
+    [
+        (["--plant", "mujoco"], "--plant"),
+        (["--plant", "rigid", "--excitation", "rich"], "--excitation"),
+    ],
+)
+def test_cli_plant_refuses_what_platforms_lack(tmp_path, capsys, extra, field):
     from rapm.cli.main import main
 
-    assert (
-        main(["identify", "--plant", "rigid", "--mechanism", "4rrr", "--out", str(tmp_path / "o")])
-        == 2
-    )
+    out = tmp_path / "o"
+    assert main(["identify", *extra, "--mechanism", "4rrr", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "mechanism" in err[0]
+    assert len(err) == 1 and err[0].startswith(f"rapm identify: error: {field} = "), err
+    assert not out.exists() or not any(out.iterdir())
 
 
 def test_cli_plant_identifies_a_simulated_4rrr(tmp_path):
