@@ -300,3 +300,28 @@ def test_cli_plant_identifies_a_simulated_4rrr(tmp_path):
     assert rep["excitation"]["kind"] == "pose_sum_of_sines"
     m = load_mechanism(out / "identified.toml", task="any")
     np.testing.assert_allclose([ch.coulomb_friction for ch in m.params.chains], c["coulomb"])
+
+
+@pytest.mark.parametrize(
+    ("name", "index", "value", "what"),
+    [
+        ("4rrr", 0, -0.1, "platform: identified mass"),
+        ("4rrr", 3, 1e-6, "platform: identified inertia"),
+        ("3prr", 4, 0.01, "chain 1: identified"),
+        ("4rpr", 4, -0.2, "chain 1: identified rod mass"),
+    ],
+)
+def test_non_physical_estimates_are_refused_naming_the_body(name, index, value, what):
+    """``apply_platform_inertial`` turns constants back into records only when they are
+    physical: a mass <= 0, an inertia about the COM < 0 (here I_O below mp |c|^2), a
+    slider lighter than its link is refused with the body named."""
+    from rapm.identify.inertial import IdentificationError
+
+    m = _mech(name)
+    pi = pr.inertial_vector(m.params)
+    np.testing.assert_allclose(
+        pr.inertial_vector(ip.apply_platform_inertial(m.params, pi)), pi, rtol=1e-12
+    )
+    pi[index] = value
+    with pytest.raises(IdentificationError, match=what):
+        ip.apply_platform_inertial(m.params, pi)
