@@ -159,13 +159,28 @@ def _log(tmp_path, name="4rrr"):
     qa = np.round(qa / step) * step
     path = tmp_path / "enc.csv"
     write_log(path, t, qa, np.zeros_like(qa))
-    return nom, true, path
+    return nom, true, path, (t, qe)
+
+
+def _points(tmp_path, t, qe, every, angle, seed=0):
+    """Measured platform poses (1 um, 10 urad) at every ``every``-th log sample."""
+    rng = np.random.default_rng(seed)
+    k = np.arange(5, t.size, every)
+    pose = qe[k] + rng.normal(size=(k.size, 3)) * np.array([1e-6, 1e-6, 1e-5])
+    cols = [t[k], pose[:, 0], pose[:, 1], np.full(k.size, 1e-6)]
+    head = "t,x,y,sigma"
+    if angle:
+        cols += [pose[:, 2], np.full(k.size, 1e-5)]
+        head += ",phi,sigma_phi"
+    path = tmp_path / ("poses.csv" if angle else "positions.csv")
+    np.savetxt(path, np.column_stack(cols), delimiter=",", header=head, comments="", fmt="%.17g")
+    return path
 
 
 def test_cli_calibrates_a_4rrr_log(tmp_path):
     from rapm.cli.main import main
 
-    nom, true, path = _log(tmp_path)
+    nom, true, path, _ = _log(tmp_path)
     out = tmp_path / "out"
     assert main(["calibrate", "--log", str(path), "--mechanism", "4rrr", "--out", str(out)]) == 0
     doc = json.loads((out / "calibration.json").read_text())
@@ -202,3 +217,48 @@ def test_cli_calibrate_refuses_bad_platform_input(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("rapm calibrate: error:"), err
         assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize(("angle", "left"), [(True, 0), (False, 1)])
+def test_cli_calibrates_with_measured_poses(tmp_path, angle, left):
+    """``--points`` with the platform's measured poses leaves no gauge, with positions only
+    one (the platform frame's angle); with poses the written model puts the platform
+    within a few um and tens of urad where the true machine is, from its readings."""
+    from rapm.cli.main import main
+
+    nom, true, path, (t, qe) = _log(tmp_path)
+    pts = _points(tmp_path, t, qe, 25, angle)
+    out = tmp_path / "out"
+    argv = ["calibrate", "--log", str(path), "--points", str(pts), "--mechanism", "4rrr"]
+    assert main([*argv, "--out", str(out)]) == 0
+    doc = json.loads((out / "calibration.json").read_text())
+    assert doc["null_space_dimension"] == doc["gauge_derived"] == left
+    assert doc["measured"] == ("pose" if angle else "position")
+    cal = load_mechanism(out / "calibrated.toml", task="any")
+    H = _poses([nom, PlatformMechanism(true.params)], 10, 9)
+    e0, e1 = [], []
+    for q in H:
+        qa = true.inverse_kinematics(q)
+        e0.append(nom.forward_kinematics(qa, q) - q)
+        e1.append(cal.forward_kinematics(qa, q) - q)
+    e0, e1 = np.array(e0), np.array(e1)
+    assert np.max(np.linalg.norm(e1[:, :2], axis=1)) < 0.02 * np.max(
+        np.linalg.norm(e0[:, :2], axis=1)
+    )
+    if angle:
+        assert np.max(np.abs(e1[:, 2])) < 0.05 * np.max(np.abs(e0[:, 2]))
+
+
+def test_cli_calibrate_refuses_points_in_another_frame(tmp_path, capsys):
+    from rapm.cli.main import main
+
+    _, _, path, (t, qe) = _log(tmp_path)
+    bad = qe.copy()
+    bad[:, 2] = np.degrees(bad[:, 2]) + 5.0  # degrees, not radians
+    pts = _points(tmp_path, t, bad, 25, True)
+    out = tmp_path / "out"
+    argv = ["calibrate", "--log", str(path), "--points", str(pts), "--mechanism", "4rrr"]
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "phi" in err[0] and "radians" in err[0], err
+    assert not out.exists() or not any(out.iterdir())

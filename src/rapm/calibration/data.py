@@ -174,6 +174,13 @@ def read_points(path: str | Path, log: EncoderLog) -> Points:
         raise CalibrationDataError(
             f"{where}: row {bad[0] + 1}, column 'sigma' = {float(sig[bad[0]])!r}: must be > 0 [m]"
         )
+    idx = match_times(where, t, log)
+    return Points(idx.astype(int), np.column_stack([cols["x"], cols["y"]]), sig.copy())
+
+
+def match_times(where: str, t: np.ndarray, log: EncoderLog) -> np.ndarray:
+    """The log sample of each time stamp ``t`` (within a quarter of the log's median
+    sample interval, one point per sample), or :class:`CalibrationDataError`."""
     dt = float(np.median(np.diff(log.t))) if log.t.size > 1 else math.inf
     idx = np.clip(np.searchsorted(log.t, t), 0, log.t.size - 1)
     lo = np.clip(idx - 1, 0, log.t.size - 1)
@@ -193,7 +200,7 @@ def read_points(path: str | Path, log: EncoderLog) -> Points:
         raise CalibrationDataError(
             f"{where}: two points at the log sample t = {float(log.t[k])!r} s"
         )
-    return Points(idx.astype(int), np.column_stack([cols["x"], cols["y"]]), sig.copy())
+    return idx
 
 
 def select_poses(qa: np.ndarray, min_step: float = DEFAULT_MIN_STEP, keep=()) -> np.ndarray:

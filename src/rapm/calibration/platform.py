@@ -266,7 +266,10 @@ def solve_poses(params, qa: np.ndarray, guess=None):
     g = m.home if guess is None else np.asarray(guess[0], dtype=float)
     for k in range(N):
         try:
-            sol = m.forward_kinematics_lsq(qa[k], g if guess is None else guess[k])
+            try:
+                sol = m.forward_kinematics_lsq(qa[k], g if guess is None else guess[k])
+            except RapmError:  # a poor warm start: from the previous solution, then home
+                sol = m.forward_kinematics_lsq(qa[k], g if k and guess is not None else m.home)
         except RapmError as exc:
             raise CalibrationError(
                 f"the least-squares forward kinematics failed at pose {k + 1} (qa = "
@@ -398,8 +401,8 @@ def calibrate_platform(
     dimension the derivation predicts (:func:`gauge_count`); the fit moves along the
     determined ones only (the gauge fixed at the nominal values), by Levenberg-Marquardt.
     ``encoder_sigma`` [rad] (RRR) and ``linear_sigma`` [m] (PRR, RPR) weigh the
-    readings; by default both are estimated from the fit's residual with their ratio
-    ``linear_sigma / encoder_sigma`` = the metric's length ``L``; the covariance is the
+    readings; by default both are estimated from the (encoder-only) fit's residual with
+    their ratio ``linear_sigma / encoder_sigma`` = the metric's length ``L``; the covariance is the
     a posteriori variance factor times the cofactor matrix either way.
     """
     from scipy.optimize import least_squares
@@ -417,6 +420,12 @@ def calibrate_platform(
     w = metric(nominal)
     L = float(np.max(w))
     est = encoder_sigma is None and linear_sigma is None
+    if est and npts and n > 3:
+        # weigh the readings against the points by their own noise: the encoder-only fit's
+        # residual gives it (as the point machine's calibrate does)
+        first = calibrate_platform(nominal, qa, None, None, None, rank_tol, max_nfev)
+        encoder_sigma, linear_sigma = first.encoder_sigma, first.linear_sigma
+        est = False
     es = 1.0 if encoder_sigma is None else float(encoder_sigma)
     ls = (es * L if encoder_sigma is not None else L) if linear_sigma is None else linear_sigma
     if encoder_sigma is None and linear_sigma is not None:
@@ -515,15 +524,107 @@ class PlatformLogCalibration:
         return d
 
 
+#: Measured poses farther than this fraction of the metric's length from where the
+#: nominal model puts the platform (RMS) are in another frame or unit (as the point
+#: machine's :data:`.data.POINT_FRAME_TOLERANCE`).
+POSE_FRAME_TOLERANCE = 0.05
+#: ... and measured angles farther than this [rad] (RMS).
+POSE_ANGLE_TOLERANCE = 0.1
+
+
+def read_pose_points(path, log) -> PosePoints:
+    """A platform's point file: a CSV with header ``t,x,y,sigma`` (s, m, m, m: the
+    platform frame's origin measured at a log sample) and optionally ``phi,sigma_phi``
+    (rad, rad: its angle too), matched to the log's samples by time stamp. Refused in one
+    line naming the file, row and column."""
+    from pathlib import Path
+
+    from .data import CalibrationDataError, _finite, _read_table, match_times
+
+    path = Path(path)
+    where = str(path)
+    cols = _read_table(path)
+    need = ["t", "x", "y", "sigma"]
+    opt = ["phi", "sigma_phi"]
+    missing = [c for c in need if c not in cols]
+    extra = sorted(set(cols) - set(need) - set(opt))
+    half = [c for c in opt if c not in cols] if any(c in cols for c in opt) else []
+    if missing or extra or half:
+        what = (
+            f"missing '{missing[0]}'"
+            if missing
+            else (f"unknown column '{extra[0]}'" if extra else f"missing '{half[0]}'")
+        )
+        raise CalibrationDataError(
+            f"{where}: the header must be t,x,y,sigma[,phi,sigma_phi] (s, m, m, m, rad, rad); "
+            + what
+        )
+    have_phi = "phi" in cols
+    names_ = need + (opt if have_phi else [])
+    _finite(where, cols, names_)
+    t = cols["t"]
+    if t.size == 0:
+        raise CalibrationDataError(f"{where}: no points (the file has a header only)")
+    for c in ("sigma", "sigma_phi") if have_phi else ("sigma",):
+        bad = np.flatnonzero(cols[c] <= 0)
+        if bad.size:
+            raise CalibrationDataError(
+                f"{where}: row {bad[0] + 1}, column '{c}' = {float(cols[c][bad[0]])!r}: must be > 0"
+            )
+    idx = match_times(where, t, log)
+    phi = cols["phi"] if have_phi else np.zeros(t.size)
+    sphi = cols["sigma_phi"] if have_phi else np.full(t.size, np.inf)
+    pose = np.column_stack([cols["x"], cols["y"], phi])
+    sig = np.column_stack([cols["sigma"], cols["sigma"], sphi])
+    return PosePoints(idx.astype(int), pose, sig)
+
+
+def check_pose_frame(params, log, points: PosePoints, where: str = "--points") -> None:
+    """Refuse measured poses that cannot be in the machine's frame and unit: fewer than
+    2, or RMS farther than :data:`POSE_FRAME_TOLERANCE` x the metric's length (position)
+    or :data:`POSE_ANGLE_TOLERANCE` (angle) from the nominal model's pose."""
+    from .data import CalibrationDataError
+
+    if len(points) < 2:
+        raise CalibrationDataError(
+            f"{where}: {len(points)} point(s): at least 2 are needed (one fixes no rotation)"
+        )
+    qe, _ = solve_poses(params, log.qa[points.index])
+    d = qe - points.pose
+    L = float(np.max(metric(params)))
+    rms = float(np.sqrt(np.mean(np.sum(d[:, :2] ** 2, axis=1))))
+    if rms > POSE_FRAME_TOLERANCE * L:
+        raise CalibrationDataError(
+            f"{where}: the measured positions are {rms:.4g} m (RMS) from where the nominal "
+            f"model puts the platform (allowed {POSE_FRAME_TOLERANCE * L:.3g} m): another "
+            "frame or unit (positions in m, in the machine's frame)?"
+        )
+    if np.any(np.isfinite(points.sigma[:, 2])):
+        a = np.arctan2(np.sin(d[:, 2]), np.cos(d[:, 2]))
+        ra = float(np.sqrt(np.mean(a * a)))
+        if ra > POSE_ANGLE_TOLERANCE:
+            raise CalibrationDataError(
+                f"{where}: column 'phi': the measured angles are {ra:.4g} rad (RMS) from the "
+                f"nominal model's (allowed {POSE_ANGLE_TOLERANCE} rad): degrees instead of "
+                "radians, or another zero?"
+            )
+
+
 def calibrate_platform_log(
-    mechanism, log, min_step: float = 2e-3, encoder_sigma: float | None = None
+    mechanism,
+    log,
+    min_step: float = 2e-3,
+    encoder_sigma: float | None = None,
+    points: PosePoints | None = None,
 ) -> PlatformLogCalibration:
     """Calibrate the platform machine ``mechanism`` from an encoder log (an
-    :class:`~.data.EncoderLog`): poses where some reading moved ``min_step`` [rad or m]
-    (:func:`.data.select_poses`), the fit of :func:`calibrate_platform`, and the
+    :class:`~.data.EncoderLog`) and optional measured ``points`` (indexed by log row):
+    poses where some reading moved ``min_step`` [rad or m] (:func:`.data.select_poses`,
+    the points' samples always kept), the fit of :func:`calibrate_platform`, and the
     inconsistency along the whole log before and after. Refused
     (:class:`~.data.CalibrationDataError`, one line): another number of chains, ``n =
-    3``, too few poses, readings that do not assemble."""
+    3`` without points, too few poses, readings that do not assemble, points in another
+    frame."""
     from .data import CalibrationDataError, select_poses
 
     params = mechanism.params
@@ -532,12 +633,13 @@ def calibrate_platform_log(
             f"{log.source}: {log.n} encoder columns, the mechanism '{mechanism.name}' has "
             f"{mechanism.n} chains"
         )
-    if mechanism.n <= 3:
+    if mechanism.n <= 3 and points is None:
         raise CalibrationDataError(
             f"{log.source}: '{mechanism.name}' has n = {mechanism.n} encoders for 3 degrees of "
             "freedom, so its readings carry no inconsistency: encoders alone calibrate nothing"
         )
-    idx = select_poses(log.qa, min_step)
+    keep = () if points is None else points.index
+    idx = select_poses(log.qa, min_step, keep)
     need = min_platform_poses(params)
     if idx.size < need:
         raise CalibrationDataError(
@@ -549,7 +651,14 @@ def calibrate_platform_log(
         before = inconsistency_norms(params, log.qa)
     except CalibrationError as exc:
         raise CalibrationDataError(f"{log.source}: {exc}") from None
-    cal = calibrate_platform(params, log.qa[idx], None, encoder_sigma)
+    pts = None
+    if points is not None:
+        check_pose_frame(params, log, points)
+        pts = PosePoints(np.searchsorted(idx, points.index), points.pose, points.sigma)
+    try:
+        cal = calibrate_platform(params, log.qa[idx], pts, encoder_sigma)
+    except CalibrationError as exc:
+        raise CalibrationDataError(f"{log.source}: {exc}") from None
     return PlatformLogCalibration(
         calibration=cal,
         log=log,

@@ -24,7 +24,12 @@ def register(sub) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--log", metavar="LOG", help="CSV or NPZ encoder log")
     src.add_argument("--plant", choices=("rigid", "mujoco"), help="simulate the machine")
-    p.add_argument("--points", metavar="CSV", help="--log: external points t,x,y,sigma")
+    p.add_argument(
+        "--points",
+        metavar="CSV",
+        help="--log: external points t,x,y,sigma (a platform: its frame's origin, and "
+        "optionally its angle in columns phi,sigma_phi [rad])",
+    )
     p.add_argument(
         "--mechanism",
         default=None,
@@ -280,30 +285,28 @@ def _run_log(args, out) -> int:
 
 
 def _run_platform_log(args, out, mech) -> int:
-    """``--log`` on a platform machine: encoders only (docs/calibration.md, "Platform
-    machines")."""
+    """``--log`` on a platform machine, with optional ``--points`` (t,x,y,sigma and
+    optionally phi,sigma_phi; docs/calibration.md, "Platform machines")."""
     from ..calibration.data import read_encoder_log
-    from ..calibration.platform import calibrate_platform_log
-    from ..errors import ParameterError
+    from ..calibration.platform import calibrate_platform_log, read_pose_points
     from ..results.output import ResultDir
 
-    if args.points is not None:
-        raise ParameterError(
-            "--points",
-            args.points,
-            "is not read for platform machines yet (pose measurements: "
-            "rapm.calibration.platform.PosePoints from Python); calibrate from the encoders",
-        )
     log = read_encoder_log(args.log, mech.n)
+    pts = read_pose_points(args.points, log) if args.points else None
+    kept = {None: "encoders only", "position": "positions measured", "pose": "poses measured"}
+    what = kept[None if pts is None else pts.measured]
     header = (
         f"Platform machine '{mech.name}' with its geometry calibrated by rapm calibrate "
-        f"from {args.log} (encoders only: the gauge stays at the nominal values)"
+        f"from {args.log}"
+        + (f" and {args.points}" if args.points else "")
+        + f" ({what}: the unidentifiable combinations stay at the nominal values)"
     )
     with ResultDir(out) as res:
-        lc = calibrate_platform_log(mech, log, _min_step(args), args.encoder_sigma)
+        lc = calibrate_platform_log(mech, log, _min_step(args), args.encoder_sigma, pts)
         settings = {
             "mechanism": args.mechanism,
             "log": args.log,
+            "points": args.points,
             "min_step": _min_step(args),
             "encoder_sigma": args.encoder_sigma,
         }
