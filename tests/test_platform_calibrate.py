@@ -262,3 +262,12 @@ def test_cli_calibrate_refuses_points_in_another_frame(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "phi" in err[0] and "radians" in err[0], err
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_cli_calibrate_plant_refuses_a_platform(tmp_path, capsys):
+    from rapm.cli.main import main
+
+    out = tmp_path / "o"
+    assert main(["calibrate", "--plant", "rigid", "--mechanism", "4rrr", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("rapm calibrate: error: mechanism = "), err
