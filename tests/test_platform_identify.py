@@ -325,3 +325,18 @@ def test_non_physical_estimates_are_refused_naming_the_body(name, index, value, 
     pi[index] = value
     with pytest.raises(IdentificationError, match=what):
         ip.apply_platform_inertial(m.params, pi)
+
+
+@pytest.mark.parametrize("name", ["3prr", "4rpr"])
+def test_log_identification_on_prismatic_chains(name):
+    """The same from a log of a prismatic machine (readings in m, friction in N and
+    N s/m, the 0.005 m/s dead-band): every base parameter within 3 % (measured 2.0 %
+    and 1.8 % at most; the filters' bias), the friction within 1 % (measured 0.06 %)."""
+    nom = load_mechanism(name, task="any")
+    true = _truth(nom)
+    t, qa, tau, _ = ip.pose_synthetic_log(true, ip.pose_excitation(nom), dt=0.004, seed=1)
+    res = ip.identify_platform_log(nom, validate_log(t, qa, tau, "log"), inertial=True)
+    fr = ip.platform_friction_vector(true.params)
+    assert np.max(np.abs(res.values[-2 * nom.n :] - fr) / fr) < 0.01
+    bt = res.base.values(ip.nominal_platform_inertial(true))
+    assert np.max(np.abs(res.inertial - bt) / np.abs(bt)) < 0.03
