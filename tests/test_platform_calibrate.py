@@ -264,10 +264,40 @@ def test_cli_calibrate_refuses_points_in_another_frame(tmp_path, capsys):
     assert not out.exists() or not any(out.iterdir())
 
 
-def test_cli_calibrate_plant_refuses_a_platform(tmp_path, capsys):
+@pytest.mark.parametrize(
+    ("extra", "field"), [(["--plant", "mujoco"], "--plant"), (["--close-loop"], "--close-loop")]
+)
+def test_cli_calibrate_plant_refuses_what_platforms_lack(tmp_path, capsys, extra, field):
     from rapm.cli.main import main
 
+    argv = ["calibrate", "--plant", "rigid", *extra, "--mechanism", "4rrr", "--out"]
     out = tmp_path / "o"
-    assert main(["calibrate", "--plant", "rigid", "--mechanism", "4rrr", "--out", str(out)]) == 2
+    assert main([*argv, str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("rapm calibrate: error: mechanism = "), err
+    assert len(err) == 1 and err[0].startswith(f"rapm calibrate: error: {field} = "), err
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_cli_calibrates_a_simulated_4rrr(tmp_path):
+    """``rapm calibrate --plant rigid --mechanism 4rrr``: the realistic scenario's machine
+    (bases, attachments, lengths and offsets drawn off the nominal, quantised encoders)
+    under APD; from the encoders alone the null space is the derived gauge and the
+    held-out inconsistency falls (measured 82 x); with 10 simulated poses (20 um,
+    0.28 mrad) no gauge is left and the held-out pose error falls (measured 37 x in
+    position, 33 x in angle)."""
+    from rapm.cli.main import main
+
+    out = tmp_path / "out"
+    argv = ["calibrate", "--plant", "rigid", "--mechanism", "4rrr", "--periods", "1"]
+    assert main([*argv, "--out", str(out)]) == 0
+    doc = json.loads((out / "study.json").read_text())
+    (m,) = doc["machines"]
+    assert m["self"]["null_space_dimension"] == m["self"]["gauge_derived"] == 7
+    assert m["with_points"]["null_space_dimension"] == m["with_points"]["gauge_derived"] == 0
+    si = m["self_inconsistency_rms"]
+    assert si["calibrated"] < 0.05 * si["nominal"]
+    for key in ("position_rms_m", "angle_rms_rad"):
+        assert m["points_calibrated"][key] < 0.1 * m["nominal"][key]
+    assert m["truth_model"]["position_rms_m"] < 1e-12
+    cal = load_mechanism(out / "calibrated_seed0_points.toml", task="any")
+    assert cal.task == "platform"

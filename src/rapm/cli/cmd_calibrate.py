@@ -340,8 +340,10 @@ def _run_plant(args, out) -> int:
     from ..simulation.scenario import from_spec
 
     name = args.mechanism or "shang2009"
-    nominal = load_mechanism(name)
+    nominal = load_mechanism(name, task="any")
     scenario = from_spec(args.scenario)
+    if nominal.task == "platform":
+        return _run_platform_plant(args, out, name, nominal, scenario)
     seeds = list(range(args.seed, args.seed + args.seeds))
     settings = {
         "mechanism": name,
@@ -358,6 +360,79 @@ def _run_plant(args, out) -> int:
         return _plant_study(args, out, res, name, nominal, scenario, settings)
     finally:
         res.close()
+
+
+def _run_platform_plant(args, out, name, nominal, scenario) -> int:
+    """``--plant rigid`` on a platform machine: per seed, the pose excitation under APD on
+    the scenario's true machine, calibrated from the encoders alone and with simulated
+    pose measurements, against the truth (docs/calibration.md, section 6)."""
+    from ..calibration.platform import simulated_platform_study
+    from ..errors import ParameterError
+    from ..model.loading import dumps
+    from ..results.output import ResultDir, atomic_write_text, provenance, write_json
+
+    if args.plant != "rigid":
+        raise ParameterError(
+            "--plant", args.plant, "a platform machine: the rigid plant only so far"
+        )
+    if args.close_loop:
+        raise ParameterError(
+            "--close-loop", True, "takes point machines only so far (not a platform machine)"
+        )
+    settings = {
+        "mechanism": name,
+        "plant": args.plant,
+        "scenario": scenario.settings(),
+        "seeds": list(range(args.seed, args.seed + args.seeds)),
+        "point_count": args.point_count,
+        "point_sigma_m": args.point_sigma,
+        "periods": args.periods,
+    }
+    with ResultDir(out) as res:
+        reports = []
+        for seed in settings["seeds"]:
+            o = simulated_platform_study(
+                name, scenario, seed, args.periods, args.point_count, args.point_sigma
+            )
+            settings["excitation"] = o["excitation"].settings()
+            entry = {"seed": seed, **o["report"], "self": o["self"].to_dict()}
+            atomic_write_text(
+                res.path(f"calibrated_seed{seed}_self.toml"),
+                dumps(o["self"].calibration.calibrated, header=f"{name}, seed {seed}: encoders"),
+            )
+            if o["points"] is not None:
+                entry["with_points"] = o["points"].to_dict()
+                atomic_write_text(
+                    res.path(f"calibrated_seed{seed}_points.toml"),
+                    dumps(
+                        o["points"].calibration.calibrated,
+                        header=f"{name}, seed {seed}: encoders and measured poses",
+                    ),
+                )
+            reports.append(entry)
+            rep = o["report"]
+            line = (
+                f"seed {seed}: encoders: null space {o['self'].calibration.unidentifiable.shape[1]}"
+                f" (derived {o['self'].calibration.gauge_derived}), held-out inconsistency "
+                f"{rep['self_inconsistency_rms']['nominal']:.3e} -> "
+                f"{rep['self_inconsistency_rms']['calibrated']:.3e}"
+            )
+            if o["points"] is not None:
+                pc = rep["points_calibrated"]
+                line += (
+                    f"; with {rep['points']} poses: held-out pose error "
+                    f"{rep['nominal']['position_rms_m'] * 1e3:.4f} mm, "
+                    f"{rep['nominal']['angle_rms_rad'] * 1e3:.4f} mrad -> "
+                    f"{pc['position_rms_m'] * 1e3:.4f} mm, {pc['angle_rms_rad'] * 1e3:.4f} mrad"
+                )
+            print(line)
+        write_json(
+            res.path("study.json"),
+            {"settings": settings, "machines": reports, "provenance": provenance()},
+        )
+        files = res.commit()
+    print(f"wrote {', '.join(files)} to {out}/")
+    return 0
 
 
 def _plant_study(args, out, res, name, nominal, scenario, settings) -> int:
