@@ -288,7 +288,7 @@ def _run_platform_log(args, out, mech) -> int:
     """``--log`` on a platform machine, with optional ``--points`` (t,x,y,sigma and
     optionally phi,sigma_phi; docs/calibration.md, "Platform machines")."""
     from ..calibration.data import read_encoder_log
-    from ..calibration.platform import calibrate_platform_log, read_pose_points
+    from ..calibration.platform_log import calibrate_platform_log, read_pose_points
     from ..results.output import ResultDir
 
     log = read_encoder_log(args.log, mech.n)
@@ -366,7 +366,7 @@ def _run_platform_plant(args, out, name, nominal, scenario) -> int:
     """``--plant rigid`` on a platform machine: per seed, the pose excitation under APD on
     the scenario's true machine, calibrated from the encoders alone and with simulated
     pose measurements, against the truth (docs/calibration.md, section 6)."""
-    from ..calibration.platform import simulated_platform_study
+    from ..calibration.platform_study import simulated_platform_study
     from ..errors import ParameterError
     from ..model.loading import dumps
     from ..results.output import ResultDir, atomic_write_text, provenance, write_json

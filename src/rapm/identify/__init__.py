@@ -18,14 +18,8 @@ from .inertial import (
     nominal_inertial,
 )
 from .logs import Log, LogError, read_log, validate_log, write_log
-from .platform import (
-    PoseSumOfSines,
-    estimate_platform,
-    find_platform_base_parameters,
-    identify_platform_log,
-    pose_excitation,
-    pose_synthetic_log,
-)
+from .platform import estimate_platform, find_platform_base_parameters, identify_platform_log
+from .platform_excitation import PoseSumOfSines, pose_excitation, pose_synthetic_log
 from .regressor import friction_names, inertial_names, regressor_rows
 from .results import apply_friction
 

@@ -155,7 +155,7 @@ def run_plant_experiment(
             "(rapm.identify.platform.pose_excitation)",
         )
     if platform and (excitation is None or isinstance(excitation, str)):
-        from .platform import pose_excitation
+        from .platform_excitation import pose_excitation
 
         traj = pose_excitation(nominal)
         excitation = traj
