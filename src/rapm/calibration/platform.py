@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError, RapmError
-from ..kinematics import platform as _kin
+from ..mechanism.kernels import platform as _kin
 from .estimate import RANK_TOL, CalibrationError, principal_angles_deg
 
 FIELDS = {

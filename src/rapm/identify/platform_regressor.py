@@ -52,7 +52,7 @@ import math
 
 import numpy as np
 
-from ..kinematics import platform as _kin
+from ..mechanism.kernels import platform as _kin
 
 E = np.array([[0.0, -1.0], [1.0, 0.0]])
 

@@ -49,7 +49,9 @@ from ...kinematics.platform import (
     PlatformReachError,
     attachment_points,
     chain_rates,
+    h_dot,
     kinematics,
+    rotation,
     scaled_singular_values,
 )
 from ...kinematics.platform_kernels import (
