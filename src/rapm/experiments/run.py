@@ -16,6 +16,7 @@ from ..errors import MechanismFileError, ParameterError, RapmError
 from ..faults.detect import thresholds_from_dict
 from ..faults.records import check_chains, fault_from_dict
 from ..mechanism import Mechanism, load_mechanism
+from ..simulation.compliant import CompliantPlant, is_compliant
 from ..simulation.integrators import INTEGRATORS
 from ..simulation.loop import DEFAULT_MAX_TASK_ERROR, simulate
 from ..simulation.result import RunResult
@@ -36,6 +37,8 @@ ENGINES = ("fast", "python")
 def make_plant(kind: str, true_mechanism: Mechanism, **options):
     """A plant of ``kind`` (``"rigid"`` or ``"mujoco"``) of the true mechanism."""
     if kind == "rigid":
+        if is_compliant(true_mechanism):  # a gear_stiffness in the mechanism file
+            return CompliantPlant(true_mechanism, **options)
         return RigidPlant(true_mechanism, **options)
     if kind == "mujoco":
         from ..mujoco import MujocoPlant  # raises a RapmError naming the extra if missing
@@ -147,9 +150,10 @@ class Experiment:
 
 
 def plant_options(exp: Experiment) -> dict:
-    """The plant's options of ``exp`` (the rigid plant's integrator and substeps)."""
+    """The plant's options of ``exp`` (the rigid plant's integrator and substeps;
+    ``substeps`` None: the plant's default for its integrator)."""
     if exp.plant == "rigid":
-        return {"substeps": exp.steps_per_sample, "integrator": exp.integrator}
+        return {"substeps": exp.substeps, "integrator": exp.integrator}
     return {}
 
 

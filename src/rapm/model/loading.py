@@ -20,6 +20,7 @@ from ..errors import MechanismFileError, ParameterError
 from ..files import check_input_path, read_text
 from .parameters import ChainParameters, MechanismParameters
 from .toml_text import toml_value as _fmt
+from .transmission import Transmission
 
 CHAIN_KEYS = (
     "base",
@@ -37,6 +38,25 @@ CHAIN_KEYS = (
     "working_mode",
 )
 CHAIN_OPTIONAL = ("static_friction", "stribeck_velocity", "encoder_offset")
+#: The compliant transmission's keys (:mod:`.transmission`); ``gear_stiffness`` makes
+#: the chain compliant and the others need it.
+GEAR_KEYS = (
+    "gear_stiffness",
+    "gear_torque_breaks",
+    "gear_damping",
+    "backlash",
+    "backlash_smoothing",
+    "encoder",
+)
+#: file key -> Transmission field
+_GEAR_FIELDS = {
+    "gear_stiffness": "stiffness",
+    "gear_torque_breaks": "torque_breaks",
+    "gear_damping": "damping",
+    "backlash": "backlash",
+    "backlash_smoothing": "backlash_smoothing",
+    "encoder": "encoder",
+}
 MECHANISM_REQUIRED = ("name", "end_effector_mass")
 MECHANISM_OPTIONAL = ("source", "home", "description", "task")
 TASKS = ("point", "platform")
@@ -48,7 +68,7 @@ def _platform_only_chain_keys() -> set[str]:
     from .platform_loading import CHAIN_KEYS as P
 
     keys = {k for req, opt in P.values() for k in req + opt} | {"kind"}
-    return keys - set(CHAIN_KEYS) - set(CHAIN_OPTIONAL)
+    return keys - set(CHAIN_KEYS) - set(CHAIN_OPTIONAL) - set(GEAR_KEYS)
 
 
 def preset_names() -> list[str]:
@@ -166,7 +186,7 @@ def parameters_from_dict(data: dict, where: str = "<dict>"):
         label = f"chain {i}"
         if not isinstance(raw, dict):
             raise MechanismFileError(where, f"{label}: must be a [[chain]] table")
-        extra = sorted(set(raw) - set(CHAIN_KEYS) - set(CHAIN_OPTIONAL))
+        extra = sorted(set(raw) - set(CHAIN_KEYS) - set(CHAIN_OPTIONAL) - set(GEAR_KEYS))
         platform_only = [k for k in extra if k in _platform_only_chain_keys()]
         if platform_only:
             raise MechanismFileError(
@@ -176,20 +196,21 @@ def parameters_from_dict(data: dict, where: str = "<dict>"):
                 "for a platform",
             )
         if extra:
-            hint = difflib.get_close_matches(extra[0], CHAIN_KEYS + CHAIN_OPTIONAL, n=1)
+            allowed = CHAIN_KEYS + CHAIN_OPTIONAL + GEAR_KEYS
+            hint = difflib.get_close_matches(extra[0], allowed, n=1)
             raise MechanismFileError(
                 where,
                 f"{label}: unknown key '{extra[0]}'"
                 + (f" (did you mean '{hint[0]}'?)" if hint else "")
-                + f"; allowed: {', '.join(CHAIN_KEYS + CHAIN_OPTIONAL)}",
+                + f"; allowed: {', '.join(allowed)}",
             )
         missing = [k for k in CHAIN_KEYS if k not in raw]
         if missing:
             raise MechanismFileError(where, f"{label}: missing key(s) {', '.join(missing)}")
         try:
-            chains.append(
-                ChainParameters(**{k: raw[k] for k in CHAIN_KEYS + CHAIN_OPTIONAL if k in raw})
-            )
+            values = {k: raw[k] for k in CHAIN_KEYS + CHAIN_OPTIONAL if k in raw}
+            values["transmission"] = _transmission(raw)
+            chains.append(ChainParameters(**values))
         except ParameterError as exc:
             raise MechanismFileError(where, f"{label}: {exc}") from None
     try:
@@ -208,6 +229,21 @@ def parameters_from_dict(data: dict, where: str = "<dict>"):
             raise MechanismFileError(where, f"chain {idx}: {rest}{detail}") from None
         raise MechanismFileError(where, f"[mechanism]: {exc}") from None
     return params
+
+
+def _transmission(raw: dict) -> Transmission | None:
+    """The chain's :class:`Transmission` from its gear keys (``None`` without them)."""
+    given = [k for k in GEAR_KEYS if k in raw]
+    if not given:
+        return None
+    if "gear_stiffness" not in raw:
+        raise ParameterError(
+            given[0],
+            raw[given[0]],
+            "needs gear_stiffness [N m/rad] in the same [[chain]] (without it the "
+            "transmission is rigid: no damping, no play, one angle)",
+        )
+    return Transmission(**{_GEAR_FIELDS[k]: raw[k] for k in given})
 
 
 def load_parameters(name_or_path: str | Path) -> MechanismParameters:
@@ -245,4 +281,17 @@ def dumps(params, header: str = "") -> str:
             lines.append(f"stribeck_velocity = {_fmt(c.stribeck_velocity)}")
         if c.encoder_offset != 0.0:
             lines.append(f"encoder_offset = {_fmt(c.encoder_offset)}")
+        tr = c.transmission
+        if tr is not None:
+            k = tr.stiffness
+            lines.append(f"gear_stiffness = {_fmt(k[0] if len(k) == 1 else list(k))}")
+            if tr.torque_breaks:
+                lines.append(f"gear_torque_breaks = {_fmt(list(tr.torque_breaks))}")
+            if tr.damping:
+                lines.append(f"gear_damping = {_fmt(tr.damping)}")
+            if tr.backlash:
+                lines.append(f"backlash = {_fmt(tr.backlash)}")
+                lines.append(f"backlash_smoothing = {_fmt(tr.backlash_smoothing)}")
+            if tr.encoder != "link":
+                lines.append(f"encoder = {_fmt(tr.encoder)}")
     return "\n".join(lines) + "\n"

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from . import layout
+from .transmission import Transmission
 
 #: Bases closer than this are "coincident" [m].
 MIN_BASE_SEPARATION = 1e-6
@@ -70,6 +71,13 @@ class ChainParameters:
     the active joint reads ``qa = theta + encoder_offset`` where ``theta`` is the
     active link's absolute angle. Every ``qa`` in rapm is an encoder reading, so a
     calibrated offset is honoured by every kernel; ``|encoder_offset| <= pi``.
+
+    ``transmission`` (default ``None``: motor and link are rigidly one body, as the
+    rigid plant assumes) is a compliant harmonic drive between the motor and the link
+    (:class:`~.transmission.Transmission`: stiffness, damping, backlash, which side the
+    encoder reads); it needs ``rotor_inertia > 0`` (the motor side's inertia). It is not
+    in the packed array ``P``: the controllers' models and the rigid plant never see
+    it, only the compliant plant (:mod:`rapm.simulation.compliant`).
     """
 
     base: tuple[float, float]
@@ -88,6 +96,7 @@ class ChainParameters:
     static_friction: float | None = None
     stribeck_velocity: float = 0.0
     encoder_offset: float = 0.0
+    transmission: Transmission | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -126,6 +135,17 @@ class ChainParameters:
         if isinstance(mode, bool) or not isinstance(mode, (int, np.integer)) or mode not in (1, -1):
             raise ParameterError("working_mode", mode, "must be the integer +1 or -1")
         set_(self, "working_mode", int(mode))
+        tr = self.transmission
+        if tr is not None:
+            if not isinstance(tr, Transmission):
+                raise ParameterError("transmission", tr, "must be a Transmission or None")
+            if self.rotor_inertia <= 0.0:
+                raise ParameterError(
+                    "rotor_inertia",
+                    self.rotor_inertia,
+                    "must be > 0 with a gear_stiffness (the motor side of a compliant "
+                    "transmission needs its own inertia) [kg m^2]",
+                )
 
     def replace(self, **changes) -> ChainParameters:
         """A copy with some fields changed (validated again)."""
@@ -211,6 +231,12 @@ class MechanismParameters:
     def n(self) -> int:
         """Number of chains (= number of actuators)."""
         return len(self.chains)
+
+    @property
+    def compliant(self) -> bool:
+        """Whether any chain has a compliant transmission (then the simulated plant is
+        :class:`rapm.simulation.compliant.CompliantPlant`)."""
+        return any(getattr(c, "transmission", None) is not None for c in self.chains)
 
     @property
     def packed(self) -> np.ndarray:
