@@ -327,3 +327,23 @@ def test_cli_refuses_bad_gear_keys_in_one_line(tmp_path, command):
     assert lines[0].startswith(f"rapm {command}: error:")
     assert "backlash = -0.0001" in lines[0]
     assert set(tmp_path.iterdir()) == made  # nothing half-written
+
+
+def test_the_study_five_bar_is_the_machine_minus_chain_3():
+    """examples/fivebar_*.toml are the 3-chain files with chain 3 removed (the
+    compliance study's claim), and a law runs on the compliant one with n = m."""
+    from rapm.experiments.run import Experiment, run
+
+    for three, two in (
+        (EXAMPLE, ROOT / "examples" / "fivebar_harmonic.toml"),
+        ("shang2009", ROOT / "examples" / "fivebar_shang2009.toml"),
+    ):
+        a = load_parameters(str(three))
+        b = load_parameters(str(two))
+        assert b.chains == a.chains[:2]
+        assert b.end_effector_mass == a.end_effector_mass and b.home == a.home
+    five = str(ROOT / "examples" / "fivebar_harmonic.toml")
+    # APD at a quarter of the paper's gains (at the full gains the compliant five-bar
+    # diverges: docs/redundancy.md)
+    r = run(Experiment(mechanism=five, duration=0.3, controller_options={"Kp": 8750.0, "Kv": 75.0}))
+    assert not r.failure and r.tau.shape[1] == 2

@@ -25,7 +25,8 @@ The transmitted torque [N m], with the twist ``delta = theta_m - theta`` [rad]:
   ``0 < w <= b``). Inside the play (``|delta| <= (b - w)/2``) no torque is transmitted,
   exactly, spring and damper alike. Without backlash ``z(delta) = delta``.
 * The spring is conservative: its potential is ``U(delta) = int_0^delta T(z(s)) ds``
-  (:func:`spring_energy`); the damper dissipates ``gear_damping z'(delta) (d(delta)/dt)^2 >= 0`` [W].
+  (:func:`spring_energy`); the damper dissipates
+  ``gear_damping z'(delta) (d(delta)/dt)^2 >= 0`` [W].
 
 ``encoder`` says what the chain's encoder reads: ``"link"`` (the default, today's
 meaning of ``qa``: the link's angle) or ``"motor"`` (the motor angle, link-referenced:
