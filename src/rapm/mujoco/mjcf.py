@@ -29,6 +29,17 @@ The model (names in brackets; ``i`` counts chains from 1):
   comment), and :class:`rapm.mujoco.plant.MujocoPlant` adds them to the hinge angle in
   ``measure()``.
 
+A chain with a compliant transmission (:mod:`rapm.model.transmission`; one slope, no
+play: MuJoCo's tendon spring is linear, so a multi-slope curve or a backlash is refused
+naming the key) gets a motor side: the world body ``chain{i}_motor`` at ``A_i`` with
+the hinge ``chain{i}_motor`` (the rotor inertia as its ``armature``, the joint friction
+on it; the active hinge then has none of either), the motor ``motor{i}`` on it, and the
+fixed tendon ``chain{i}_gear`` of length ``theta_m - theta`` (coefficients +1 on the
+motor hinge, -1 on the active hinge) with ``stiffness = gear_stiffness``, ``damping =
+gear_damping`` and ``springlength = 0``: the transmitted torque ``k delta + D
+delta'``. The motor hinge comes first in ``qpos`` (per chain: motor, active, passive);
+``encoder = "motor"`` is not written (the file has both angles).
+
 The closure stiffness (``solref``/``solimp`` of the connects), the time step and the
 integrator are the named :class:`MjcfOptions`. Generating the text needs no MuJoCo;
 compiling it (:func:`compile_mechanism`) does, and checks in MuJoCo's own kinematics
@@ -126,6 +137,7 @@ def mechanism_to_mjcf(
         return platform_to_mjcf(mechanism, options, qe=qe)
     qe, qa, qb = assembled_angles(mechanism, qe)
     p = mechanism.params
+    gears = [_mjcf_gear(c) for c in p.chains]
 
     root = ET.Element("mujoco", model=p.name)
     root.append(
@@ -189,6 +201,26 @@ def mechanism_to_mjcf(
             size="0.02 0.015",
             rgba="0.3 0.3 0.3 1",
         )
+        if gears[k] is not None:  # the motor side of a compliant transmission
+            mb = ET.SubElement(
+                world,
+                "body",
+                name=f"chain{i}_motor",
+                pos=_vec(c.base[0], c.base[1], 0.0),
+                euler=_vec(0.0, 0.0, qa[k]),
+            )
+            jm = {"name": f"chain{i}_motor", "ref": _f(qa[k]), "armature": _f(c.rotor_inertia)}
+            if joint_friction == "native":
+                jm["damping"] = _f(c.viscous_friction)
+                jm["frictionloss"] = _f(c.coulomb_friction)
+            ET.SubElement(mb, "joint", **jm)
+            ET.SubElement(
+                mb,
+                "inertial",
+                pos="0 0 0",
+                mass=_f(MIN_INERTIA),
+                diaginertia=_vec(MIN_INERTIA, MIN_INERTIA, MIN_INERTIA),
+            )
         a = ET.SubElement(
             world,
             "body",
@@ -200,6 +232,8 @@ def mechanism_to_mjcf(
         if joint_friction == "native":
             ja["damping"] = _f(c.viscous_friction)
             ja["frictionloss"] = _f(c.coulomb_friction)
+        if gears[k] is not None:  # rotor and friction are the motor's
+            ja = {"name": f"chain{i}_active", "ref": _f(qa[k])}
         ET.SubElement(a, "joint", **ja)
         i1 = max(c.active_inertia, MIN_INERTIA)
         ET.SubElement(
@@ -270,14 +304,55 @@ def mechanism_to_mjcf(
             solref=solref,
             solimp=solimp,
         )
+    if any(g is not None for g in gears):
+        tendon = ET.SubElement(root, "tendon")
+        for i, g in enumerate(gears, start=1):
+            if g is None:
+                continue
+            fx = ET.SubElement(
+                tendon,
+                "fixed",
+                name=f"chain{i}_gear",
+                stiffness=_f(g[0]),
+                damping=_f(g[1]),
+                springlength="0",
+            )
+            ET.SubElement(fx, "joint", joint=f"chain{i}_motor", coef="1")
+            ET.SubElement(fx, "joint", joint=f"chain{i}_active", coef="-1")
     act = ET.SubElement(root, "actuator")
     for i in range(1, p.n + 1):
-        ET.SubElement(act, "motor", name=f"motor{i}", joint=f"chain{i}_active", gear="1")
+        side = "motor" if gears[i - 1] is not None else "active"
+        ET.SubElement(act, "motor", name=f"motor{i}", joint=f"chain{i}_{side}", gear="1")
     key = ET.SubElement(root, "keyframe")
-    qpos = np.ravel(np.column_stack([qa, qb]))
+    qpos = np.concatenate(
+        [([qa[k]] if gears[k] is not None else []) + [qa[k], qb[k]] for k in range(p.n)]
+    )
     ET.SubElement(key, "key", name="assembled", qpos=_vec(*qpos))
     ET.indent(root)
     return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _mjcf_gear(chain):
+    """``(stiffness, damping)`` of ``chain``'s transmission for the export, None without
+    one; refuses what a linear tendon spring cannot be."""
+    t = getattr(chain, "transmission", None)
+    if t is None:
+        return None
+    if len(t.stiffness) > 1:
+        raise ParameterError(
+            "gear_torque_breaks",
+            list(t.torque_breaks),
+            "the MJCF export writes one-slope transmissions only (MuJoCo's tendon spring "
+            "is linear): give one gear_stiffness",
+        )
+    if t.backlash > 0:
+        raise ParameterError(
+            "backlash",
+            t.backlash,
+            "the MJCF export writes transmissions without play (MuJoCo's tendon spring "
+            "has no dead zone): backlash = 0",
+        )
+    return t.stiffness[0], t.damping
 
 
 def tip_sites(model, n: int) -> np.ndarray:
