@@ -273,9 +273,15 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--out", default=str(ROOT / "docs" / "redundancy"))
+    ap.add_argument(
+        "--tables-only", action="store_true", help="rewrite the tables from OUT/compliance.json"
+    )
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.tables_only:
+        write_tables(json.loads((out / "compliance.json").read_text()), out, a.seeds)
+        return
     results = []
     t0 = time.time()
     for machine, law, name, opts in cases():
@@ -295,10 +301,14 @@ def main(argv=None):
             print(f"{time.time() - t0:6.1f} s  {machine:18s} {law:12s} {name} x{scale}", flush=True)
         results.append(best(scans))
     (out / "compliance.json").write_text(json.dumps(results, indent=1) + "\n")
+    write_tables(results, out, a.seeds)
+
+
+def write_tables(results, out, seeds):
+    """docs/redundancy/compliance_tables.md from the study's results."""
     lines = [
         "<!-- written by scripts/compliance_study.py; do not edit by hand -->",
-        f"Seeds 0–{a.seeds - 1} of the realistic scenario; each cell: mean (min–max) over "
-        "the seeds.",
+        f"Seeds 0–{seeds - 1} of the realistic scenario; each cell: mean (min–max) over the seeds.",
         "",
         "**Circle** (the paper circle 3 times round, 4.2 s; after t = 0.3 s):",
         "",
@@ -319,9 +329,9 @@ def main(argv=None):
         "**Hold** (10 mm quintic move in 0.3 s, then held; the last second):",
         "",
         "| machine | law | distribution | gains × | ok | RMS task err (mm) | "
-        "oscillation RMS (µm) | dominant f (Hz) | RMS internal τ (N·m) | ∫τᵀτ dt | "
-        "flank changes /s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "oscillation RMS (µm) | dominant f (Hz) | RMS internal τ (N·m) | peak τ (N·m) | "
+        "∫τᵀτ dt | flank changes /s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         c = r["hold"]
@@ -329,6 +339,7 @@ def main(argv=None):
             f"| {r['machine']} | {r['law']} | {r['options']} | {r['gain_scale']:g} | {c['ok']} | "
             f"{fmt(c['rms_task_error_mm'])} | {fmt(c.get('oscillation_rms_um'))} | "
             f"{fmt(c.get('oscillation_hz'))} | {fmt(c['rms_internal_torque_Nm'])} | "
+            f"{fmt(c['peak_torque_Nm'])} | "
             f"{fmt(c['control_energy'])} | {fmt(c.get('flank_changes_per_s'))} |"
         )
     lines += ["", "Runs not ok (machine, law, distribution, gains ×, task: verdicts per seed):", ""]
