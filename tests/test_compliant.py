@@ -347,3 +347,12 @@ def test_the_study_five_bar_is_the_machine_minus_chain_3():
     # diverges: docs/redundancy.md)
     r = run(Experiment(mechanism=five, duration=0.3, controller_options={"Kp": 8750.0, "Kv": 75.0}))
     assert not r.failure and r.tau.shape[1] == 2
+
+
+def test_the_mujoco_plant_refuses_a_compliant_machine():
+    """Not silently wrong: MujocoPlant would leave the motor hinges where the keyframe has
+    them, so a compliant machine on plant = "mujoco" is refused naming the field."""
+    from rapm.experiments.run import make_plant
+
+    with pytest.raises(ParameterError, match=r"experiment\.plant"):
+        make_plant("mujoco", load_mechanism(str(EXAMPLE)))

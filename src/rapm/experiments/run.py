@@ -41,6 +41,13 @@ def make_plant(kind: str, true_mechanism: Mechanism, **options):
             return CompliantPlant(true_mechanism, **options)
         return RigidPlant(true_mechanism, **options)
     if kind == "mujoco":
+        if is_compliant(true_mechanism):
+            raise ParameterError(
+                "experiment.plant",
+                kind,
+                "the MuJoCo plant does not drive compliant transmissions (gear_stiffness) "
+                "yet: use plant = 'rigid' (the compliant plant) for this mechanism",
+            )
         from ..mujoco import MujocoPlant  # raises a RapmError naming the extra if missing
 
         return MujocoPlant(true_mechanism, **options)
