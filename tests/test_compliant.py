@@ -356,3 +356,60 @@ def test_the_mujoco_plant_refuses_a_compliant_machine():
 
     with pytest.raises(ParameterError, match=r"experiment\.plant"):
         make_plant("mujoco", load_mechanism(str(EXAMPLE)))
+
+
+def test_the_default_step_meets_the_accuracy_contract():
+    """The accuracy measure of docs/performance.md on the compliant plant: from the states
+    of a reference closed-loop run (APD, paper circle, realistic scenario, RK4 at 640
+    steps per sample), one sample of the default integrator (bs3) and of rk4 at its
+    default substeps lands within 1e-6 rad (motor angles) and 1e-7 m of the reference
+    (docs/model.md §14 has the measured table)."""
+    from rapm.experiments.run import Experiment, build, simulate_built
+    from rapm.simulation.compliant import COMPLIANT_RK4_SUBSTEPS
+    from rapm.simulation.scenario import from_spec
+
+    class Rec:
+        def __init__(self, p):
+            self.p, self.n, self.X, self.T = p, p.n, [], []
+
+        def reset(self, qe, dqe):
+            self.p.reset(qe, dqe)
+
+        def advance(self, tau, d):
+            self.X.append(self.p.x)
+            self.T.append(np.array(tau, float))
+            self.p.advance(tau, d)
+
+        def measure(self):
+            return self.p.measure()
+
+        def state(self):
+            return self.p.state()
+
+        def closure_residual(self):
+            return 0.0
+
+    e = Experiment(
+        mechanism=str(EXAMPLE),
+        controller="apd",
+        controller_options={"Kp": 17500.0, "Kv": 150.0},
+        scenario=from_spec("realistic"),
+        integrator="rk4",
+        substeps=640,
+        duration=0.6,
+    )
+    nominal, plant, ctl = build(e)
+    rec = Rec(plant.plant if hasattr(plant, "plant") else plant)
+    plant.plant = rec
+    r = simulate_built(e, nominal, plant, ctl)
+    assert not r.failure and len(rec.X) == 300
+    X, T = np.array(rec.X), np.array(rec.T)
+    for integrator, sub in (("bs3", None), ("rk4", COMPLIANT_RK4_SUBSTEPS)):
+        p = CompliantPlant(rec.p.mechanism, integrator=integrator, substeps=sub)
+        eq = eth = 0.0
+        for k in range(len(X) - 1):
+            p.set_state(X[k])
+            p.advance(T[k], 0.002)
+            d = p.x - X[k + 1]
+            eq, eth = max(eq, np.abs(d[:2]).max()), max(eth, np.abs(d[4:7]).max())
+        assert eq < 1e-7 and eth < 1e-6, (integrator, eq, eth)
