@@ -413,3 +413,23 @@ def test_the_default_step_meets_the_accuracy_contract():
             d = p.x - X[k + 1]
             eq, eth = max(eq, np.abs(d[:2]).max()), max(eth, np.abs(d[4:7]).max())
         assert eq < 1e-7 and eth < 1e-6, (integrator, eq, eth)
+
+
+def test_compiled_loop_equals_the_interpreted_one():
+    """The compliant plant's kernels run the closed loop compiled end to end with the
+    same numbers, bit for bit, as the interpreted loop through its methods."""
+    from rapm.experiments.run import Experiment, run
+    from rapm.simulation.scenario import from_spec
+
+    e = Experiment(
+        mechanism=str(EXAMPLE),
+        controller="apd",
+        controller_options={"Kp": 17500.0, "Kv": 150.0, "preload": 1.5},
+        scenario=from_spec("realistic"),
+        duration=0.3,
+    )
+    fast = run(e)
+    slow = run(Experiment(**{**e.__dict__, "engine": "python"}))
+    assert not fast.failure
+    assert np.array_equal(fast.qe, slow.qe) and np.array_equal(fast.tau, slow.tau)
+    assert np.array_equal(fast.qa, slow.qa)

@@ -26,14 +26,18 @@ told otherwise. docs/model.md ("Compliant transmissions") gives the measured acc
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import numpy as np
 
+from .._jit import inline_kernel, kernel
 from ..errors import ParameterError
-from ..kinematics.chain import encoder_reading, inverse_kinematics
+from ..kinematics.chain import chain_directions_k, encoder_reading, inverse_kinematics
 from ..model.derived import chain_constants
 from ..model.layout import JR, OFF
 from ..model.transmission import GCOL, GENC, GON, rigid_row, spring_energy
-from .base import PlantFailure
+from .base import PlantFailure, PlantKernels
 from .compliant_kernels import compliant_advance, compliant_rhs, transmitted_torque, wrap_angle
 
 #: The compliant plant's integrators (``method`` of :func:`compliant_advance`).
@@ -43,6 +47,80 @@ COMPLIANT_INTEGRATORS = {"rk4": 0, "bs3": 1}
 COMPLIANT_RK4_SUBSTEPS = 80
 
 PLANT_STATUS = {-2: "the plant state became non-finite"}
+
+
+class CompliantData(NamedTuple):
+    """The compliant plant as its kernels read it; ``x`` (4 + 2n,) is the plant's own
+    state array, updated in place; ``out`` and ``work`` its integrator's scratch."""
+
+    KL: np.ndarray  # (n, KCOL) derived constants of the link side
+    G: np.ndarray  # (n, GCOL) transmissions
+    P: np.ndarray  # (n, NCOL) the true machine's parameters (encoder offsets)
+    me: float
+    x: np.ndarray
+    substeps: int
+    friction: bool
+    smoothing: float
+    method: int
+    out: np.ndarray
+    work: np.ndarray
+
+
+@inline_kernel
+def compliant_measure(plant, qa):
+    """Encoder readings into ``qa`` (n,): per chain the link's angle, or the motor's
+    (``encoder = "motor"``), with the encoder offset; returns -1 or the chain out of
+    reach."""
+    x = plant.x
+    G = plant.G
+    n = qa.shape[0]
+    for i in range(n):
+        ok, ca, sa, _, _, _, _ = chain_directions_k(plant.KL, i, x[0], x[1])
+        if not ok:
+            return i
+        th = math.atan2(sa, ca)
+        if G[i, GON] > 0.0 and G[i, GENC] > 0.0:
+            th = th + wrap_angle(x[4 + i] - th)
+        qa[i] = encoder_reading(plant.P, i, th)
+    return -1
+
+
+@kernel
+def compliant_step(plant, tau, dt):
+    """Advance the plant's state by ``dt`` under ``tau``; returns -1, the chain that left
+    its reach, or -2 (non-finite; the state is then left as it was)."""
+    st = compliant_advance(
+        plant.KL,
+        plant.G,
+        plant.me,
+        plant.x,
+        tau,
+        dt,
+        plant.substeps,
+        plant.friction,
+        plant.smoothing,
+        plant.method,
+        plant.out,
+        plant.work,
+    )
+    if st == -1:
+        for j in range(plant.x.shape[0]):
+            plant.x[j] = plant.out[j]
+    return st
+
+
+@inline_kernel
+def compliant_truth(plant, qe, dqe):
+    """The true task position and velocity into ``qe``, ``dqe`` (2,)."""
+    for j in range(2):
+        qe[j] = plant.x[j]
+        dqe[j] = plant.x[2 + j]
+
+
+@inline_kernel
+def compliant_closure(plant):
+    """Loop-closure residual [m]: 0, the link side is closed by construction."""
+    return 0.0
 
 
 def is_compliant(mechanism) -> bool:
@@ -117,9 +195,33 @@ class CompliantPlant:
         self.KL = chain_constants(self.P_link)
         n = self.n
         self._x = np.zeros(4 + 2 * n)
-        self._out = np.zeros(4 + 2 * n)
-        self._work = np.zeros((6, 4 + 2 * n))
+        self._data = CompliantData(
+            self.KL,
+            self.G,
+            mechanism.P,
+            float(mechanism.me),
+            self._x,
+            self.substeps,
+            self.friction,
+            self.smoothing,
+            COMPLIANT_INTEGRATORS[self.integrator],
+            np.zeros(4 + 2 * n),
+            np.zeros((6, 4 + 2 * n)),
+        )
         self.reset(mechanism.home, np.zeros(2))
+
+    def kernels(self) -> PlantKernels:
+        """The compiled kernels of this plant and their record (sharing its state): the
+        closed loop then runs compiled end to end on it, with the same numbers as
+        through the methods below (which call the same kernels)."""
+        return PlantKernels(
+            compliant_measure,
+            compliant_step,
+            compliant_truth,
+            compliant_closure,
+            self._data,
+            PLANT_STATUS,
+        )
 
     @property
     def description(self) -> str:
@@ -155,37 +257,18 @@ class CompliantPlant:
         return self._x.copy()
 
     def advance(self, tau, duration: float) -> None:
-        st = compliant_advance(
-            self.KL,
-            self.G,
-            self.mechanism.me,
-            self._x,
-            np.asarray(tau, dtype=float),
-            float(duration),
-            self.substeps,
-            self.friction,
-            self.smoothing,
-            COMPLIANT_INTEGRATORS[self.integrator],
-            self._out,
-            self._work,
-        )
+        st = compliant_step(self._data, np.asarray(tau, dtype=float), float(duration))
         if st >= 0:
             raise PlantFailure(f"the plant left the reach of chain {st + 1}")
         if st == -2:
             raise PlantFailure(PLANT_STATUS[-2])
-        self._x[:] = self._out
 
     def measure(self) -> np.ndarray:
         """Encoder readings ``qa`` (n,) [rad]: the link's or the motor's angle per chain."""
-        theta = self.link_angles(self._x[:2])
-        P = self.mechanism.P
-        n = self.n
-        qa = np.empty(n)
-        for i in range(n):
-            th = theta[i]
-            if self.G[i, GON] > 0 and self.G[i, GENC] > 0:
-                th = th + wrap_angle(self._x[4 + i] - th)
-            qa[i] = encoder_reading(P, i, th) if P[i, OFF] != 0.0 else th
+        qa = np.empty(self.n)
+        bad = compliant_measure(self._data, qa)
+        if bad >= 0:
+            raise PlantFailure(f"the plant left the reach of chain {bad + 1}")
         return qa
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
