@@ -247,6 +247,39 @@ def test_stiff_transmission_converges_to_the_rigid_plant():
     assert -1.25 < slope < -0.75, (errs, slope)
 
 
+def test_stiff_limit_with_friction_on_the_motor_side():
+    """With friction (moved to the motor side) the limit is the rigid plant with its
+    friction at the joint rate, again at the rate 1/k when the friction's tanh layer
+    (0.05 rad/s here) is wider than the joint mode's velocity ripple ~ k^(-1/2). (With
+    the default 1e-3 rad/s layer the measured slope from rest is -1/2: the ripple flips
+    the friction's sign while the joints start; docs/model.md section 14.)"""
+    tau = np.array([0.6, -0.4, 0.3])
+    sm = 0.05
+    rigid = RigidPlant(
+        load_mechanism("shang2009"), friction=True, smoothing=sm, integrator="rk4", substeps=50
+    )
+    rigid.reset(rigid.mechanism.home, np.zeros(2))
+    ref = []
+    for _ in range(50):
+        rigid.advance(tau, 0.002)
+        ref.append(rigid.state()[0])
+    errs = []
+    ks = (1e4, 1e5, 1e6)
+    for k in ks:
+        m = _machine(stiffness=k)
+        sub = math.ceil(0.002 * math.sqrt(k / 0.015) / 0.05)
+        p = CompliantPlant(m, friction=True, smoothing=sm, integrator="rk4", substeps=sub)
+        p.reset(m.home, np.zeros(2))
+        e = 0.0
+        for j in range(50):
+            p.advance(tau, 0.002)
+            e = max(e, float(np.abs(p.state()[0] - ref[j]).max()))
+        errs.append(e)
+    slope = np.polyfit(np.log10(ks), np.log10(errs), 1)[0]
+    assert errs[0] > errs[1] > errs[2] > 0
+    assert -1.25 < slope < -0.75, (errs, slope)
+
+
 def test_a_closed_loop_runs_on_the_compliant_plant():
     """rapm's experiment layer picks the compliant plant for a gear_stiffness, and a
     law tracks with it (the paper circle, 1 s)."""
