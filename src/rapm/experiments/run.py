@@ -7,6 +7,7 @@ controller, checks the trajectory, and runs the sampled-data loop.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -16,7 +17,8 @@ from ..errors import MechanismFileError, ParameterError, RapmError
 from ..faults.detect import thresholds_from_dict
 from ..faults.records import check_chains, fault_from_dict
 from ..mechanism import Mechanism, load_mechanism
-from ..simulation.compliant import CompliantPlant, is_compliant
+from ..mujoco.mjcf_base import MjcfOptions
+from ..simulation.compliant import COMPLIANT_RK4_SUBSTEPS, CompliantPlant, is_compliant
 from ..simulation.integrators import INTEGRATORS
 from ..simulation.loop import DEFAULT_MAX_TASK_ERROR, simulate
 from ..simulation.result import RunResult
@@ -26,7 +28,11 @@ from ..trajectories import Trajectory, check_trajectory, from_dict, paper_circle
 from .budget import check_experiment_work
 from .schema import read_experiment_file
 
-PLANTS = ("rigid", "mujoco")
+#: ``plant``: ``"rigid"`` is rapm's own plant (:class:`RigidPlant`, or the
+#: :class:`CompliantPlant` when the mechanism has a transmission, a ``gear_stiffness``);
+#: ``"compliant"`` the same plant, demanding a compliant mechanism (what a compliant run
+#: records, so its settings read back as the plant it ran); ``"mujoco"`` MuJoCo's.
+PLANTS = ("rigid", "compliant", "mujoco")
 
 #: Loop engines (:func:`rapm.simulation.loop.simulate`): ``"fast"`` compiles the loop end
 #: to end where the plant and the law supply kernels, else runs it interpreted;
@@ -35,10 +41,17 @@ ENGINES = ("fast", "python")
 
 
 def make_plant(kind: str, true_mechanism: Mechanism, **options):
-    """A plant of ``kind`` (``"rigid"`` or ``"mujoco"``) of the true mechanism."""
-    if kind == "rigid":
+    """A plant of ``kind`` (one of :data:`PLANTS`) of the true mechanism."""
+    if kind in ("rigid", "compliant"):
         if is_compliant(true_mechanism):  # a gear_stiffness in the mechanism file
             return CompliantPlant(true_mechanism, **options)
+        if kind == "compliant":
+            raise ParameterError(
+                "experiment.plant",
+                kind,
+                "the mechanism has no compliant transmission (no chain sets gear_stiffness): "
+                "use plant = 'rigid'",
+            )
         return RigidPlant(true_mechanism, **options)
     if kind == "mujoco":
         if is_compliant(true_mechanism):
@@ -131,13 +144,15 @@ class Experiment:
 
     @property
     def steps_per_sample(self) -> int:
-        """``substeps``, or the integrator's default when not given
-        (:data:`rapm.simulation.rigid.INTEGRATOR_SUBSTEPS`)."""
-        if self.substeps is not None:
-            return self.substeps
-        return INTEGRATOR_SUBSTEPS[self.integrator]
+        """The plant integrator's steps (or first trial steps, for the error-controlled
+        ones) per controller sample that the run actually takes (:func:`plant_used`)."""
+        return plant_used(self)[2]
 
     def settings(self) -> dict:
+        """Every setting, with ``plant``, ``integrator`` and ``substeps`` as the plant
+        built for this experiment runs them (:func:`plant_used`): ``"compliant"`` for a
+        mechanism with a transmission, MuJoCo's own integrator and steps for ``"mujoco"``."""
+        plant, integrator, substeps = plant_used(self)
         return {
             "mechanism": self.mechanism,
             "model": self.model or self.mechanism,
@@ -148,18 +163,50 @@ class Experiment:
             "seed": self.seed,
             "sample_time": self.sample_time,
             "duration": self.duration or self.trajectory.duration,
-            "plant": self.plant,
-            "substeps": self.steps_per_sample,
+            "plant": plant,
+            "substeps": substeps,
             "max_task_error": self.max_task_error,
             "engine": self.engine,
-            "integrator": self.integrator,
+            "integrator": integrator,
         }
+
+
+@functools.lru_cache(maxsize=64)
+def _mechanism_is_compliant(name: str, stamp: int | None) -> bool:
+    """Whether the mechanism ``name`` has a compliant transmission (``stamp``: the file's
+    modification time, so an edited file is read again)."""
+    return is_compliant(load_mechanism(name, task="any"))
+
+
+def plant_used(exp: Experiment) -> tuple[str, str, int]:
+    """``(plant, integrator, substeps)`` that :func:`build` gives ``exp``: ``plant`` is
+    ``"compliant"`` when ``plant`` is rapm's own and the mechanism has a transmission;
+    ``substeps`` is ``exp.substeps`` or the default of the plant that runs
+    (:data:`~rapm.simulation.rigid.INTEGRATOR_SUBSTEPS` for the rigid plant,
+    :data:`~rapm.simulation.compliant.COMPLIANT_RK4_SUBSTEPS` for the compliant RK4, one
+    first trial step for bs3); for ``"mujoco"`` (which takes no integrator options) MuJoCo's
+    integrator (``"mujoco:RK4"``) and its steps per sample at the default
+    :class:`~rapm.mujoco.mjcf_base.MjcfOptions` timestep. A mechanism that does not load
+    counts as rigid here (:func:`build` reports it)."""
+    if exp.plant == "mujoco":
+        o = MjcfOptions()
+        return "mujoco", f"mujoco:{o.integrator}", max(1, round(exp.sample_time / o.timestep))
+    path = Path(exp.mechanism)
+    try:
+        stamp = path.stat().st_mtime_ns if path.suffix == ".toml" else None
+        compliant = _mechanism_is_compliant(exp.mechanism, stamp)
+    except (OSError, RapmError, ValueError):
+        compliant = exp.plant == "compliant"
+    if compliant:
+        default = COMPLIANT_RK4_SUBSTEPS if exp.integrator == "rk4" else 1
+        return "compliant", exp.integrator, exp.substeps or default
+    return exp.plant, exp.integrator, exp.substeps or INTEGRATOR_SUBSTEPS[exp.integrator]
 
 
 def plant_options(exp: Experiment) -> dict:
     """The plant's options of ``exp`` (the rigid plant's integrator and substeps;
     ``substeps`` None: the plant's default for its integrator)."""
-    if exp.plant == "rigid":
+    if exp.plant in ("rigid", "compliant"):
         return {"substeps": exp.substeps, "integrator": exp.integrator}
     return {}
 
