@@ -7,6 +7,7 @@ import numpy as np
 
 from ..dynamics import task as _task
 from ..errors import MechanismCheckError
+from ..kinematics.parallel import assembly_side
 from ..mechanism import Mechanism
 from ..simulation.integrators import rk4_advance
 from .report import CheckReport, _fail
@@ -34,11 +35,17 @@ def sample_configurations(
     max_condition: float = 10.0,
 ) -> np.ndarray:
     """``count`` task points (count, 2) [m] drawn uniformly around ``home`` inside the
-    well-conditioned workspace (rejection sampling, seeded by ``rng``)."""
+    well-conditioned workspace (rejection sampling, seeded by ``rng``). A machine with
+    two chains keeps ``home``'s assembly mode (:func:`~rapm.kinematics.parallel.
+    assembly_side`): the points of the other mode have the same encoder angles as their
+    mirror images and the machine reaches them only through a singularity."""
     reach = float(min(c.active_length + c.passive_length for c in m.params.chains))
+    side = assembly_side(m.P, m.home) if m.n == 2 else None
     out = []
     for _ in range(200 * count):
         p = m.home + rng.uniform(-reach, reach, 2)
+        if side is not None and assembly_side(m.P, p) != side:
+            continue
         if m.in_workspace(p, min_transmission, max_condition):
             out.append(p)
             if len(out) == count:

@@ -219,6 +219,34 @@ def _circle_candidates(B, P, i, j):
 
 
 @kernel
+def assembly_side(P, qe):
+    """Which side of the line from elbow 1 to elbow 2 the point ``qe`` (2,) [m] lies on,
+    its elbows those of ``IK(qe)``: +1 left, -1 right (0 on the line), NaN where some
+    chain cannot reach ``qe``. With two chains (a five-bar) this is the assembly mode:
+    the machine keeps it unless it crosses the singularity where the passive links
+    align (the sign's zero)."""
+    qa, _, bad = inverse_kinematics(P, qe)
+    if bad >= 0:
+        return np.nan
+    B = elbow_points(P, qa)
+    c = (B[1, 0] - B[0, 0]) * (qe[1] - B[0, 1]) - (B[1, 1] - B[0, 1]) * (qe[0] - B[0, 0])
+    return 1.0 if c > 0.0 else (-1.0 if c < 0.0 else 0.0)
+
+
+@kernel
+def assembly_mode_index(P, ref, default):
+    """The index into :func:`_circle_candidates`' pair (0: left of elbow 1 -> elbow 2, 1:
+    right) of the assembly mode of the reference point ``ref`` (2,); ``default`` when
+    ``ref`` does not assemble or lies on the singular line."""
+    side = assembly_side(P, ref)
+    if side > 0.0:
+        return 0
+    if side < 0.0:
+        return 1
+    return default
+
+
+@kernel
 def joint_residual(P, qa, qe):
     """``qa - IK(qe)`` (n,) wrapped to (-pi, pi] [rad], the passive angles and the IK status."""
     qa_hat, phi, bad = inverse_kinematics(P, qe)
@@ -229,14 +257,25 @@ def joint_residual(P, qa, qe):
     return r, qa_hat, phi, bad
 
 
+#: Squared joint residuals [rad^2] closer than this count as equal when the cold start
+#: of :func:`forward_kinematics` picks between the two circle intersections (rounding
+#: puts an exact solution's at ~1e-30; a wrong branch of a redundant machine is far above).
+FK_TIE = 1e-20
+
+
 @kernel
 def forward_kinematics(P, qa, guess, use_guess, tol, max_iter):
     """End-effector position from all ``n`` active angles, least squares in joint space.
 
     Minimises ``sum_i (qa_i - IK_i(qe))^2`` by Gauss-Newton (``dqe = S^+ r``), started
     from ``guess`` (2,) when ``use_guess`` else from the intersection of the circles of
-    chains 0 and 1 consistent with the working modes. For ``n = 2`` the solution is
-    exact; for ``n > 2`` the final residual is the inconsistency between encoders.
+    chains 0 and 1 consistent with the working modes; when both are (their squared
+    residuals within :data:`FK_TIE`: with ``n = 2`` the two assembly modes of a five-bar
+    both reproduce the encoders exactly) the one in the assembly mode of ``guess``
+    (:func:`assembly_side`), so a caller without a previous estimate passes a point of
+    the machine's branch (``Mechanism.home``). For
+    ``n = 2`` the solution is exact; for ``n > 2`` the final residual is the
+    inconsistency between encoders.
 
     The step test is relative: ``|dqe|_1 < tol (1 + |qe|_1)``. The iterations form
     no angle (:func:`_residual_jacobian`: one ``atan2`` per chain and iteration) and
@@ -253,19 +292,21 @@ def forward_kinematics(P, qa, guess, use_guess, tol, max_iter):
     else:
         B = elbow_points(P, qa)
         cand = _circle_candidates(B, P, 0, 1)
-        best = np.inf
-        qe[0] = cand[0, 0]  # not qe[:] = cand[0]: see simulation.loop.copy_row
-        qe[1] = cand[0, 1]
+        cost = np.full(2, np.inf)
         for k in range(2):
             r, _, _, bad = joint_residual(P, qa, cand[k])
             if bad < 0:
-                cost = 0.0
+                c = 0.0
                 for i in range(n):
-                    cost += r[i] * r[i]
-                if cost < best:
-                    best = cost
-                    qe[0] = cand[k, 0]
-                    qe[1] = cand[k, 1]
+                    c += r[i] * r[i]
+                cost[k] = c
+        k = 0 if cost[0] <= cost[1] else 1
+        if abs(cost[0] - cost[1]) <= FK_TIE:
+            # both intersections explain the encoders (n = 2: the two assembly modes):
+            # the one on the reference's side of the elbows' line
+            k = assembly_mode_index(P, guess, k)
+        qe[0] = cand[k, 0]  # not qe[:] = cand[k]: see simulation.loop.copy_row
+        qe[1] = cand[k, 1]
     r = np.empty(n)
     S = np.empty((n, 2))
     cq = np.empty(n)

@@ -121,11 +121,15 @@ class Mechanism(BaseMechanism):
         """Task position from all ``n`` encoders, least squares in joint space.
 
         Minimises ``|qa - IK(qe)|^2``; ``guess`` (2,) [m], e.g. the previous sample's
-        estimate, speeds it up. Raises :class:`WorkspaceError` if the encoder readings
-        cannot be explained by any assembled configuration.
+        estimate, speeds it up and selects the branch. Without one, the start is the
+        circle intersection of chains 1 and 2 that the encoders and working modes
+        explain, the one in ``home``'s assembly mode when both do (``n = 2``: the
+        five-bar's two assembly modes), so the machine's own branch is found. Raises
+        :class:`WorkspaceError` if the encoder readings cannot be explained by any
+        assembled configuration.
         """
         qa = _vec("qa", qa, self.n)
-        g = np.zeros(2) if guess is None else _vec("guess", guess, 2)
+        g = self.home if guess is None else _vec("guess", guess, 2)
         qe, r, it, status = _par.forward_kinematics(self.P, qa, g, guess is not None, tol, max_iter)
         if status == 1:
             raise WorkspaceError(
