@@ -2,6 +2,7 @@
 (issue 23 item 4): writes docs/redundancy/compliance.md and compliance.json.
 
     PYTHONPATH=src python scripts/compliance_study.py [--seeds 3] [--out docs/redundancy]
+        [--trials 60] [--tune-seeds 3] [--heldout 3] [--work /tmp/rapm_compliance_tune]
 
 Machines (all with the same link and motor parameters, estimates):
 
@@ -12,12 +13,14 @@ Machines (all with the same link and motor parameters, estimates):
   workspace, ``rapm model`` accepts it);
 * the same two machines rigid (no gear keys), for reference.
 
-Laws: APD and coordination control with their default gains (NOT re-tuned for the
-compliant plant: the same gains on every machine), on the ``realistic`` scenario
-(torque limit 60 N m, quantised encoders, one sample of delay, parameter errors drawn
-per seed). The 3-chain machine also runs with the re-distribution options of
-control/distribution.py: ``distribution = min_norm | flank`` and ``preload = 0 | 1.5 N m``
-(flank with ``torque_limit = 20 N m``, the preload example's). Tasks: the paper circle
+Laws: APD and coordination control, each case's gains tuned by ``rapm tune`` under one
+budget (:data:`TUNE`: the same objective, torque budget, search box relative to the
+paper's gains, optimiser, trial count and training draws for every machine, law and
+distribution; docs/tuning.md), on the ``realistic`` scenario (torque limit 60 N m,
+quantised encoders, one sample of delay, parameter errors drawn per seed). The 3-chain
+compliant machine runs ``distribution = min_norm | flank`` with ``preload = 0 | 1.5 N m``
+(flank with ``torque_limit = 20 N m``, the preload example's), the others the law's own
+distribution. Tasks: the paper circle
 three times round (4.2 s; metrics after 0.3 s) and a 10 mm quintic move then a hold
 (2 s; the limit cycle measured over the last second).
 
@@ -74,9 +77,8 @@ TASKS = {
     },
 }
 
-#: The laws' gains at scale 1: APD's the paper's defaults (eq. 24), coordination's those
-#: of examples/paper_coordination_pinv.toml; each case runs at every scale of
-#: GAIN_SCALES and the table shows the best (a 3-point tune, the same for every machine).
+#: The laws' paper gains: APD's defaults (eq. 24), coordination's those of
+#: examples/paper_coordination_pinv.toml; the tuning box is relative to them (TUNE).
 LAWS = {
     "apd": {"Kp": 35000.0, "Kv": 300.0},
     "coordination": {
@@ -91,7 +93,19 @@ LAWS = {
     },
 }
 GAINS = {"apd": ("Kp", "Kv"), "coordination": ("R", "P", "Kd")}
-GAIN_SCALES = (1.0, 0.5, 0.25)
+
+#: The one tuning budget (``rapm tune``) every case gets: minimise the mean RMS task error
+#: (true end-effector, t >= 0.3 s) of the paper circle once round (1.4 s) over the same
+#: training draws of the realistic scenario, subject to a mean peak torque (whole run)
+#: <= 20 N m (the per-motor limit the ``flank`` runs respect); the search box is
+#: x0.1 to x2 of the paper's gains for every law (log-uniform), Sobol points.
+TUNE = {
+    "objective": "rms_task_error",
+    "budget": "peak_torque<=20",
+    "optimiser": "sobol",
+    "box": (0.1, 2.0),
+    "tune_duration": 1.4,
+}
 
 OPTIONS = {
     "default": {},
@@ -100,6 +114,10 @@ OPTIONS = {
     "flank": {"distribution": "flank", "torque_limit": 20.0},
     "flank + preload 1.5": {"distribution": "flank", "torque_limit": 20.0, "preload": 1.5},
 }
+#: What the tuned study runs on the 3-chain compliant machine (issue 23 item 4: with and
+#: without preload, each distribution); the law's own distribution, untuned, is in the
+#: previous scan's JSON history (git log docs/redundancy/compliance.json).
+TUNED_OPTIONS = ("min_norm", "min_norm + preload 1.5", "flank", "flank + preload 1.5")
 
 
 class Recorder:
@@ -233,33 +251,91 @@ def summarise(runs):
     return s
 
 
-def best(scans):
-    """The scan's row with the most circle runs ok, then the least mean RMS task error;
-    every scale kept under ``"scan"``."""
-
-    def key(r):
-        c = r["circle"]
-        ok = int(c["ok"].split("/")[0])
-        err = c["rms_task_error_mm"][0] if c["rms_task_error_mm"] else math.inf
-        return (-ok, err)
-
-    chosen = dict(min(scans, key=key))
-    chosen["scan"] = [
-        {"gain_scale": r["gain_scale"], "circle": r["circle"], "hold": r["hold"]} for r in scans
-    ]
-    return chosen
-
-
 def cases():
     for machine in MACHINES:
-        three = machine.startswith("3")
+        compliant3 = machine == "3-chain compliant"
         for law in LAWS:
-            for name, opts in OPTIONS.items():
-                if not three and name != "default":
-                    continue  # n = m: one distribution, no null space to preload
-                if three and "rigid" in machine and name not in ("default",):
-                    continue
-                yield machine, law, name, opts
+            for name in TUNED_OPTIONS if compliant3 else ("default",):
+                # n = m: one distribution, no null space to preload; the rigid machines:
+                # the law's own, for reference
+                yield machine, law, name, OPTIONS[name]
+
+
+def tune_file(machine, law, opts):
+    """The experiment file ``rapm tune`` reads for one case (TOML text)."""
+    mech = str(ROOT / MACHINES[machine]) if MACHINES[machine].endswith(".toml") else machine
+    mech = MACHINES[machine] if not MACHINES[machine].endswith(".toml") else mech
+    c = TASKS["circle"]
+    T = TUNE["tune_duration"]
+    lines = [
+        "[experiment]",
+        f'mechanism = "{mech}"',
+        f"duration = {T}",
+        'scenario = "realistic"',
+        "seed = 0",
+        "",
+        "[trajectory]",
+        'kind = "circle"',
+        f"center = {c['center']}",
+        f"radius = {c['radius']}",
+        f"speed = {c['speed']}",
+        f"duration = {T}",
+        "",
+        "[controller]",
+        f'kind = "{law}"',
+    ]
+    for k, v in {**LAWS[law], **opts}.items():
+        lines.append(f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {float(v)!r}")
+    return "\n".join(lines) + "\n"
+
+
+def _mm(v):
+    return None if v is None or not math.isfinite(v) else 1e3 * float(v)
+
+
+def tune_case(machine, law, name, opts, a):
+    """``rapm tune`` of one case under :data:`TUNE`; returns its tuned gains and summary."""
+    import tomllib
+
+    from rapm.cli.main import main as rapm
+
+    slug = f"{machine}-{law}-{name}".replace(" ", "_").replace("+", "p").replace(".", "")
+    work = Path(a.work) / slug
+    work.mkdir(parents=True, exist_ok=True)
+    exp = work / "experiment.toml"
+    exp.write_text(tune_file(machine, law, opts))
+    lo, hi = TUNE["box"]
+    bounds = ",".join(f"{g}={lo * LAWS[law][g]:g}:{hi * LAWS[law][g]:g}" for g in GAINS[law])
+    argv = ["tune", str(exp), "--params", ",".join(GAINS[law]), "--bounds", bounds]
+    argv += ["--objective", TUNE["objective"], "--budget", TUNE["budget"]]
+    argv += ["--optimiser", TUNE["optimiser"], "--trials", str(a.trials)]
+    argv += ["--seeds", str(a.tune_seeds), "--heldout", str(a.heldout), "--workers", "1"]
+    argv += ["--out", str(work / "out")]
+    rc = rapm(argv)
+    if rc != 0:
+        raise SystemExit(f"rapm tune failed ({rc}) for {slug}")
+    tuned = tomllib.loads((work / "out" / "tuned.toml").read_text())["controller"]
+    t = json.loads((work / "out" / "tune.json").read_text())
+    gains = {g: float(tuned[g]) for g in GAINS[law]}
+    summary = {
+        "command": "rapm " + " ".join(argv),
+        "gains": gains,
+        "train_rms_task_error_mm": _mm(t["best"]["objective"]),
+        "train_peak_torque_Nm": t["best"]["budget"],
+        # None when a held-out draw is not acceptable (rapm tune scores no objective then)
+        "heldout_rms_task_error_mm": _mm(t["heldout"]["objective"]),
+        "heldout_ok": f"{t['heldout']['n_ok']}/{t['heldout']['n']}",
+        "heldout_peak_torque_Nm": t["heldout"]["budget"],
+        "heldout_budget_holds": t["heldout_budget_holds"],
+        "feasible": t["best"]["feasible"],
+        "n_trials": t["n_trials"],
+        "n_feasible": t["n_feasible"],
+    }
+    return gains, summary
+
+
+def _num(v):
+    return "–" if v is None else f"{v:.3g}"
 
 
 def fmt(v, digits=3):
@@ -271,7 +347,11 @@ def fmt(v, digits=3):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--seeds", type=int, default=3, help="evaluation draws (seeds 0..N-1)")
+    ap.add_argument("--trials", type=int, default=60, help="rapm tune candidates per case")
+    ap.add_argument("--tune-seeds", type=int, default=3, help="rapm tune training draws")
+    ap.add_argument("--heldout", type=int, default=3, help="rapm tune held-out draws")
+    ap.add_argument("--work", default="/tmp/rapm_compliance_tune", help="rapm tune outputs")
     ap.add_argument("--out", default=str(ROOT / "docs" / "redundancy"))
     ap.add_argument(
         "--tables-only", action="store_true", help="rewrite the tables from OUT/compliance.json"
@@ -282,24 +362,21 @@ def main(argv=None):
     if a.tables_only:
         write_tables(json.loads((out / "compliance.json").read_text()), out, a.seeds)
         return
+    seeds = range(a.seeds)
     results = []
     t0 = time.time()
     for machine, law, name, opts in cases():
-        scans = []
-        for scale in GAIN_SCALES:
-            gains = dict(LAWS[law])
-            for g in GAINS[law]:
-                gains[g] = scale * gains[g]
-            row = {"machine": machine, "law": law, "options": name, "gain_scale": scale}
-            for task in TASKS:
-                runs = [
-                    one_run(MACHINES[machine], task, law, {**gains, **opts}, s)
-                    for s in range(a.seeds)
-                ]
-                row[task] = summarise(runs)
-            scans.append(row)
-            print(f"{time.time() - t0:6.1f} s  {machine:18s} {law:12s} {name} x{scale}", flush=True)
-        results.append(best(scans))
+        gains, summary = tune_case(machine, law, name, opts, a)
+        print(f"{time.time() - t0:6.1f} s  tuned {machine} {law} {name}: {gains}", flush=True)
+        row = {"machine": machine, "law": law, "options": name, "tune": summary}
+        for task in TASKS:
+            runs = [
+                one_run(MACHINES[machine], task, law, {**LAWS[law], **gains, **opts}, s)
+                for s in seeds
+            ]
+            row[task] = summarise(runs)
+        results.append(row)
+        print(f"{time.time() - t0:6.1f} s  {machine:18s} {law:12s} {name}", flush=True)
     (out / "compliance.json").write_text(json.dumps(results, indent=1) + "\n")
     write_tables(results, out, a.seeds)
 
@@ -310,16 +387,40 @@ def write_tables(results, out, seeds):
         "<!-- written by scripts/compliance_study.py; do not edit by hand -->",
         f"Seeds 0–{seeds - 1} of the realistic scenario; each cell: mean (min–max) over the seeds.",
         "",
+        f"**Tuning** (`rapm tune`, the same budget for every row: {TUNE['objective']} of the "
+        f"circle once round ({TUNE['tune_duration']} s) minimised subject to "
+        f"`{TUNE['budget']}` [N·m], gains in ×{TUNE['box'][0]:g}–×{TUNE['box'][1]:g} of the "
+        f"paper's, {TUNE['optimiser']}; training draws and held-out draws of the realistic "
+        "scenario as `rapm tune` seeds them, disjoint from each other; the tables below "
+        "re-run the tuned gains on seeds 0–N-1):",
+        "",
+        "| machine | law | distribution | tuned gains | feasible / trials | train RMS task "
+        "err (mm) | held-out runs ok | held-out RMS task err (mm) | held-out peak τ (N·m) | "
+        "budget holds held out |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        t = r["tune"]
+        g = ", ".join(f"{k} = {v:.4g}" for k, v in t["gains"].items())
+        lines.append(
+            f"| {r['machine']} | {r['law']} | {r['options']} | {g} | "
+            f"{t['n_feasible']}/{t['n_trials']} | {_num(t['train_rms_task_error_mm'])} | "
+            f"{t['heldout_ok']} | {_num(t['heldout_rms_task_error_mm'])} | "
+            f"{_num(t['heldout_peak_torque_Nm'])} | "
+            f"{'yes' if t['heldout_budget_holds'] else 'NO'} |"
+        )
+    lines += [
+        "",
         "**Circle** (the paper circle 3 times round, 4.2 s; after t = 0.3 s):",
         "",
-        "| machine | law | distribution | gains × | ok | RMS task err (mm) | max task err (mm) | "
+        "| machine | law | distribution | ok | RMS task err (mm) | max task err (mm) | "
         "RMS internal τ (N·m) | ∫τᵀτ dt | work ∫Σ|τ θ̇m| dt (J) | flank changes /s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         c = r["circle"]
         lines.append(
-            f"| {r['machine']} | {r['law']} | {r['options']} | {r['gain_scale']:g} | {c['ok']} | "
+            f"| {r['machine']} | {r['law']} | {r['options']} | {c['ok']} | "
             f"{fmt(c['rms_task_error_mm'])} | {fmt(c['max_task_error_mm'])} | "
             f"{fmt(c['rms_internal_torque_Nm'])} | {fmt(c['control_energy'])} | "
             f"{fmt(c['work_J'])} | {fmt(c.get('flank_changes_per_s'))} |"
@@ -328,27 +429,27 @@ def write_tables(results, out, seeds):
         "",
         "**Hold** (10 mm quintic move in 0.3 s, then held; the last second):",
         "",
-        "| machine | law | distribution | gains × | ok | RMS task err (mm) | "
+        "| machine | law | distribution | ok | RMS task err (mm) | "
         "oscillation RMS (µm) | dominant f (Hz) | RMS internal τ (N·m) | peak τ (N·m) | "
         "∫τᵀτ dt | flank changes /s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         c = r["hold"]
         lines.append(
-            f"| {r['machine']} | {r['law']} | {r['options']} | {r['gain_scale']:g} | {c['ok']} | "
+            f"| {r['machine']} | {r['law']} | {r['options']} | {c['ok']} | "
             f"{fmt(c['rms_task_error_mm'])} | {fmt(c.get('oscillation_rms_um'))} | "
             f"{fmt(c.get('oscillation_hz'))} | {fmt(c['rms_internal_torque_Nm'])} | "
             f"{fmt(c['peak_torque_Nm'])} | "
             f"{fmt(c['control_energy'])} | {fmt(c.get('flank_changes_per_s'))} |"
         )
-    lines += ["", "Runs not ok (machine, law, distribution, gains ×, task: verdicts per seed):", ""]
+    lines += ["", "Runs not ok (machine, law, distribution, task: verdicts per seed):", ""]
     for r in results:
         for task in TASKS:
             v = [x for x in r[task]["verdicts"] if x != "ok"]
             if v:
                 lines.append(
-                    f"- {r['machine']}, {r['law']}, {r['options']}, ×{r['gain_scale']:g}, "
+                    f"- {r['machine']}, {r['law']}, {r['options']}, "
                     f"{task}: {'; '.join(sorted(set(v)))}"
                 )
     (out / "compliance_tables.md").write_text("\n".join(lines) + "\n")
