@@ -17,7 +17,6 @@ from ..errors import MechanismFileError, ParameterError, RapmError
 from ..faults.detect import thresholds_from_dict
 from ..faults.records import check_chains, fault_from_dict
 from ..mechanism import Mechanism, load_mechanism
-from ..mujoco.mjcf_base import MjcfOptions
 from ..simulation.compliant import COMPLIANT_RK4_SUBSTEPS, CompliantPlant, is_compliant
 from ..simulation.integrators import INTEGRATORS
 from ..simulation.loop import DEFAULT_MAX_TASK_ERROR, simulate
@@ -189,6 +188,8 @@ def plant_used(exp: Experiment) -> tuple[str, str, int]:
     :class:`~rapm.mujoco.mjcf_base.MjcfOptions` timestep. A mechanism that does not load
     counts as rigid here (:func:`build` reports it)."""
     if exp.plant == "mujoco":
+        from ..mujoco.mjcf_base import MjcfOptions  # data only: no mujoco import
+
         o = MjcfOptions()
         return "mujoco", f"mujoco:{o.integrator}", max(1, round(exp.sample_time / o.timestep))
     path = Path(exp.mechanism)
