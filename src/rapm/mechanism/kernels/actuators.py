@@ -45,4 +45,10 @@ from ...dynamics.distribution import (
     null_basis,
     null_basis_into,
 )
-from ...dynamics.friction import add_compensation, friction, friction_core_slope, friction_one
+from ...dynamics.friction import (
+    add_compensation,
+    friction,
+    friction_core,
+    friction_core_slope,
+    friction_one,
+)

@@ -65,6 +65,7 @@ from ...kinematics.chain import (
     wrap_angle,
 )
 from ...kinematics.parallel import (
+    assembly_side,
     chain_inverse_jacobian,
     check_path,
     forward_kinematics,
