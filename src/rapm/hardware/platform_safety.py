@@ -28,7 +28,7 @@ from ..errors import RapmError
 from . import checks as C
 from . import platform_checks as PC
 from .robot import RefusedToEnable
-from .safety import SafetyLayer, SafetyTrip, _make, check_internal_torque
+from .safety import SafetyLayer, SafetyTrip, _make
 
 
 def safety_layer_class(model):
@@ -102,40 +102,6 @@ class PlatformSafetyLayer(SafetyLayer):
             dt, self._lim, self._jmin_a, self._jmax_a, self._guess, self.last_inconsistency,
             self._work, self._rm,
         )  # fmt: skip
-
-    def warm_up(self) -> None:
-        q = self.qa_d[0]
-        self.reset(q)
-        self.inner.step(0, 0.0, q)
-        self._check(0, q, self.Ts)
-        C.check_torque(
-            np.zeros(self.n), self._tau_lim, 0.0, self._prev_tau, self.Ts, 1.0, self._tau
-        )
-        self.reset(q)
-
-    def step(self, k, t, qa) -> np.ndarray:
-        qa = np.asarray(qa, dtype=float)
-        dt = max(k - self._prev_k, 1) * self.Ts
-        code, j, v = self._check(k, qa, dt)
-        if code:
-            raise SafetyTrip(self._reading_message(code, j, v, k, qa), k, t)
-        self._qe, self._guess = self._guess, self._qe
-        self._prev_qa[:] = qa
-        self._prev_k = k
-        raw = np.asarray(self.inner.step(k, t, qa), dtype=float)
-        if raw.shape != (self.n,):
-            raise SafetyTrip(f"the controller returned torques of shape {raw.shape}", k, t)
-        L = self.limits
-        scale = 1.0 if L.ramp_time <= 0 else min(1.0, t / L.ramp_time)
-        tau = self._tau
-        code, j, v = C.check_torque(
-            raw, self._tau_lim, scale, self._prev_tau, dt, L.torque_rate_limit, tau
-        )
-        if code:
-            raise SafetyTrip(self._torque_message(code, j, v, raw), k, t)
-        check_internal_torque(self.model, self._qe, tau, L.max_internal_torque, k, t)
-        self._tau, self._prev_tau = self._prev_tau, tau
-        return tau.copy()
 
     def _reading_message(self, code, j, v, k, qa) -> str:
         L = self.limits

@@ -305,10 +305,7 @@ class SafetyLayer(ControllerWrapper):
         q = self.qa_d[0]
         self.reset(q)
         self.inner.step(0, 0.0, q)
-        C.check_reading(
-            self.model.P, q, self._prev_qa, self.qa_d, 0, self._since, self._qe, self.Ts,
-            self._lim, self._jmin_a, self._jmax_a, self._guess, self.last_inconsistency,
-        )  # fmt: skip
+        self._check(0, q, self.Ts)
         C.check_torque(
             np.zeros(self.n), self._tau_lim, 0.0, self._prev_tau, self.Ts, 1.0, self._tau
         )
@@ -345,13 +342,19 @@ class SafetyLayer(ControllerWrapper):
             raise _make(exc, f"workspace: cond(S) = {cond:.3g} > {L.max_condition:g}", k, t)
         return rm, tr, cond
 
-    def step(self, k, t, qa) -> np.ndarray:
-        qa = np.asarray(qa, dtype=float)
-        dt = max(k - self._prev_k, 1) * self.Ts
-        code, j, v = C.check_reading(
+    def _check(self, k, qa, dt):
+        """The compiled reading check of sample ``k`` (``dt`` s since the last reading):
+        ``(code, j, value)``, code 0 when the reading passes. A mechanism's own safety layer
+        overrides this one method (the platform's checks its pose too)."""
+        return C.check_reading(
             self.model.P, qa, self._prev_qa, self.qa_d, k, self._since, self._qe, dt,
             self._lim, self._jmin_a, self._jmax_a, self._guess, self.last_inconsistency,
         )  # fmt: skip
+
+    def step(self, k, t, qa) -> np.ndarray:
+        qa = np.asarray(qa, dtype=float)
+        dt = max(k - self._prev_k, 1) * self.Ts
+        code, j, v = self._check(k, qa, dt)
         if code:
             raise SafetyTrip(self._reading_message(code, j, v, k, qa), k, t)
         self._qe, self._guess = self._guess, self._qe
