@@ -99,6 +99,26 @@ def _max_condition(value) -> float:
     return float(value)
 
 
+def _smoothing(value) -> float:
+    """The friction's ``smoothing`` [rad/s or m/s]: a finite number >= 0, else a
+    :class:`ParameterError` naming it."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not np.isfinite(value)
+        or value < 0
+    ):
+        raise ParameterError("smoothing", value, "must be a finite number >= 0")
+    return float(value)
+
+
+def _chain_index(i, n: int) -> int:
+    """A 0-based chain index in ``0..n-1``, else a :class:`ParameterError` naming ``i``."""
+    if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < n:
+        raise ParameterError("i", i, f"chain index must be in 0..{n - 1}")
+    return int(i)
+
+
 class BaseMechanism(abc.ABC):
     """The interface of a planar parallel machine (see the module docstring).
 
@@ -114,20 +134,28 @@ class BaseMechanism(abc.ABC):
     task_dim: int
 
     # ------------------------------------------------------------------ basics
+    #: The validated parameters (a frozen dataclass with ``n``, ``name`` and ``home``).
+    params: object
+
     @property
-    @abc.abstractmethod
     def n(self) -> int:
         """Number of chains = number of actuators."""
+        return self.params.n
 
     @property
-    @abc.abstractmethod
     def name(self) -> str:
         """The machine's name (its file's ``[mechanism].name``)."""
+        return self.params.name
 
     @property
-    @abc.abstractmethod
     def home(self) -> np.ndarray:
-        """An assembled configuration (m,)."""
+        """An assembled configuration (m,) of the file (m, and rad for a platform's
+        angle), a fresh copy."""
+        return np.array(self.params.home)
+
+    def with_params(self, params):
+        """The same machine class on other parameters (e.g. estimated ones)."""
+        return type(self)(params)
 
     @property
     def kernels(self):
@@ -171,9 +199,10 @@ class BaseMechanism(abc.ABC):
     def forward_kinematics_lsq(self, qa, guess=None, tol: float = 1e-14, max_iter: int = 50):
         """:class:`ForwardKinematicsSolution` from all ``n`` encoders (least squares)."""
 
-    @abc.abstractmethod
     def forward_kinematics(self, qa, guess=None) -> np.ndarray:
-        """Task position ``qe`` (m,) from all actuated coordinates ``qa`` (n,)."""
+        """Task position ``qe`` (m,) from all actuated coordinates ``qa`` (n,): the
+        solution of :meth:`forward_kinematics_lsq`."""
+        return self.forward_kinematics_lsq(qa, guess).qe
 
     @abc.abstractmethod
     def jacobian(self, qe, min_transmission: float = DEFAULT_MIN_TRANSMISSION) -> np.ndarray:
@@ -282,17 +311,19 @@ class BaseMechanism(abc.ABC):
         """``tau`` (n,) with ``S^T tau = tau_e`` (m,): minimum (weighted) norm, plus the
         null-space part of ``preload``."""
 
-    @abc.abstractmethod
     def kinetic_energy(self, qe, dqe) -> float:
         """``1/2 dqe^T Me dqe`` [J]."""
+        Me, _ = self.task_dynamics(qe, dqe)
+        dqe = np.asarray(dqe, dtype=float)
+        return float(0.5 * dqe @ Me @ dqe)
 
     def potential_energy(self, qe) -> float:
         """Gravitational potential energy [J] (0 on a horizontal machine)."""
         return 0.0
 
-    @abc.abstractmethod
     def actuator_power(self, qe, dqe, tau) -> float:
-        """``tau^T dqa`` [W]."""
+        """Mechanical power delivered by the actuators, ``tau^T dqa`` [W]."""
+        return float(_vec("tau", tau, self.n) @ self.active_velocity(qe, dqe))
 
     def friction_power(self, qe, dqe, smoothing: float = 0.0) -> float:
         """``f_a^T dqa`` [W] (>= 0)."""

@@ -28,7 +28,9 @@ from .base import (
     BaseMechanism,
     ForwardKinematicsSolution,
     _array,
+    _chain_index,
     _max_condition,
+    _smoothing,
     _transmission_floor,
     _vec,
 )
@@ -86,19 +88,6 @@ class PlatformMechanism(BaseMechanism):
 
     # ------------------------------------------------------------------ basics
     @property
-    def n(self) -> int:
-        return self.params.n
-
-    @property
-    def name(self) -> str:
-        return self.params.name
-
-    @property
-    def home(self) -> np.ndarray:
-        """The assembled pose of the file (3,) [m, m, rad]."""
-        return np.array(self.params.home)
-
-    @property
     def angular(self) -> np.ndarray:
         return np.array([False, False, True])
 
@@ -120,9 +109,6 @@ class PlatformMechanism(BaseMechanism):
     def me(self):
         """Not available (a point machine's end-effector mass): see :attr:`P`."""
         return self.P
-
-    def with_params(self, params: PlatformMechanismParameters) -> PlatformMechanism:
-        return PlatformMechanism(params)
 
     def characteristic_length(self) -> float:
         """RMS distance [m] of the attachments from their centroid (platform frame)."""
@@ -232,10 +218,6 @@ class PlatformMechanism(BaseMechanism):
             )
         return ForwardKinematicsSolution(qe, r, int(it))
 
-    def forward_kinematics(self, qa, guess=None) -> np.ndarray:
-        """Pose ``qe`` (3,) from all actuated coordinates ``qa`` (n,)."""
-        return self.forward_kinematics_lsq(qa, guess).qe
-
     def jacobian(self, qe, min_transmission: float = DEFAULT_MIN_TRANSMISSION) -> np.ndarray:
         """``S`` (n, 3) at ``qe``: ``dqa = S dqe`` (rows in rad or m per [m, m, rad])."""
         min_transmission = _transmission_floor(min_transmission)
@@ -304,22 +286,14 @@ class PlatformMechanism(BaseMechanism):
 
     def open_chain_dynamics(self, i: int, theta, dtheta) -> tuple[np.ndarray, np.ndarray]:
         """``(M_i, C_i)`` (2, 2) of open chain ``i`` (0-based) at ``theta`` (2,)."""
-        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.n:
-            raise ParameterError("i", i, f"chain index must be in 0..{self.n - 1}")
+        i = _chain_index(i, self.n)
         M, dM = _dyn.chain_inertia(self.params.chains[i], _vec("theta", theta, 2))
         return M, _dyn.christoffel(dM, _vec("dtheta", dtheta, 2))
 
     def friction(self, dqa, smoothing: float = 0.0) -> np.ndarray:
         """Actuator friction ``f_a`` (n,) [N m or N] at the rates ``dqa`` (n,) [rad/s or
         m/s]; ``smoothing`` > 0 replaces ``sgn(v)`` by ``tanh(v / smoothing)``."""
-        if (
-            isinstance(smoothing, bool)
-            or not isinstance(smoothing, (int, float, np.integer, np.floating))
-            or not np.isfinite(smoothing)
-            or smoothing < 0
-        ):
-            raise ParameterError("smoothing", smoothing, "must be a finite number >= 0")
-        return _fric.friction(self._friction_P, _vec("dqa", dqa, self.n), float(smoothing))
+        return _fric.friction(self._friction_P, _vec("dqa", dqa, self.n), _smoothing(smoothing))
 
     def forward_dynamics(
         self, qe, dqe, tau, friction: bool = True, smoothing: float = 0.0
@@ -389,20 +363,10 @@ class PlatformMechanism(BaseMechanism):
             tau = tau + t0 - S @ np.linalg.solve(S.T @ S, S.T @ t0)
         return tau
 
-    def kinetic_energy(self, qe, dqe) -> float:
-        """``1/2 dqe^T Me dqe`` [J]."""
-        Me, _ = self.task_dynamics(qe, dqe)
-        dqe = np.asarray(dqe, dtype=float)
-        return float(0.5 * dqe @ Me @ dqe)
-
     def potential_energy(self, qe) -> float:
         """Gravitational potential energy [J] (0 without ``gravity``)."""
         qe = _vec("qe", qe, 3)
         return _dyn.potential_energy(self.params, qe, self._kinematics(qe))
-
-    def actuator_power(self, qe, dqe, tau) -> float:
-        """``tau^T dqa`` [W]."""
-        return float(_vec("tau", tau, self.n) @ self.active_velocity(qe, dqe))
 
     def summary(self) -> str:
         p = self.params

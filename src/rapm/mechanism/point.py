@@ -31,6 +31,9 @@ from .base import (
     BaseMechanism,
     ForwardKinematicsSolution,
     _array,
+    _chain_index,
+    _max_condition,
+    _smoothing,
     _transmission_floor,
     _vec,
 )
@@ -60,23 +63,6 @@ class Mechanism(BaseMechanism):
     def me(self) -> float:
         """End-effector mass at O [kg]."""
         return self.params.end_effector_mass
-
-    @property
-    def n(self) -> int:
-        """Number of chains = number of actuators."""
-        return self.params.n
-
-    @property
-    def name(self) -> str:
-        return self.params.name
-
-    @property
-    def home(self) -> np.ndarray:
-        """An assembled configuration (2,) [m]."""
-        return np.array(self.params.home)
-
-    def with_params(self, params: MechanismParameters) -> Mechanism:
-        return Mechanism(params)
 
     # -------------------------------------------------------------- kinematics
     def _ik(self, qe) -> tuple[np.ndarray, np.ndarray]:
@@ -139,10 +125,6 @@ class Mechanism(BaseMechanism):
             )
         return ForwardKinematicsSolution(qe, r, int(it))
 
-    def forward_kinematics(self, qa, guess=None) -> np.ndarray:
-        """End-effector position ``qe`` (2,) [m] from all active angles ``qa`` (n,) [rad]."""
-        return self.forward_kinematics_lsq(qa, guess).qe
-
     def jacobian(self, qe, min_transmission: float = DEFAULT_MIN_TRANSMISSION) -> np.ndarray:
         """Active-joint Jacobian ``S`` (n, 2) [rad/m] at ``qe``: ``dqa = S dqe``.
 
@@ -160,14 +142,6 @@ class Mechanism(BaseMechanism):
         qa, phi = self._ik(qe)
         self._check_singular(qe, qa, phi, DEFAULT_MIN_TRANSMISSION)
         return _par.jacobian_rate_from_angles(self.P, qa, phi, _vec("dqe", dqe, 2))
-
-    def active_velocity(self, qe, dqe) -> np.ndarray:
-        """``dqa = S dqe`` (n,) [rad/s]."""
-        return self.jacobian(qe) @ _vec("dqe", dqe, 2)
-
-    def active_acceleration(self, qe, dqe, ddqe) -> np.ndarray:
-        """``ddqa = S ddqe + S' dqe`` (n,) [rad/s^2]."""
-        return self.jacobian(qe) @ _vec("ddqe", ddqe, 2) + self.jacobian_rate(qe, dqe)
 
     def transmission(self, qe) -> np.ndarray:
         """Per chain ``|sin(phi_i - qa_i)|`` (n,): 1 best, 0 at the chain's singularity."""
@@ -189,12 +163,7 @@ class Mechanism(BaseMechanism):
         """Whether every chain reaches ``qe`` with ``|sin(phi - qa)| >= min_transmission``
         and ``cond(S) <= max_condition``."""
         min_transmission = _transmission_floor(min_transmission)
-        if (
-            isinstance(max_condition, bool)
-            or not isinstance(max_condition, (int, float, np.integer, np.floating))
-            or not max_condition >= 1
-        ):
-            raise ParameterError("max_condition", max_condition, "must be a number >= 1")
+        max_condition = _max_condition(max_condition)
         qe = _vec("qe", qe, 2)
         qa, phi, bad = _chain.inverse_kinematics(self.P, qe)
         if bad >= 0:
@@ -230,8 +199,7 @@ class Mechanism(BaseMechanism):
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(M_i, C_i)`` (2, 2) of open chain ``i`` (0-based) at ``theta = (qa_i, phi_i)``
         (``coordinates="absolute"``) or ``(qa_i, qb_i = phi_i - qa_i)`` (``"relative"``)."""
-        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.n:
-            raise ParameterError("i", i, f"chain index must be in 0..{self.n - 1}")
+        i = _chain_index(i, self.n)
         t = _vec("theta", theta, 2)
         dt = _vec("dtheta", dtheta, 2)
         if coordinates == "absolute":
@@ -245,14 +213,7 @@ class Mechanism(BaseMechanism):
 
         ``smoothing`` [rad/s] > 0 replaces ``sgn(v)`` by ``tanh(v / smoothing)``.
         """
-        if (
-            isinstance(smoothing, bool)
-            or not isinstance(smoothing, (int, float, np.integer, np.floating))
-            or not np.isfinite(smoothing)
-            or smoothing < 0
-        ):
-            raise ParameterError("smoothing", smoothing, "must be a finite number >= 0")
-        return _fric.friction(self.P, _vec("dqa", dqa, self.n), float(smoothing))
+        return _fric.friction(self.P, _vec("dqa", dqa, self.n), _smoothing(smoothing))
 
     def forward_dynamics(
         self, qe, dqe, tau, friction: bool = True, smoothing: float = 0.0
@@ -313,24 +274,6 @@ class Mechanism(BaseMechanism):
         if preload is not None:
             tau = _dist.add_preload(S, tau, _vec("preload", preload, self.n))
         return tau
-
-    def kinetic_energy(self, qe, dqe) -> float:
-        """Kinetic energy ``1/2 dqe^T Me dqe`` [J] (horizontal plane: no potential energy)."""
-        Me, _ = self.task_dynamics(qe, dqe)
-        dqe = np.asarray(dqe, dtype=float)
-        return float(0.5 * dqe @ Me @ dqe)
-
-    def actuator_power(self, qe, dqe, tau) -> float:
-        """Mechanical power delivered by the actuators, ``tau^T dqa`` [W]."""
-        return float(_vec("tau", tau, self.n) @ self.active_velocity(qe, dqe))
-
-    def friction_power(self, qe, dqe, smoothing: float = 0.0) -> float:
-        """Power dissipated by joint friction, ``f_a^T dqa`` [W] (>= 0).
-
-        With these two, the model's energy balance is ``dT/dt = tau^T dqa - f_a^T dqa``.
-        """
-        dqa = self.active_velocity(qe, dqe)
-        return float(self.friction(dqa, smoothing) @ dqa)
 
     def summary(self) -> str:
         p = self.params
