@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from ..errors import ParameterError
+
 DEFAULT_FORMAT = "png"
 DEFAULT_DPI = 150
 
@@ -39,8 +41,7 @@ def add_figure_args(p) -> None:
 
 def figure_options(args) -> tuple[tuple[str, ...], float]:
     """``(formats, dpi)`` from the parsed arguments, checked (ParameterError if bad)."""
-    from ..errors import ParameterError
-    from ..plots.save import check_dpi, parse_formats
+    from ..plots.save import check_dpi, parse_formats  # here: --help imports no plots module
 
     formats = parse_formats(args.format)
     try:

@@ -14,6 +14,8 @@ import sys
 import time
 from contextlib import contextmanager
 
+from .._cache import cache_dir
+
 #: Seconds between two log lines when stderr is not a terminal.
 LOG_INTERVAL = 5.0
 
@@ -91,7 +93,7 @@ def progress(total: int, desc: str, unit: str = "run", stream=None, interval=LOG
     """An ``update(k)`` for ``total`` items: a tqdm bar on a terminal, else log lines."""
     stream = sys.stderr if stream is None else stream
     if getattr(stream, "isatty", lambda: False)():
-        from tqdm import tqdm
+        from tqdm import tqdm  # here: tqdm only for a bar on a terminal (start-up time)
 
         with tqdm(total=total, unit=unit, desc=desc, file=stream, leave=False) as bar:
             yield bar.update
@@ -150,6 +152,4 @@ class CompileAnnouncer:
 
 
 def _cache_root() -> str:
-    from .._cache import cache_dir
-
     return os.environ.get("NUMBA_CACHE_DIR") or cache_dir()

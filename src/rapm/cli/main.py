@@ -6,19 +6,29 @@ Exit statuses (docs/guarantees.md): 0 success, 1 a run that diverged, 2 an error
 user can cause (:class:`rapm.RapmError`: one line on stderr naming the field, the
 value and what is allowed, never a traceback; argparse's own errors too), 130 SIGINT,
 143 SIGTERM (one line, nothing half-written: see :mod:`rapm._interrupts`).
+
+Imports inside functions, in the CLI: the command table is lazy (``rapm --help`` and
+an argument error import no command module, no numpy, numba or plot module:
+tests/test_cli_startup.py), so each ``cmd_*`` module imports the library inside its
+``run`` (and what only ``--help`` does not need inside ``register``); that is the one
+reason for them there and it is not repeated at each import.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import math
 import os
+import re
 import sys
+import warnings
 
-from .. import __version__, _interrupts
-from ..errors import RapmError
+from .. import __version__, _cache, _interrupts
+from ..errors import ParameterError, RapmError
 from ._light import COMMAND_HELP, command_parser
+from ._progress import CompileAnnouncer
 
 #: Subcommand modules, in the order ``rapm --help`` lists them.
 COMMANDS = tuple(COMMAND_HELP)
@@ -93,8 +103,6 @@ def _limits_env(args) -> dict:
         if value is None:
             continue
         if not (math.isfinite(value) and value > 0):
-            from ..errors import ParameterError
-
             raise ParameterError(opt, value, "must be a finite number > 0")
         env[name] = repr(value)
     return env
@@ -107,12 +115,9 @@ def main(argv: list[str] | None = None) -> int:
             parser = build_parser(argv)
             args = parser.parse_args(argv)  # --help, --version, usage errors: SystemExit
             h.label = f"rapm {args.command}"
-            from .._cache import compile_reporter, set_compile_reporter
-            from ._progress import CompileAnnouncer
-
             # what numba compiles (a cold cache only) is said on stderr as it happens
-            reporter = compile_reporter()
-            set_compile_reporter(CompileAnnouncer())
+            reporter = _cache.compile_reporter()
+            _cache.set_compile_reporter(CompileAnnouncer())
             saved = {k: os.environ.get(k) for k in ("RAPM_MAX_SECONDS", "RAPM_MAX_MEMORY_GB")}
             try:
                 os.environ.update(_limits_env(args))
@@ -139,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
                     return _interrupted(h.label)
                 return code
             finally:
-                set_compile_reporter(reporter)
+                _cache.set_compile_reporter(reporter)
                 for k, v in saved.items():
                     if v is None:
                         os.environ.pop(k, None)
@@ -158,12 +163,10 @@ def main(argv: list[str] | None = None) -> int:
 
 def _figure_style(args):
     """The ``--style`` the command's figures are saved in (default: screen)."""
-    import contextlib
-
     style = getattr(args, "style", None)
     if style in (None, "screen"):
         return contextlib.nullcontext()
-    from ..plots.style import figure_style
+    from ..plots.style import figure_style  # here: `rapm --help` imports no plots module
 
     return figure_style(style)
 
@@ -179,8 +182,6 @@ def _compile_error(exc: BaseException) -> str | None:
         type(exc).__name__,
     )
     sig = next((ln[3:].strip() for ln in lines if ln.startswith(">>>")), "")
-    import re
-
     where = ""  # the last place numba names outside numba and rapm: the user's kernel
     for m in re.finditer(r'File "([^"]+)", line (\d+)', str(exc)):
         if "site-packages" not in m[1] and "/rapm/" not in m[1]:
@@ -201,16 +202,12 @@ class _numeric_warnings:
         self.label = label
 
     def __enter__(self):
-        import warnings
-
         self._catch = warnings.catch_warnings(record=True)
         self.seen = self._catch.__enter__()
         warnings.simplefilter("default")
         return self
 
     def __exit__(self, *exc):
-        import warnings
-
         seen = list(self.seen)
         self._catch.__exit__(*exc)
         numeric = [
