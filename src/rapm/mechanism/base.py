@@ -301,15 +301,58 @@ class BaseMechanism(abc.ABC):
         """Task acceleration ``ddqe`` (m,) under the actuator efforts ``tau`` (n,)."""
 
     @abc.abstractmethod
+    def _inverse_terms(self, qe, dqe, ddqe) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(S, tau_e, dqa)`` at ``(qe, dqe, ddqe)``: the Jacobian (n, m), the task force
+        ``tau_e = Me ddqe + Ce dqe + g`` (m,) and the actuated rates (n,); raises naming
+        the chain when ``qe`` is out of reach or singular."""
+
     def inverse_dynamics(
-        self, qe, dqe, ddqe, friction=True, weights=None, preload=None, smoothing=0.0
-    ):
-        """Actuator efforts ``tau`` (n,) that produce ``ddqe`` at ``(qe, dqe)``."""
+        self,
+        qe,
+        dqe,
+        ddqe,
+        friction: bool = True,
+        weights=None,
+        preload=None,
+        smoothing: float = 0.0,
+    ) -> np.ndarray:
+        """Actuator efforts ``tau`` (n,) [N m, or N] that produce ``ddqe`` at ``(qe, dqe)``.
+
+        ``S^T (tau - f_a) = Me ddqe + Ce dqe + g``; among its solutions, ``tau - f_a`` is
+        the one of minimum norm, or of minimum ``sum w_i tau_i^2`` with ``weights`` (n,),
+        plus the null-space part of ``preload`` (n,), the internal (antagonistic) load
+        (:meth:`distribute`); ``f_a`` the friction at the actuated rates.
+        """
+        S, tau_e, dqa = self._inverse_terms(qe, dqe, ddqe)
+        tau = self.distribute(S, tau_e, weights=weights, preload=preload)
+        if friction:
+            tau = tau + self.friction(dqa, smoothing)
+        return tau
 
     @abc.abstractmethod
+    def _distribute(self, S, tau_e, w, preload) -> np.ndarray:
+        """:meth:`distribute` on checked inputs (``w`` (n,) > 0 or None, ``preload`` (n,)
+        or None)."""
+
     def distribute(self, S, tau_e, weights=None, preload=None) -> np.ndarray:
-        """``tau`` (n,) with ``S^T tau = tau_e`` (m,): minimum (weighted) norm, plus the
-        null-space part of ``preload``."""
+        """``tau`` (n,) with ``S^T tau = tau_e`` (m,): minimum norm ``S (S^T S)^-1 tau_e``,
+        or minimum ``sum w_i tau_i^2`` with ``weights`` (n,) > 0, plus the null-space part
+        ``(I - S (S^T S)^-1 S^T) preload`` of ``preload`` (n,) (the internal load; zero
+        when n = m)."""
+        m = self.task_dim
+        S = _array("S", S, (self.n, m))
+        if np.linalg.matrix_rank(S) < m:
+            raise ParameterError(
+                "S", S.tolist(), f"must have rank {m} (the mechanism is singular there)"
+            )
+        tau_e = _vec("tau_e", tau_e, m)
+        w = None
+        if weights is not None:
+            w = _vec("weights", weights, self.n)
+            if np.any(w <= 0):
+                raise ParameterError("weights", weights, "must all be > 0")
+        t0 = None if preload is None else _vec("preload", preload, self.n)
+        return self._distribute(S, tau_e, w, t0)
 
     def kinetic_energy(self, qe, dqe) -> float:
         """``1/2 dqe^T Me dqe`` [J]."""

@@ -27,7 +27,6 @@ from .base import (
     DEFAULT_MIN_TRANSMISSION,
     BaseMechanism,
     ForwardKinematicsSolution,
-    _array,
     _chain_index,
     _max_condition,
     _smoothing,
@@ -319,48 +318,20 @@ class PlatformMechanism(BaseMechanism):
             return np.linalg.solve(Me, kin.S.T @ f - Ce @ dqe_v - g)
         return out
 
-    def inverse_dynamics(
-        self,
-        qe,
-        dqe,
-        ddqe,
-        friction: bool = True,
-        weights=None,
-        preload=None,
-        smoothing: float = 0.0,
-    ) -> np.ndarray:
-        """Actuator efforts ``tau`` (n,) that produce ``ddqe`` at ``(qe, dqe)``:
-        ``S^T (tau - f_a) = Me ddqe + Ce dqe + g``, distributed as :meth:`distribute`."""
+    def _inverse_terms(self, qe, dqe, ddqe):
         kin, Me, Ce, g = self._terms(qe, dqe)
         dqe = _vec("dqe", dqe, 3)
         tau_e = Me @ _vec("ddqe", ddqe, 3) + Ce @ dqe + g
-        tau = self.distribute(kin.S, tau_e, weights=weights, preload=preload)
-        if friction:
-            tau = tau + self.friction(kin.S @ dqe, smoothing)
-        return tau
+        return kin.S, tau_e, kin.S @ dqe
 
-    def distribute(self, S, tau_e, weights=None, preload=None) -> np.ndarray:
-        """``tau`` (n,) with ``S^T tau = tau_e`` (3,): minimum norm ``S (S^T S)^-1 tau_e``,
-        or minimum ``sum w_i tau_i^2`` with ``weights`` (n,) > 0, plus the null-space
-        part ``(I - S (S^T S)^-1 S^T) preload`` of ``preload`` (n,) (the internal load;
-        zero when n = 3)."""
-        S = _array("S", S, (self.n, 3))
-        if np.linalg.matrix_rank(S) < 3:
-            raise ParameterError(
-                "S", S.tolist(), "must have rank 3 (the mechanism is singular there)"
-            )
-        tau_e = _vec("tau_e", tau_e, 3)
-        if weights is None:
+    def _distribute(self, S, tau_e, w, preload) -> np.ndarray:
+        if w is None:
             tau = S @ np.linalg.solve(S.T @ S, tau_e)
         else:
-            w = _vec("weights", weights, self.n)
-            if np.any(w <= 0):
-                raise ParameterError("weights", weights, "must all be > 0")
             Sw = S / w[:, None]
             tau = Sw @ np.linalg.solve(S.T @ Sw, tau_e)
         if preload is not None:
-            t0 = _vec("preload", preload, self.n)
-            tau = tau + t0 - S @ np.linalg.solve(S.T @ S, S.T @ t0)
+            tau = tau + preload - S @ np.linalg.solve(S.T @ S, S.T @ preload)
         return tau
 
     def potential_energy(self, qe) -> float:

@@ -30,7 +30,6 @@ from .base import (
     DEFAULT_MIN_TRANSMISSION,
     BaseMechanism,
     ForwardKinematicsSolution,
-    _array,
     _chain_index,
     _max_condition,
     _smoothing,
@@ -231,48 +230,18 @@ class Mechanism(BaseMechanism):
         )
         return ddqe
 
-    def inverse_dynamics(
-        self,
-        qe,
-        dqe,
-        ddqe,
-        friction: bool = True,
-        weights=None,
-        preload=None,
-        smoothing: float = 0.0,
-    ) -> np.ndarray:
-        """Actuator torques ``tau`` (n,) [N m] that produce ``ddqe`` at ``(qe, dqe)``.
-
-        ``S^T (tau - f_a) = Me ddqe + Ce dqe``; among its solutions, ``tau - f_a`` is the
-        one of minimum norm, or of minimum ``sum w_i tau_i^2`` with ``weights`` (n,), plus
-        the null-space part of ``preload`` (n,) [N m], the internal (antagonistic) load.
-        """
+    def _inverse_terms(self, qe, dqe, ddqe):
         Me, Ce, S, _, _, _, dqa, _, _ = self._model(qe, dqe)
         tau_e = Me @ _vec("ddqe", ddqe, 2) + Ce @ _vec("dqe", dqe, 2)
-        tau = self.distribute(S, tau_e, weights=weights, preload=preload)
-        if friction:
-            tau = tau + _fric.friction(self.P, dqa, float(smoothing))
-        return tau
+        return S, tau_e, dqa
 
-    def distribute(self, S, tau_e, weights=None, preload=None) -> np.ndarray:
-        """Actuator torques (n,) [N m] with ``S^T tau = tau_e`` (2,) [N]: minimum norm, or
-        minimum weighted norm with ``weights`` (n,) > 0, plus the null-space part of
-        ``preload`` (n,)."""
-        S = _array("S", S, (self.n, 2))
-        if np.linalg.matrix_rank(S) < 2:
-            raise ParameterError(
-                "S", S.tolist(), "must have rank 2 (the mechanism is singular there)"
-            )
-        tau_e = _vec("tau_e", tau_e, 2)
-        if weights is None:
+    def _distribute(self, S, tau_e, w, preload) -> np.ndarray:
+        if w is None:
             tau = _dist.distribute_min_norm(S, tau_e)
         else:
-            w = _vec("weights", weights, self.n)
-            if np.any(w <= 0):
-                raise ParameterError("weights", weights, "must all be > 0")
             tau = _dist.distribute_weighted(S, tau_e, w)
         if preload is not None:
-            tau = _dist.add_preload(S, tau, _vec("preload", preload, self.n))
+            tau = _dist.add_preload(S, tau, preload)
         return tau
 
     def summary(self) -> str:
