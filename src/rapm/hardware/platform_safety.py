@@ -24,11 +24,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import RapmError
 from . import checks as C
 from . import platform_checks as PC
 from .robot import RefusedToEnable
-from .safety import SafetyLayer, SafetyTrip, _make
+from .safety import SafetyLayer
 
 
 def safety_layer_class(model):
@@ -38,6 +37,8 @@ def safety_layer_class(model):
 
 class PlatformSafetyLayer(SafetyLayer):
     """:class:`~rapm.hardware.safety.SafetyLayer` on a platform (see the module)."""
+
+    _cond_label = "scale-aware cond(S)"
 
     def reset(self, qa) -> None:
         super().reset(qa)
@@ -72,29 +73,6 @@ class PlatformSafetyLayer(SafetyLayer):
                 f"tolerance {L.start_orientation_tolerance:g} rad): bring it to the start first"
             )
         return {"start_error_m": d, "start_orientation_error_rad": dphi}
-
-    def _check_workspace(self, qe, k, t, exc=SafetyTrip):
-        L = self.limits
-        m = self.model
-        try:
-            rm = self._reach_margin(qe)
-            tr = m.transmission(qe)
-            cond = m.scaled_condition_number(qe)
-        except RapmError as e:
-            raise _make(exc, f"workspace: {e}", k, t) from None
-        if np.min(rm) < L.min_reach_margin:
-            j = int(np.argmin(rm))
-            raise _make(exc, f"workspace: chain {j + 1} reach margin {rm[j] * 1e3:.2f} mm < "
-                        f"{L.min_reach_margin * 1e3:g} mm", k, t)  # fmt: skip
-        if np.min(tr) < L.min_transmission:
-            j = int(np.argmin(tr))
-            raise _make(exc, f"workspace: chain {j + 1} transmission {tr[j]:.3f} < "
-                        f"{L.min_transmission:g}", k, t)  # fmt: skip
-        if not cond <= L.max_condition:
-            raise _make(
-                exc, f"workspace: scale-aware cond(S) = {cond:.3g} > {L.max_condition:g}", k, t
-            )
-        return rm, tr, cond
 
     def _check(self, k, qa, dt):
         return PC.check_platform_reading(

@@ -321,13 +321,23 @@ class SafetyLayer(ControllerWrapper):
                 t,
             )
 
+    #: How the workspace check names its condition number (a platform's is scale-aware).
+    _cond_label = "cond(S)"
+
+    def _reach_margin(self, qe) -> np.ndarray:
+        """Per chain, the distance [m] of ``qe`` to the boundary of its reach."""
+        return self.model.reach_margin(qe)
+
     def _check_workspace(self, qe, k, t, exc=SafetyTrip):
+        """The workspace at ``qe``: reach margin, transmission and the (scale-aware)
+        ``cond(S)`` against the limits; raises ``exc`` naming the first one broken, else
+        returns ``(reach margins, transmissions, condition number)``."""
         L = self.limits
         m = self.model
         try:
-            rm = m.reach_margin(qe)
+            rm = self._reach_margin(qe)
             tr = m.transmission(qe)
-            cond = m.condition_number(qe)
+            cond = m.scaled_condition_number(qe)  # = condition_number on a point machine
         except RapmError as e:
             raise _make(exc, f"workspace: {e}", k, t) from None
         if np.min(rm) < L.min_reach_margin:
@@ -339,7 +349,9 @@ class SafetyLayer(ControllerWrapper):
             raise _make(exc, f"workspace: chain {j + 1} transmission {tr[j]:.3f} < "
                         f"{L.min_transmission:g}", k, t)  # fmt: skip
         if not cond <= L.max_condition:
-            raise _make(exc, f"workspace: cond(S) = {cond:.3g} > {L.max_condition:g}", k, t)
+            raise _make(
+                exc, f"workspace: {self._cond_label} = {cond:.3g} > {L.max_condition:g}", k, t
+            )
         return rm, tr, cond
 
     def _check(self, k, qa, dt):
