@@ -118,32 +118,12 @@ class MujocoPlantBase:
         extra_torque: Callable[[float, np.ndarray, np.ndarray], np.ndarray] | None = None,
         max_closure_residual: float = DEFAULT_MAX_CLOSURE_RESIDUAL,
     ):
-        mujoco = require_mujoco()
-        if friction not in FRICTION_MODES:
-            raise ParameterError("friction", friction, f"must be one of {FRICTION_MODES}")
-        if not (math.isfinite(smoothing) and smoothing >= 0):
-            raise ParameterError("smoothing", smoothing, "must be a finite number >= 0 [rad/s]")
-        if friction == "native" and np.any(mechanism.P[:, VS] > 0):
-            raise ParameterError(
-                "friction",
-                friction,
-                "MuJoCo's native joint friction has no Stribeck term, and the mechanism has "
-                "one (stribeck_velocity > 0); use friction='applied'",
-            )
-        self.options = MjcfOptions() if options is None else options
+        mujoco = self._setup(
+            mechanism, options, friction, smoothing, extra_torque, max_closure_residual,
+            mechanism.P, compile_mechanism, "rad/s",
+        )  # fmt: skip
         if friction == "applied" and self.options.integrator == "RK4":
-            _check_explicit_friction(mechanism, self.options.timestep, float(smoothing))
-        self._mj = mujoco
-        self.mechanism = mechanism
-        self.n = mechanism.n
-        self.friction = friction
-        self.smoothing = float(smoothing)
-        self.extra_torque = extra_torque
-        self.max_closure_residual = float(max_closure_residual)
-        self.model, self.xml = compile_mechanism(
-            mechanism, self.options, joint_friction="native" if friction == "native" else "none"
-        )
-        self.data = mujoco.MjData(self.model)
+            _check_explicit_friction(mechanism, self.options.timestep, self.smoothing)
         obj = mujoco.mjtObj
         name2id = mujoco.mj_name2id
         m = self.model
@@ -162,6 +142,43 @@ class MujocoPlantBase:
         self.time = 0.0
         self.peak_closure_residual = 0.0
         self.reset(mechanism.home, np.zeros(2))
+
+    def _setup(
+        self, mechanism, options, friction, smoothing, extra_torque, max_closure_residual,
+        friction_P, compile_model, rate_units,
+    ):  # fmt: skip
+        """The part of the constructor every MuJoCo plant shares: validate ``friction``
+        and ``smoothing`` (``friction_P`` the machine's friction columns FC, FV, FS, VS;
+        ``rate_units`` the actuated rates' units, for the message), keep the settings,
+        and compile the model with ``compile_model(mechanism, options, joint_friction=)``.
+        Returns the ``mujoco`` module."""
+        mujoco = require_mujoco()
+        if friction not in FRICTION_MODES:
+            raise ParameterError("friction", friction, f"must be one of {FRICTION_MODES}")
+        if not (math.isfinite(smoothing) and smoothing >= 0):
+            raise ParameterError(
+                "smoothing", smoothing, f"must be a finite number >= 0 [{rate_units}]"
+            )
+        if friction == "native" and np.any(friction_P[:, VS] > 0):
+            raise ParameterError(
+                "friction",
+                friction,
+                "MuJoCo's native joint friction has no Stribeck term, and the mechanism has "
+                "one (stribeck_velocity > 0); use friction='applied'",
+            )
+        self.options = MjcfOptions() if options is None else options
+        self._mj = mujoco
+        self.mechanism = mechanism
+        self.n = mechanism.n
+        self.friction = friction
+        self.smoothing = float(smoothing)
+        self.extra_torque = extra_torque
+        self.max_closure_residual = float(max_closure_residual)
+        self.model, self.xml = compile_model(
+            mechanism, self.options, joint_friction="native" if friction == "native" else "none"
+        )
+        self.data = mujoco.MjData(self.model)
+        return mujoco
 
     # ---------------------------------------------------------------- protocol
     def reset(self, qe, dqe) -> None:

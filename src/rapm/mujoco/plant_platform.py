@@ -35,7 +35,6 @@ mechanism, stepped by MuJoCo.
 
 from __future__ import annotations
 
-import math
 import threading
 from collections.abc import Callable
 
@@ -44,13 +43,12 @@ import numpy as np
 from ..errors import ParameterError, RapmError
 from ..mechanism.kernels.actuators import friction as _friction
 from ..mechanism.kernels.platform import friction_table
-from ..model.layout import FC, FS, FV, VS
+from ..model.layout import FC, FS, FV
 from ..simulation.base import PlantFailure
-from .mjcf_base import MjcfOptions, require_mujoco
+from .mjcf_base import MjcfOptions
 from .mjcf_platform import compile_platform, joint_values
 from .plant_base import (
     DEFAULT_MAX_CLOSURE_RESIDUAL,
-    FRICTION_MODES,
     RK4_FRICTION_LIMIT,
     MujocoPlantBase,
     friction_slope,
@@ -142,34 +140,12 @@ class PlatformMujocoPlant(MujocoPlantBase):
         extra_torque: Callable[[float, np.ndarray, np.ndarray], np.ndarray] | None = None,
         max_closure_residual: float = DEFAULT_MAX_CLOSURE_RESIDUAL,
     ):
-        mujoco = require_mujoco()
-        if friction not in FRICTION_MODES:
-            raise ParameterError("friction", friction, f"must be one of {FRICTION_MODES}")
-        if not (math.isfinite(smoothing) and smoothing >= 0):
-            raise ParameterError(
-                "smoothing", smoothing, "must be a finite number >= 0 [rad/s or m/s]"
-            )
         self._P = friction_table(mechanism.params)  # FC, FV, FS, VS columns
-        if friction == "native" and np.any(self._P[:, VS] > 0):
-            raise ParameterError(
-                "friction",
-                friction,
-                "MuJoCo's native joint friction has no Stribeck term, and the mechanism has "
-                "one (stribeck_velocity > 0); use friction='applied'",
-            )
-        self.options = MjcfOptions() if options is None else options
-        self._mj = mujoco
-        self.mechanism = mechanism
-        self.n = mechanism.n
+        mujoco = self._setup(
+            mechanism, options, friction, smoothing, extra_torque, max_closure_residual,
+            self._P, compile_platform, "rad/s or m/s",
+        )  # fmt: skip
         self.task_dim = 3
-        self.friction = friction
-        self.smoothing = float(smoothing)
-        self.extra_torque = extra_torque
-        self.max_closure_residual = float(max_closure_residual)
-        self.model, self.xml = compile_platform(
-            mechanism, self.options, joint_friction="native" if friction == "native" else "none"
-        )
-        self.data = mujoco.MjData(self.model)
         m = self.model
         obj = mujoco.mjtObj
         name2id = mujoco.mj_name2id
