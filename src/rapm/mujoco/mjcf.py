@@ -51,7 +51,9 @@ from .mjcf_base import (
     MIN_INERTIA,
     MjcfOptions,
     MujocoAssemblyError,
+    _closing,
     _f,
+    _preamble,
     _vec,
     compile_mjcf,
     require_mujoco,
@@ -143,28 +145,7 @@ def mechanism_to_mjcf(
             ET.SubElement(
                 custom, "numeric", name=f"chain{i}_encoder_offset", data=_f(c.encoder_offset)
             )
-    ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
-    opt = ET.SubElement(
-        root,
-        "option",
-        timestep=_f(options.timestep),
-        integrator=options.integrator,
-        gravity=_vec(*options.gravity),
-        solver="Newton",
-        iterations=str(int(options.solver_iterations)),
-        tolerance=_f(options.solver_tolerance),
-        jacobian="dense",
-    )
-    ET.SubElement(opt, "flag", contact="disable", autoreset="disable")
-    vis = ET.SubElement(root, "visual")
-    ET.SubElement(vis, "global", azimuth="90", elevation="-89")
-    default = ET.SubElement(root, "default")
-    ET.SubElement(default, "geom", contype="0", conaffinity="0", group="1")
-    ET.SubElement(default, "joint", type="hinge", axis="0 0 1")
-    ET.SubElement(default, "site", size="0.006", rgba="1 0.3 0.1 1")
-
-    world = ET.SubElement(root, "worldbody")
-    ET.SubElement(world, "light", pos=_vec(qe[0], qe[1], 2.0), dir="0 0 -1", directional="true")
+    world = _preamble(root, options, options.gravity, qe, type="hinge")
     ET.SubElement(
         world,
         "geom",
@@ -185,58 +166,20 @@ def mechanism_to_mjcf(
             size="0.02 0.015",
             rgba="0.3 0.3 0.3 1",
         )
-        a = ET.SubElement(
-            world,
-            "body",
-            name=f"chain{i}_active",
-            pos=_vec(c.base[0], c.base[1], 0.0),
-            euler=_vec(0.0, 0.0, qa[k]),
-        )
         ja = {"name": f"chain{i}_active", "ref": _f(qa[k]), "armature": _f(c.rotor_inertia)}
         if joint_friction == "native":
             ja["damping"] = _f(c.viscous_friction)
             ja["frictionloss"] = _f(c.coulomb_friction)
-        ET.SubElement(a, "joint", **ja)
-        i1 = max(c.active_inertia, MIN_INERTIA)
-        ET.SubElement(
-            a,
-            "inertial",
-            pos=_vec(c.active_com, 0, 0),
-            mass=_f(c.active_mass),
-            diaginertia=_vec(i1, i1, i1),
-        )
-        ET.SubElement(
-            a,
-            "geom",
-            type="capsule",
-            fromto=_vec(0, 0, 0, c.active_length, 0, 0),
-            size="0.008",
-            rgba="0.2 0.45 0.8 1",
-        )
-        b = ET.SubElement(
-            a,
-            "body",
-            name=f"chain{i}_passive",
-            pos=_vec(c.active_length, 0, 0),
-            euler=_vec(0.0, 0.0, qb[k]),
-        )
-        ET.SubElement(b, "joint", name=f"chain{i}_passive", ref=_f(qb[k]))
-        i2 = max(c.passive_inertia, MIN_INERTIA)
-        ET.SubElement(
-            b,
-            "inertial",
-            pos=_vec(c.passive_com, 0, 0),
-            mass=_f(c.passive_mass),
-            diaginertia=_vec(i2, i2, i2),
-        )
-        ET.SubElement(
-            b,
-            "geom",
-            type="capsule",
-            fromto=_vec(0, 0, 0.01, c.passive_length, 0, 0.01),
-            size="0.006",
-            rgba="0.3 0.7 0.4 1",
-        )
+        a = _link_body(
+            world, _vec(c.base[0], c.base[1], 0.0), qa[k], ja,
+            c.active_com, c.active_mass, c.active_inertia, c.active_length, 0, "0.008",
+            "0.2 0.45 0.8 1",
+        )  # fmt: skip
+        b = _link_body(
+            a, _vec(c.active_length, 0, 0), qb[k], {"name": f"chain{i}_passive", "ref": _f(qb[k])},
+            c.passive_com, c.passive_mass, c.passive_inertia, c.passive_length, 0.01, "0.006",
+            "0.3 0.7 0.4 1",
+        )  # fmt: skip
         ET.SubElement(b, "site", name=f"chain{i}_tip", pos=_vec(c.passive_length, 0, 0))
         if i == 1:
             e = ET.SubElement(b, "body", name="effector", pos=_vec(c.passive_length, 0, 0))
@@ -253,27 +196,24 @@ def mechanism_to_mjcf(
             )
             ET.SubElement(e, "site", name="effector", pos="0 0 0", size="0.004")
 
-    eq = ET.SubElement(root, "equality")
-    solref = _vec(options.timeconst, options.closure_dampratio)
-    solimp = _vec(*options.closure_solimp)
-    for i in range(2, p.n + 1):
-        ET.SubElement(
-            eq,
-            "connect",
-            name=f"closure{i}",
-            site1="chain1_tip",
-            site2=f"chain{i}_tip",
-            solref=solref,
-            solimp=solimp,
-        )
-    act = ET.SubElement(root, "actuator")
-    for i in range(1, p.n + 1):
-        ET.SubElement(act, "motor", name=f"motor{i}", joint=f"chain{i}_active", gear="1")
-    key = ET.SubElement(root, "keyframe")
-    qpos = np.ravel(np.column_stack([qa, qb]))
-    ET.SubElement(key, "key", name="assembled", qpos=_vec(*qpos))
-    ET.indent(root)
-    return ET.tostring(root, encoding="unicode") + "\n"
+    closures = [(f"closure{i}", "chain1_tip", f"chain{i}_tip") for i in range(2, p.n + 1)]
+    actuated = [f"chain{i}_active" for i in range(1, p.n + 1)]
+    return _closing(root, options, closures, actuated, np.ravel(np.column_stack([qa, qb])))
+
+
+def _link_body(parent, pos, angle, joint, com, mass, inertia, length, z, size, rgba):
+    """A chain link as a body under ``parent`` at ``pos`` turned by ``angle`` [rad], named
+    as its hinge (``joint``: the hinge's attributes): the inertial (centre of mass ``com``
+    [m] along the link, ``mass`` [kg], ``inertia`` [kg m^2] floored at MIN_INERTIA) and a
+    capsule of ``length`` [m] at height ``z`` [m]. Returns the body."""
+    body = ET.SubElement(parent, "body", name=joint["name"], pos=pos, euler=_vec(0.0, 0.0, angle))
+    ET.SubElement(body, "joint", **joint)
+    i = max(inertia, MIN_INERTIA)
+    ET.SubElement(body, "inertial", pos=_vec(com, 0, 0), mass=_f(mass), diaginertia=_vec(i, i, i))
+    ET.SubElement(
+        body, "geom", type="capsule", fromto=_vec(0, 0, z, length, 0, z), size=size, rgba=rgba
+    )
+    return body
 
 
 def tip_sites(model, n: int) -> np.ndarray:

@@ -6,6 +6,7 @@ compiling the text with MuJoCo (:func:`compile_mjcf`). The writers are
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 
 from ..errors import ParameterError, RapmError
@@ -134,6 +135,57 @@ def _f(v: float) -> str:
 
 def _vec(*vs: float) -> str:
     return " ".join(_f(v) for v in vs)
+
+
+def _preamble(root, options: MjcfOptions, gravity, qe, **joint_default: str):
+    """Write what every exported model opens with under ``root``: the compiler (radians,
+    explicit inertias), the option (``options``' time step, integrator and solver;
+    ``gravity`` (3,) [m/s^2]), contacts off, a top view, the defaults (``joint_default``
+    the joints' extra defaults), and the world body lit above ``qe``'s position; returns
+    the world body."""
+    ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
+    opt = ET.SubElement(
+        root,
+        "option",
+        timestep=_f(options.timestep),
+        integrator=options.integrator,
+        gravity=_vec(*gravity),
+        solver="Newton",
+        iterations=str(int(options.solver_iterations)),
+        tolerance=_f(options.solver_tolerance),
+        jacobian="dense",
+    )
+    ET.SubElement(opt, "flag", contact="disable", autoreset="disable")
+    vis = ET.SubElement(root, "visual")
+    ET.SubElement(vis, "global", azimuth="90", elevation="-89")
+    default = ET.SubElement(root, "default")
+    ET.SubElement(default, "geom", contype="0", conaffinity="0", group="1")
+    ET.SubElement(default, "joint", **joint_default, axis="0 0 1")
+    ET.SubElement(default, "site", size="0.006", rgba="1 0.3 0.1 1")
+    world = ET.SubElement(root, "worldbody")
+    ET.SubElement(world, "light", pos=_vec(qe[0], qe[1], 2.0), dir="0 0 -1", directional="true")
+    return world
+
+
+def _closing(root, options: MjcfOptions, closures, actuated, qpos) -> str:
+    """Write what every exported model closes with and return the text: the loop
+    closures (``closures``: ``(name, site1, site2)`` point constraints, stiffness from
+    ``options``), a motor per actuated joint (``actuated``: joint names, chain order)
+    and the ``assembled`` keyframe ``qpos``."""
+    eq = ET.SubElement(root, "equality")
+    solref = _vec(options.timeconst, options.closure_dampratio)
+    solimp = _vec(*options.closure_solimp)
+    for name, site1, site2 in closures:
+        ET.SubElement(
+            eq, "connect", name=name, site1=site1, site2=site2, solref=solref, solimp=solimp
+        )
+    act = ET.SubElement(root, "actuator")
+    for i, j in enumerate(actuated, start=1):
+        ET.SubElement(act, "motor", name=f"motor{i}", joint=j, gear="1")
+    key = ET.SubElement(root, "keyframe")
+    ET.SubElement(key, "key", name="assembled", qpos=_vec(*qpos))
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
 
 
 def compile_mjcf(xml: str):

@@ -48,7 +48,16 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from ..errors import ParameterError, WorkspaceError
-from .mjcf_base import JOINT_FRICTION, MIN_INERTIA, MjcfOptions, MujocoAssemblyError, _f, _vec
+from .mjcf_base import (
+    JOINT_FRICTION,
+    MIN_INERTIA,
+    MjcfOptions,
+    MujocoAssemblyError,
+    _closing,
+    _f,
+    _preamble,
+    _vec,
+)
 
 
 def _wrap(a: float) -> float:
@@ -120,28 +129,7 @@ def platform_to_mjcf(
             "[px, py, phi] (m, m, rad). "
         )
     )
-    ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
-    opt = ET.SubElement(
-        root,
-        "option",
-        timestep=_f(options.timestep),
-        integrator=options.integrator,
-        gravity=_vec(p.gravity[0], p.gravity[1], options.gravity[2]),
-        solver="Newton",
-        iterations=str(int(options.solver_iterations)),
-        tolerance=_f(options.solver_tolerance),
-        jacobian="dense",
-    )
-    ET.SubElement(opt, "flag", contact="disable", autoreset="disable")
-    vis = ET.SubElement(root, "visual")
-    ET.SubElement(vis, "global", azimuth="90", elevation="-89")
-    default = ET.SubElement(root, "default")
-    ET.SubElement(default, "geom", contype="0", conaffinity="0", group="1")
-    ET.SubElement(default, "joint", axis="0 0 1")
-    ET.SubElement(default, "site", size="0.006", rgba="1 0.3 0.1 1")
-
-    world = ET.SubElement(root, "worldbody")
-    ET.SubElement(world, "light", pos=_vec(qe[0], qe[1], 2.0), dir="0 0 -1", directional="true")
+    world = _preamble(root, options, (p.gravity[0], p.gravity[1], options.gravity[2]), qe)
     # the platform: slides along the world axes (written in its rotated frame), a hinge
     c0, s0 = math.cos(qe[2]), math.sin(qe[2])
     body = ET.SubElement(
@@ -287,26 +275,8 @@ def platform_to_mjcf(
             )
             ET.SubElement(b2, "site", name=f"chain{i}_tip", pos="0 0 0")
             actuated.append(f"chain{i}_leg")
-    eq = ET.SubElement(root, "equality")
-    solref = _vec(options.timeconst, options.closure_dampratio)
-    solimp = _vec(*options.closure_solimp)
-    for i in range(1, p.n + 1):
-        ET.SubElement(
-            eq,
-            "connect",
-            name=f"closure{i}",
-            site1=f"chain{i}_tip",
-            site2=f"platform_att{i}",
-            solref=solref,
-            solimp=solimp,
-        )
-    act = ET.SubElement(root, "actuator")
-    for i, j in enumerate(actuated, start=1):
-        ET.SubElement(act, "motor", name=f"motor{i}", joint=j, gear="1")
-    key = ET.SubElement(root, "keyframe")
-    ET.SubElement(key, "key", name="assembled", qpos=_vec(*qpos))
-    ET.indent(root)
-    return ET.tostring(root, encoding="unicode") + "\n"
+    closures = [(f"closure{i}", f"chain{i}_tip", f"platform_att{i}") for i in range(1, p.n + 1)]
+    return _closing(root, options, closures, actuated, qpos)
 
 
 def _inertial(body, com: float, mass: float, inertia: float) -> None:
