@@ -52,7 +52,13 @@ from ..model.derived import chain_inertia_constants
 from ..model.layout import FC, FV, L1, L2
 from .law import Law, Signal
 from .params import Gain, ObserverParams, gain_array
-from .task_space import TaskScratch, distribute_into, task_dim, task_scratch
+from .task_space import (
+    TaskScratch,
+    distribute_into,
+    sliding_variables_into,
+    task_dim,
+    task_scratch,
+)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -170,15 +176,7 @@ def adaptive_step(model, g, state, est, ref, tau, sig):
     S = model.S
     n, m = S.shape
     L = g.L
-    for a in range(m):
-        le = 0.0
-        lde = 0.0
-        for b in range(m):
-            le += L[a, b] * (ref.qe[b] - est.qe[b])
-            lde += L[a, b] * (ref.dqe[b] - est.dqe[b])
-        s[a] = ref.dqe[a] - est.dqe[a] + le
-        vr[a] = ref.dqe[a] + le
-        ar[a] = ref.ddqe[a] + lde
+    sliding_variables_into(L, ref, est, s, vr, ar)
     regressor_into(model.P, est.qe, est.dqe, vr, ar, ref.dqa if g.desired_rates else est.dqa, Y, S)
     p = theta.shape[0]
     for a in range(m):

@@ -37,6 +37,7 @@ from ..mechanism.kernels.actuators import distribute_min_norm_into, friction_one
 from ..mechanism.kernels.point import solve_normal_2_terms, task_terms_into, wrap_angle
 from .law import Law, Signal
 from .params import FRICTION_VELOCITY, FrictionVelocity, Gain, ObserverParams, gain_array
+from .task_space import neighbour_differences_inplace
 
 MAPS = ("transpose", "pinv")
 EPS_RATES = ("no_sdot", "difference")
@@ -100,20 +101,10 @@ def map_to_task(S, v, use_pinv):
 
 
 @kernel
-def _neighbour_differences_inplace(e):
-    """``e_i <- e_i - e_{i+1}`` (cyclic), the numbers of :func:`neighbour_differences`."""
-    n = e.shape[0]
-    e0 = e[0]
-    for i in range(n - 1):
-        e[i] = e[i] - e[i + 1]
-    e[n - 1] = e[n - 1] - e0
-
-
-@kernel
 def neighbour_differences(e):
     """``eps_i = e_i - e_{i+1}`` (cyclic) (n,), eq. (6)."""
     out = e.copy()
-    _neighbour_differences_inplace(out)
+    neighbour_differences_inplace(out)
     return out
 
 
@@ -138,8 +129,8 @@ def coordination_into(model, g, state, est, ref, tau):
     for i in range(n):
         eps_a[i] = wrap_angle(qad[i] - qa[i])
         deps_a[i] = dqad[i] - dqa[i]
-    _neighbour_differences_inplace(eps_a)
-    _neighbour_differences_inplace(deps_a)
+    neighbour_differences_inplace(eps_a)
+    neighbour_differences_inplace(deps_a)
     ee0, ee1 = map_to_task_terms(S, eps_a, g.use_pinv)
     if g.rate_mode == 0:
         de0, de1 = map_to_task_terms(S, deps_a, g.use_pinv)

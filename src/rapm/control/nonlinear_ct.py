@@ -31,7 +31,14 @@ from ..mechanism.kernels.actuators import add_compensation
 from .computed_torque import ComputedTorqueParams
 from .law import Law, Signal
 from .params import FRICTION_VELOCITY, gain_array
-from .task_space import TaskScratch, distribute_into, task_dim, task_matrices_into, task_scratch
+from .task_space import (
+    TaskScratch,
+    distribute_into,
+    record_signals,
+    task_dim,
+    task_matrices_into,
+    task_scratch,
+)
 
 SHAPES = ("tanh", "power")
 
@@ -116,9 +123,7 @@ def nonlinear_ct_step(model, g, state, est, ref, tau, sig):
         tau_e[a] = acc
     distribute_into(S, tau_e, w.A, w.y, tau)
     add_compensation(model.P, tau, est.dqa, ref.dqa, g.friction_mode)
-    for a in range(m):
-        sig[a] = pe[a]
-        sig[m + a] = pde[a]
+    record_signals(sig, pe, pde)
 
 
 class NonlinearComputedTorque(Law):

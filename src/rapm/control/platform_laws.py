@@ -53,6 +53,7 @@ from ..mechanism.kernels.platform import (
     solve3_into,
     task_terms_into,
 )
+from .task_space import neighbour_differences_inplace
 
 M = 3  # the platform's task dimension
 
@@ -325,15 +326,6 @@ def _map_to_task(S, v, use_pinv, out, A, b):
 
 
 @inline_kernel
-def _neighbour_differences(e):
-    n = e.shape[0]
-    e0 = e[0]
-    for i in range(n - 1):
-        e[i] = e[i] - e[i + 1]
-    e[n - 1] = e[n - 1] - e0
-
-
-@inline_kernel
 def coordination_platform_step(model, g, state, est, ref, tau, sig):
     """The coordination controller (eqs. 2-16) on a platform; signals ``eps_e`` (3),
     ``s`` (3). See the module docstring for what changes with m = 3."""
@@ -350,8 +342,8 @@ def coordination_platform_step(model, g, state, est, ref, tau, sig):
     for i in range(n):
         eps_a[i] = joint_error(T, i, ref.qa[i], est.qa[i])
         deps_a[i] = ref.dqa[i] - est.dqa[i]
-    _neighbour_differences(eps_a)
-    _neighbour_differences(deps_a)
+    neighbour_differences_inplace(eps_a)
+    neighbour_differences_inplace(deps_a)
     ee = np.empty(3)
     de = np.empty(3)
     _map_to_task(S, eps_a, g.use_pinv, ee, pw.A, pw.b)

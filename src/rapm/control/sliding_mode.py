@@ -32,7 +32,15 @@ from .._jit import inline_kernel
 from ..mechanism.kernels.actuators import add_compensation
 from .law import Law, Signal
 from .params import FRICTION_VELOCITY, FrictionVelocity, Gain, ObserverParams, gain_array
-from .task_space import TaskScratch, distribute_into, task_dim, task_matrices_into, task_scratch
+from .task_space import (
+    TaskScratch,
+    distribute_into,
+    record_signals,
+    sliding_variables_into,
+    task_dim,
+    task_matrices_into,
+    task_scratch,
+)
 
 VARIANTS = ("boundary_layer", "super_twisting")
 
@@ -82,15 +90,7 @@ def sliding_mode_step(model, g, state, est, ref, tau, sig):
     S = model.S
     m = S.shape[1]
     L = g.L
-    for a in range(m):
-        le = 0.0
-        lde = 0.0
-        for b in range(m):
-            le += L[a, b] * (ref.qe[b] - est.qe[b])
-            lde += L[a, b] * (ref.dqe[b] - est.dqe[b])
-        s[a] = ref.dqe[a] - est.dqe[a] + le
-        vr[a] = ref.dqe[a] + le
-        ar[a] = ref.ddqe[a] + lde
+    sliding_variables_into(L, ref, est, s, vr, ar)
     for a in range(m):
         x = s[a]
         if g.variant == 0:
@@ -107,9 +107,7 @@ def sliding_mode_step(model, g, state, est, ref, tau, sig):
         tau_e[a] = acc
     distribute_into(S, tau_e, w.A, w.y, tau)
     add_compensation(model.P, tau, est.dqa, ref.dqa, g.friction_mode)
-    for a in range(m):
-        sig[a] = s[a]
-        sig[m + a] = usw[a]
+    record_signals(sig, s, usw)
 
 
 class SlidingMode(Law):

@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import inline_kernel
+from .._jit import inline_kernel, kernel
 from ..mechanism.kernels.point import task_terms_into
 from .params import TASK_DIM
 
@@ -61,6 +61,44 @@ def task_matrices_into(model, qe, dqe, Me, Ce):
     Ce[1, 0] = c10
     Ce[1, 1] = c11
     return bad, sing
+
+
+@kernel
+def neighbour_differences_inplace(e):
+    """``e_i <- e_i - e_{i+1}`` (n,), cyclic (``e_n <- e_n - e_1``): the chain-to-chain
+    differences of the coordination laws (eq. 6), point and platform."""
+    n = e.shape[0]
+    e0 = e[0]
+    for i in range(n - 1):
+        e[i] = e[i] - e[i + 1]
+    e[n - 1] = e[n - 1] - e0
+
+
+@inline_kernel
+def record_signals(sig, u, v):
+    """A law's two task-space signals into ``sig``: ``u`` (m,) then ``v`` (m,)."""
+    m = u.shape[0]
+    for a in range(m):
+        sig[a] = u[a]
+        sig[m + a] = v[a]
+
+
+@inline_kernel
+def sliding_variables_into(L, ref, est, s, vr, ar):
+    """The sliding variable ``s = e' + L e`` (m,) [m/s] of the task error ``e = qe_d -
+    qe``, the reference rate ``vr = qe_d' + L e`` [m/s] and acceleration ``ar = qe_d'' +
+    L e'`` [m/s^2] into the buffers, ``L`` (m, m) [1/s] (the surface of the sliding-mode
+    and the adaptive laws, Slotine and Li)."""
+    m = s.shape[0]
+    for a in range(m):
+        le = 0.0
+        lde = 0.0
+        for b in range(m):
+            le += L[a, b] * (ref.qe[b] - est.qe[b])
+            lde += L[a, b] * (ref.dqe[b] - est.dqe[b])
+        s[a] = ref.dqe[a] - est.dqe[a] + le
+        vr[a] = ref.dqe[a] + le
+        ar[a] = ref.ddqe[a] + lde
 
 
 @inline_kernel

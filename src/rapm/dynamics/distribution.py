@@ -18,12 +18,20 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import kernel, llvm_inline_kernel
+from ..kinematics.parallel import gram_2
 
 
 @kernel
 def _inv_2x2(a, b, c, d):
     det = a * d - b * c
     return d / det, -b / det, -c / det, a / det
+
+
+@llvm_inline_kernel
+def _inverse_gram(S):
+    """``(S^T S)^{-1}`` of ``S`` (n, 2) as its four entries ``(i00, i01, i10, i11)``."""
+    a, b, c = gram_2(S)
+    return _inv_2x2(a, b, b, c)
 
 
 @kernel
@@ -56,14 +64,7 @@ def distribute_min_norm_into(S, t0, t1, tau):
     numbers as :func:`distribute_weighted` with unit weights (multiplying and dividing
     by 1 is exact), without the weight array; allocates nothing."""
     n = S.shape[0]
-    a = 0.0
-    b = 0.0
-    c = 0.0
-    for i in range(n):
-        a += S[i, 0] * S[i, 0]
-        b += S[i, 0] * S[i, 1]
-        c += S[i, 1] * S[i, 1]
-    i00, i01, i10, i11 = _inv_2x2(a, b, b, c)
+    i00, i01, i10, i11 = _inverse_gram(S)
     y0 = i00 * t0 + i01 * t1
     y1 = i10 * t0 + i11 * t1
     for i in range(n):
@@ -89,14 +90,7 @@ def distribute_min_norm(S, tau_e):
 def null_space_projector(S):
     """``N = I - S (S^T S)^{-1} S^T`` (n, n): projector onto the null space of ``S^T``."""
     n = S.shape[0]
-    a = 0.0
-    b = 0.0
-    c = 0.0
-    for i in range(n):
-        a += S[i, 0] * S[i, 0]
-        b += S[i, 0] * S[i, 1]
-        c += S[i, 1] * S[i, 1]
-    i00, i01, i10, i11 = _inv_2x2(a, b, b, c)
+    i00, i01, i10, i11 = _inverse_gram(S)
     N = np.empty((n, n))
     for r in range(n):
         for k in range(n):

@@ -311,9 +311,10 @@ def gauss_newton_into(P, qa, x, y, tol, max_iter, r, S, cq, sq):
     return x, y, it, status
 
 
-@kernel
-def singular_values(S):
-    """Singular values (largest first) of an (n, 2) matrix, in closed form from ``S^T S``."""
+@llvm_inline_kernel
+def gram_2(S):
+    """``S^T S`` of an (n, 2) matrix as its three distinct entries ``(a, b, c)``:
+    ``[[a, b], [b, c]]``."""
     a = 0.0
     b = 0.0
     c = 0.0
@@ -321,6 +322,13 @@ def singular_values(S):
         a += S[i, 0] * S[i, 0]
         b += S[i, 0] * S[i, 1]
         c += S[i, 1] * S[i, 1]
+    return a, b, c
+
+
+@kernel
+def singular_values(S):
+    """Singular values (largest first) of an (n, 2) matrix, in closed form from ``S^T S``."""
+    a, b, c = gram_2(S)
     m = 0.5 * (a + c)
     q = math.sqrt(max(0.25 * (a - c) * (a - c) + b * b, 0.0))
     out = np.empty(2)
