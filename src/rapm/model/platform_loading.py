@@ -29,6 +29,10 @@ MECHANISM_OPTIONAL = ("home", "gravity", "source", "description")
 PLATFORM_REQUIRED = ("mass", "inertia")
 PLATFORM_OPTIONAL = ("com",)
 
+#: The keys every chain with a passive link has (its inertia), and every chain's
+#: friction; the kinds' lists below are composed of them in file order.
+_PASSIVE_LINK = ("passive_mass", "passive_com", "passive_inertia")
+_FRICTION = ("coulomb_friction", "viscous_friction")
 _RRR = (
     "active_length",
     "passive_length",
@@ -36,11 +40,8 @@ _RRR = (
     "active_com",
     "active_inertia",
     "rotor_inertia",
-    "passive_mass",
-    "passive_com",
-    "passive_inertia",
-    "coulomb_friction",
-    "viscous_friction",
+    *_PASSIVE_LINK,
+    *_FRICTION,
     "working_mode",
 )
 _FRICTION_OPTIONAL = ("static_friction", "stribeck_velocity")
@@ -56,11 +57,8 @@ CHAIN_KEYS = {
             "stroke",
             "slider_mass",
             "passive_length",
-            "passive_mass",
-            "passive_com",
-            "passive_inertia",
-            "coulomb_friction",
-            "viscous_friction",
+            *_PASSIVE_LINK,
+            *_FRICTION,
             "working_mode",
         ),
         _FRICTION_OPTIONAL,
@@ -76,8 +74,7 @@ CHAIN_KEYS = {
             "rod_mass",
             "rod_com",
             "rod_inertia",
-            "coulomb_friction",
-            "viscous_friction",
+            *_FRICTION,
         ),
         _FRICTION_OPTIONAL,
     ),

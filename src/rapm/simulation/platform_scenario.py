@@ -23,8 +23,25 @@ from __future__ import annotations
 import numpy as np
 
 
-def _clip(x) -> float:
+def clip_factor(x) -> float:
+    """``x`` clipped to [0.5, 1.5]: a drawn multiplicative error (np.clip, on floats)."""
     return min(max(float(x), 0.5), 1.5)
+
+
+def rr_link_draws(c, p: float, zp, l1: float, l2: float) -> dict:
+    """The drawn inertia of an RR (point) or RRR (platform) chain ``c``'s two links,
+    as keyword arguments of ``c.replace``: ``parameter_error`` ``p``, the chain's seven
+    standard normals ``zp`` (7,), its drawn link lengths ``l1, l2`` [m] (each COM kept
+    on its link). The point and the platform scenario share these numbers."""
+    return dict(
+        active_mass=c.active_mass * clip_factor(1 + p * zp[0]),
+        active_com=min(c.active_com * clip_factor(1 + 0.5 * p * zp[1]), l1),
+        active_inertia=c.active_inertia * clip_factor(1 + p * zp[2]),
+        rotor_inertia=c.rotor_inertia * clip_factor(1 + p * zp[3]),
+        passive_mass=c.passive_mass * clip_factor(1 + p * zp[4]),
+        passive_com=min(c.passive_com * clip_factor(1 + 0.5 * p * zp[5]), l2),
+        passive_inertia=c.passive_inertia * clip_factor(1 + p * zp[6]),
+    )
 
 
 def platform_true_parameters(scenario, nominal, seed: int):
@@ -43,12 +60,12 @@ def platform_true_parameters(scenario, nominal, seed: int):
         zf = s_fric.standard_normal(2)
         zc = s_cal.standard_normal(6)
         zo = s_off.standard_normal()
-        fc = c.coulomb_friction * _clip(1 + fe * zf[0])
+        fc = c.coulomb_friction * clip_factor(1 + fe * zf[0])
         common = dict(
             base=(c.base[0] + be * zc[0], c.base[1] + be * zc[1]),
             attachment=(c.attachment[0] + be * zc[4], c.attachment[1] + be * zc[5]),
             coulomb_friction=fc,
-            viscous_friction=c.viscous_friction * _clip(1 + fe * zf[1]),
+            viscous_friction=c.viscous_friction * clip_factor(1 + fe * zf[1]),
             static_friction=fc * scenario.stribeck_ratio,
             stribeck_velocity=scenario.stribeck_velocity,
         )
@@ -60,13 +77,7 @@ def platform_true_parameters(scenario, nominal, seed: int):
                     **common,
                     active_length=l1,
                     passive_length=l2,
-                    active_mass=c.active_mass * _clip(1 + p * zp[0]),
-                    active_com=min(c.active_com * _clip(1 + 0.5 * p * zp[1]), l1),
-                    active_inertia=c.active_inertia * _clip(1 + p * zp[2]),
-                    rotor_inertia=c.rotor_inertia * _clip(1 + p * zp[3]),
-                    passive_mass=c.passive_mass * _clip(1 + p * zp[4]),
-                    passive_com=min(c.passive_com * _clip(1 + 0.5 * p * zp[5]), l2),
-                    passive_inertia=c.passive_inertia * _clip(1 + p * zp[6]),
+                    **rr_link_draws(c, p, zp, l1, l2),
                     encoder_offset=c.encoder_offset + scenario.offset_error * zo,
                 )
             )
@@ -76,28 +87,28 @@ def platform_true_parameters(scenario, nominal, seed: int):
                 c.replace(
                     **common,
                     passive_length=l,
-                    slider_mass=c.slider_mass * _clip(1 + p * zp[0]),
-                    passive_mass=c.passive_mass * _clip(1 + p * zp[4]),
-                    passive_com=min(c.passive_com * _clip(1 + 0.5 * p * zp[5]), l),
-                    passive_inertia=c.passive_inertia * _clip(1 + p * zp[6]),
+                    slider_mass=c.slider_mass * clip_factor(1 + p * zp[0]),
+                    passive_mass=c.passive_mass * clip_factor(1 + p * zp[4]),
+                    passive_com=min(c.passive_com * clip_factor(1 + 0.5 * p * zp[5]), l),
+                    passive_inertia=c.passive_inertia * clip_factor(1 + p * zp[6]),
                 )
             )
         else:
             chains.append(
                 c.replace(
                     **common,
-                    cylinder_mass=c.cylinder_mass * _clip(1 + p * zp[0]),
-                    cylinder_com=c.cylinder_com * _clip(1 + 0.5 * p * zp[1]),
-                    cylinder_inertia=c.cylinder_inertia * _clip(1 + p * zp[2]),
-                    rod_mass=c.rod_mass * _clip(1 + p * zp[4]),
-                    rod_com=c.rod_com * _clip(1 + 0.5 * p * zp[5]),
-                    rod_inertia=c.rod_inertia * _clip(1 + p * zp[6]),
+                    cylinder_mass=c.cylinder_mass * clip_factor(1 + p * zp[0]),
+                    cylinder_com=c.cylinder_com * clip_factor(1 + 0.5 * p * zp[1]),
+                    cylinder_inertia=c.cylinder_inertia * clip_factor(1 + p * zp[2]),
+                    rod_mass=c.rod_mass * clip_factor(1 + p * zp[4]),
+                    rod_com=c.rod_com * clip_factor(1 + 0.5 * p * zp[5]),
+                    rod_inertia=c.rod_inertia * clip_factor(1 + p * zp[6]),
                 )
             )
     zpl = s_par.standard_normal(2)
     plat = nominal.platform.replace(
-        mass=nominal.platform.mass * _clip(1 + p * zpl[0]),
-        inertia=nominal.platform.inertia * _clip(1 + p * zpl[1]),
+        mass=nominal.platform.mass * clip_factor(1 + p * zpl[0]),
+        inertia=nominal.platform.inertia * clip_factor(1 + p * zpl[1]),
     )
     return nominal.replace(
         chains=tuple(chains),

@@ -54,10 +54,13 @@ import numpy as np
 
 from ..control.wrappers import OneSampleDelay, TorqueSaturation
 from ..errors import ParameterError
+from ..faults import MODES, Fault, Thresholds
 from ..faults.tolerant import FaultTolerant
 from ..mechanism import Mechanism
+from ..mechanism.platform import PlatformMechanism
 from ..model.parameters import MechanismParameters
 from .plant_faults import apply_actuator_faults, apply_encoder_faults
+from .platform_scenario import clip_factor, platform_true_parameters, rr_link_draws
 from .wrappers import QuantizedEncoders
 
 PARTS = ("parameters", "friction", "quantization", "delay", "saturation", "calibration")
@@ -118,8 +121,6 @@ class Scenario:
             raise ParameterError("scenario.delay_samples", self.delay_samples, "must be 0 or 1")
         if not self.torque_limit > 0:
             raise ParameterError("scenario.torque_limit", self.torque_limit, "must be > 0 [N m]")
-        from ..faults import MODES, Fault, Thresholds
-
         if self.fault_thresholds is not None and not isinstance(self.fault_thresholds, Thresholds):
             raise ParameterError(
                 "scenario.fault_thresholds", self.fault_thresholds, "must be a Thresholds or None"
@@ -160,36 +161,33 @@ class Scenario:
             np.random.default_rng(c) for c in np.random.SeedSequence(seed).spawn(4)
         )
         chains = []
-        clip = lambda x: min(max(float(x), 0.5), 1.5)  # noqa: E731  (np.clip, on floats)
+        p = self.parameter_error
         for c in nominal.chains:
             zp = s_par.standard_normal(7)
             zf = s_fric.standard_normal(2)
             zc = s_cal.standard_normal(4)
             zo = s_off.standard_normal()
-            p = self.parameter_error
             l1 = c.active_length + self.length_error * zc[2]
             l2 = c.passive_length + self.length_error * zc[3]
-            fc = c.coulomb_friction * clip(1 + self.friction_error * zf[0])
+            fe = self.friction_error
+            fc = c.coulomb_friction * clip_factor(1 + fe * zf[0])
             chains.append(
                 c.replace(
                     base=(c.base[0] + self.base_error * zc[0], c.base[1] + self.base_error * zc[1]),
                     active_length=l1,
                     passive_length=l2,
-                    active_mass=c.active_mass * clip(1 + p * zp[0]),
-                    active_com=min(c.active_com * clip(1 + 0.5 * p * zp[1]), l1),
-                    active_inertia=c.active_inertia * clip(1 + p * zp[2]),
-                    rotor_inertia=c.rotor_inertia * clip(1 + p * zp[3]),
-                    passive_mass=c.passive_mass * clip(1 + p * zp[4]),
-                    passive_com=min(c.passive_com * clip(1 + 0.5 * p * zp[5]), l2),
-                    passive_inertia=c.passive_inertia * clip(1 + p * zp[6]),
+                    **rr_link_draws(c, p, zp, l1, l2),
                     coulomb_friction=fc,
-                    viscous_friction=c.viscous_friction * clip(1 + self.friction_error * zf[1]),
+                    viscous_friction=c.viscous_friction
+                    * clip_factor(1 + self.friction_error * zf[1]),
                     static_friction=fc * self.stribeck_ratio,
                     stribeck_velocity=self.stribeck_velocity,
                     encoder_offset=c.encoder_offset + self.offset_error * zo,
                 )
             )
-        me = nominal.end_effector_mass * clip(1 + self.parameter_error * s_par.standard_normal())
+        me = nominal.end_effector_mass * clip_factor(
+            1 + self.parameter_error * s_par.standard_normal()
+        )
         return nominal.replace(
             chains=tuple(chains),
             end_effector_mass=me,
@@ -205,9 +203,6 @@ class Scenario:
         """A platform's true machine: the mismatch drawn on its parameters
         (:func:`.platform_scenario.platform_true_parameters`); the nominal machine itself
         when the scenario has none."""
-        from ..mechanism.platform import PlatformMechanism
-        from .platform_scenario import platform_true_parameters
-
         ideal = Scenario()
         fields = (*_PART_FIELDS["parameters"], *_PART_FIELDS["friction"])
         fields += _PART_FIELDS["calibration"]
@@ -232,8 +227,6 @@ class Scenario:
         (:class:`rapm.simulation.plant_faults.EncoderNoise`); empty without noise."""
         if self.encoder_noise <= 0:
             return ()
-        from ..faults import Fault
-
         return tuple(
             Fault("encoder_noise", chain=i, start=0.0, magnitude=self.encoder_noise, seed=seed)
             for i in range(1, n + 1)
