@@ -66,6 +66,25 @@ def _pt_or_pose(name, v):
     return tuple(float(x) for x in v)
 
 
+def _ramped(t, v0: float, ramp: float):
+    """``(travel, rate, rate')`` at the times ``t`` (k,) [s] of a motion at the rate
+    ``v0`` reached by the smooth ramp of ``ramp`` s (:func:`_smooth_ramp`; none when
+    ``ramp = 0``): the travel is v0's integral (m or rad, as ``v0`` is per second)."""
+    if ramp > 0:
+        s, S, ds = _smooth_ramp(t / ramp)
+        travel = np.where(t > ramp, v0 * (t - ramp) + v0 * ramp * 0.5, v0 * ramp * S)
+        return travel, v0 * s, v0 * ds / ramp
+    return v0 * t, np.full_like(t, v0), np.zeros_like(t)
+
+
+def _set_endpoints(traj) -> None:
+    """Check and store a segment's ``start`` and ``end`` (two points [m] or two poses
+    [m, m, rad] of the same size)."""
+    object.__setattr__(traj, "start", _pt_or_pose("start", traj.start))
+    object.__setattr__(traj, "end", _pt_or_pose("end", traj.end))
+    _same_dim("end", traj.start, traj.end)
+
+
 def _same_dim(name, a, b):
     if len(a) != len(b):
         raise ParameterError(
@@ -200,16 +219,7 @@ class Circle(Trajectory):
 
     def _evaluate(self, t):
         w0 = self.speed / self.radius
-        if self.ramp > 0:
-            s, S, ds = _smooth_ramp(t / self.ramp)
-            after = t > self.ramp
-            ang = np.where(after, w0 * (t - self.ramp) + w0 * self.ramp * 0.5, w0 * self.ramp * S)
-            w = w0 * s
-            dw = w0 * ds / self.ramp
-        else:
-            ang = w0 * t
-            w = np.full_like(t, w0)
-            dw = np.zeros_like(t)
+        ang, w, dw = _ramped(t, w0, self.ramp)
         th = self.start_angle + self.direction * ang
         w = self.direction * w
         dw = self.direction * dw
@@ -269,9 +279,7 @@ class Line(Trajectory):
     kind = "line"
 
     def __post_init__(self):
-        object.__setattr__(self, "start", _pt_or_pose("start", self.start))
-        object.__setattr__(self, "end", _pt_or_pose("end", self.end))
-        _same_dim("end", self.start, self.end)
+        _set_endpoints(self)
         if math.dist(self.start[:2], self.end[:2]) == 0:
             raise ParameterError(
                 "end",
@@ -305,17 +313,7 @@ class Line(Trajectory):
         v0 = self.speed
         if self.stop > 0:
             return self._evaluate_with_stop(t, a, u, L)
-        if self.ramp > 0:
-            s, S, ds = _smooth_ramp(t / self.ramp)
-            dist = np.where(
-                t > self.ramp, v0 * (t - self.ramp) + 0.5 * v0 * self.ramp, v0 * self.ramp * S
-            )
-            v = v0 * s
-            acc = v0 * ds / self.ramp
-        else:
-            dist = v0 * t
-            v = np.full_like(t, v0)
-            acc = np.zeros_like(t)
+        dist, v, acc = _ramped(t, v0, self.ramp)
         done = dist >= L
         dist = np.minimum(dist, L)
         v = np.where(done, 0.0, v)
@@ -361,9 +359,7 @@ class PointToPoint(Trajectory):
     kind = "quintic"
 
     def __post_init__(self):
-        object.__setattr__(self, "start", _pt_or_pose("start", self.start))
-        object.__setattr__(self, "end", _pt_or_pose("end", self.end))
-        _same_dim("end", self.start, self.end)
+        _set_endpoints(self)
         object.__setattr__(self, "move_time", _pos("move_time", self.move_time))
         object.__setattr__(self, "duration", _duration(self.duration))
 
