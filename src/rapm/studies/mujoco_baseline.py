@@ -61,27 +61,25 @@ def _compile_callback():
 
     from ..mechanism.kernels.actuators import friction_core_slope
 
-    @intrinsic
-    def _ptr(typingctx, addr):
-        sig = types.CPointer(types.float64)(types.int64)
+    def pointer(ty):
+        """An intrinsic reading an int64 address as a pointer to ``ty``."""
 
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+        @intrinsic
+        def ptr(typingctx, addr):
+            sig = types.CPointer(ty)(types.int64)
 
-        return sig, codegen
+            def codegen(context, builder, signature, args):
+                return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
 
+            return sig, codegen
+
+        return ptr
+
+    _ptr = pointer(types.float64)
+    _iptr = pointer(types.int64)
     addr_p = _ADDR.ctypes.data
     dof_p = _DOF.ctypes.data
     par_p = _PAR.ctypes.data
-
-    @intrinsic
-    def _iptr(typingctx, addr):
-        sig = types.CPointer(types.int64)(types.int64)
-
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-        return sig, codegen
 
     @numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
     def passive(m, d):
