@@ -34,12 +34,14 @@ realistic scenario (peak 19 N m, 8400 N m/s at the velocity step, inconsistency
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
 from ..control.wrappers import ControllerWrapper
-from ..errors import ParameterError, RapmError
+from ..errors import MechanismFileError, ParameterError, RapmError
+from ..files import read_text
 from ..mechanism import Mechanism
 from ..mechanism.kernels import actuators as _dist
 from ..trajectories import Trajectory
@@ -128,11 +130,6 @@ class SafetyLimits:
 
 def load_limits(path, **overrides) -> SafetyLimits:
     """A ``[safety]`` table from a TOML file (unknown keys refused), with overrides."""
-    import tomllib
-
-    from ..errors import MechanismFileError
-    from ..files import read_text
-
     data = {}
     if path is not None:
         try:  # refuses a missing, binary, non-UTF-8 or non-regular file, naming it

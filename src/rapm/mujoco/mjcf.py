@@ -58,6 +58,7 @@ from .mjcf_base import (
     compile_mjcf,
     require_mujoco,
 )
+from .mjcf_platform import compile_platform, platform_to_mjcf
 
 
 def assembled_angles(mechanism: Mechanism, qe=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -119,8 +120,6 @@ def mechanism_to_mjcf(
     if joint_friction not in JOINT_FRICTION:
         raise ParameterError("joint_friction", joint_friction, f"must be one of {JOINT_FRICTION}")
     if getattr(mechanism, "task", "point") == "platform":
-        from .mjcf_platform import platform_to_mjcf
-
         return platform_to_mjcf(mechanism, options, qe=qe, joint_friction=joint_friction)
     qe, qa, qb = assembled_angles(mechanism, qe)
     p = mechanism.params
@@ -265,8 +264,6 @@ def compile_mechanism(
     text, checked to be assembled at its keyframe."""
     require_mujoco()
     if getattr(mechanism, "task", "point") == "platform":
-        from .mjcf_platform import compile_platform
-
         return compile_platform(mechanism, options, qe=qe, joint_friction=joint_friction)
     xml = mechanism_to_mjcf(mechanism, options, qe=qe, joint_friction=joint_friction)
     model = compile_mjcf(xml)

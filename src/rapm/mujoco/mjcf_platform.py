@@ -49,6 +49,7 @@ import numpy as np
 
 from ..errors import ParameterError, WorkspaceError
 from .mjcf_base import (
+    ASSEMBLY_TOLERANCE,
     JOINT_FRICTION,
     MIN_INERTIA,
     MjcfOptions,
@@ -57,6 +58,8 @@ from .mjcf_base import (
     _f,
     _preamble,
     _vec,
+    compile_mjcf,
+    require_mujoco,
 )
 
 
@@ -310,8 +313,6 @@ def compile_platform(
 ):
     """``(model, xml)``: the compiled ``mujoco.MjModel`` and its MJCF text, checked to
     be closed at its keyframe (every tip within 1e-9 m of its attachment)."""
-    from .mjcf_base import ASSEMBLY_TOLERANCE, compile_mjcf, require_mujoco
-
     mujoco = require_mujoco()
     xml = platform_to_mjcf(mechanism, options, qe=qe, joint_friction=joint_friction)
     model = compile_mjcf(xml)

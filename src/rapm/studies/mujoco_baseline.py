@@ -47,7 +47,8 @@ _CALLBACK = None
 
 def _compile_callback():
     """The ``mjcb_passive`` callback as a numba ``cfunc`` (compiled once per process:
-    it reads its buffers at addresses fixed in the code)."""
+    it reads its buffers at addresses fixed in the code). Its imports are here: numba's
+    cfunc machinery is needed only when the baseline loop is built."""
     from .._jit import JIT_ENABLED
     from ..errors import RapmError
 
