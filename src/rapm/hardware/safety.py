@@ -34,12 +34,14 @@ realistic scenario (peak 19 N m, 8400 N m/s at the velocity step, inconsistency
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
 from ..control.wrappers import ControllerWrapper
-from ..errors import ParameterError, RapmError
+from ..errors import MechanismFileError, ParameterError, RapmError
+from ..files import read_text
 from ..mechanism import Mechanism
 from ..mechanism.kernels import actuators as _dist
 from ..trajectories import Trajectory
@@ -128,11 +130,6 @@ class SafetyLimits:
 
 def load_limits(path, **overrides) -> SafetyLimits:
     """A ``[safety]`` table from a TOML file (unknown keys refused), with overrides."""
-    import tomllib
-
-    from ..errors import MechanismFileError
-    from ..files import read_text
-
     data = {}
     if path is not None:
         try:  # refuses a missing, binary, non-UTF-8 or non-regular file, naming it
@@ -305,10 +302,7 @@ class SafetyLayer(ControllerWrapper):
         q = self.qa_d[0]
         self.reset(q)
         self.inner.step(0, 0.0, q)
-        C.check_reading(
-            self.model.P, q, self._prev_qa, self.qa_d, 0, self._since, self._qe, self.Ts,
-            self._lim, self._jmin_a, self._jmax_a, self._guess, self.last_inconsistency,
-        )  # fmt: skip
+        self._check(0, q, self.Ts)
         C.check_torque(
             np.zeros(self.n), self._tau_lim, 0.0, self._prev_tau, self.Ts, 1.0, self._tau
         )
@@ -324,13 +318,23 @@ class SafetyLayer(ControllerWrapper):
                 t,
             )
 
+    #: How the workspace check names its condition number (a platform's is scale-aware).
+    _cond_label = "cond(S)"
+
+    def _reach_margin(self, qe) -> np.ndarray:
+        """Per chain, the distance [m] of ``qe`` to the boundary of its reach."""
+        return self.model.reach_margin(qe)
+
     def _check_workspace(self, qe, k, t, exc=SafetyTrip):
+        """The workspace at ``qe``: reach margin, transmission and the (scale-aware)
+        ``cond(S)`` against the limits; raises ``exc`` naming the first one broken, else
+        returns ``(reach margins, transmissions, condition number)``."""
         L = self.limits
         m = self.model
         try:
-            rm = m.reach_margin(qe)
+            rm = self._reach_margin(qe)
             tr = m.transmission(qe)
-            cond = m.condition_number(qe)
+            cond = m.scaled_condition_number(qe)  # = condition_number on a point machine
         except RapmError as e:
             raise _make(exc, f"workspace: {e}", k, t) from None
         if np.min(rm) < L.min_reach_margin:
@@ -342,16 +346,24 @@ class SafetyLayer(ControllerWrapper):
             raise _make(exc, f"workspace: chain {j + 1} transmission {tr[j]:.3f} < "
                         f"{L.min_transmission:g}", k, t)  # fmt: skip
         if not cond <= L.max_condition:
-            raise _make(exc, f"workspace: cond(S) = {cond:.3g} > {L.max_condition:g}", k, t)
+            raise _make(
+                exc, f"workspace: {self._cond_label} = {cond:.3g} > {L.max_condition:g}", k, t
+            )
         return rm, tr, cond
+
+    def _check(self, k, qa, dt):
+        """The compiled reading check of sample ``k`` (``dt`` s since the last reading):
+        ``(code, j, value)``, code 0 when the reading passes. A mechanism's own safety layer
+        overrides this one method (the platform's checks its pose too)."""
+        return C.check_reading(
+            self.model.P, qa, self._prev_qa, self.qa_d, k, self._since, self._qe, dt,
+            self._lim, self._jmin_a, self._jmax_a, self._guess, self.last_inconsistency,
+        )  # fmt: skip
 
     def step(self, k, t, qa) -> np.ndarray:
         qa = np.asarray(qa, dtype=float)
         dt = max(k - self._prev_k, 1) * self.Ts
-        code, j, v = C.check_reading(
-            self.model.P, qa, self._prev_qa, self.qa_d, k, self._since, self._qe, dt,
-            self._lim, self._jmin_a, self._jmax_a, self._guess, self.last_inconsistency,
-        )  # fmt: skip
+        code, j, v = self._check(k, qa, dt)
         if code:
             raise SafetyTrip(self._reading_message(code, j, v, k, qa), k, t)
         self._qe, self._guess = self._guess, self._qe

@@ -27,8 +27,9 @@ from .base import (
     DEFAULT_MIN_TRANSMISSION,
     BaseMechanism,
     ForwardKinematicsSolution,
-    _array,
+    _chain_index,
     _max_condition,
+    _smoothing,
     _transmission_floor,
     _vec,
 )
@@ -86,19 +87,6 @@ class PlatformMechanism(BaseMechanism):
 
     # ------------------------------------------------------------------ basics
     @property
-    def n(self) -> int:
-        return self.params.n
-
-    @property
-    def name(self) -> str:
-        return self.params.name
-
-    @property
-    def home(self) -> np.ndarray:
-        """The assembled pose of the file (3,) [m, m, rad]."""
-        return np.array(self.params.home)
-
-    @property
     def angular(self) -> np.ndarray:
         return np.array([False, False, True])
 
@@ -120,9 +108,6 @@ class PlatformMechanism(BaseMechanism):
     def me(self):
         """Not available (a point machine's end-effector mass): see :attr:`P`."""
         return self.P
-
-    def with_params(self, params: PlatformMechanismParameters) -> PlatformMechanism:
-        return PlatformMechanism(params)
 
     def characteristic_length(self) -> float:
         """RMS distance [m] of the attachments from their centroid (platform frame)."""
@@ -232,10 +217,6 @@ class PlatformMechanism(BaseMechanism):
             )
         return ForwardKinematicsSolution(qe, r, int(it))
 
-    def forward_kinematics(self, qa, guess=None) -> np.ndarray:
-        """Pose ``qe`` (3,) from all actuated coordinates ``qa`` (n,)."""
-        return self.forward_kinematics_lsq(qa, guess).qe
-
     def jacobian(self, qe, min_transmission: float = DEFAULT_MIN_TRANSMISSION) -> np.ndarray:
         """``S`` (n, 3) at ``qe``: ``dqa = S dqe`` (rows in rad or m per [m, m, rad])."""
         min_transmission = _transmission_floor(min_transmission)
@@ -304,22 +285,14 @@ class PlatformMechanism(BaseMechanism):
 
     def open_chain_dynamics(self, i: int, theta, dtheta) -> tuple[np.ndarray, np.ndarray]:
         """``(M_i, C_i)`` (2, 2) of open chain ``i`` (0-based) at ``theta`` (2,)."""
-        if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < self.n:
-            raise ParameterError("i", i, f"chain index must be in 0..{self.n - 1}")
+        i = _chain_index(i, self.n)
         M, dM = _dyn.chain_inertia(self.params.chains[i], _vec("theta", theta, 2))
         return M, _dyn.christoffel(dM, _vec("dtheta", dtheta, 2))
 
     def friction(self, dqa, smoothing: float = 0.0) -> np.ndarray:
         """Actuator friction ``f_a`` (n,) [N m or N] at the rates ``dqa`` (n,) [rad/s or
         m/s]; ``smoothing`` > 0 replaces ``sgn(v)`` by ``tanh(v / smoothing)``."""
-        if (
-            isinstance(smoothing, bool)
-            or not isinstance(smoothing, (int, float, np.integer, np.floating))
-            or not np.isfinite(smoothing)
-            or smoothing < 0
-        ):
-            raise ParameterError("smoothing", smoothing, "must be a finite number >= 0")
-        return _fric.friction(self._friction_P, _vec("dqa", dqa, self.n), float(smoothing))
+        return _fric.friction(self._friction_P, _vec("dqa", dqa, self.n), _smoothing(smoothing))
 
     def forward_dynamics(
         self, qe, dqe, tau, friction: bool = True, smoothing: float = 0.0
@@ -345,64 +318,26 @@ class PlatformMechanism(BaseMechanism):
             return np.linalg.solve(Me, kin.S.T @ f - Ce @ dqe_v - g)
         return out
 
-    def inverse_dynamics(
-        self,
-        qe,
-        dqe,
-        ddqe,
-        friction: bool = True,
-        weights=None,
-        preload=None,
-        smoothing: float = 0.0,
-    ) -> np.ndarray:
-        """Actuator efforts ``tau`` (n,) that produce ``ddqe`` at ``(qe, dqe)``:
-        ``S^T (tau - f_a) = Me ddqe + Ce dqe + g``, distributed as :meth:`distribute`."""
+    def _inverse_terms(self, qe, dqe, ddqe):
         kin, Me, Ce, g = self._terms(qe, dqe)
         dqe = _vec("dqe", dqe, 3)
         tau_e = Me @ _vec("ddqe", ddqe, 3) + Ce @ dqe + g
-        tau = self.distribute(kin.S, tau_e, weights=weights, preload=preload)
-        if friction:
-            tau = tau + self.friction(kin.S @ dqe, smoothing)
-        return tau
+        return kin.S, tau_e, kin.S @ dqe
 
-    def distribute(self, S, tau_e, weights=None, preload=None) -> np.ndarray:
-        """``tau`` (n,) with ``S^T tau = tau_e`` (3,): minimum norm ``S (S^T S)^-1 tau_e``,
-        or minimum ``sum w_i tau_i^2`` with ``weights`` (n,) > 0, plus the null-space
-        part ``(I - S (S^T S)^-1 S^T) preload`` of ``preload`` (n,) (the internal load;
-        zero when n = 3)."""
-        S = _array("S", S, (self.n, 3))
-        if np.linalg.matrix_rank(S) < 3:
-            raise ParameterError(
-                "S", S.tolist(), "must have rank 3 (the mechanism is singular there)"
-            )
-        tau_e = _vec("tau_e", tau_e, 3)
-        if weights is None:
+    def _distribute(self, S, tau_e, w, preload) -> np.ndarray:
+        if w is None:
             tau = S @ np.linalg.solve(S.T @ S, tau_e)
         else:
-            w = _vec("weights", weights, self.n)
-            if np.any(w <= 0):
-                raise ParameterError("weights", weights, "must all be > 0")
             Sw = S / w[:, None]
             tau = Sw @ np.linalg.solve(S.T @ Sw, tau_e)
         if preload is not None:
-            t0 = _vec("preload", preload, self.n)
-            tau = tau + t0 - S @ np.linalg.solve(S.T @ S, S.T @ t0)
+            tau = tau + preload - S @ np.linalg.solve(S.T @ S, S.T @ preload)
         return tau
-
-    def kinetic_energy(self, qe, dqe) -> float:
-        """``1/2 dqe^T Me dqe`` [J]."""
-        Me, _ = self.task_dynamics(qe, dqe)
-        dqe = np.asarray(dqe, dtype=float)
-        return float(0.5 * dqe @ Me @ dqe)
 
     def potential_energy(self, qe) -> float:
         """Gravitational potential energy [J] (0 without ``gravity``)."""
         qe = _vec("qe", qe, 3)
         return _dyn.potential_energy(self.params, qe, self._kinematics(qe))
-
-    def actuator_power(self, qe, dqe, tau) -> float:
-        """``tau^T dqa`` [W]."""
-        return float(_vec("tau", tau, self.n) @ self.active_velocity(qe, dqe))
 
     def summary(self) -> str:
         p = self.params
