@@ -16,6 +16,16 @@ with ``phi`` acting on the error vector's length (rotation invariant; ``phi(0) =
 are given as ``Kp, Kv`` or as ``omega, zeta`` (``Kp = omega^2 I``, ``Kv = 2 zeta omega
 I``), as for :mod:`.computed_torque`; ``f_a`` is the model friction in joint space
 (``friction_velocity``). Written for any task dimension ``m = S.shape[1]``.
+
+On a platform machine (m = 3, ``qe = [px, py, phi]``; :func:`nonlinear_ct_platform_step`)
+the law adds the generalised gravity ``g(qe)`` to the task force and wraps the error's
+angle to (-pi, pi]. The shaping acts on the length of the error measured in metres,
+``[e_x, e_y, L e_phi]`` (L the characteristic length, so a rotation counts as the arc it
+moves a point at L), and the shaped angle is divided by L again: one ``width`` [m] and
+one ``rate_width`` [m/s] for all three coordinates, and the shaped errors ``phi_e,
+phi_de`` are [m, m, rad] and [m/s, m/s, rad/s]. ``Kp`` [1/s^2] and ``Kv`` [1/s] are
+rates: one number is the same on all three axes, three numbers (or a 3 x 3 matrix) are
+[x, y, phi] as given.
 """
 
 from __future__ import annotations
@@ -31,6 +41,13 @@ from ..mechanism.kernels.actuators import add_compensation
 from .computed_torque import ComputedTorqueParams
 from .law import Law, Signal
 from .params import FRICTION_VELOCITY, gain_array
+from .platform_laws import (
+    _matvec_add,
+    _nan,
+    model_terms,
+    wrap_task_error,
+)
+from .platform_laws import distribute_into as platform_distribute_into
 from .task_space import TaskScratch, distribute_into, task_dim, task_matrices_into, task_scratch
 
 SHAPES = ("tanh", "power")
@@ -121,6 +138,56 @@ def nonlinear_ct_step(model, g, state, est, ref, tau, sig):
         sig[m + a] = pde[a]
 
 
+class NonlinearCTPlatformGains(NamedTuple):
+    Kp: np.ndarray  # (3, 3) [1/s^2]
+    Kv: np.ndarray  # (3, 3) [1/s]
+    friction_mode: int  # FRICTION_VELOCITY index
+    shape: int  # SHAPES index
+    width: float  # [m]
+    rate_width: float  # [m/s]
+    alpha: float
+    length: float  # [m] the characteristic length L (the angle's arc scale)
+
+
+@inline_kernel
+def nonlinear_ct_platform_step(model, g, state, est, ref, tau, sig):
+    """The nonlinear computed-torque step on a platform (``model`` a
+    :class:`~.platform_laws.PlatformKernelModel`): ``tau = (S^T)^+ (Me (qe_d'' + Kv
+    phi_v(e') + Kp phi_p(e)) + Ce qe' + g) + f_a``, ``e`` with its angle wrapped and
+    shaped as ``[e_x, e_y, L e_phi]`` (see the module); signals ``phi_e`` [m, m, rad],
+    ``phi_de`` [m/s, m/s, rad/s]."""
+    if not model_terms(model, est):
+        _nan(tau)
+        return
+    pw = model.pw
+    pe, pde = state.pe, state.pde
+    Lc = g.length
+    for j in range(3):
+        pe[j] = wrap_task_error(ref.qe, est.qe, j)
+        pde[j] = ref.dqe[j] - est.dqe[j]
+    pe[2] *= Lc  # the angle as the arc at L [m], its rate [m/s]
+    pde[2] *= Lc
+    shaped_into(pe, pe, g.shape, g.width, g.alpha)
+    shaped_into(pde, pde, g.shape, g.rate_width, g.alpha)
+    pe[2] /= Lc
+    pde[2] /= Lc
+    v = model.v[2]
+    te = model.v[3]
+    for j in range(3):
+        v[j] = ref.ddqe[j]
+    _matvec_add(v, g.Kv, pde)
+    _matvec_add(v, g.Kp, pe)
+    for j in range(3):
+        te[j] = pw.g[j]
+    _matvec_add(te, pw.Me, v)
+    _matvec_add(te, pw.Ce, est.dqe)
+    if platform_distribute_into(model.S, te, tau, pw.A, model.v[0]):
+        add_compensation(model.T, tau, est.dqa, ref.dqa, g.friction_mode)
+    for j in range(3):
+        sig[j] = pe[j]
+        sig[3 + j] = pde[j]
+
+
 class NonlinearComputedTorque(Law):
     """Task-space computed torque with a saturating or fractional-power PD."""
 
@@ -132,8 +199,10 @@ class NonlinearComputedTorque(Law):
     kernel = nonlinear_ct_step
     fair_gains = ("Kp", "Kv")
     signals_spec = (
-        Signal("phi_e", "m", "m", "the shaped position error phi_p(e)"),
-        Signal("phi_de", "m", "m/s", "the shaped rate error phi_v(e')"),
+        Signal("phi_e", "m", "m", "the shaped position error phi_p(e) (on a platform phi in rad)"),
+        Signal(
+            "phi_de", "m", "m/s", "the shaped rate error phi_v(e') (on a platform phi in rad/s)"
+        ),
     )
     search_space: ClassVar[dict] = {
         "omega": (20.0, 400.0),
@@ -160,5 +229,5 @@ class NonlinearComputedTorque(Law):
         )
 
     def initial_state(self):
-        m = task_dim(self.model)
+        m = 3 if getattr(self, "_platform", False) else task_dim(self.model)
         return NonlinearCTState(task_scratch(m), np.zeros(m), np.zeros(m))

@@ -1,9 +1,10 @@
 """The built-in laws' platform variants, registered with
 :func:`rapm.control.platform_laws.register_platform_kernel`: APD, computed torque, the
-coordination controller and joint PD, each with the platform kernel of
-:mod:`.platform_laws` and its gains made 3 x 3 (:func:`~.platform_laws.platform_gain`;
-the rotation scaled by the characteristic length L, docs/controllers.md "On a
-platform").
+coordination controller, joint PD (their kernels in :mod:`.platform_laws`), nonlinear
+computed torque and sliding mode (their kernels in :mod:`.nonlinear_ct` and
+:mod:`.sliding_mode`), each with its gains made 3 x 3
+(:func:`~.platform_laws.platform_gain`; the rotation scaled by the characteristic
+length L where the gain is in force units, docs/controllers.md "On a platform").
 
 This module sits above the laws and :mod:`.platform_laws` (it imports both; neither
 imports it); :mod:`rapm.control` imports it, so the registrations are made before any
@@ -15,6 +16,12 @@ from __future__ import annotations
 from .apd import PDGains, apd_step
 from .computed_torque import computed_torque_step
 from .coordination import EPS_RATES, FRICTION_PLACES, CoordinationGains, coordination_step
+from .nonlinear_ct import (
+    SHAPES,
+    NonlinearCTPlatformGains,
+    nonlinear_ct_platform_step,
+    nonlinear_ct_step,
+)
 from .params import FRICTION_VELOCITY
 from .pd import JointPDGains, joint_pd_step
 from .platform_laws import (
@@ -24,6 +31,12 @@ from .platform_laws import (
     joint_pd_platform_step,
     platform_gain,
     register_platform_kernel,
+)
+from .sliding_mode import (
+    VARIANTS,
+    SlidingModePlatformGains,
+    sliding_mode_platform_step,
+    sliding_mode_step,
 )
 
 
@@ -63,9 +76,48 @@ def joint_pd_params(law) -> JointPDGains:
     return JointPDGains(p.Kp, p.Kd, FRICTION_VELOCITY.index(p.friction_velocity))
 
 
+def nonlinear_ct_params(law) -> NonlinearCTPlatformGains:
+    """The nonlinear computed torque's gains on a platform: ``Kp`` [1/s^2], ``Kv`` [1/s]
+    rates (rotation as given), the shaping's widths in metres with the angle as the arc
+    at L (:mod:`.nonlinear_ct`)."""
+    p = law.params
+    return NonlinearCTPlatformGains(
+        platform_gain(p.Kp, "Kp", 1.0),
+        platform_gain(p.Kv, "Kv", 1.0),
+        FRICTION_VELOCITY.index(p.friction_velocity),
+        SHAPES.index(p.shape),
+        p.width,
+        p.rate_width,
+        p.alpha,
+        law.model.characteristic_length(),
+    )
+
+
+def sliding_mode_params(law) -> SlidingModePlatformGains:
+    """The sliding mode's gains on a platform: ``Lambda`` [1/s] (rotation as given), ``K``
+    [N s/m] (rotation scaled by L^2), the switching scalars on the surface in metres
+    (:mod:`.sliding_mode`)."""
+    p = law.params
+    L = law.model.characteristic_length()
+    return SlidingModePlatformGains(
+        platform_gain(p.Lambda, "Lambda", 1.0),
+        platform_gain(p.K, "K", L * L),
+        VARIANTS.index(p.variant),
+        p.Ks,
+        p.phi,
+        p.k1,
+        p.k2,
+        law.sample_time,
+        FRICTION_VELOCITY.index(p.friction_velocity),
+        L,
+    )
+
+
 register_platform_kernel(apd_step, apd_platform_step, lambda law: pd_params(law, True))
 register_platform_kernel(
     computed_torque_step, computed_torque_platform_step, lambda law: pd_params(law, False)
 )
 register_platform_kernel(coordination_step, coordination_platform_step, coordination_params)
 register_platform_kernel(joint_pd_step, joint_pd_platform_step, joint_pd_params)
+register_platform_kernel(nonlinear_ct_step, nonlinear_ct_platform_step, nonlinear_ct_params)
+register_platform_kernel(sliding_mode_step, sliding_mode_platform_step, sliding_mode_params)
