@@ -21,7 +21,17 @@ from rapm.studies.compare import (
 
 ROOT = Path(__file__).resolve().parents[1]
 EXP = ROOT / "examples" / "4rrr_apd_circle.toml"
-PLATFORM_LAWS = ["apd", "coordination_pinv", "coordination_transpose", "computed_torque", "pd"]
+PLATFORM_LAWS = [
+    "apd",
+    "coordination_pinv",
+    "coordination_transpose",
+    "computed_torque",
+    "pd",
+    "nonlinear_ct_tanh",
+    "nonlinear_ct_power",
+    "smc_boundary_layer",
+    "smc_super_twisting",
+]
 
 TINY = """
 [experiment]
@@ -67,25 +77,26 @@ def test_laws_without_a_platform_kernel_are_named_with_the_reason():
     base = load_experiment(EXP)
     why = {e.name: _platform_refusal(base, e) for e in builtin_entries()}
     assert [k for k, v in why.items() if v is None] == PLATFORM_LAWS
-    for law in ("adaptive", "nonlinear_ct_tanh", "smc_boundary_layer", "smc_super_twisting"):
+    for law in ("adaptive", "adaptive_no_adaptation"):
         assert "point machines only" in why[law], law
+        assert "regressor" in why[law], law
 
 
 @needs_platform_tune
 def test_the_default_rows_on_a_platform_are_the_laws_it_can_run():
     spec = CompareSpec(base=load_experiment(EXP), scenarios=("ideal",), seeds=1, heldout=2)
     assert list(spec.laws) == PLATFORM_LAWS
-    assert {"adaptive", "smc_boundary_layer", "ilc"} <= set(spec.skipped())
+    assert {"adaptive", "adaptive_no_adaptation", "ilc"} <= set(spec.skipped())
     assert spec.compared()[-2:] == PLATFORM_COMPARED
 
 
 @needs_platform_tune
 def test_a_named_law_that_cannot_run_on_a_platform_is_refused_in_one_line(tmp_path, capsys):
     out = tmp_path / "c"
-    argv = ["compare", "--experiment", str(EXP), "--laws", "apd,smc", "--out", str(out)]
+    argv = ["compare", "--experiment", str(EXP), "--laws", "apd,adaptive", "--out", str(out)]
     assert main(argv) == 2
     err = [x for x in capsys.readouterr().err.strip().splitlines() if "compiling" not in x]
-    assert len(err) == 1 and err[0].startswith("rapm compare: error: controller = 'smc'"), err
+    assert len(err) == 1 and err[0].startswith("rapm compare: error: controller = 'adaptive'"), err
     assert not out.exists()
 
 

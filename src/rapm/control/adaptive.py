@@ -37,6 +37,13 @@ estimates start from the model's (friction times ``friction0_scale``) and are
 ``friction_velocity`` chooses the joint rates of the friction columns: the measured
 (estimated) ones or the desired ones. Written for any task dimension ``m = S.shape[1]``
 and chain count ``n``; the regressor is the point machine's (today's model layer).
+
+On a platform machine (m = 3) the law is refused in one line naming ``controller``: its
+regressor ``Y`` is built from the point machine's chain constants ``(J1, J2, h, me)``,
+and the platform's inertial regressor (the rigid bodies of n chains and a platform
+with its rotation) is not in the model layer yet. A friction-only variant with the
+inertial terms from the nominal model would not be this law (its Lyapunov argument
+needs the inertial parameters adapted or exact), so none is offered under this name.
 """
 
 from __future__ import annotations
@@ -236,6 +243,20 @@ class Adaptive(Law):
     variants: ClassVar[dict] = {
         "no_adaptation": {"gamma_inertia": 0.0, "gamma_coulomb": 0.0, "gamma_viscous": 0.0}
     }
+
+    def __init__(self, model, trajectory, sample_time: float = 0.002, **parameters):
+        if getattr(model, "task", "point") == "platform":
+            from ..errors import ParameterError
+
+            raise ParameterError(
+                "controller",
+                self.name,
+                "has a compiled kernel for point machines only: its regressor is the point "
+                "machine's (chain constants J1, J2, h and me), a platform's inertial "
+                "regressor is not available yet; on a platform use computed_torque, "
+                "nonlinear_ct or smc",
+            )
+        super().__init__(model, trajectory, sample_time, **parameters)
 
     def kernel_params(self):
         p = self.params
