@@ -27,6 +27,8 @@ PLATFORM_LAWS = [
     "coordination_transpose",
     "computed_torque",
     "pd",
+    "adaptive",
+    "adaptive_no_adaptation",
     "nonlinear_ct_tanh",
     "nonlinear_ct_power",
     "smc_boundary_layer",
@@ -73,30 +75,47 @@ needs_platform_tune = pytest.mark.skipif(
 )
 
 
-def test_laws_without_a_platform_kernel_are_named_with_the_reason():
+def _without_smc_platform_kernel(monkeypatch):
+    """Every built-in single-trial law has a platform kernel (issue 28): the refusal is
+    exercised on ``smc`` with its registration taken away for the test."""
+    from rapm.control.platform_laws import _VARIANTS
+    from rapm.control.sliding_mode import sliding_mode_step
+
+    monkeypatch.delitem(_VARIANTS, sliding_mode_step)
+
+
+def test_laws_without_a_platform_kernel_are_named_with_the_reason(monkeypatch):
     base = load_experiment(EXP)
     why = {e.name: _platform_refusal(base, e) for e in builtin_entries()}
     assert [k for k, v in why.items() if v is None] == PLATFORM_LAWS
-    for law in ("adaptive", "adaptive_no_adaptation"):
+    _without_smc_platform_kernel(monkeypatch)
+    why = {e.name: _platform_refusal(base, e) for e in builtin_entries()}
+    for law in ("smc_boundary_layer", "smc_super_twisting"):
         assert "point machines only" in why[law], law
-        assert "regressor" in why[law], law
+    assert [k for k, v in why.items() if v is not None] == [
+        "smc_boundary_layer",
+        "smc_super_twisting",
+    ]
 
 
 @needs_platform_tune
 def test_the_default_rows_on_a_platform_are_the_laws_it_can_run():
     spec = CompareSpec(base=load_experiment(EXP), scenarios=("ideal",), seeds=1, heldout=2)
     assert list(spec.laws) == PLATFORM_LAWS
-    assert {"adaptive", "adaptive_no_adaptation", "ilc"} <= set(spec.skipped())
+    assert "ilc" in spec.skipped()
     assert spec.compared()[-2:] == PLATFORM_COMPARED
 
 
 @needs_platform_tune
-def test_a_named_law_that_cannot_run_on_a_platform_is_refused_in_one_line(tmp_path, capsys):
+def test_a_named_law_that_cannot_run_on_a_platform_is_refused_in_one_line(
+    tmp_path, capsys, monkeypatch
+):
+    _without_smc_platform_kernel(monkeypatch)
     out = tmp_path / "c"
-    argv = ["compare", "--experiment", str(EXP), "--laws", "apd,adaptive", "--out", str(out)]
+    argv = ["compare", "--experiment", str(EXP), "--laws", "apd,smc", "--out", str(out)]
     assert main(argv) == 2
     err = [x for x in capsys.readouterr().err.strip().splitlines() if "compiling" not in x]
-    assert len(err) == 1 and err[0].startswith("rapm compare: error: controller = 'adaptive'"), err
+    assert len(err) == 1 and err[0].startswith("rapm compare: error: controller = 'smc'"), err
     assert not out.exists()
 
 

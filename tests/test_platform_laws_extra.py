@@ -17,6 +17,7 @@ import math
 import numpy as np
 import pytest
 
+from rapm.control.adaptive import Adaptive
 from rapm.control.computed_torque import ComputedTorque
 from rapm.control.nonlinear_ct import NonlinearComputedTorque
 from rapm.control.platform_laws import platform_entry
@@ -239,3 +240,96 @@ def test_verdicts_see_the_boundary_layers_chatter():
     assert out[1.0e-6]["chatter_reversals_per_s"] > 10 * max(
         out[0.02]["chatter_reversals_per_s"], 1.0
     )
+
+
+# ----------------------------------------------------------- adaptive (friction only)
+def _scaled_friction(m, scale):
+    """The platform ``m`` with every chain's Coulomb, static and viscous friction x
+    ``scale`` (the Stribeck velocity kept)."""
+    p = m.params
+    chains = tuple(
+        c.replace(
+            coulomb_friction=scale * c.coulomb_friction,
+            static_friction=scale * c.static_friction,
+            viscous_friction=scale * c.viscous_friction,
+        )
+        for c in p.chains
+    )
+    return m.with_params(p.replace(chains=chains))
+
+
+def test_adaptive_on_a_platform_tracks_compiled_equal_to_interpreted():
+    m = _m()
+    traj = _circle(m)
+    a, b = (
+        simulate(RigidPlant(m), Adaptive(m, traj, TS), traj, m, compiled=c) for c in (True, False)
+    )
+    assert a.stable and b.stable, (a.failure, b.failure)
+    np.testing.assert_array_equal(a.tau, b.tau)
+    for key in a.signals:
+        np.testing.assert_array_equal(a.signals[key], b.signals[key])
+    pos, ang = _errors(a)
+    assert pos < 1e-3 and ang < 2e-2
+    assert a.signals["s"].shape == (len(a.t), 3)
+    for key in ("J1_hat", "J2_hat", "h_hat", "me_hat"):  # not estimated on a platform
+        assert np.all(np.isnan(a.signals[key]))
+    for key in ("Fc_hat", "Fv_hat"):
+        assert a.signals[key].shape == (len(a.t), 4) and np.all(np.isfinite(a.signals[key]))
+
+
+def test_adaptive_platform_step_is_its_closed_form():
+    """One step on the vertical 4-RPR: ``tau = (S^T)^+ (Me qe_r'' + Ce qe_r' + g + K s +
+    S^T f_hat)`` with the model's friction, and the estimates' Euler step ``Fc_i += dt
+    gamma_c sgn(qa'_i) S_i s``, ``Fv_i += dt gamma_v qa'_i S_i s`` (inside the box)."""
+    m = _m("4rpr")
+    L = m.characteristic_length()
+    traj = _circle(m)
+    gc, gv = 3.0, 2.0
+    ctl = Adaptive(m, traj, TS, Lambda=40.0, K=120.0, gamma_coulomb=gc, gamma_viscous=gv)
+    n = m.n
+    fc0 = ctl.state.theta[3 * n + 1 : 4 * n + 1].copy()
+    fv0 = ctl.state.theta[4 * n + 1 :].copy()
+    tau, qe, dqe, ref, sig, first = _two_steps(ctl, m, traj)
+    # the estimates before step 1 are those after step 0: step 0's rates are zero
+    # (backward difference from the reset), so sgn = 0 and no Coulomb step was taken
+    np.testing.assert_array_equal(first["Fc_hat"], fc0)
+    np.testing.assert_array_equal(first["Fv_hat"], fv0)
+    qd, dqd, ddqd = (np.asarray(x) for x in ref[:3])
+    e, de = _wrapped(qd - qe), dqd - dqe
+    s = de + 40.0 * e
+    vr, ar = dqd + 40.0 * e, ddqd + 40.0 * de
+    K = np.diag([120.0, 120.0, 120.0 * L * L])
+    S = m.jacobian(qe)
+    dqa = sig["dqa_hat"]
+    f = fc0 * np.sign(dqa) + fv0 * dqa
+    Me, Ce = m.task_dynamics(qe, dqe)
+    te = Me @ ar + Ce @ vr + m.task_gravity(qe) + K @ s + S.T @ f
+    expected = m.distribute(S, te)
+    np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-9 * np.max(np.abs(expected)))
+    np.testing.assert_allclose(sig["s"], s, rtol=1e-12, atol=1e-12)
+    Ss = S @ s
+    np.testing.assert_allclose(sig["Fc_hat"], np.clip(fc0 + TS * gc * np.sign(dqa) * Ss, 0, 5))
+    np.testing.assert_allclose(sig["Fv_hat"], np.clip(fv0 + TS * gv * dqa * Ss, 0, 5))
+    assert np.any(sig["Fc_hat"] != fc0)  # a step was taken
+
+
+def test_adaptive_friction_estimates_reduce_the_error_on_a_platform():
+    """The plant's friction 1.5 x the model's (nothing else different), the ideal
+    4-RRR: with adaptation the RMS position error over the last half is smaller than
+    with the ``no_adaptation`` variant (the estimates fixed at the model's), and the
+    Coulomb estimates move up, towards the plant's."""
+    m = _m()
+    plant_m = _scaled_friction(m, 1.5)
+    traj = _circle(m, duration=1.2)
+    out = {}
+    for name, kw in (("adapt", {}), ("fixed", Adaptive.variants["no_adaptation"])):
+        r = simulate(RigidPlant(plant_m), Adaptive(m, traj, TS, **kw), traj, m)
+        assert r.stable, r.failure
+        e = r.qe - r.qe_d
+        half = r.t >= r.t[-1] / 2
+        out[name] = (np.sqrt(np.mean(np.sum(e[half, :2] ** 2, axis=1))), r)
+    assert out["adapt"][0] < out["fixed"][0]
+    fc = out["adapt"][1].signals["Fc_hat"]
+    fixed_fc = out["fixed"][1].signals["Fc_hat"]
+    np.testing.assert_array_equal(fixed_fc[-1], fixed_fc[0])
+    assert np.mean(fc[-1]) > np.mean(fc[0])

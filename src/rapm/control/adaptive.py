@@ -38,12 +38,25 @@ estimates start from the model's (friction times ``friction0_scale``) and are
 (estimated) ones or the desired ones. Written for any task dimension ``m = S.shape[1]``
 and chain count ``n``; the regressor is the point machine's (today's model layer).
 
-On a platform machine (m = 3) the law is refused in one line naming ``controller``: its
-regressor ``Y`` is built from the point machine's chain constants ``(J1, J2, h, me)``,
-and the platform's inertial regressor (the rigid bodies of n chains and a platform
-with its rotation) is not in the model layer yet. A friction-only variant with the
-inertial terms from the nominal model would not be this law (its Lyapunov argument
-needs the inertial parameters adapted or exact), so none is offered under this name.
+On a platform machine (m = 3, ``qe = [px, py, phi]``; :func:`adaptive_platform_step`)
+only the **friction** part adapts: the platform's inertial regressor (the rigid bodies
+of n chains and a platform with its rotation) is not in the model layer yet, so the
+inertial terms are the nominal model's ``Me, Ce`` and the generalised gravity ``g``,
+
+    tau_e = Me qe_r'' + Ce qe_r' + g + K s + S^T f_hat(qa'),   tau = (S^T)^+ tau_e
+    Fc_hat_i' = gamma_coulomb sgn(qa'_i) S_i s,   Fv_hat_i' = gamma_viscous qa'_i S_i s
+
+(``S_i`` the i-th row of S; the same Euler step and box ``[0, coulomb_max]``,
+``[0, viscous_max]`` as on a point machine), with the error's angle wrapped. On the
+exact inertial model the Lyapunov argument above holds with the friction parameters
+alone (``V = 1/2 s^T Me s + 1/2 F_err^T Gamma^-1 F_err``, ``V' = -s^T K s``); an
+inertial mismatch is not adapted to. The inertial signals ``J1_hat, J2_hat, h_hat,
+me_hat`` are NaN on a platform (not estimated); ``s`` is [m/s, m/s, rad/s]; the
+friction estimates are in the chain's actuated units (N m, N m s/rad for an RRR chain,
+N, N s/m for a slider or leg). ``Lambda`` [1/s] is a rate (rotation as given), ``K``
+[N s/m] a damping in force units (one number k: ``diag(k, k, k L^2)``, L the
+characteristic length); ``gamma_inertia``, ``inertia_min``, ``inertia_max`` do nothing
+there.
 """
 
 from __future__ import annotations
@@ -59,6 +72,13 @@ from ..model.derived import chain_inertia_constants
 from ..model.layout import FC, FV, L1, L2
 from .law import Law, Signal
 from .params import Gain, ObserverParams, gain_array
+from .platform_laws import (
+    _matvec_add,
+    _nan,
+    model_terms,
+    wrap_task_error,
+)
+from .platform_laws import distribute_into as platform_distribute_into
 from .task_space import TaskScratch, distribute_into, task_dim, task_scratch
 
 
@@ -213,6 +233,74 @@ def adaptive_step(model, g, state, est, ref, tau, sig):
         sig[m + 3 * n + 1 + j] = theta[3 * n + 1 + j]
 
 
+class AdaptivePlatformGains(NamedTuple):
+    L: np.ndarray  # (3, 3) [1/s]
+    K: np.ndarray  # (3, 3) [N s/m; N m s/rad for phi]
+    gamma_coulomb: float
+    gamma_viscous: float
+    coulomb_max: float
+    viscous_max: float
+    dt: float  # [s]
+    desired_rates: bool
+
+
+@inline_kernel
+def adaptive_platform_step(model, g, state, est, ref, tau, sig):
+    """The friction-adaptive step on a platform (``model`` a
+    :class:`~.platform_laws.PlatformKernelModel`; see the module): the inertial terms
+    nominal, the per-chain Coulomb and viscous estimates adapted and projected; signals
+    as on a point machine with the inertial ones NaN."""
+    theta, s, vr, ar = state.theta, state.s, state.vr, state.ar
+    if not model_terms(model, est):
+        _nan(tau)
+        return
+    pw = model.pw
+    S = model.S
+    n = S.shape[0]
+    e = model.v[0]
+    de = model.v[1]
+    for j in range(3):
+        e[j] = wrap_task_error(ref.qe, est.qe, j)
+        de[j] = ref.dqe[j] - est.dqe[j]
+    L = g.L
+    for a in range(3):
+        le = 0.0
+        lde = 0.0
+        for b in range(3):
+            le += L[a, b] * e[b]
+            lde += L[a, b] * de[b]
+        s[a] = de[a] + le
+        vr[a] = ref.dqe[a] + le
+        ar[a] = ref.ddqe[a] + lde
+    te = model.v[2]
+    for j in range(3):
+        te[j] = pw.g[j]
+    _matvec_add(te, pw.Me, ar)
+    _matvec_add(te, pw.Ce, vr)
+    _matvec_add(te, g.K, s)
+    for i in range(n):
+        v = ref.dqa[i] if g.desired_rates else est.dqa[i]
+        sg = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+        f = theta[3 * n + 1 + i] * sg + theta[4 * n + 1 + i] * v
+        for j in range(3):
+            te[j] += S[i, j] * f
+    platform_distribute_into(S, te, tau, pw.A, model.v[3])
+    for i in range(n):  # F' = Gamma Y_f^T s, one explicit Euler step, projected
+        v = ref.dqa[i] if g.desired_rates else est.dqa[i]
+        sg = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+        ss = S[i, 0] * s[0] + S[i, 1] * s[1] + S[i, 2] * s[2]
+        x = theta[3 * n + 1 + i] + g.dt * g.gamma_coulomb * sg * ss
+        theta[3 * n + 1 + i] = 0.0 if x < 0.0 else (g.coulomb_max if x > g.coulomb_max else x)
+        x = theta[4 * n + 1 + i] + g.dt * g.gamma_viscous * v * ss
+        theta[4 * n + 1 + i] = 0.0 if x < 0.0 else (g.viscous_max if x > g.viscous_max else x)
+    for a in range(3):
+        sig[a] = s[a]
+    for j in range(3 * n + 1):  # the inertial parameters: not estimated on a platform
+        sig[3 + j] = np.nan
+    for j in range(2 * n):
+        sig[3 + 3 * n + 1 + j] = theta[3 * n + 1 + j]
+
+
 class Adaptive(Law):
     """Slotine-Li adaptive task-space control of the inertial and friction parameters."""
 
@@ -224,7 +312,9 @@ class Adaptive(Law):
     kernel = adaptive_step
     fair_gains = ("K",)
     signals_spec = (
-        Signal("s", "m", "m/s", "the sliding variable s = e' + Lambda e"),
+        Signal(
+            "s", "m", "m/s", "the sliding variable s = e' + Lambda e (on a platform phi in rad/s)"
+        ),
         Signal("J1_hat", "n", "kg m^2", "estimated active-side inertia constant J1 (estimate)"),
         Signal("J2_hat", "n", "kg m^2", "estimated passive-link inertia constant J2 (estimate)"),
         Signal("h_hat", "n", "kg m^2", "estimated coupling constant h = m2 l1 c2 (estimate)"),
@@ -243,20 +333,6 @@ class Adaptive(Law):
     variants: ClassVar[dict] = {
         "no_adaptation": {"gamma_inertia": 0.0, "gamma_coulomb": 0.0, "gamma_viscous": 0.0}
     }
-
-    def __init__(self, model, trajectory, sample_time: float = 0.002, **parameters):
-        if getattr(model, "task", "point") == "platform":
-            from ..errors import ParameterError
-
-            raise ParameterError(
-                "controller",
-                self.name,
-                "has a compiled kernel for point machines only: its regressor is the point "
-                "machine's (chain constants J1, J2, h and me), a platform's inertial "
-                "regressor is not available yet; on a platform use computed_torque, "
-                "nonlinear_ct or smc",
-            )
-        super().__init__(model, trajectory, sample_time, **parameters)
 
     def kernel_params(self):
         p = self.params
@@ -286,6 +362,8 @@ class Adaptive(Law):
 
     def initial_state(self):
         n = self.model.n
+        if getattr(self, "_platform", False):
+            return self._platform_initial_state()
         m = task_dim(self.model)
         theta = model_theta(self.model)
         theta[3 * n + 1 :] *= self.params.friction0_scale
@@ -293,3 +371,15 @@ class Adaptive(Law):
         theta = np.minimum(np.maximum(theta, g.lo), g.hi)
         z = np.zeros
         return AdaptiveState(task_scratch(m), theta, z((m, parameter_count(n))), z(m), z(m), z(m))
+
+    def _platform_initial_state(self):
+        """The platform's: the inertial entries NaN (not estimated), the friction ones
+        the model's (x ``friction0_scale``) clipped to the box."""
+        n = self.model.n
+        p = self.params
+        T = self.model.T
+        theta = np.full(parameter_count(n), np.nan)
+        theta[3 * n + 1 : 4 * n + 1] = np.clip(T[:, FC] * p.friction0_scale, 0.0, p.coulomb_max)
+        theta[4 * n + 1 :] = np.clip(T[:, FV] * p.friction0_scale, 0.0, p.viscous_max)
+        z = np.zeros
+        return AdaptiveState(task_scratch(3), theta, z((3, parameter_count(n))), z(3), z(3), z(3))

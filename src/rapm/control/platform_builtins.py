@@ -1,8 +1,8 @@
 """The built-in laws' platform variants, registered with
 :func:`rapm.control.platform_laws.register_platform_kernel`: APD, computed torque, the
 coordination controller, joint PD (their kernels in :mod:`.platform_laws`), nonlinear
-computed torque and sliding mode (their kernels in :mod:`.nonlinear_ct` and
-:mod:`.sliding_mode`), each with its gains made 3 x 3
+computed torque, sliding mode and the adaptive law (friction part only; their kernels
+in :mod:`.nonlinear_ct`, :mod:`.sliding_mode` and :mod:`.adaptive`), each with its gains made 3 x 3
 (:func:`~.platform_laws.platform_gain`; the rotation scaled by the characteristic
 length L where the gain is in force units, docs/controllers.md "On a platform").
 
@@ -13,6 +13,7 @@ law of the package can be constructed.
 
 from __future__ import annotations
 
+from .adaptive import AdaptivePlatformGains, adaptive_platform_step, adaptive_step
 from .apd import PDGains, apd_step
 from .computed_torque import computed_torque_step
 from .coordination import EPS_RATES, FRICTION_PLACES, CoordinationGains, coordination_step
@@ -113,6 +114,23 @@ def sliding_mode_params(law) -> SlidingModePlatformGains:
     )
 
 
+def adaptive_params(law) -> AdaptivePlatformGains:
+    """The adaptive law's gains on a platform (the friction part only, :mod:`.adaptive`):
+    ``Lambda`` [1/s] (rotation as given), ``K`` [N s/m] (rotation scaled by L^2)."""
+    p = law.params
+    L = law.model.characteristic_length()
+    return AdaptivePlatformGains(
+        platform_gain(p.Lambda, "Lambda", 1.0),
+        platform_gain(p.K, "K", L * L),
+        p.gamma_coulomb,
+        p.gamma_viscous,
+        p.coulomb_max,
+        p.viscous_max,
+        law.sample_time,
+        p.friction_velocity == "desired",
+    )
+
+
 register_platform_kernel(apd_step, apd_platform_step, lambda law: pd_params(law, True))
 register_platform_kernel(
     computed_torque_step, computed_torque_platform_step, lambda law: pd_params(law, False)
@@ -121,3 +139,4 @@ register_platform_kernel(coordination_step, coordination_platform_step, coordina
 register_platform_kernel(joint_pd_step, joint_pd_platform_step, joint_pd_params)
 register_platform_kernel(nonlinear_ct_step, nonlinear_ct_platform_step, nonlinear_ct_params)
 register_platform_kernel(sliding_mode_step, sliding_mode_platform_step, sliding_mode_params)
+register_platform_kernel(adaptive_step, adaptive_platform_step, adaptive_params)
