@@ -357,7 +357,8 @@ def test_bench_takes_a_platform_mechanism(capsys):
 @pytest.mark.parametrize("name", PRESETS)
 def test_virtual_robot_and_run(name, tmp_path, capsys):
     m = rapm.load_mechanism(name, task="any")
-    at = ",".join(repr(float(v)) for v in m.home)
+    # the circle starts a radius above its centre (start_angle pi/2): the robot waits there
+    at = ",".join(repr(float(v)) for v in m.home + np.array([0.0, 0.01, 0.0]))
     robot = subprocess.Popen(
         [sys.executable, "-m", "rapm.cli.main", "virtual-robot", name, "--port", "0",
          "--at", at, "--once", "--max-idle", "120"],
@@ -376,7 +377,7 @@ def test_virtual_robot_and_run(name, tmp_path, capsys):
         log, out = tmp_path / "log.csv", tmp_path / "out"
         code = main(["run", str(exp), "--robot", f"udp://127.0.0.1:{port}", "--log", str(log),
                      "--out", str(out), "--safety", str(tmp_path / "safety.toml"),
-                     "--no-figures"])  # fmt: skip
+                     ])  # fmt: skip
         err = capsys.readouterr().err
         assert code in (0, 4), err  # 4: completed, timing beyond a bound (a shared VM)
         stats = json.loads(robot.communicate(timeout=30)[0].strip().splitlines()[-1])
