@@ -8,7 +8,13 @@ Sizes: a 1 cm circle about each preset's home pose, 0.3 s, ideal plant, one or t
 seeds, two trials. The study commands that are slow at any size (``reproduce``,
 ``compare``, ``faults``, ``calibrate``, ``identify``) run on every preset only under
 ``RAPM_PLATFORM_CLI=all`` and on 4rrr plus one three-chain preset otherwise (see
-``CHEAP``); everything else runs on all four presets.
+``CHEAP``); everything else runs on all four presets. ``rapm learn`` and ``rapm bench``
+are not platform-capable yet and fail here on purpose. The robot (``virtual-robot`` +
+``run``) is marked ``realtime`` (its own pytest process, conftest.py).
+
+Measured (numba cache warm, 2-core VM shared at load ~6): the non-real-time part 456 s
+wall, 141 s CPU (faults 4rrr 110 s, compare 4rrr 100 s, calibrate 4rrr 46 s); the four
+real-time runs 77 s wall.
 """
 
 from __future__ import annotations
