@@ -123,17 +123,6 @@ def test_center_of_a_platform_circle(capsys, tmp_path):
     assert rc == 2 and "--center" in err and "Traceback" not in err
 
 
-def test_a_consumer_refuses_a_platform_in_one_line(capsys, tmp_path):
-    """The commands above the model take point machines only so far: one line naming
-    the mechanism, before any work."""
-    out = tmp_path / "out"
-    command = ("faults", "--mechanism")
-    _refused(
-        capsys, tmp_path, RRR4, "mechanism", "platform", command=command, extra=("--out", str(out))
-    )
-    assert not out.exists()
-
-
 # ----------------------------------------------------------- rapm model on a platform
 @pytest.mark.parametrize("name", ["4rrr", "3prr"])
 def test_model_command_checks_and_tabulates_a_platform(capsys, name):

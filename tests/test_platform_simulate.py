@@ -63,9 +63,3 @@ def test_what_a_platform_cannot_run_is_refused_in_one_line(tmp_path, capsys, edi
     assert len(err) == 1 and err[0].startswith("rapm simulate: error:"), err
     assert field in err[0]
     assert not out.exists()
-
-
-def test_commands_not_platform_ready_still_refuse_in_one_line(tmp_path, capsys):
-    assert main(["faults", "--mechanism", "4rrr", "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "platform" in err[0]
