@@ -9,7 +9,8 @@ least-squares core on a known task motion), :func:`read_log`, the excitation
 
 from .differentiate import Differentiator
 from .excitation import SumOfSines, check_excitation, default_excitation, synthetic_log
-from .friction import Identification, estimate, identify_log, task_motion
+from .friction import Identification, estimate, task_motion
+from .from_log import identify_log
 from .inertial import (
     BaseParameters,
     IdentificationError,

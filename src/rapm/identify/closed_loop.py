@@ -24,7 +24,8 @@ from ..simulation.scenario import Scenario, from_spec
 from ..trajectories import workspace_circle
 from .differentiate import Differentiator
 from .excitation import SumOfSines, default_excitation, identification_settings, named_excitation
-from .friction import DEFAULT_DEADBAND, Identification, identify_log
+from .friction import DEFAULT_DEADBAND, Identification
+from .from_log import identify_log
 from .inertial import IdentificationError, nominal_inertial
 from .logs import Log, validate_log
 from .results import apply_friction

@@ -404,7 +404,7 @@ def task_motion(mechanism, log: Log, differentiator: Differentiator):
     return keep, qf, dq, ddq
 
 
-def identify_log(
+def identify_point_log(
     mechanism,
     log: Log,
     *,
@@ -430,23 +430,10 @@ def identify_log(
     (:meth:`Differentiator.correlation_samples`). With ``plausibility`` (default) the
     torques are first checked against the model's inverse dynamics on the logged motion
     (units, time shift: :func:`rapm.identify.plausibility.check_plausibility`).
-    A platform machine is identified by :func:`rapm.identify.platform.identify_platform_log`
-    (same options).
+    This is the point machine's; :func:`rapm.identify.from_log.identify_log` takes either
+    class (a platform machine's is :func:`rapm.identify.platform.identify_platform_log`,
+    same options).
     """
-    if getattr(mechanism, "task", "point") == "platform":
-        from .platform import identify_platform_log
-
-        return identify_platform_log(
-            mechanism,
-            log,
-            differentiator=differentiator,
-            inertial=inertial,
-            deadband=deadband,
-            hac_lags=hac_lags,
-            parallel=parallel,
-            torque_timing=torque_timing,
-            plausibility=plausibility,
-        )
     if log.n != mechanism.n:
         raise LogError(
             f"{log.source}: the log has {log.n} joints, mechanism '{mechanism.name}' has "

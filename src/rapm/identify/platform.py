@@ -409,7 +409,7 @@ def identify_platform_log(
     torque_timing: str = "sampled",
     plausibility: bool = True,
 ) -> Identification:
-    """:func:`rapm.identify.friction.identify_log` for a platform machine (same options;
+    """:func:`rapm.identify.friction.identify_point_log` for a platform machine (same options;
     ``linear_deadband`` [m/s] for prismatic chains)."""
     if log.n != mechanism.n:
         raise LogError(
