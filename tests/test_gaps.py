@@ -4,6 +4,7 @@ rapm stability, a circle's duration, computed torque's gains in the docs, and on
 per cell on a deterministic scenario."""
 
 import re
+import tomllib
 from dataclasses import replace
 from pathlib import Path
 
@@ -25,6 +26,8 @@ def test_every_trajectory_kind_is_documented_with_an_example_that_loads():
     doc = (ROOT / "docs" / "trajectories.md").read_text()
     kinds_in_examples = set()
     for f in sorted((ROOT / "examples").glob("*.toml")):
+        if "chain" in tomllib.loads(f.read_text()):
+            continue  # a mechanism file (the compliant examples), not an experiment
         exp = load_experiment(f)  # loads, validates, checks the workspace
         kinds_in_examples.add(exp.trajectory.kind)
         assert f.name in doc

@@ -7,9 +7,9 @@ error [rad] are reported apart, the exit status is the documented one.
 Sizes: a 1 cm circle about each preset's home pose, 0.3 s, ideal plant, one or two
 seeds, two trials. The study commands that are slow at any size (``reproduce``,
 ``compare``, ``faults``, ``calibrate``, ``identify``) run on every preset only under
-``RAPM_PLATFORM_CLI=all`` and on 4rrr plus one three-chain preset otherwise (see
-``CHEAP``); everything else runs on all four presets. ``rapm learn`` and ``rapm bench``
-are not platform-capable yet: their tests are strict xfails, so they flip when fixed.
+``RAPM_PLATFORM_CLI=all`` and on 4rrr (plus the 3-RRR for faults and calibrate)
+otherwise (see ``CHEAP``, ``CHEAPEST``); everything else runs on all four presets.
+``rapm learn`` and ``rapm bench`` are not platform-capable yet: their tests are strict xfails, so they flip when fixed.
 The robot (``virtual-robot`` + ``run``) is marked ``realtime`` (its own pytest process,
 conftest.py).
 
@@ -39,6 +39,10 @@ PRESETS = ["4rrr", "3rrr", "3prr", "4rpr"]
 #: the subset the slow study commands run on by default (every chain kind but the
 #: slider's and the leg's appears in the cheap commands on all four presets)
 CHEAP = PRESETS if os.environ.get("RAPM_PLATFORM_CLI") == "all" else ["4rrr", "3rrr"]
+#: reproduce, compare and identify behave alike on a redundant and a non-redundant
+#: machine: by default they run on the 4-RRR only (the suite's time; faults and
+#: calibrate keep the 3-RRR, whose outcome differs: under-actuated, nothing to calibrate)
+CHEAPEST = PRESETS if os.environ.get("RAPM_PLATFORM_CLI") == "all" else ["4rrr"]
 SRC = str(Path(rapm.__file__).resolve().parents[1])
 ENV = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
 TS = 0.002
@@ -264,7 +268,7 @@ def test_stability(name, tmp_path):
         assert (out / f).is_file() and (out / f).stat().st_size > 0, f
 
 
-@pytest.mark.parametrize("name", CHEAP)
+@pytest.mark.parametrize("name", CHEAPEST)
 def test_reproduce(name, tmp_path):
     out = tmp_path / "r"
     argv = ["reproduce", "--mechanism", name, "--no-ablation", "--out", str(out)]
@@ -282,7 +286,7 @@ def test_reproduce(name, tmp_path):
     _position_and_orientation_apart(apd, position=0.02, orientation=0.2)
 
 
-@pytest.mark.parametrize("name", CHEAP)
+@pytest.mark.parametrize("name", CHEAPEST)
 def test_compare(name, tmp_path):
     exp = _write_exp(tmp_path, name)
     out = tmp_path / "cmp"
@@ -315,7 +319,7 @@ def test_faults(name, tmp_path):
 
 
 @until_pident
-@pytest.mark.parametrize("name", CHEAP)
+@pytest.mark.parametrize("name", CHEAPEST)
 def test_identify(name, tmp_path):
     out = tmp_path / "id"
     argv = ["identify", "--plant", "rigid", "--mechanism", name, "--scenario", "friction"]

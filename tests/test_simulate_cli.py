@@ -1,10 +1,12 @@
 """`rapm simulate EXPERIMENT.toml`: the shipped examples run; bad files are refused."""
 
 import json
+import tomllib
 from pathlib import Path
 
 import pytest
 
+from rapm import load_mechanism
 from rapm.cli.main import main
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -21,10 +23,19 @@ FILES = {
 }
 
 
-@pytest.mark.parametrize("name", sorted(p.name for p in EXAMPLES.glob("*.toml")))
+#: the experiment files among the examples (the others are mechanism files: [[chain]])
+EXPERIMENTS = sorted(
+    p.name for p in EXAMPLES.glob("*.toml") if "chain" not in tomllib.loads(p.read_text())
+)
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
 def test_examples_run_and_write_the_result_set(tmp_path, name):
     assert main(["simulate", str(EXAMPLES / name), "--out", str(tmp_path)]) == 0
-    assert {p.name for p in tmp_path.iterdir()} == FILES
+    exp = tomllib.loads((EXAMPLES / name).read_text())["experiment"]
+    task = load_mechanism(exp.get("mechanism", "shang2009"), task="any").task
+    platform = task == "platform"  # a platform adds fig7: phi(t), the angle's error
+    assert {p.name for p in tmp_path.iterdir()} == FILES | ({"fig7.png"} if platform else set())
     data = json.loads((tmp_path / "metrics.json").read_text())
     (m,) = data["controllers"].values()
     assert m["stable"] is True
