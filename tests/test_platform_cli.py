@@ -9,7 +9,8 @@ seeds, two trials. The study commands that are slow at any size (``reproduce``,
 ``compare``, ``faults``, ``calibrate``, ``identify``) run on every preset only under
 ``RAPM_PLATFORM_CLI=all`` and on 4rrr (plus the 3-RRR for faults and calibrate)
 otherwise (see ``CHEAP``, ``CHEAPEST``); everything else runs on all four presets.
-``rapm learn`` and ``rapm bench`` are not platform-capable yet: their tests are strict xfails, so they flip when fixed.
+``rapm learn`` and ``rapm bench`` are not platform-capable yet: their tests are strict
+xfails, so they flip when fixed.
 The robot (``virtual-robot`` + ``run``) is marked ``realtime`` (its own pytest process,
 conftest.py).
 
