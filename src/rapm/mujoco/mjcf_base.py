@@ -6,6 +6,7 @@ compiling the text with MuJoCo (:func:`compile_mjcf`). The writers are
 from __future__ import annotations
 
 import math
+import threading
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 
@@ -191,10 +192,19 @@ def _closing(root, options: MjcfOptions, closures, actuated, qpos, extra=None) -
     return ET.tostring(root, encoding="unicode") + "\n"
 
 
+#: Held while MuJoCo compiles a model and while a plant steps with rapm's process-wide
+#: passive-force callback installed (rapm.mujoco.plant_platform): MuJoCo's compiler runs
+#: the callback on a model that has no Python object yet, and the bindings then fail the
+#: compilation ("Python exception raised"), so a compile in one thread must not overlap
+#: a step in another.
+CALLBACK_LOCK = threading.RLock()
+
+
 def compile_mjcf(xml: str):
     """Compile MJCF text to an ``mujoco.MjModel`` (errors become :class:`MujocoModelError`)."""
     mujoco = require_mujoco()
     try:
-        return mujoco.MjModel.from_xml_string(xml)
+        with CALLBACK_LOCK:
+            return mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:
         raise MujocoModelError(f"MuJoCo rejected the generated model: {exc}") from None

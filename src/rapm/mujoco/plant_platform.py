@@ -45,7 +45,7 @@ from ..mechanism.kernels.actuators import friction as _friction
 from ..mechanism.kernels.platform import friction_table
 from ..model.layout import FC, FS, FV
 from ..simulation.base import PlantFailure
-from .mjcf_base import MjcfOptions
+from .mjcf_base import CALLBACK_LOCK, MjcfOptions
 from .mjcf_platform import compile_platform, joint_values
 from .plant_base import (
     DEFAULT_MAX_CLOSURE_RESIDUAL,
@@ -84,6 +84,15 @@ class _StageFriction:
         self.plant = plant
 
     def __enter__(self):
+        CALLBACK_LOCK.acquire()  # no model compiles while the callback is installed
+        try:
+            self._register()
+        except BaseException:
+            CALLBACK_LOCK.release()
+            raise
+        return self
+
+    def _register(self) -> None:
         mj = self.plant._mj
         key = id(self.plant.model)
         with _LOCK:
@@ -98,9 +107,14 @@ class _StageFriction:
                 mj.set_mjcb_passive(_passive)
             count = _STEPPING.get(key, (self.plant, 0))[1]
             _STEPPING[key] = (self.plant, count + 1)
-        return self
 
     def __exit__(self, *exc):
+        try:
+            return self._unregister(exc)
+        finally:
+            CALLBACK_LOCK.release()
+
+    def _unregister(self, exc) -> bool:
         mj = self.plant._mj
         key = id(self.plant.model)
         with _LOCK:
